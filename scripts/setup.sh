@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# Set up pbrl on a fresh Debian 12/13 machine: system packages (Vulkan loader + Mesa lavapipe >= 24.3
+# when there is no NVIDIA GPU), the virtual environment at .venv/, torch 2.13.0, and pbrl with its
+# test extras. Idempotent: a second run only checks a stamp and returns.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="$ROOT/.venv"
+STAMP="$VENV/.pbrl-setup"
+PYTHON="${PBRL_PYTHON:-python3}"
+log() { echo "[pbrl setup] $*" >&2; }
+
+have_nvidia() { command -v nvidia-smi >/dev/null 2>&1 && nvidia-smi -L >/dev/null 2>&1; }
+
+as_root() {
+  if [ "$(id -u)" -eq 0 ]; then "$@";
+  elif command -v sudo >/dev/null 2>&1; then sudo "$@";
+  else log "need root for: $*  (run as root or install sudo)"; exit 1; fi
+}
+
+# --- system packages -------------------------------------------------------------------------------
+mesa_ok() {
+  local v
+  v="$(dpkg-query -W -f='${Version}' mesa-vulkan-drivers 2>/dev/null || true)"
+  [ -n "$v" ] && dpkg --compare-versions "$v" ge 24.3 && dpkg-query -W libvulkan1 >/dev/null 2>&1
+}
+
+install_system_packages() {
+  if have_nvidia; then
+    log "NVIDIA GPU found: using its Vulkan driver (libvulkan1 only)"
+    dpkg-query -W libvulkan1 >/dev/null 2>&1 || { as_root apt-get update -q; as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q libvulkan1; }
+    return
+  fi
+  if mesa_ok; then return; fi
+  if ! command -v apt-get >/dev/null 2>&1; then
+    log "no apt-get: install the Vulkan loader and Mesa lavapipe >= 24.3 by hand (SAPIEN renders through them)"; exit 1
+  fi
+  . /etc/os-release
+  local pkgs="mesa-vulkan-drivers libvulkan1 libgl1 libglib2.0-0"
+  if [ "${VERSION_CODENAME:-}" = "bookworm" ]; then
+    log "Debian 12: Mesa lavapipe >= 24.3 comes from bookworm-backports"
+    if ! grep -rqs "bookworm-backports" /etc/apt/sources.list /etc/apt/sources.list.d/; then
+      echo "deb http://deb.debian.org/debian bookworm-backports main" | as_root tee /etc/apt/sources.list.d/bookworm-backports.list >/dev/null
+    fi
+    as_root apt-get update -q
+    as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q -t bookworm-backports mesa-vulkan-drivers libvulkan1
+    as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q libgl1 libglib2.0-0
+  else
+    as_root apt-get update -q
+    as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q $pkgs
+  fi
+  mesa_ok || { log "Mesa lavapipe >= 24.3 could not be installed (have: $(dpkg-query -W -f='${Version}' mesa-vulkan-drivers 2>/dev/null || echo none))"; exit 1; }
+}
+
+# --- python ----------------------------------------------------------------------------------------
+fingerprint() { cat "$ROOT/pyproject.toml" "$ROOT/scripts/setup.sh" | sha256sum | cut -d' ' -f1; }
+
+install_python() {
+  if [ ! -x "$VENV/bin/python" ]; then
+    "$PYTHON" -c 'import sys; assert sys.version_info >= (3, 11), "pbrl needs Python >= 3.11"' || exit 1
+    if ! "$PYTHON" -m venv "$VENV" 2>/dev/null; then
+      as_root apt-get update -q && as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q python3-venv
+      "$PYTHON" -m venv "$VENV"
+    fi
+  fi
+  local pip=("$VENV/bin/python" -m pip install -q --disable-pip-version-check)
+  if ! "$VENV/bin/python" -c 'import torch, sys; sys.exit(0 if torch.__version__.startswith("2.13.0") else 1)' 2>/dev/null; then
+    log "installing torch 2.13.0"
+    if [ -n "${PBRL_TORCH_INDEX:-}" ]; then
+      "${pip[@]}" torch==2.13.0 --index-url "$PBRL_TORCH_INDEX"
+    else
+      "${pip[@]}" torch==2.13.0
+    fi
+  fi
+  log "installing pbrl[test]"
+  "${pip[@]}" -e "$ROOT[test]"
+}
+
+if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$(fingerprint)" ] && { have_nvidia || mesa_ok; }; then
+  exit 0
+fi
+install_system_packages
+install_python
+fingerprint > "$STAMP"
+log "done: $VENV"
