@@ -240,13 +240,13 @@ def _place_furniture(rng, room: Room, category: str, placer: _Placer, objects, n
         if near is not None:  # a chair beside its table or desk
             lo, hi = near.bbox_min, near.bbox_max
             side = rng.integers(4)
-            yaw = [math.pi / 2, -math.pi / 2, 0.0, math.pi][side]
+            yaw = [math.pi / 2, -math.pi / 2, math.pi, 0.0][side]  # back away from the table
             fx, fy, _ = _footprint(size, yaw)
             cx = [lo[0] - fx / 2 - 0.05, hi[0] + fx / 2 + 0.05, rng.uniform(lo[0], hi[0]), rng.uniform(lo[0], hi[0])][side]
             cy = [rng.uniform(lo[1], hi[1]), rng.uniform(lo[1], hi[1]), lo[1] - fy / 2 - 0.05, hi[1] + fy / 2 + 0.05][side]
         elif spec.against_wall:
-            side = rng.integers(4)  # 0: south wall, 1: north, 2: west, 3: east; the object faces the room
-            yaw = [0.0, math.pi, -math.pi / 2, math.pi / 2][side]
+            side = rng.integers(4)  # 0: south wall, 1: north, 2: west, 3: east; the back (+y local) to the wall
+            yaw = [math.pi, 0.0, math.pi / 2, -math.pi / 2][side]
             fx, fy, _ = _footprint(size, yaw)
             if side < 2:
                 cx = rng.uniform(room.x0 + t + fx / 2, max(room.x1 - t - fx / 2, room.x0 + t + fx / 2))
@@ -383,7 +383,7 @@ def _generate(rng, seed: int, p: HousePreset) -> House:
     house = House(seed, p.name, width, depth, rooms, walls, doors, objects, list(p.target_categories),
                   wall_height=p.wall_height, grid_resolution=p.grid_resolution, agent_radius=p.agent_radius,
                   lights=[{"type": "point", "position": [(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, p.wall_height - 0.2],
-                           "color": [1.6, 1.55, 1.45]} for r in rooms])
+                           "color": [0.9, 0.88, 0.82]} for r in rooms])
     _keep_doors_passable(house)
     _drop_unreachable_targets(house)
     if not house.targets():
