@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import inspect
 import os
+import zipfile
 from collections import OrderedDict
 
 import torch
@@ -174,6 +175,13 @@ class ClipResNet50(nn.Module):
         return features.reshape(*lead, *features.shape[1:])
 
 
+def _is_torchscript_archive(path: str) -> bool:
+    if not zipfile.is_zipfile(path):
+        return False
+    with zipfile.ZipFile(path) as archive:
+        return any(name.endswith("constants.pkl") for name in archive.namelist())
+
+
 def _read_checkpoint(source: str | os.PathLike) -> dict[str, torch.Tensor]:
     """State dict from a local file or, for ``"open_clip:<tag>"``, from open_clip's pretrained source."""
     source = str(source)
@@ -193,11 +201,10 @@ def _read_checkpoint(source: str | os.PathLike) -> dict[str, torch.Tensor]:
         from safetensors.torch import load_file
 
         return load_file(source)
-    try:
-        checkpoint = torch.load(source, map_location="cpu", weights_only=True)
-    except Exception:
-        # OpenAI's RN50.pt is a TorchScript archive rather than a pickled state dict.
-        checkpoint = torch.jit.load(source, map_location="cpu").state_dict()
+    if _is_torchscript_archive(source):
+        # OpenAI's RN50.pt is a TorchScript archive of the whole CLIP model, not a pickled state dict.
+        return dict(torch.jit.load(source, map_location="cpu").state_dict())
+    checkpoint = torch.load(source, map_location="cpu", weights_only=True)
     if isinstance(checkpoint, dict) and "state_dict" in checkpoint and isinstance(checkpoint["state_dict"], dict):
         checkpoint = checkpoint["state_dict"]
     if not isinstance(checkpoint, dict):

@@ -86,8 +86,8 @@ class LookupWeightEncoder(_WeightEncoder):
         self.out_features = self.num_objectives * embedding_dim
 
     def integer_weights(self, weights: torch.Tensor) -> torch.Tensor:
-        """The integer weight levels, ``round(levels · w)`` in 0..levels, ``[..., K]`` int64."""
-        return torch.round(self._checked(weights) * self.levels).long().clamp_(0, self.levels)
+        """The integer weight levels, ``round(levels · w)`` (halves up) in 0..levels, ``[..., K]`` int64."""
+        return torch.floor(self._checked(weights) * self.levels + 0.5).long().clamp_(0, self.levels)
 
     def forward(self, weights: torch.Tensor) -> torch.Tensor:
         levels = self.integer_weights(weights)

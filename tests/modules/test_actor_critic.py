@@ -1,0 +1,185 @@
+"""Promptable actor-critic: keys and shapes, promptability in w, GRU resets, config errors, env specs."""
+
+import warnings
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+from torchrl.data import Bounded, Categorical, Composite, OneHot
+from torchrl.modules import set_recurrent_mode
+
+from pbrl.modules import make_actor_critic
+
+warnings.filterwarnings("ignore", category=UserWarning)
+
+K, A, G = 5, 6, 16
+
+
+def obs(batch, size=64, k=K, goal=True, is_init=True):
+    batch = tuple(batch)
+    td = TensorDict(
+        {
+            "rgb": torch.randint(0, 256, (*batch, size, size, 3), dtype=torch.uint8),
+            "reward_weights": torch.distributions.Dirichlet(torch.ones(k)).sample(batch),
+            "is_init": torch.full((*batch, 1), is_init),
+        },
+        batch,
+    )
+    if goal:
+        td["goal"] = torch.randint(0, G, batch)
+    return td
+
+
+@pytest.fixture(scope="module")
+def small_model():
+    torch.manual_seed(0)
+    return make_actor_critic(None, num_objectives=K, num_actions=A, num_goals=G)
+
+
+def test_keys_and_shapes(small_model):
+    policy, value = small_model.get_policy_operator(), small_model.get_value_operator()
+    out = policy(obs([3]))
+    assert out["visual_features"].shape == (3, 256, 7, 7)
+    assert out["visual_embedding"].shape == (3, 1568)
+    assert out["weight_embedding"].shape == (3, K * 12)
+    assert out["policy_input"].shape == (3, 1568 + K * 12)
+    assert out["recurrent_output"].shape == (3, 512)
+    assert out["next", "recurrent_state"].shape == (3, 1, 512)
+    assert out["logits"].shape == (3, A) and out["action"].shape == (3, A)  # one-hot actions
+    assert (out["action"].sum(-1) == 1).all() and out["action_log_prob"].shape == (3,)
+    assert value(obs([3]))["state_value"].shape == (3, 1)
+    assert small_model.config["resolved"]["num_goals"] == G
+
+
+@pytest.mark.parametrize("encoder", ["codebook", "lookup", "raw"])
+def test_action_distribution_depends_on_reward_weights(encoder):
+    torch.manual_seed(0)
+    model = make_actor_critic({"weight_encoder": {"name": encoder}}, num_objectives=K, num_actions=A, num_goals=G)
+    policy = model.get_policy_operator()
+    td = obs([1]).expand(2).clone()
+    w = torch.tensor([[0.6, 0.1, 0.1, 0.1, 0.1], [0.0, 0.0, 0.2, 0.0, 0.8]], requires_grad=True)
+    td["reward_weights"] = w
+    probs = policy.get_dist(td).probs
+    assert (probs[0] - probs[1]).abs().max() > 1e-6  # same observation, different w → different policy
+    probs[:, 0].log().sum().backward()
+    assert w.grad is not None and w.grad.abs().sum() > 0
+
+
+def test_recurrent_state_resets_at_episode_start(small_model):
+    policy = small_model.get_policy_operator()
+    first = policy(obs([2]))
+    second_obs = obs([2], is_init=False)
+    second_obs["recurrent_state"] = first["next", "recurrent_state"]
+    carried = policy(second_obs.clone())["recurrent_output"]
+    fresh_obs = second_obs.clone()
+    fresh_obs["is_init"] = torch.ones(2, 1, dtype=torch.bool)  # new episode: the carried state must be ignored
+    restarted = policy(fresh_obs)["recurrent_output"]
+    no_state = second_obs.exclude("recurrent_state")
+    no_state["is_init"] = torch.ones(2, 1, dtype=torch.bool)
+    torch.testing.assert_close(restarted, policy(no_state)["recurrent_output"])
+    assert not torch.allclose(carried, restarted)
+
+
+def test_recurrent_mode_matches_step_by_step(small_model):
+    policy = small_model.get_policy_operator()
+    seq = obs([2, 4], is_init=False)
+    seq["is_init"][:, 0] = True
+    seq["is_init"][0, 2] = True  # env 0 starts a new episode at t = 2
+    with set_recurrent_mode(True):
+        together = policy(seq.clone())["recurrent_output"]
+    state = None
+    steps = []
+    for t in range(4):
+        td = seq[:, t].clone()
+        if state is not None:
+            td["recurrent_state"] = state
+        out = policy(td)
+        state = out["next", "recurrent_state"]
+        steps.append(out["recurrent_output"])
+    torch.testing.assert_close(together, torch.stack(steps, 1), atol=1e-5, rtol=1e-4)
+
+
+def test_sizes_from_specs_objectnav_and_fleenav():
+    spec = Composite(
+        rgb=Bounded(0, 255, shape=(4, 64, 64, 3), dtype=torch.uint8),
+        goal=Categorical(G, shape=(4,)),
+        reward_weights=Bounded(0.0, 1.0, shape=(4, K)),
+        shape=(4,),
+    )
+    objectnav = make_actor_critic(OmegaConf.create({"weight_encoder": {"name": "lookup"}}), spec, OneHot(A, shape=(4, A)))
+    assert objectnav.config["resolved"] == {
+        "num_objectives": K, "num_actions": A, "num_goals": G, "visual_embedding": 1568, "weight_embedding": K * 12,
+    }
+    fleenav_spec = spec.clone()
+    del fleenav_spec["goal"]
+    fleenav = make_actor_critic(None, fleenav_spec, Categorical(A, shape=(4,)), num_objectives=3)
+    assert fleenav.config["resolved"]["num_goals"] is None
+    out = fleenav.get_policy_operator()(obs([4], k=3, goal=False))
+    assert out["visual_embedding"].shape == (4, 1568) and out["action"].shape == (4,)  # categorical actions
+
+
+@pytest.mark.parametrize(
+    "cfg, match",
+    [
+        ({"visual_encoder": {"name": "vit_b16"}}, "unknown visual encoder 'vit_b16'; valid names: clip_rn50, small_cnn, state_mlp"),
+        ({"weight_encoder": {"name": "film"}}, "unknown weight encoder 'film'; valid names: codebook, lookup, raw"),
+        ({"policy": {}}, "unknown model config entries"),
+        ({"recurrent": {"hidden": 256}}, "unknown entries"),
+        ({"weight_encoder": {"name": "codebook", "n_codes": 3}}, "no option"),
+        ({"goal": {"enabled": True, "num_goals": None}}, "number of goal categories"),
+    ],
+)
+def test_config_errors(cfg, match):
+    with pytest.raises(ValueError, match=match):
+        make_actor_critic(cfg, num_objectives=K, num_actions=A)
+
+
+def test_missing_sizes_are_errors():
+    with pytest.raises(ValueError, match="num_objectives"):
+        make_actor_critic(None, num_actions=A)
+    with pytest.raises(ValueError, match="num_actions"):
+        make_actor_critic(None, num_objectives=K)
+
+
+def test_clip_rn50_policy_at_224():
+    torch.manual_seed(0)
+    model = make_actor_critic({"visual_encoder": {"name": "clip_rn50"}}, num_objectives=K, num_actions=A, num_goals=G)
+    out = model.get_policy_operator()(obs([1], size=224))
+    assert out["visual_features"].shape == (1, 2048, 7, 7)
+    assert out["visual_embedding"].shape == (1, 1568) and out["logits"].shape == (1, A)
+    encoder = model.module[0].module[0].module
+    trainable = {n for n, p in model.named_parameters() if p.requires_grad}
+    assert not any(p.requires_grad for p in encoder.parameters())
+    assert trainable and all("trunk" not in n for n in trainable)
+
+
+mo_gym = pytest.importorskip("mo_gymnasium")
+
+
+def test_rollout_on_mo_gymnasium_with_transform_and_primer():
+    from torchrl.envs import Compose, InitTracker, TransformedEnv
+    from torchrl.envs.libs.gym import MOGymEnv
+    from torchrl.envs.utils import check_env_specs
+
+    from pbrl.envs.reward_weights import RewardWeightTransform
+
+    env = TransformedEnv(
+        MOGymEnv(env_name="minecart-v0"),
+        Compose(RewardWeightTransform.for_mo_gymnasium(seed=0), InitTracker()),
+    )
+    torch.manual_seed(0)
+    model = make_actor_critic(
+        {"visual_encoder": {"name": "state_mlp", "hidden": [64]}, "keys": {"state": "observation"}, "recurrent": {"hidden_size": 64}},
+        env.observation_spec,
+        env.action_spec,
+    )
+    env.append_transform(model.recurrent_state_primer())
+    check_env_specs(env)
+    td = env.rollout(8, model.get_policy_operator())
+    assert td["action"].shape == (8, 6) and td["logits"].shape == (8, 6)
+    torch.testing.assert_close(td["recurrent_state"][1:], td["next", "recurrent_state"][:-1])
+    assert td["is_init"][0].all() and not td["is_init"][1:].any()
+    with set_recurrent_mode(True):
+        values = model.get_value_operator()(td.clone())["state_value"]
+    assert values.shape == (8, 1)
