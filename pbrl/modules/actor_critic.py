@@ -34,7 +34,14 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import Categorical as CategoricalSpec
 from torchrl.data import Composite, OneHot, TensorSpec
-from torchrl.modules import ActorValueOperator, GRUModule, OneHotCategorical, ProbabilisticActor, ValueOperator
+from torchrl.modules import (
+    ActorValueOperator,
+    GRUModule,
+    OneHotCategorical,
+    ProbabilisticActor,
+    SafeProbabilisticTensorDictSequential,
+    ValueOperator,
+)
 
 from pbrl.modules.goal_fusion import EmbCLIPGoalFusion, VectorGoalFusion
 from pbrl.modules.visual_encoders import make_visual_encoder
@@ -52,6 +59,9 @@ DEFAULT_MODEL_CONFIG: dict = {
     # name: codebook | lookup | raw; other entries go to that encoder's constructor.
     "weight_encoder": {"name": "codebook"},
     "recurrent": {"hidden_size": 512, "num_layers": 1, "recurrent_backend": "pad"},
+    # Write the intermediate features (visual_features, visual_embedding, ...) into the tensordict.
+    # Off by default: a rollout would store 2048×7×7 floats per frame for CLIP.
+    "keep_intermediate": False,
     # Used when no action spec is given: number of actions and their encoding (one_hot | categorical).
     "num_actions": None,
     "action_encoding": "one_hot",
@@ -118,10 +128,44 @@ class PromptableActorCritic(ActorValueOperator):
         super().__init__(trunk, actor, critic)
         self.config = config
 
+    # The trunk's stages, in the order of Fig. 2.
+    @property
+    def trunk(self) -> TensorDictSequential:
+        return self.module[0]
+
+    @property
+    def visual_encoder(self) -> TensorDictModule:
+        """``rgb`` / ``state`` → ``visual_features``."""
+        return self.trunk.module[0]
+
+    @property
+    def goal_fusion(self) -> TensorDictModule:
+        """``visual_features`` (+ ``goal``) → ``visual_embedding``."""
+        return self.trunk.module[1]
+
+    @property
+    def weight_encoder(self) -> TensorDictModule:
+        """``reward_weights`` → ``weight_embedding``."""
+        return self.trunk.module[2]
+
     @property
     def recurrent_core(self) -> GRUModule:
-        """The GRU (a TorchRL ``GRUModule``)."""
-        return next(m for m in self.modules() if isinstance(m, GRUModule))
+        """The GRU (a TorchRL ``GRUModule``): ``policy_input``, ``recurrent_state``, ``is_init`` → ``recurrent_output``."""
+        return self.trunk.module[4]
+
+    def get_observation_operator(self) -> TensorDictSequential:
+        """Visual encoder + goal fusion: everything that does not depend on ``reward_weights``."""
+        return TensorDictSequential(self.visual_encoder, self.goal_fusion)
+
+    def get_weight_conditioned_policy_operator(self) -> SafeProbabilisticTensorDictSequential:
+        """Policy from precomputed ``visual_embedding``: weight encoder → GRU → actor.
+
+        For demonstration-based weight inference (Sec. 3.3): the visual features of a demonstration
+        are computed once with :meth:`get_observation_operator`; only this part is re-run per
+        optimisation step over ``w``.
+        """
+        concat = self.trunk.module[3]
+        return SafeProbabilisticTensorDictSequential(self.weight_encoder, concat, self.recurrent_core, *self.module[1].module)
 
     def recurrent_state_primer(self):
         """``TensorDictPrimer`` to append to the env so ``recurrent_state`` exists in its specs (zeros at reset)."""
@@ -248,7 +292,8 @@ def make_actor_critic(
         in_keys=["policy_input", "recurrent_state", "is_init"],
         out_keys=["recurrent_output", ("next", "recurrent_state")],
     )
-    trunk = TensorDictSequential(visual, fused, weights, concat, gru)
+    selected = None if config["keep_intermediate"] else ["recurrent_output", ("next", "recurrent_state")]
+    trunk = TensorDictSequential(visual, fused, weights, concat, gru, selected_out_keys=selected)
 
     # -- heads (orthogonal init: small actor gain for a near-uniform initial policy)
     actor_linear = nn.Linear(rec["hidden_size"], num_actions)

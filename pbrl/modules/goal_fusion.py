@@ -16,13 +16,16 @@ __all__ = ["EmbCLIPGoalFusion", "VectorGoalFusion"]
 
 
 def _goal_index(goal: torch.Tensor, lead: torch.Size, num_goals: int) -> torch.Tensor:
-    """Goal category indices shaped like the features' leading dims (accepts a trailing singleton)."""
+    """Goal category indices shaped like the features' leading dims.
+
+    Accepts indices ``[...]`` or ``[..., 1]``, and one-hot goals ``[..., num_goals]`` (TorchRL's
+    default encoding of a ``Discrete`` observation space).
+    """
     if goal.is_floating_point():
         raise ValueError(f"goal must be an integer category index, got dtype {goal.dtype}")
-    goal = goal.reshape(lead).long()
-    if goal.numel() and (bool((goal < 0).any()) or bool((goal >= num_goals).any())):
-        raise ValueError(f"goal index out of range [0, {num_goals}): min {goal.min().item()}, max {goal.max().item()}")
-    return goal
+    if num_goals > 1 and goal.shape == (*lead, num_goals):
+        goal = goal.argmax(-1)
+    return goal.reshape(lead).long()  # out-of-range indices are rejected by nn.Embedding (IndexError)
 
 
 class EmbCLIPGoalFusion(nn.Module):

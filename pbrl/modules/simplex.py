@@ -14,6 +14,12 @@ import torch
 SIMPLEX_ATOL = 1e-4
 
 
+def _is_vmapped(tensor: torch.Tensor) -> bool:
+    """Whether ``tensor`` is a functorch batched tensor (inside ``torch.vmap``)."""
+    is_batched = getattr(torch._C._functorch, "is_batchedtensor", None)
+    return bool(is_batched(tensor)) if is_batched is not None else False
+
+
 def check_reward_weights(
     weights: torch.Tensor,
     num_objectives: int | None = None,
@@ -25,7 +31,8 @@ def check_reward_weights(
 
     ``weights`` has shape ``[..., K]``. Checks, in order: floating dtype, K matches
     ``num_objectives`` (when given), finite (no NaN/inf), non-negative, sums to 1 within ``atol``.
-    Returns ``weights`` unchanged so the call can be used inline.
+    Returns ``weights`` unchanged so the call can be used inline. Inside ``torch.vmap`` only the
+    dtype and shape checks run.
     """
     if not isinstance(weights, torch.Tensor):
         weights = torch.as_tensor(weights)
@@ -41,7 +48,9 @@ def check_reward_weights(
         )
     if k == 0:
         raise ValueError(f"{name} must have at least one objective (K >= 1)")
-    if weights.numel() == 0:
+    if weights.numel() == 0 or _is_vmapped(weights):
+        # Under vmap (e.g. TorchRL's GAE evaluating the critic on t and t+1) value-dependent
+        # checks are impossible; shapes were checked above and the data came from the env.
         return weights
     finite = torch.isfinite(weights)
     if not bool(finite.all()):

@@ -34,7 +34,7 @@ def obs(batch, size=64, k=K, goal=True, is_init=True):
 @pytest.fixture(scope="module")
 def small_model():
     torch.manual_seed(0)
-    return make_actor_critic(None, num_objectives=K, num_actions=A, num_goals=G)
+    return make_actor_critic({"keep_intermediate": True}, num_objectives=K, num_actions=A, num_goals=G)
 
 
 def test_keys_and_shapes(small_model):
@@ -50,6 +50,22 @@ def test_keys_and_shapes(small_model):
     assert (out["action"].sum(-1) == 1).all() and out["action_log_prob"].shape == (3,)
     assert value(obs([3]))["state_value"].shape == (3, 1)
     assert small_model.config["resolved"]["num_goals"] == G
+
+
+def test_intermediate_features_are_dropped_by_default():
+    model = make_actor_critic(None, num_objectives=K, num_actions=A, num_goals=G)
+    out = model.get_policy_operator()(obs([2]))
+    assert {"action", "action_log_prob", "logits", "recurrent_output", ("next", "recurrent_state")} <= set(out.keys(True, True))
+    assert not {"visual_features", "visual_embedding", "weight_embedding", "policy_input"} & set(out.keys())
+
+
+def test_weight_conditioned_policy_reuses_visual_embedding(small_model):
+    td = obs([3])
+    full = small_model.get_policy_operator()(td.clone())
+    embedded = small_model.get_observation_operator()(td.clone())
+    assert embedded["visual_embedding"].shape == (3, 1568)
+    again = small_model.get_weight_conditioned_policy_operator()(embedded.exclude("rgb", "visual_features"))
+    torch.testing.assert_close(again["logits"], full["logits"])
 
 
 @pytest.mark.parametrize("encoder", ["codebook", "lookup", "raw"])
@@ -115,8 +131,10 @@ def test_sizes_from_specs_objectnav_and_fleenav():
     del fleenav_spec["goal"]
     fleenav = make_actor_critic(None, fleenav_spec, Categorical(A, shape=(4,)), num_objectives=3)
     assert fleenav.config["resolved"]["num_goals"] is None
+    out = fleenav.get_observation_operator()(obs([4], k=3, goal=False))
+    assert out["visual_embedding"].shape == (4, 1568)
     out = fleenav.get_policy_operator()(obs([4], k=3, goal=False))
-    assert out["visual_embedding"].shape == (4, 1568) and out["action"].shape == (4,)  # categorical actions
+    assert out["action"].shape == (4,) and out["action"].dtype == torch.int64  # categorical actions
 
 
 @pytest.mark.parametrize(
@@ -144,11 +162,13 @@ def test_missing_sizes_are_errors():
 
 def test_clip_rn50_policy_at_224():
     torch.manual_seed(0)
-    model = make_actor_critic({"visual_encoder": {"name": "clip_rn50"}}, num_objectives=K, num_actions=A, num_goals=G)
+    model = make_actor_critic(
+        {"visual_encoder": {"name": "clip_rn50"}, "keep_intermediate": True}, num_objectives=K, num_actions=A, num_goals=G
+    )
     out = model.get_policy_operator()(obs([1], size=224))
     assert out["visual_features"].shape == (1, 2048, 7, 7)
     assert out["visual_embedding"].shape == (1, 1568) and out["logits"].shape == (1, A)
-    encoder = model.module[0].module[0].module
+    encoder = model.visual_encoder.module
     trainable = {n for n, p in model.named_parameters() if p.requires_grad}
     assert not any(p.requires_grad for p in encoder.parameters())
     assert trainable and all("trunk" not in n for n in trainable)
@@ -183,3 +203,39 @@ def test_rollout_on_mo_gymnasium_with_transform_and_primer():
     with set_recurrent_mode(True):
         values = model.get_value_operator()(td.clone())["state_value"]
     assert values.shape == (8, 1)
+
+
+def test_ppo_loss_on_collected_mo_gymnasium_batch():
+    """The actor and critic plug into TorchRL's collector, GAE and ClipPPOLoss (recurrent mode)."""
+    from torchrl.collectors import Collector
+    from torchrl.envs import Compose, InitTracker, TransformedEnv
+    from torchrl.envs.libs.gym import MOGymEnv
+    from torchrl.objectives import ClipPPOLoss
+    from torchrl.objectives.value import GAE
+
+    from pbrl.envs.reward_weights import RewardWeightTransform
+
+    env = TransformedEnv(
+        MOGymEnv(env_name="minecart-v0"), Compose(RewardWeightTransform.for_mo_gymnasium(seed=0), InitTracker())
+    )
+    torch.manual_seed(0)
+    model = make_actor_critic(
+        {"visual_encoder": {"name": "state_mlp", "hidden": [32]}, "keys": {"state": "observation"}, "recurrent": {"hidden_size": 32}},
+        env.observation_spec,
+        env.action_spec,
+    )
+    env.append_transform(model.recurrent_state_primer())
+    policy, value = model.get_policy_operator(), model.get_value_operator()
+    collector = Collector(env, policy, frames_per_batch=16, total_frames=16)
+    data = next(iter(collector)).unsqueeze(0)
+    collector.shutdown()
+    loss = ClipPPOLoss(policy, value, clip_epsilon=0.1, entropy_coeff=0.01)
+    with set_recurrent_mode(True):
+        # shifted=True: TorchRL's default GAE path vmaps the critic over (t, t+1), which GRUModule's
+        # pad backend (data-dependent split on is_init) does not support.
+        GAE(gamma=0.99, lmbda=0.95, value_network=value, shifted=True)(data)
+        losses = loss(data)
+    total = losses["loss_objective"] + losses["loss_critic"] + losses["loss_entropy"]
+    total.backward()
+    grads = [p.grad for p in model.weight_encoder.parameters()]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)

@@ -21,7 +21,9 @@ def test_goal_changes_the_embedding_and_accepts_trailing_singleton():
     out = fusion(features, torch.tensor([3, 11]))
     assert not torch.allclose(out[0], out[1])
     torch.testing.assert_close(fusion(features, torch.tensor([[3], [11]])), out)
-    with pytest.raises(ValueError, match="out of range"):
+    one_hot = torch.nn.functional.one_hot(torch.tensor([3, 11]), 16)  # TorchRL's encoding of Discrete spaces
+    torch.testing.assert_close(fusion(features, one_hot), out)
+    with pytest.raises(IndexError, match="out of range"):
         fusion(features, torch.tensor([3, 16]))
     with pytest.raises(ValueError, match="needs the goal"):
         fusion(features)

@@ -100,3 +100,13 @@ def test_unknown_encoder_name_lists_valid_ones():
         make_weight_encoder("hypernet", K)
     with pytest.raises(ValueError, match="no option"):
         make_weight_encoder("codebook", K, codes=30)
+
+
+def test_encoders_run_under_vmap():
+    """TorchRL vmaps value networks (e.g. GAE over t and t+1): only static checks run there."""
+    w = dirichlet(6)
+    for name in ("codebook", "raw"):
+        enc = make_weight_encoder(name, K)
+        torch.testing.assert_close(torch.vmap(enc)(w), enc(w))
+    with pytest.raises(ValueError, match="wrong number of objectives"):
+        torch.vmap(make_weight_encoder("raw", K))(w[:, :3])
