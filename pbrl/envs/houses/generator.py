@@ -45,9 +45,10 @@ def generate_house(seed: int, preset: str | HousePreset = "procthor", max_attemp
     """Generate the house of ``seed`` under ``preset`` (deterministic)."""
     p = get_preset(preset) if isinstance(preset, str) else preset
     rng = np.random.default_rng([int(seed), zlib.crc32(p.name.encode())])
-    for _ in range(max_attempts):
+    n = int(rng.integers(p.num_rooms[0], p.num_rooms[1] + 1))  # drawn once: retries must not bias it
+    for attempt in range(max_attempts):
         try:
-            return _generate(rng, int(seed), p)
+            return _generate(rng, int(seed), p, max(p.num_rooms[0], n - attempt // 50))
         except _Retry:
             continue
     raise RuntimeError(f"could not generate a valid house for seed {seed} of preset {p.name!r}")
@@ -336,8 +337,7 @@ def _place_free_floor(rng, room, category, size, placer, objects):
 
 
 # ---------------------------------------------------------------------------------------- main
-def _generate(rng, seed: int, p: HousePreset) -> House:
-    n = int(rng.integers(p.num_rooms[0], p.num_rooms[1] + 1))
+def _generate(rng, seed: int, p: HousePreset, n: int) -> House:
     types = _room_types(rng, n)
     specs = [(t, float(rng.uniform(*ROOM_AREA[t]))) for t in types]
     total = sum(a for _, a in specs)

@@ -55,7 +55,7 @@ class HouseNavigationEnv(BaseEnv):
         house_change_every: int = 10,
         ai2thor_dataset: str = "ProcTHOR",
         resolution: int = 64,
-        max_episode_steps: int = 500,
+        max_steps: int = 500,
         step_size: float = 0.25,
         rotate_degrees: float = 30.0,
         look_degrees: float = 30.0,
@@ -82,7 +82,7 @@ class HouseNavigationEnv(BaseEnv):
         self.house_source = house_source
         self.pbrl_obs_mode = obs_mode
         self.resolution = int(resolution)
-        self.max_episode_steps = int(max_episode_steps)
+        self.max_episode_steps = int(max_steps)
         self.step_size, self.rotate_deg, self.look_deg = step_size, rotate_degrees, look_degrees
         self.horizon_limits, self.start_horizon = tuple(horizon_limits), start_horizon
         self.camera_height, self.fov_degrees = camera_height, fov_degrees
@@ -97,6 +97,7 @@ class HouseNavigationEnv(BaseEnv):
         self._ai2thor_dataset = ai2thor_dataset
         self._field_cache = DistanceFieldCache()
         self._house_cursor = 0
+        self._category_counts: dict[str, int] = {}
         self.houses: list[House] = []
         self.reward_weights: torch.Tensor | None = None
         if render_backend is None:
@@ -213,10 +214,21 @@ class HouseNavigationEnv(BaseEnv):
         return int(rng.randint(int(round(360 / self.rotate_deg))))
 
     def reset(self, seed=None, options=None):
+        """Reset (all envs, or ``options["env_idx"]``). A seeded reset restarts the env's random
+        stream: it rebuilds the house drawn from that seed, so the same seed gives the same house and
+        the same episode. Options: ``house_seed``, ``goal_category``, ``start_position``,
+        ``start_heading``, ``reconfigure``."""
+        options = dict(options or {})
+        if seed is not None and "env_idx" not in options:
+            options.setdefault("reconfigure", True)
+            self._category_counts.clear()
+            self._house_cursor = 0
+        if "house_seed" in options:
+            options["reconfigure"] = True
         obs, info = super().reset(seed=seed, options=options)
         if seed is not None:
             self._np_random, _ = gym.utils.seeding.np_random(int(np.atleast_1d(seed)[0]))
-        idx = (options or {}).get("env_idx", torch.arange(self.num_envs, device=self.device))
+        idx = options.get("env_idx", torch.arange(self.num_envs, device=self.device))
         idx = torch.as_tensor(idx, device=self.device)
         self.seen[idx] |= self.visible[idx]  # objects visible at the start are pre-marked
         self._after_reset_observation(idx)

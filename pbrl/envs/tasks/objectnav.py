@@ -27,7 +27,7 @@ class ObjectNavEnv(HouseNavigationEnv):
     material randomisation.
 
     **Success:** ``Done`` with a goal instance visible within 1 m; the episode also ends on a failed
-    ``Done`` and is truncated after ``max_episode_steps`` (T = 500).
+    ``Done`` and is truncated after ``max_steps`` (T = 500).
 
     **Sub-rewards (K = 5):** time efficiency, path efficiency, house exploration, object exploration,
     safety (DESIGN.md); task reward +10 on success. Metrics at episode end: success, SPL, distance to
@@ -40,7 +40,6 @@ class ObjectNavEnv(HouseNavigationEnv):
     def __init__(self, *args, goal_categories: list[str] | None = None, least_sampled_probability: float = 0.8, **kwargs):
         self._goal_filter = None
         self.least_sampled_probability = least_sampled_probability
-        self._category_counts: dict[str, int] = {}
         super_kwargs = kwargs
         if goal_categories is not None:
             from pbrl.envs.houses.presets import get_preset

@@ -1,0 +1,13 @@
+# pbrl render-house: generate a house, roll out an agent, write the top-down map and a video.
+task: objectnav          # objectnav | fleenav
+house:
+  preset: procthor       # procthor | robothor | small
+  split: train
+  seed: 3                # a seed of the split's generator (any int)
+agent: scripted          # scripted (greedy on the distance field) | random
+random_prob: 0.1         # scripted agent: chance of a random move/turn
+resolution: 128          # camera image size (square)
+max_steps: 200
+seed: 0                  # episode seed (start pose, goal)
+video_format: mp4        # mp4 | gif
+out_dir: outputs/render_house

@@ -1,0 +1,82 @@
+"""Roll one episode in a generated house and write what a person looks at: a top-down map with
+the agent's path, a video of its camera view, the house JSON, and the episode's sub-rewards."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from pbrl.envs.houses import generate_house
+from pbrl.envs.houses.topdown_map import save_top_down
+
+
+def write_video(frames: list[np.ndarray], path: Path, fps: int = 8) -> Path:
+    import imageio.v2 as imageio
+
+    if path.suffix == ".gif":
+        imageio.mimsave(path, frames, duration=1 / fps, loop=0)
+    else:
+        with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=8) as w:
+            for f in frames:
+                w.append_data(f)
+    return path
+
+
+def render_house_tour(cfg) -> dict:
+    import gymnasium as gym
+
+    from pbrl.envs import TASK_IDS
+    from pbrl.envs.scripted import GreedyGeodesicAgent
+
+    if cfg.task not in TASK_IDS:
+        raise ValueError(f"unknown task {cfg.task!r}; known tasks: {sorted(TASK_IDS)}")
+    if cfg.agent not in ("scripted", "random"):
+        raise ValueError(f"unknown agent {cfg.agent!r}; choose 'scripted' or 'random'")
+    if cfg.video_format not in ("mp4", "gif"):
+        raise ValueError(f"video_format must be 'mp4' or 'gif', got {cfg.video_format!r}")
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    house = generate_house(int(cfg.house.seed), cfg.house.preset)
+    env = gym.make(TASK_IDS[cfg.task], houses=[house], house_preset=cfg.house.preset, obs_mode="rgb",
+                   resolution=int(cfg.resolution), max_steps=int(cfg.max_steps)).unwrapped
+    obs, info = env.reset(seed=int(cfg.seed))
+    agent = GreedyGeodesicAgent(env, random_prob=float(cfg.random_prob), seed=int(cfg.seed))
+    gen = torch.Generator().manual_seed(int(cfg.seed))
+    frames = [obs["rgb"][0].numpy().copy()]
+    path = [env.pos[0].numpy().copy()]
+    totals = torch.zeros(len(env.OBJECTIVES))
+    task_return = 0.0
+    with tqdm(total=int(cfg.max_steps), desc="rollout", unit="step") as bar:
+        while True:
+            a = agent.act() if cfg.agent == "scripted" else torch.randint(0, 6, (1,), generator=gen)
+            obs, _, term, trunc, info = env.step(a)
+            frames.append(obs["rgb"][0].numpy().copy())
+            path.append(env.pos[0].numpy().copy())
+            totals += info["sub_rewards"][0].cpu()
+            task_return += float(info["task_reward"][0])
+            bar.update(1)
+            if bool(term[0] or trunc[0]):
+                break
+    goal = env.target_categories[int(obs["goal"][0])] if "goal" in obs else None
+    metrics = {k: float(info[k][0]) for k in ("success", "spl", "distance_to_goal", "plopl", "distance_to_furthest",
+                                              "episode_length", "collisions") if k in info}
+    summary = {"task": cfg.task, "house": {"preset": house.preset, "seed": house.seed, "rooms": len(house.rooms),
+                                           "objects": len(house.objects)},
+               "goal": goal, "metrics": metrics, "task_return": task_return,
+               "sub_rewards": dict(zip(env.OBJECTIVES, [round(float(v), 4) for v in totals]))}
+    title = f"{house.preset} house {house.seed} · {cfg.task}" + (f" · goal {goal}" if goal else "")
+    files = {
+        "map": save_top_down(house, out / "top_down.png", paths={f"{cfg.agent} agent": np.asarray(path)}, title=title,
+                             highlight=goal),
+        "video": write_video(frames, out / f"agent_view.{cfg.video_format}"),
+        "house": out / "house.json",
+        "summary": out / "summary.json",
+    }
+    house.to_json(files["house"])
+    files["summary"].write_text(json.dumps(summary, indent=1))
+    env.close()
+    return {"summary": summary, "files": {k: str(v) for k, v in files.items()}}

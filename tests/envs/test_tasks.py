@@ -1,0 +1,114 @@
+"""Both tasks through gymnasium: check_env, determinism, FleeNav rules, bad input."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+
+import pbrl.envs  # noqa: F401  (registers the tasks)
+from pbrl.envs import FLEENAV_OBJECTIVES, OBJECTNAV_OBJECTIVES
+from pbrl.envs.gym_wrapper import make_gym_env
+from pbrl.envs.scripted import GreedyGeodesicAgent
+
+
+@pytest.mark.parametrize("task", ["objectnav", "fleenav"])
+def test_gymnasium_check_env(task):
+    env = make_gym_env(task, obs_mode="rgb+state", house_preset="small")
+    check_env(env, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("task,k", [("PBRL-ObjectNav-v0", 5), ("PBRL-FleeNav-v0", 3)])
+def test_same_seed_same_rollout(task, k):
+    runs = []
+    for _ in range(2):
+        env = gym.make(task, house_preset="small", obs_mode="rgb+state").unwrapped
+        obs, _ = env.reset(seed=11)
+        rng = np.random.default_rng(0)
+        seq = [obs]
+        subs = []
+        for _ in range(25):
+            obs, _, term, trunc, info = env.step(int(rng.choice([0, 0, 1, 2, 4, 5])))
+            seq.append(obs)
+            subs.append(info["sub_rewards"])
+            if term.any() or trunc.any():
+                break
+        runs.append((env.houses[0].to_dict(), seq, torch.cat(subs)))
+        assert subs[0].shape == (1, k)
+        env.close()
+    (h1, s1, r1), (h2, s2, r2) = runs
+    assert h1 == h2
+    assert len(s1) == len(s2)
+    for a, b in zip(s1, s2):
+        assert a.keys() == b.keys()
+        for key in a:
+            assert torch.equal(a[key], b[key]), key
+    assert torch.equal(r1, r2)
+
+
+def test_objective_names():
+    e = gym.make("PBRL-ObjectNav-v0", house_preset="small").unwrapped
+    assert e.OBJECTIVES == OBJECTNAV_OBJECTIVES == ("time_efficiency", "path_efficiency", "house_exploration",
+                                                    "object_exploration", "safety")
+    e.close()
+    f = gym.make("PBRL-FleeNav-v0", house_preset="small").unwrapped
+    assert f.OBJECTIVES == FLEENAV_OBJECTIVES
+    f.close()
+    g = gym.make("PBRL-FleeNav-v0", house_preset="small", weighted_distance=True).unwrapped
+    assert g.OBJECTIVES == FLEENAV_OBJECTIVES + ("far_from_initial",)
+    g.close()
+
+
+def test_fleenav_scripted_episode_metrics():
+    env = gym.make("PBRL-FleeNav-v0", house_preset="small", house_seeds=[5], max_steps=300).unwrapped
+    env.reset(seed=2)
+    agent = GreedyGeodesicAgent(env)
+    start = env.pos.clone()
+    task_return = 0.0
+    record = 0.0
+    for _ in range(300):
+        _, _, term, trunc, info = env.step(agent.act())
+        task_return += info["task_reward"][0].item()
+        record = max(record, env._from_start()[0].item())
+        if term.any() or trunc.any():
+            break
+    assert term.any()  # the greedy agent stops at a local maximum of the distance from the start
+    ell = torch.linalg.norm(env.pos - start).item()
+    assert info["success"][0].item() == pytest.approx(min(ell / env.max_euclidean[0].item(), 1.0), abs=1e-5)
+    assert 0 < info["success"][0].item() <= 1
+    assert 0 <= info["plopl"][0].item() <= 1
+    d0 = env._from_start()[0].item()
+    # the task return is at least the record distance plus 2x the final distance (the Done bonus)
+    assert task_return >= record + 2.0 * d0 - 1e-4
+
+
+def test_bad_inputs():
+    with pytest.raises(ValueError, match="unknown house preset 'mansion'"):
+        gym.make("PBRL-ObjectNav-v0", house_preset="mansion")
+    with pytest.raises(ValueError, match="unknown house_source 'habitat'"):
+        gym.make("PBRL-ObjectNav-v0", house_source="habitat")
+    with pytest.raises(ValueError, match=r"unknown object category \['Piano'\]"):
+        gym.make("PBRL-ObjectNav-v0", goal_categories=["Piano"])
+    with pytest.raises(ValueError, match="unknown obs_mode 'pointcloud'"):
+        gym.make("PBRL-ObjectNav-v0", obs_mode="pointcloud")
+    with pytest.raises(ValueError, match="unknown task 'sweep'"):
+        make_gym_env("sweep")
+    env = gym.make("PBRL-ObjectNav-v0", house_preset="robothor", house_split="val").unwrapped
+    with pytest.raises(ValueError, match="Bed"):  # not a RoboTHOR category
+        env.reset(seed=0, options={"goal_category": "Bed"})
+    env.close()
+
+
+def test_state_observation_layout():
+    env = gym.make("PBRL-ObjectNav-v0", house_preset="small", obs_mode="state").unwrapped
+    obs, _ = env.reset(seed=1)
+    assert set(obs) == {"state", "goal"}
+    assert obs["state"].shape == (1, env.state_dim())
+    assert env.single_observation_space["state"].shape == (env.state_dim(),)
+    # the reachable patch's centre cell is the agent's own (reachable) cell
+    w = env.obj_cfg.safety_window
+    base = 6 + env.STATE_TASK_DIM
+    patch = obs["state"][0, base: base + w * w].reshape(w, w)
+    assert patch[w // 2, w // 2].item() == 1.0
+    env.close()
