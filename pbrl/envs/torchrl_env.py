@@ -1,0 +1,176 @@
+"""The navigation tasks as a TorchRL ``EnvBase`` (batched, device-aware, full specs), and the one
+factory ``make_env(cfg)`` that builds it (optionally with the RewardWeightTransform) from a config.
+
+Keys of a step (TorchRL conventions, batch = ``[num_envs]``):
+  observations: ``rgb`` uint8 [H, W, 3] · ``depth`` float [H, W, 1] · ``state`` float [S] ·
+  ``goal`` int64 (ObjectNav) · ``sub_rewards`` float [K] · ``task_reward`` float [1] ·
+  ``success`` float [1] and the task's episode metrics (valid where ``done``);
+  ``reward`` float [1] (task reward + uniform-weighted sub-rewards until a RewardWeightTransform
+  overwrites it) · ``done`` / ``terminated`` / ``truncated`` bool [1]; action: ``action`` int64.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from pbrl.envs.tasks.navigation import HouseNavigationEnv
+
+METRIC_KEYS = {
+    "PBRL-ObjectNav-v0": ("success", "spl", "distance_to_goal", "episode_length", "collisions"),
+    "PBRL-FleeNav-v0": ("success", "plopl", "distance_to_furthest", "episode_length", "collisions"),
+}
+
+
+class NavigationTorchRLEnv(EnvBase):
+    """Wraps a (batched) :class:`HouseNavigationEnv`; partial resets through ``_reset``."""
+
+    batch_locked = True
+
+    def __init__(self, env: HouseNavigationEnv, device: torch.device | str | None = None):
+        self.env = env
+        n = env.num_envs
+        super().__init__(batch_size=torch.Size([n]), device=device or env.device)
+        self.metric_keys = METRIC_KEYS[env.spec.id if env.spec is not None else _task_id(env)]
+        self.objectives = tuple(env.OBJECTIVES)
+        k, r = len(self.objectives), env.resolution
+        obs: dict[str, Any] = {}
+        if "rgb" in env.pbrl_obs_mode:
+            obs["rgb"] = Bounded(0, 255, shape=(n, r, r, 3), dtype=torch.uint8, device=self.device)
+        if "rgbd" in env.pbrl_obs_mode:
+            obs["depth"] = Unbounded(shape=(n, r, r, 1), dtype=torch.float32, device=self.device)
+        if "state" in env.pbrl_obs_mode:
+            obs["state"] = Unbounded(shape=(n, env.state_dim()), dtype=torch.float32, device=self.device)
+        if "goal" in env.single_observation_space.spaces:
+            obs["goal"] = Categorical(len(env.target_categories), shape=(n,), dtype=torch.int64, device=self.device)
+        obs["sub_rewards"] = Unbounded(shape=(n, k), dtype=torch.float32, device=self.device)
+        obs["task_reward"] = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
+        for m in self.metric_keys:
+            obs[m] = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
+        self.observation_spec = Composite(obs, shape=(n,), device=self.device)
+        self.action_spec = Categorical(6, shape=(n,), dtype=torch.int64, device=self.device)
+        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
+        self.done_spec = Composite(
+            done=Categorical(2, shape=(n, 1), dtype=torch.bool, device=self.device),
+            terminated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=self.device),
+            truncated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=self.device),
+            shape=(n,), device=self.device)
+
+    def _observation_td(self, obs: dict, info: dict) -> dict:
+        n = self.env.num_envs
+        out = {k: v.to(self.device) for k, v in obs.items()}
+        out["sub_rewards"] = info["sub_rewards"].to(self.device, torch.float32).reshape(n, -1)
+        out["task_reward"] = info["task_reward"].to(self.device, torch.float32).reshape(n, 1)
+        for m in self.metric_keys:
+            v = info.get(m)
+            out[m] = (torch.zeros(n, 1, device=self.device) if v is None
+                      else v.to(self.device, torch.float32).reshape(n, 1))
+        return out
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        options: dict = {}
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(-1).to(self.env.device)
+            if not mask.all():
+                options["env_idx"] = mask.nonzero().flatten()
+        obs, info = self.env.reset(seed=self._pending_seed, options=options)
+        self._pending_seed = None
+        td = self._observation_td(obs, info)
+        n = self.env.num_envs
+        false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
+        if tensordict is not None and "_reset" in tensordict.keys() and "env_idx" in options:
+            # envs that were not reset keep their last observation
+            keep = ~tensordict.get("_reset").reshape(n).to(self.device)
+            for k, v in td.items():
+                if k in tensordict.keys():
+                    v[keep] = tensordict.get(k)[keep].to(v.dtype)
+        td.update(done=false, terminated=false.clone(), truncated=false.clone())
+        return TensorDict(td, batch_size=self.batch_size, device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action")
+        if action.ndim > 1 and action.shape[-1] == 6:  # one-hot
+            action = action.argmax(-1)
+        obs, reward, terminated, truncated, info = self.env.step(action.reshape(-1))
+        n = self.env.num_envs
+        td = self._observation_td(obs, info)
+        term = terminated.to(self.device).reshape(n, 1)
+        trunc = truncated.to(self.device).reshape(n, 1)
+        td.update(reward=reward.to(self.device, torch.float32).reshape(n, 1), terminated=term, truncated=trunc,
+                  done=term | trunc)
+        return TensorDict(td, batch_size=self.batch_size, device=self.device)
+
+    _pending_seed: int | None = None
+
+    def _set_seed(self, seed: int | None):
+        self._pending_seed = seed
+        return seed
+
+    def close(self, *, raise_if_closed: bool = True):
+        self.env.close()
+        super().close(raise_if_closed=raise_if_closed) if "raise_if_closed" in EnvBase.close.__code__.co_varnames else super().close()
+
+
+def _task_id(env) -> str:
+    from pbrl.envs.tasks.fleenav import FleeNavEnv
+
+    return "PBRL-FleeNav-v0" if isinstance(env, FleeNavEnv) else "PBRL-ObjectNav-v0"
+
+
+ENV_KEYS = {"task", "num_envs", "obs_mode", "resolution", "max_steps", "house", "objectives", "reward_weights",
+            "sim_backend", "mirror_probability", "randomize_materials", "visibility_distance",
+            "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance", "seed"}
+
+
+def make_env(cfg) -> EnvBase:
+    """Build the TorchRL env from a config (dict or OmegaConf)::
+
+        task: objectnav | fleenav      num_envs: 1       obs_mode: rgb     resolution: 64
+        house: {preset, split, source, change_every, seeds}
+        reward_weights: {mode: dirichlet | fixed | list | none, weights: ..., seed: ...}
+
+    Unknown keys are an error naming them.
+    """
+    from omegaconf import OmegaConf
+
+    import pbrl.envs  # noqa: F401  registers the tasks
+    from pbrl.envs import TASK_IDS
+
+    c = OmegaConf.to_container(cfg, resolve=True) if not isinstance(cfg, dict) else dict(cfg)
+    unknown = set(c) - ENV_KEYS
+    if unknown:
+        raise ValueError(f"unknown env config key(s) {sorted(unknown)}; known: {sorted(ENV_KEYS)}")
+    task = c.get("task", "objectnav")
+    if task not in TASK_IDS:
+        raise ValueError(f"unknown task {task!r}; known tasks: {sorted(TASK_IDS)}")
+    house = dict(c.get("house") or {})
+    bad = set(house) - {"preset", "split", "source", "change_every", "seeds"}
+    if bad:
+        raise ValueError(f"unknown house config key(s) {sorted(bad)}")
+    kwargs = dict(num_envs=int(c.get("num_envs", 1)), obs_mode=c.get("obs_mode", "rgb"),
+                  resolution=int(c.get("resolution", 64)), max_steps=int(c.get("max_steps", 500)),
+                  house_preset=house.get("preset", "procthor"), house_split=house.get("split", "train"),
+                  house_source=house.get("source", "procedural"), house_change_every=int(house.get("change_every", 10)),
+                  house_seeds=house.get("seeds"), objectives=c.get("objectives"))
+    for k in ("sim_backend", "mirror_probability", "randomize_materials", "visibility_distance",
+              "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance"):
+        if c.get(k) is not None:
+            kwargs[k] = c[k]
+    base = gym.make(TASK_IDS[task], **kwargs).unwrapped
+    env: EnvBase = NavigationTorchRLEnv(base)
+    if c.get("seed") is not None:
+        env.set_seed(int(c["seed"]))
+    rw = dict(c.get("reward_weights") or {"mode": "dirichlet"})
+    if rw.get("mode", "dirichlet") != "none":
+        from torchrl.envs import TransformedEnv
+
+        from pbrl.envs.reward_weights import RewardWeightTransform
+
+        env = TransformedEnv(env, RewardWeightTransform(mode=rw.get("mode", "dirichlet"), weights=rw.get("weights"),
+                                                        seed=rw.get("seed"), num_objectives=len(base.OBJECTIVES)))
+    return env

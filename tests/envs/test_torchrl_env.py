@@ -1,0 +1,31 @@
+"""The TorchRL adapter: specs, the reward-weight transform on the real tasks, partial resets."""
+
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from pbrl.envs.torchrl_env import make_env
+
+
+@pytest.mark.parametrize("task,k", [("objectnav", 5), ("fleenav", 3)])
+def test_check_env_specs_with_transform(task, k):
+    env = make_env({"task": task, "obs_mode": "rgb+state", "house": {"preset": "small"}, "seed": 0,
+                    "reward_weights": {"mode": "dirichlet", "seed": 1}})
+    check_env_specs(env)
+    td = env.rollout(12, break_when_any_done=False)
+    w = td["reward_weights"]
+    assert w.shape == (1, 12, k) if w.ndim == 3 else w.shape[-1] == k
+    sub = td["next", "sub_rewards"]
+    expected = (td["next", "reward_weights"] * sub).sum(-1, keepdim=True) + td["next", "task_reward"]
+    assert torch.allclose(td["next", "reward"], expected, atol=1e-6)
+    done = td["next", "done"].reshape(-1)
+    if not done.any():  # w stays the same within an episode
+        assert torch.allclose(w.reshape(-1, k), w.reshape(-1, k)[:1].expand(-1, k))
+    env.close()
+
+
+def test_unknown_config_key():
+    with pytest.raises(ValueError, match=r"unknown env config key\(s\) \['colour'\]"):
+        make_env({"task": "objectnav", "colour": "red"})
+    with pytest.raises(ValueError, match="unknown task 'flee'"):
+        make_env({"task": "flee"})
