@@ -1,0 +1,143 @@
+"""The interaction loops: query → rollouts at the query's weights → label → update.
+
+A *rollout* function maps weights (n, K) to the summed sub-rewards (n, K) of one trajectory of the
+promptable policy per weight (in tests and benchmarks: a
+:class:`pbrl.preferences.synthetic.SyntheticSubRewardModel`; in deployment: the simulator). A
+*labeller* is a :class:`pbrl.preferences.simulated_users.SimulatedUser` or anything with the same
+``label_pair`` / ``label_groups`` methods (e.g. a human-study front end).
+
+Both loops can ask the learner for estimates at checkpoints (numbers of queries) along the way,
+so one session of N queries also yields the estimates after its first N' < N queries.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+
+from pbrl.preferences.active import select_group_query, select_pairwise_query
+from pbrl.preferences.comparisons import GroupComparisons, PairwiseComparisons
+from pbrl.preferences.estimate import WeightEstimate
+from pbrl.preferences.group import GroupComparisonLearner, GroupQueryGenerator
+from pbrl.preferences.pairwise import PairwiseLearner, PairwiseQueryGenerator
+from pbrl.preferences.posterior import sample_posterior
+from pbrl.preferences.bradley_terry import pairwise_log_likelihood, signed_pairwise_differences
+
+Rollout = Callable[[np.ndarray], np.ndarray]
+
+
+class Labeller(Protocol):
+    def label_pair(self, r_first, r_second) -> int: ...
+    def label_groups(self, group_first, group_second) -> int: ...
+
+
+@dataclass
+class SessionResult:
+    """The data collected and the estimates at each checkpoint (with the fit's wall time in s)."""
+
+    data: object
+    estimates: dict[int, WeightEstimate] = field(default_factory=dict)
+    fit_seconds: dict[int, float] = field(default_factory=dict)
+
+
+def _refit_due(n: int, last: int, growth: float) -> bool:
+    return n >= max(last + 1, math.ceil(last * growth))
+
+
+def run_pairwise_session(learner: PairwiseLearner, rollout: Rollout, labeller: Labeller,
+                         num_queries: int, *, checkpoints: Sequence[int] | None = None,
+                         active: bool = False, pool_size: int = 16, refit_growth: float = 1.25,
+                         num_objectives: int | None = None, seed: int | None = None,
+                         objectives: tuple[str, ...] | None = None) -> SessionResult:
+    """Collect ``num_queries`` pairwise labels; fit at each checkpoint (default: the end).
+
+    Random queries: one rollout at each of two uniform weights. Active queries: ``pool_size``
+    rollouts at uniform weights per round, the pair with the largest BALD score shown; the
+    posterior used for selection is refitted when the number of labels has grown by
+    ``refit_growth`` (geometric schedule, to bound cost).
+    """
+    k = num_objectives or (len(objectives) if objectives else None)
+    if k is None:
+        raise ValueError("give num_objectives or objectives")
+    gen = PairwiseQueryGenerator(k, seed=seed)
+    rng = np.random.default_rng(None if seed is None else seed + 1)
+    cps = sorted(set(checkpoints or [num_queries]))
+    data = PairwiseComparisons.empty(k, objectives)
+    result = SessionResult(data)
+    samples, last_refit = None, 0
+    for n in range(1, num_queries + 1):
+        if active:
+            pool = rollout(gen.candidate_weights(pool_size))
+            if data.num_labelled > 0 and (samples is None or _refit_due(data.num_labelled, last_refit, refit_growth)):
+                d = signed_pairwise_differences(data)
+                post = sample_posterior(lambda w: pairwise_log_likelihood(w, d, learner.rationality).numpy(), k,
+                                        prior_concentration=learner.prior_concentration,
+                                        num_particles=1000, rng=rng)
+                samples, last_refit = post.samples, data.num_labelled
+            if samples is None:
+                i, j = 0, 1
+            else:
+                i, j, _ = select_pairwise_query(samples, pool, learner.rationality, rng=rng)
+            r1, r2 = pool[i], pool[j]
+        else:
+            w1, w2 = gen.propose()
+            r1, r2 = rollout(np.stack([w1, w2]))
+        data = data.append(r1, r2, labeller.label_pair(r1, r2))
+        if n in cps and data.num_labelled > 0:
+            t = time.perf_counter()
+            result.estimates[n] = learner.fit(data)
+            result.fit_seconds[n] = time.perf_counter() - t
+    result.data = data
+    return result
+
+
+def run_group_session(learner: GroupComparisonLearner, rollout: Rollout, labeller: Labeller,
+                      num_queries: int, group_size: int, *, checkpoints: Sequence[int] | None = None,
+                      active: bool = False, num_candidates: int = 6, gap: float = 0.1,
+                      num_objectives: int | None = None, seed: int | None = None,
+                      objectives: tuple[str, ...] | None = None) -> SessionResult:
+    """Run Algorithm 1 for ``num_queries`` group comparisons of ``group_size`` rollouts each.
+
+    Each round: the generator draws two weight groups inside the current feasible set, the policy
+    is rolled out at the 2M weights, the labeller labels the group pair, the constraint buffer is
+    rebuilt. Active: ``num_candidates`` group queries are rolled out (one split proposed from the
+    posterior, the rest random) and the one with the largest I(y; w) is shown.
+    """
+    k = num_objectives or (len(objectives) if objectives else None)
+    if k is None:
+        raise ValueError("give num_objectives or objectives")
+    gen = GroupQueryGenerator(k, group_size, gap=gap, seed=seed)
+    rng = np.random.default_rng(None if seed is None else seed + 1)
+    cps = sorted(set(checkpoints or [num_queries]))
+    data = GroupComparisons.empty(k, group_size, objectives)
+    result = SessionResult(data)
+    for n in range(1, num_queries + 1):
+        constraints = learner.constraint_report(data).constraints if len(data) else None
+        if constraints is not None and len(constraints) == 0:
+            constraints = None
+        if active and data.num_labelled > 0:
+            ll = learner.log_likelihood(data)
+            post = sample_posterior(lambda w: ll(w).numpy(), k, prior_concentration=learner.prior_concentration,
+                                    constraints=constraints, num_particles=1000, rng=rng)
+            queries = [gen.propose(constraints, posterior_samples=post.samples, active=True)]
+            queries += [gen.propose(constraints) for _ in range(num_candidates - 1)]
+            r1s = np.stack([rollout(q.weights_first) for q in queries])
+            r2s = np.stack([rollout(q.weights_second) for q in queries])
+            best, _ = select_group_query(post.samples, r1s, r2s, alpha=learner.alpha,
+                                         rationality=learner.rationality, rng=rng)
+            query, r1, r2 = queries[best], r1s[best], r2s[best]
+        else:
+            query = gen.propose(constraints)
+            r1 = rollout(query.weights_first)
+            r2 = rollout(query.weights_second)
+        data = data.append(r1, r2, labeller.label_groups(r1, r2), query)
+        if n in cps and (data.num_labelled > 0 or learner.informative_skips):
+            t = time.perf_counter()
+            result.estimates[n] = learner.fit(data)
+            result.fit_seconds[n] = time.perf_counter() - t
+    result.data = data
+    return result
