@@ -46,9 +46,10 @@ class RewardWeightTransform(Transform):
     Keyword Args:
         num_objectives: K. Defaults to the last dimension of the sub-reward spec of the parent env.
         list_order: ``"cycle"`` or ``"sample"`` (``"list"`` mode only).
-        seed: seed of the generator; ``None`` derives one from torch's global RNG, so
-            ``torch.manual_seed`` makes draws reproducible. Give workers of a batched env distinct
-            seeds (or put the transform on the batched env) or they will draw the same weights.
+        seed: seed of the generator. ``None`` derives one from torch's global RNG at the first draw,
+            so ``torch.manual_seed`` before the first reset makes draws reproducible — and distinct
+            across the workers of a ``ParallelEnv``, which seeds torch per worker in ``set_seed``.
+            Equal explicit seeds in several workers give them the same weights.
         sub_rewards_key: where the vector of K sub-rewards is found (``[*batch, K]``).
         task_reward_key: unweighted task reward added to the scalarisation (``[*batch, 1]``);
             ``None``: there is none (0).
@@ -141,15 +142,21 @@ class RewardWeightTransform(Transform):
         return table.to(torch.float32)
 
     def set_seed(self, seed: int | None) -> None:
-        """Re-seed the generator of ``w`` (and restart a ``"list"`` cycle)."""
-        if seed is None:
-            seed = int(torch.randint(0, 2**62, ()).item())
-        self._generator.manual_seed(int(seed))
+        """Re-seed the generator of ``w`` (and restart a ``"list"`` cycle).
+
+        ``None`` defers seeding to the first draw, which then takes its seed from torch's global RNG.
+        """
+        self._seeded = seed is not None
+        if self._seeded:
+            self._generator.manual_seed(int(seed))
         self._cursor = 0
 
     def draw(self, n: int) -> torch.Tensor:
         """``n`` fresh weight vectors, ``[n, K]`` float32 on the CPU, according to ``mode``."""
         k = self.num_objectives
+        if not self._seeded:
+            self._generator.manual_seed(int(torch.randint(0, 2**62, ()).item()))
+            self._seeded = True
         if self.mode == "dirichlet":
             # Dirichlet(1, ..., 1): i.i.d. Exp(1) draws normalised by their sum are uniform on Δ_K.
             gaps = torch.empty(n, k, dtype=torch.float64).exponential_(generator=self._generator)

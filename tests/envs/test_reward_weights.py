@@ -110,6 +110,16 @@ def test_full_reset_redraws_and_seed_reproduces():
     assert draws[0].dtype == torch.float32 and draws[0].shape == (3, 3, 3)
 
 
+def test_unseeded_transform_follows_torch_manual_seed():
+    draws = {}
+    for s in (0, 0, 1):
+        t = RewardWeightTransform(num_objectives=3)  # constructed before seeding: seeds at the first draw
+        torch.manual_seed(s)
+        draws.setdefault(s, []).append(t.draw(4))
+    torch.testing.assert_close(draws[0][0], draws[0][1])
+    assert not torch.allclose(draws[0][0], draws[1][0])
+
+
 def test_dirichlet_draws_cover_the_simplex():
     k, n = 3, 20000
     w = RewardWeightTransform(num_objectives=k, seed=0).draw(n)
@@ -212,3 +222,19 @@ def test_mo_gymnasium_batched_partial_resets():
         for t in range(15):
             torch.testing.assert_close(w[i, t], w[i, starts[t]])
     torch.testing.assert_close(td["next", "reward"], (w * td["next", "sub_rewards"]).sum(-1, keepdim=True))
+
+
+def test_mo_gym_wrapper_with_fixed_weights():
+    from torchrl.envs.libs.gym import MOGymWrapper
+
+    env = TransformedEnv(
+        MOGymWrapper(mo_gym.make("deep-sea-treasure-v0")), RewardWeightTransform.for_mo_gymnasium("fixed", [0.8, 0.2])
+    )
+    check_env_specs(env)
+    td = env.rollout(10)
+    torch.testing.assert_close(td["next", "reward"][..., 0], td["next", "sub_rewards"] @ torch.tensor([0.8, 0.2]))
+    with pytest.raises(ValueError, match="K=3"):
+        TransformedEnv(
+            MOGymWrapper(mo_gym.make("deep-sea-treasure-v0")),
+            RewardWeightTransform.for_mo_gymnasium("fixed", [0.5, 0.25, 0.25]),
+        ).reset()
