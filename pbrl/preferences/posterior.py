@@ -97,6 +97,12 @@ def sample_posterior(log_likelihood: Callable[[np.ndarray], np.ndarray], num_obj
         x = rng.dirichlet(alpha0, size=num_particles)
         log_target = log_likelihood
 
+    def log_base(w):
+        """log density of the starting distribution q0 (prior, or uniform on C)."""
+        if constrained or np.all(alpha0 == 1.0):
+            return np.zeros(w.shape[0])
+        return dirichlet_log_density(w, alpha0)
+
     def inside(w):
         ok = np.all(w >= 0.0, axis=-1)
         if constrained:
@@ -138,7 +144,8 @@ def sample_posterior(log_likelihood: Callable[[np.ndarray], np.ndarray], num_obj
             ll_prop = np.full(num_particles, -np.inf)
             if np.any(ok):
                 ll_prop[ok] = log_target(prop[ok])
-            log_ratio = lam * (ll_prop - ll)
+            with np.errstate(invalid="ignore"):
+                log_ratio = lam * (ll_prop - ll) + np.where(ok, log_base(np.where(ok[:, None], prop, x)) - log_base(x), 0.0)
             acc = ok & (np.log(rng.random(num_particles)) < log_ratio)
             x = np.where(acc[:, None], prop, x)
             ll = np.where(acc, ll_prop, ll)
