@@ -112,3 +112,15 @@ def test_state_observation_layout():
     patch = obs["state"][0, base: base + w * w].reshape(w, w)
     assert patch[w // 2, w // 2].item() == 1.0
     env.close()
+
+
+def test_ai2thor_source_without_assets_says_how_to_get_them(tmp_path, monkeypatch):
+    import mani_skill
+
+    from pbrl.envs.houses import ai2thor
+
+    monkeypatch.setattr(mani_skill, "ASSET_DIR", tmp_path)
+    with pytest.raises(FileNotFoundError, match="download_asset AI2THOR"):
+        ai2thor.check_ai2thor_assets("ProcTHOR")
+    with pytest.raises(ValueError, match="unknown AI2-THOR dataset"):
+        ai2thor.check_ai2thor_assets("Habitat")
