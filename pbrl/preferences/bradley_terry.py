@@ -56,17 +56,22 @@ def pairwise_log_likelihood(weights, signed_diffs, rationality: float = 1.0) -> 
     return F.logsigmoid(rationality * (w @ d.T)).sum(dim=-1)
 
 
+_LOG_ZERO = -1e4
+
+
 def _poisson_binomial_log_pmf(log_p: torch.Tensor, log_q: torch.Tensor) -> torch.Tensor:
     """log P(X = m), m = 0..M, for X = Σ_j Bernoulli(p_j); inputs (..., M) → output (..., M+1)."""
     m = log_p.shape[-1]
     shape = log_p.shape[:-1]
-    out = torch.full((*shape, m + 1), -math.inf, dtype=log_p.dtype)
+    # impossible counts get a large finite log-probability instead of −inf, so that
+    # logaddexp never sees (−inf, −inf), whose gradient is NaN
+    out = torch.full((*shape, m + 1), _LOG_ZERO, dtype=log_p.dtype)
     out[..., 0] = 0.0
     for j in range(m):
         stay = out + log_q[..., j:j + 1]
-        move = torch.cat([torch.full((*shape, 1), -math.inf, dtype=log_p.dtype),
+        move = torch.cat([torch.full((*shape, 1), _LOG_ZERO, dtype=log_p.dtype),
                           out[..., :-1] + log_p[..., j:j + 1]], dim=-1)
-        out = torch.logaddexp(stay, move)
+        out = torch.logaddexp(stay, move).clamp(min=_LOG_ZERO)
     return out
 
 

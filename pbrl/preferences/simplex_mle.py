@@ -36,7 +36,10 @@ def maximize_on_simplex(log_likelihood: Callable[[torch.Tensor], torch.Tensor], 
         t = torch.tensor(w, dtype=torch.float64, requires_grad=True)
         val = -log_likelihood(t.unsqueeze(0))[0]
         val.backward()
-        return float(val.detach()), t.grad.numpy().copy()
+        grad = t.grad.numpy().copy()
+        if not (np.isfinite(val.item()) and np.all(np.isfinite(grad))):
+            raise FloatingPointError(f"the log-likelihood or its gradient is not finite at w = {w.tolist()}")
+        return float(val.detach()), grad
 
     cons = [{"type": "eq", "fun": lambda w: np.sum(w) - 1.0, "jac": lambda w: np.ones_like(w)}]
     if constrained:

@@ -175,3 +175,24 @@ def test_bad_inputs_raise_clear_errors():
         GroupComparisonLearner(alpha=0.4)
     with pytest.raises(ValueError, match="likelihood"):
         GroupComparisonLearner(likelihood="mean")
+
+
+@pytest.mark.parametrize("m, kw", [(2, {}), (5, {"use_constraints": False}), (3, {"likelihood": "pairs"}),
+                                   (3, {"informative_skips": True})])
+def test_mle_is_the_maximum_of_the_likelihood(m, kw):
+    """The constrained-MLE solver must beat every random point of Δ_K (no stuck optimiser)."""
+    rng = np.random.default_rng(7)
+    model = objectnav_model()
+    user = SimulatedUser(load_scenarios()[3].expert_weights, seed=7)
+    r1 = model.sample(rng.dirichlet(np.ones(5), size=(12, m)), rng)
+    r2 = model.sample(rng.dirichlet(np.ones(5), size=(12, m)), rng)
+    labels = [user.label_groups(a, b) for a, b in zip(r1, r2)]
+    data = GroupComparisons(r1, r2, labels)
+    learner = GroupComparisonLearner(**kw)
+    est = learner.fit(data)
+    ll = learner.log_likelihood(data)
+    w = torch.tensor(est.weights, requires_grad=True)
+    ll(w.unsqueeze(0))[0].backward()
+    assert torch.all(torch.isfinite(w.grad))
+    others = ll(rng.dirichlet(np.ones(5), size=500)).numpy()
+    assert est.log_likelihood >= others.max() - 1e-6

@@ -100,3 +100,12 @@ def test_query_generator():
     w1, w2 = gen.propose()
     assert w1.shape == (5,) and w1.sum() == pytest.approx(1) and not np.allclose(w1, w2)
     assert gen.candidate_weights(7).shape == (7, 5)
+
+
+def test_mle_is_the_maximum_of_the_likelihood():
+    from pbrl.preferences.bradley_terry import pairwise_log_likelihood, signed_pairwise_differences
+    data = make_data(load_scenarios()[1].expert_weights, 60, seed=5)
+    est = PairwiseLearner().fit(data)
+    others = pairwise_log_likelihood(np.random.default_rng(0).dirichlet(np.ones(5), 2000),
+                                     signed_pairwise_differences(data)).numpy()
+    assert est.log_likelihood >= others.max() - 1e-6

@@ -1,0 +1,275 @@
+"""Weight-inference benchmark: the structure of the paper's Table 3 / S3 (and Table 4's win rate).
+
+    .venv/bin/python benchmarks/weight_inference.py            # default, ~2-3 min on 2 cores
+    .venv/bin/python benchmarks/weight_inference.py --seeds 5 --particles 4000   # bigger
+
+Simulated users are the five ObjectNav scenarios (pbrl/configs/scenarios/objectnav.yaml; their
+expert weights are OURS, the paper does not publish its experts'), each with ``--seeds`` seeds.
+Trajectories are NOT rollouts of a trained policy: their summed sub-rewards come from the
+synthetic Pareto-support model of pbrl/preferences/synthetic.py (the printed table says so).
+Users label by Bradley–Terry with rationality ``--rationality`` (1 = the paper's model); group
+labels by Supplementary A's α-rule (α = 2/3; Theorem-1 constraints with δ = 0.05, i.e. M ≥ 5).
+
+For every method, one session per (scenario, seed) runs to the largest N and the estimators are
+refitted on its first N queries: pairwise N ∈ {10, 20, 50, 100, 200, 500}; group M = 2,
+N ∈ {5, 10, 25}; group M = 5, N ∈ {2, 4, 10}; random and active queries; MLE (the paper) and
+posterior mean (ours). Language: the four prompt variants through the offline sentence-embedding
+backend (not ChatGPT), on the paper's test instructions. Reported: cosine similarity to the
+expert weights and GGI (mean ± std over users), a simulated-judge win rate (Table 4's formula,
+judge = each scenario's expert weights scoring one sampled trajectory per prediction), and wall
+time per fit. The paper's figures are printed beside ours.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from pbrl.preferences.comparisons import GroupComparisons, PairwiseComparisons  # noqa: E402
+from pbrl.preferences.group import GroupComparisonLearner  # noqa: E402
+from pbrl.preferences.metrics import cosine_similarity, gini_index, scenario_judgements, win_rate  # noqa: E402
+from pbrl.preferences.pairwise import PairwiseLearner  # noqa: E402
+from pbrl.preferences.scenarios import load_scenarios  # noqa: E402
+from pbrl.preferences.sessions import run_group_session, run_pairwise_session  # noqa: E402
+from pbrl.preferences.simulated_users import SimulatedUser  # noqa: E402
+from pbrl.preferences.synthetic import objectnav_model  # noqa: E402
+
+# Paper, Table S3 (ProcTHOR ObjectNav): (Sim, GGI); Table 4: win rate.
+PAPER = {
+    ("pairwise", 1, 10): (0.369, 0.800), ("pairwise", 1, 20): (0.356, 0.800), ("pairwise", 1, 50): (0.358, 0.800),
+    ("pairwise", 1, 100): (0.505, 0.800), ("pairwise", 1, 200): (0.587, 0.800), ("pairwise", 1, 500): (0.897, 0.800),
+    ("group", 2, 5): (0.689, 0.626), ("group", 2, 10): (0.793, 0.618), ("group", 2, 25): (0.935, 0.657),
+    ("group", 5, 2): (0.722, 0.634), ("group", 5, 4): (0.682, 0.762), ("group", 5, 10): (0.862, 0.641),
+    ("language", "plain", 1): (0.530, 0.388), ("language", "icl", 1): (0.529, 0.379),
+    ("language", "cot", 1): (0.614, 0.391), ("language", "icl+cot", 1): (0.482, 0.347),
+}
+PAPER_WIN = {("pairwise", 1, 50): 0.552, ("group", 2, 25): 0.650, ("group", 5, 10): 0.588,
+             ("language", "cot", 1): 0.600}
+PAIRWISE_N = (10, 20, 50, 100, 200, 500)
+GROUP_N = {2: (5, 10, 25), 5: (2, 4, 10)}
+SECTION = "## Weight inference (`benchmarks/weight_inference.py`)"
+
+
+def prefix_pairwise(d: PairwiseComparisons, n: int) -> PairwiseComparisons:
+    return PairwiseComparisons(d.sub_rewards_first[:n], d.sub_rewards_second[:n], d.labels[:n], d.objectives)
+
+
+def prefix_group(d: GroupComparisons, n: int) -> GroupComparisons:
+    return GroupComparisons(d.sub_rewards_first[:n], d.sub_rewards_second[:n], d.labels[:n],
+                            None if d.queries is None else d.queries[:n], d.objectives)
+
+
+class Results:
+    """predictions[(method, m, n, queries, estimator)][seed][scenario] = (weights, fit seconds)."""
+
+    def __init__(self):
+        self.pred: dict = {}
+
+    def add(self, key, seed, scenario, weights, seconds):
+        self.pred.setdefault(key, {}).setdefault(seed, {})[scenario] = (np.asarray(weights), seconds)
+
+    def summary(self, key, scenarios, model, judge_rng_seed=0):
+        per_seed = self.pred[key]
+        sims, ggis, secs, wins = [], [], [], []
+        for seed, by_sc in per_seed.items():
+            preds = []
+            for sc in scenarios:
+                w, s = by_sc[sc.key]
+                sims.append(cosine_similarity(w, sc.expert_weights))
+                ggis.append(gini_index(w))
+                secs.append(s)
+                preds.append(w)
+            rng = np.random.default_rng(judge_rng_seed + seed)
+            traj = model.sample(np.stack(preds), rng)       # one trajectory per predicted weight vector
+            wins.append(win_rate(scenario_judgements(np.stack([sc.expert_weights for sc in scenarios]), traj)))
+        return (np.mean(sims), np.std(sims), np.mean(ggis), np.std(ggis), np.mean(wins), 1e3 * np.mean(secs))
+
+
+def run(args) -> str:
+    torch.set_num_threads(1)
+    t_start = time.perf_counter()
+    model = objectnav_model()
+    scenarios = load_scenarios("objectnav")
+    res = Results()
+    objectives = model.objectives
+    queries = ("random",) if args.no_active else ("random", "active")
+    mle = dict(estimator="mle")
+    post = dict(estimator="posterior_mean", num_particles=args.particles)
+
+    for seed in range(args.seeds):
+        for si, sc in enumerate(scenarios):
+            base = 1000 * seed + 10 * si
+            for q in queries:
+                # ---- pairwise ------------------------------------------------------------------
+                rng = np.random.default_rng(base + 1)
+                user = SimulatedUser(sc.expert_weights, rationality=args.rationality, seed=base + 2)
+                n_max = max(PAIRWISE_N) if q == "random" else args.active_pairwise_max
+                sess = run_pairwise_session(PairwiseLearner(**post), lambda w: model.sample(w, rng), user, n_max,
+                                            active=q == "active", seed=base + 3, objectives=objectives,
+                                            checkpoints=[n_max])
+                for n in PAIRWISE_N:
+                    if n > n_max:
+                        continue
+                    d = prefix_pairwise(sess.data, n)
+                    for est, kw in (("mle", mle), ("posterior", post)):
+                        if d.num_labelled == 0:
+                            continue
+                        t = time.perf_counter()
+                        w = PairwiseLearner(**kw, seed=seed).fit(d).weights
+                        res.add(("pairwise", 1, n, q, est), seed, sc.key, w, time.perf_counter() - t)
+                # ---- group ---------------------------------------------------------------------
+                for m, ns in GROUP_N.items():
+                    rng = np.random.default_rng(base + 4 + m)
+                    user = SimulatedUser(sc.expert_weights, rationality=args.rationality, seed=base + 5 + m)
+                    learner = GroupComparisonLearner(**post)
+                    sess = run_group_session(learner, lambda w: model.sample(w, rng), user, max(ns), m,
+                                             active=q == "active", seed=base + 6 + m, objectives=objectives,
+                                             checkpoints=[max(ns)])
+                    for n in ns:
+                        d = prefix_group(sess.data, n)
+                        for est, kw in (("mle", mle), ("posterior", post)):
+                            t = time.perf_counter()
+                            if d.num_labelled == 0:          # every query skipped: nothing learnt
+                                w = np.full(len(objectives), 1 / len(objectives))
+                            else:
+                                w = GroupComparisonLearner(**kw, seed=seed).fit(d).weights
+                            res.add(("group", m, n, q, est), seed, sc.key, w, time.perf_counter() - t)
+        print(f"  seed {seed} done ({time.perf_counter() - t_start:.0f} s)", flush=True)
+
+    # ---- language (deterministic: one "seed") ----------------------------------------------------
+    lang_ok = not args.no_language
+    if lang_ok:
+        try:
+            from pbrl.preferences.embedding_backend import EmbeddingBackend
+            from pbrl.preferences.language import LanguageLearner
+            backend = EmbeddingBackend()
+            for variant in ("plain", "icl", "cot", "icl+cot"):
+                learner = LanguageLearner(backend, variant=variant)
+                for sc in scenarios:
+                    t = time.perf_counter()
+                    w = learner.fit(sc.instruction).weights
+                    res.add(("language", variant, 1, "-", "-"), 0, sc.key, w, time.perf_counter() - t)
+        except RuntimeError as e:            # offline model not installed
+            print(f"  language benchmark skipped: {e}")
+            lang_ok = False
+    uniform = np.full(len(objectives), 1 / len(objectives))
+    for sc in scenarios:
+        res.add(("uniform", "-", 0, "-", "-"), 0, sc.key, uniform, 0.0)
+
+    elapsed = time.perf_counter() - t_start
+    return report(res, scenarios, model, args, elapsed, lang_ok)
+
+
+def fmt(mean, std):
+    return f"{mean:.3f} ± {std:.3f}"
+
+
+def report(res: Results, scenarios, model, args, elapsed, lang_ok) -> str:
+    lines = [SECTION, "",
+             "**Synthetic sub-reward vectors, not policy rollouts**: trajectories' summed sub-rewards come from "
+             "the Pareto-support model in `pbrl/preferences/synthetic.py`; the simulated users are the five "
+             "ObjectNav scenarios with **our** expert weights (`pbrl/configs/scenarios/objectnav.yaml`), "
+             f"Bradley–Terry rationality β = {args.rationality:g}, group rule α = 2/3, δ = 0.05 "
+             f"(Theorem 1: constraints only for M ≥ 5). {args.seeds} seed(s) × 5 users; mean ± std over the "
+             f"{5 * args.seeds} (user, seed) pairs. Language rows use the offline sentence-embedding backend "
+             "(all-MiniLM-L6-v2), not ChatGPT, on the paper's test instructions (deterministic, std over the "
+             "5 scenarios). Win rate: Table 4's formula with a simulated judge (each scenario's expert weights "
+             "scoring one sampled trajectory per predicted weight vector), mean over seeds. Paper figures: "
+             "Table S3 (Sim, GGI) and Table 4 (win rate), ProcTHOR ObjectNav with real users and policy.",
+             "",
+             f"Command: `.venv/bin/python benchmarks/weight_inference.py --seeds {args.seeds} --particles "
+             f"{args.particles}{' --no-active' if args.no_active else ''}`; machine: 2-core x86_64 VM, no GPU, "
+             f"torch {torch.__version__}, 1 torch thread; total wall time {elapsed:.0f} s.", "",
+             "### Paper protocol: random queries, maximum-likelihood estimate", "",
+             "| method | M | N | Sim (ours) | GGI (ours) | win rate (sim. judge) | fit ms | paper Sim | paper GGI "
+             "| paper win rate |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def paper(key):
+        p = PAPER.get(key)
+        w = PAPER_WIN.get(key)
+        return (f"{p[0]:.3f}" if p else "–", f"{p[1]:.3f}" if p else "–", f"{w:.3f}" if w else "–")
+
+    u = res.summary(("uniform", "-", 0, "-", "-"), scenarios, model)
+    lines.append(f"| uniform weights (reference) | – | 0 | {fmt(u[0], u[1])} | {fmt(u[2], u[3])} | {u[4]:.3f} | – "
+                 "| – | – | – |")
+    rows = [("pairwise", 1, n) for n in PAIRWISE_N] + [("group", m, n) for m, ns in GROUP_N.items() for n in ns]
+    for method, m, n in rows:
+        s = res.summary((method, m, n, "random", "mle"), scenarios, model)
+        p = paper((method, m, n))
+        lines.append(f"| {method} | {m} | {n} | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | {s[4]:.3f} | {s[5]:.1f} "
+                     f"| {p[0]} | {p[1]} | {p[2]} |")
+    if lang_ok:
+        for variant in ("plain", "icl", "cot", "icl+cot"):
+            key = ("language", variant, 1, "-", "-")
+            s = res.summary(key, scenarios, model)
+            p = paper(("language", variant, 1))
+            name = {"plain": "language, offline embedding", "icl": "  w/ ICL", "cot": "  w/ CoT (clauses)",
+                    "icl+cot": "  w/ ICL + CoT"}[variant]
+            lines.append(f"| {name} | – | 1 | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | {s[4]:.3f} | {s[5]:.1f} "
+                         f"| {p[0]} | {p[1]} | {p[2]} |")
+    lines += ["", "Paper language rows are ChatGPT (plain / ICL / CoT / ICL+CoT); ours are the offline backend.", "",
+              "### Beyond the paper: posterior mean and active queries (Sim / GGI)", "",
+              "| method | M | N | MLE, random | posterior mean, random | MLE, active | posterior mean, active "
+              "| fit ms MLE / posterior |",
+              "|---|---|---|---|---|---|---|---|"]
+    for method, m, n in rows:
+        cells = []
+        for q, est in (("random", "mle"), ("random", "posterior"), ("active", "mle"), ("active", "posterior")):
+            key = (method, m, n, q, est)
+            if key in res.pred:
+                s = res.summary(key, scenarios, model)
+                cells.append(f"{s[0]:.3f} / {s[2]:.3f}")
+            else:
+                cells.append("–")
+        t_mle = res.summary((method, m, n, "random", "mle"), scenarios, model)[5]
+        t_post = res.summary((method, m, n, "random", "posterior"), scenarios, model)[5]
+        lines.append(f"| {method} | {m} | {n} | " + " | ".join(cells) + f" | {t_mle:.1f} / {t_post:.1f} |")
+    if not args.no_active:
+        lines += ["", f"Active pairwise sessions run to N = {args.active_pairwise_max} (`--active-pairwise-max`); "
+                  "each active round rolls out a pool of 16 candidate trajectories (pairwise) or 6 candidate "
+                  "group queries (group) and shows the one with the largest expected information I(y; w) "
+                  "under the current posterior."]
+    return "\n".join(lines) + "\n"
+
+
+def write_section(path: Path, text: str) -> None:
+    old = path.read_text() if path.exists() else "# Benchmark results\n"
+    pattern = re.compile(r"^" + re.escape(SECTION) + r"\n.*?(?=^## |\Z)", flags=re.S | re.M)
+    if pattern.search(old):
+        new = pattern.sub(lambda _: text.rstrip("\n") + "\n\n", old)
+    else:
+        new = old.rstrip("\n") + "\n\n" + text
+    path.write_text(new.rstrip("\n") + "\n")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=2, help="seeds per simulated user (default 2)")
+    ap.add_argument("--particles", type=int, default=1000, help="SMC particles of the posterior (default 1000)")
+    ap.add_argument("--rationality", type=float, default=1.0, help="simulated users' Bradley–Terry β")
+    ap.add_argument("--active-pairwise-max", type=int, default=100,
+                    help="largest N of the active pairwise sessions (default 100; 500 for the full grid)")
+    ap.add_argument("--no-active", action="store_true", help="skip the active-query sessions")
+    ap.add_argument("--no-language", action="store_true", help="skip the offline language backend")
+    ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
+    ap.add_argument("--no-write", action="store_true", help="print only, do not update RESULTS.md")
+    args = ap.parse_args(argv)
+    text = run(args)
+    print(text)
+    if not args.no_write:
+        write_section(args.results, text)
+        print(f"wrote section to {args.results}")
+
+
+if __name__ == "__main__":
+    main()
