@@ -73,6 +73,7 @@ class Results:
 
     def __init__(self):
         self.pred: dict = {}
+        self.counts: dict = {}      # (method, m, n, queries) -> list of (labelled, constraints)
 
     def add(self, key, seed, scenario, weights, seconds):
         self.pred.setdefault(key, {}).setdefault(seed, {})[scenario] = (np.asarray(weights), seconds)
@@ -136,6 +137,8 @@ def run(args) -> str:
                                              checkpoints=[max(ns)])
                     for n in ns:
                         d = prefix_group(sess.data, n)
+                        n_cons = len(learner.constraint_report(d).constraints) if d.num_labelled else 0
+                        res.counts.setdefault(("group", m, n, q), []).append((d.num_labelled, n_cons))
                         for est, kw in (("mle", mle), ("posterior", post)):
                             t = time.perf_counter()
                             if d.num_labelled == 0:          # every query skipped: nothing learnt
@@ -152,6 +155,7 @@ def run(args) -> str:
             from pbrl.preferences.embedding_backend import EmbeddingBackend
             from pbrl.preferences.language import LanguageLearner
             backend = EmbeddingBackend()
+            backend.embed(["warm-up"])             # load the model outside the timed fits
             for variant in ("plain", "icl", "cot", "icl+cot"):
                 learner = LanguageLearner(backend, variant=variant)
                 for sc in scenarios:
@@ -182,7 +186,7 @@ def report(res: Results, scenarios, model, args, elapsed, lang_ok) -> str:
              f"(Theorem 1: constraints only for M ≥ 5). {args.seeds} seed(s) × 5 users; mean ± std over the "
              f"{5 * args.seeds} (user, seed) pairs. Language rows use the offline sentence-embedding backend "
              "(all-MiniLM-L6-v2), not ChatGPT, on the paper's test instructions (deterministic, std over the "
-             "5 scenarios). Win rate: Table 4's formula with a simulated judge (each scenario's expert weights "
+             "5 scenarios; its fit times reuse sentence embeddings cached by earlier variants). Win rate: Table 4's formula with a simulated judge (each scenario's expert weights "
              "scoring one sampled trajectory per predicted weight vector), mean over seeds. Paper figures: "
              "Table S3 (Sim, GGI) and Table 4 (win rate), ProcTHOR ObjectNav with real users and policy.",
              "",
@@ -234,6 +238,11 @@ def report(res: Results, scenarios, model, args, elapsed, lang_ok) -> str:
         t_mle = res.summary((method, m, n, "random", "mle"), scenarios, model)[5]
         t_post = res.summary((method, m, n, "random", "posterior"), scenarios, model)[5]
         lines.append(f"| {method} | {m} | {n} | " + " | ".join(cells) + f" | {t_mle:.1f} / {t_post:.1f} |")
+    lines += ["", "Group labels given (not skipped) and half-space constraints added, mean per session "
+              "(random queries): " + "; ".join(
+                  f"M={m}, N={n}: {np.mean([c[0] for c in res.counts[('group', m, n, 'random')]]):.1f} labels, "
+                  f"{np.mean([c[1] for c in res.counts[('group', m, n, 'random')]]):.1f} constraints"
+                  for m, ns in GROUP_N.items() for n in ns) + "."]
     if not args.no_active:
         lines += ["", f"Active pairwise sessions run to N = {args.active_pairwise_max} (`--active-pairwise-max`); "
                   "each active round rolls out a pool of 16 candidate trajectories (pairwise) or 6 candidate "
@@ -254,7 +263,7 @@ def write_section(path: Path, text: str) -> None:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seeds", type=int, default=2, help="seeds per simulated user (default 2)")
+    ap.add_argument("--seeds", type=int, default=3, help="seeds per simulated user (default 3)")
     ap.add_argument("--particles", type=int, default=1000, help="SMC particles of the posterior (default 1000)")
     ap.add_argument("--rationality", type=float, default=1.0, help="simulated users' Bradley–Terry β")
     ap.add_argument("--active-pairwise-max", type=int, default=100,
