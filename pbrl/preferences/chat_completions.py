@@ -70,18 +70,22 @@ class ChatCompletionsBackend:
                 with urllib.request.urlopen(req, timeout=self.timeout) as resp:
                     raw = resp.read()
             except urllib.error.HTTPError as e:
-                detail = e.read()[:300].decode("utf-8", "replace")
+                detail = self._redact(e.read()[:300].decode("utf-8", "replace"))
                 last = f"HTTP {e.code} {e.reason}: {detail}"
                 if e.code == 429 or e.code >= 500:
                     continue
                 raise ChatCompletionsError(f"chat-completions endpoint {self.url} refused the request: {last}") from None
             except (urllib.error.URLError, socket.timeout, TimeoutError, ConnectionError) as e:
                 reason = getattr(e, "reason", e)
-                last = f"{type(e).__name__}: {reason}"
+                last = self._redact(f"{type(e).__name__}: {reason}")
                 continue
             return self._content(raw)
         raise ChatCompletionsError(f"could not reach chat-completions endpoint {self.url} after "
                                    f"{self.max_retries + 1} attempts ({last})")
+
+    def _redact(self, text: str) -> str:
+        """Remove the API key from text that is about to go into an error message."""
+        return text.replace(self._api_key, "<redacted>") if self._api_key else text
 
     def _content(self, raw: bytes) -> str:
         try:
@@ -89,7 +93,7 @@ class ChatCompletionsBackend:
             content = reply["choices"][0]["message"]["content"]
         except (ValueError, KeyError, IndexError, TypeError):
             raise ChatCompletionsError(f"chat-completions endpoint {self.url} sent a reply without "
-                                       f"choices[0].message.content: {raw[:200]!r}") from None
+                                       f"choices[0].message.content: {self._redact(repr(raw[:200]))}") from None
         if not isinstance(content, str):
             raise ChatCompletionsError(f"chat-completions endpoint {self.url} sent non-text content")
         return content

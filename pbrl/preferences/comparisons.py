@@ -14,7 +14,7 @@ Construction validates shapes, K and finiteness and raises ``ValueError`` naming
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
