@@ -38,7 +38,6 @@ class GreedyGeodesicAgent:
         steps = int(round(360 / env.rotate_deg))
         ang = torch.arange(steps, dtype=torch.float32, device=env.device) * math.radians(env.rotate_deg)
         ahead = env.pos[:, None, :] + torch.stack([torch.cos(ang), torch.sin(ang)], -1)[None] * env.step_size
-        fill = float("inf") if sign > 0 else float("-inf")
         vals = env.ht.lookup(field, ahead, float("inf"))
         vals = torch.where(torch.isfinite(vals), vals * sign, torch.full_like(vals, float("inf")))
         here = env.ht.lookup(field, env.pos[:, None], float("inf"))[:, 0] * sign
@@ -52,7 +51,6 @@ class GreedyGeodesicAgent:
             action = torch.where(env.goal_visible(), torch.full_like(action, DONE), action)
         else:
             action = torch.where(improves, action, torch.full_like(action, DONE))
-        del fill
         rnd = torch.rand(n, generator=self.gen) < self.random_prob
         random_action = torch.randint(0, 3, (n,), generator=self.gen)  # move / turn only
         return torch.where(rnd.to(env.device), random_action.to(env.device), action)

@@ -113,7 +113,7 @@ class NavigationTorchRLEnv(EnvBase):
 
     def close(self, *, raise_if_closed: bool = True):
         self.env.close()
-        super().close(raise_if_closed=raise_if_closed) if "raise_if_closed" in EnvBase.close.__code__.co_varnames else super().close()
+        super().close(raise_if_closed=raise_if_closed)
 
 
 def _task_id(env) -> str:

@@ -38,6 +38,13 @@ def pairwise_information(posterior_samples, sub_rewards_first, sub_rewards_secon
     return _binary_entropy(p.mean(axis=0)) - _binary_entropy(p).mean(axis=0)
 
 
+def _thin(samples: np.ndarray, max_samples: int, rng) -> np.ndarray:
+    """At most ``max_samples`` posterior samples, drawn without replacement."""
+    if samples.shape[0] <= max_samples:
+        return samples
+    return samples[np.random.default_rng(rng).choice(samples.shape[0], max_samples, replace=False)]
+
+
 def select_pairwise_query(posterior_samples, candidate_sub_rewards, rationality: float = 1.0,
                           max_samples: int = 1000, rng: np.random.Generator | int | None = None
                           ) -> tuple[int, int, float]:
@@ -48,9 +55,7 @@ def select_pairwise_query(posterior_samples, candidate_sub_rewards, rationality:
     w = np.asarray(posterior_samples, dtype=np.float64)
     if w.ndim != 2 or w.shape[1] != c.shape[1]:
         raise ValueError(f"posterior samples {w.shape} and candidates {c.shape} disagree on K")
-    if w.shape[0] > max_samples:
-        rng = np.random.default_rng(rng)
-        w = w[rng.choice(w.shape[0], max_samples, replace=False)]
+    w = _thin(w, max_samples, rng)
     i, j = np.triu_indices(c.shape[0], k=1)
     score = pairwise_information(w, c[i], c[j], rationality)
     best = int(np.argmax(score))
@@ -123,9 +128,7 @@ def select_group_query(posterior_samples, candidates_first, candidates_second, *
     w = np.asarray(posterior_samples, dtype=np.float64)
     if w.ndim != 2 or w.shape[1] != c1.shape[2]:
         raise ValueError(f"posterior samples {w.shape} and candidates {c1.shape} disagree on K")
-    if w.shape[0] > max_samples:
-        rng = np.random.default_rng(rng)
-        w = w[rng.choice(w.shape[0], max_samples, replace=False)]
+    w = _thin(w, max_samples, rng)
     score = group_information(w, c1, c2, alpha=alpha, rationality=rationality)
     best = int(np.argmax(score))
     return best, float(score[best])

@@ -49,6 +49,16 @@ def validate_labels(y, n: int, name: str = "labels") -> np.ndarray:
     return arr.astype(np.int64)
 
 
+def _validate_comparisons(data, ndim: int):
+    """Checked (first, second, labels) of a comparison set: K = last axis, same shapes, N labels."""
+    k = len(data.objectives) if data.objectives is not None else None
+    r1 = validate_sub_rewards(data.sub_rewards_first, "sub_rewards_first", ndim=ndim, num_objectives=k)
+    r2 = validate_sub_rewards(data.sub_rewards_second, "sub_rewards_second", ndim=ndim, num_objectives=r1.shape[-1])
+    if r1.shape != r2.shape:
+        raise ValueError(f"sub_rewards_first {r1.shape} and sub_rewards_second {r2.shape} differ in shape")
+    return r1, r2, validate_labels(data.labels, r1.shape[0])
+
+
 @dataclass(frozen=True)
 class PairwiseComparisons:
     """N pairwise queries: r(τ_i1), r(τ_i2) (each (N, K)) and labels y_i ∈ {1, 0, −1}."""
@@ -59,13 +69,7 @@ class PairwiseComparisons:
     objectives: tuple[str, ...] | None = None
 
     def __post_init__(self):
-        k = len(self.objectives) if self.objectives is not None else None
-        r1 = validate_sub_rewards(self.sub_rewards_first, "sub_rewards_first", ndim=2, num_objectives=k)
-        r2 = validate_sub_rewards(self.sub_rewards_second, "sub_rewards_second", ndim=2,
-                                  num_objectives=r1.shape[1])
-        if r1.shape != r2.shape:
-            raise ValueError(f"sub_rewards_first {r1.shape} and sub_rewards_second {r2.shape} differ in shape")
-        y = validate_labels(self.labels, r1.shape[0])
+        r1, r2, y = _validate_comparisons(self, ndim=2)
         object.__setattr__(self, "sub_rewards_first", r1)
         object.__setattr__(self, "sub_rewards_second", r2)
         object.__setattr__(self, "labels", y)
@@ -144,13 +148,7 @@ class GroupComparisons:
     objectives: tuple[str, ...] | None = None
 
     def __post_init__(self):
-        k = len(self.objectives) if self.objectives is not None else None
-        r1 = validate_sub_rewards(self.sub_rewards_first, "sub_rewards_first", ndim=3, num_objectives=k)
-        r2 = validate_sub_rewards(self.sub_rewards_second, "sub_rewards_second", ndim=3,
-                                  num_objectives=r1.shape[2])
-        if r1.shape != r2.shape:
-            raise ValueError(f"sub_rewards_first {r1.shape} and sub_rewards_second {r2.shape} differ in shape")
-        y = validate_labels(self.labels, r1.shape[0])
+        r1, r2, y = _validate_comparisons(self, ndim=3)
         q = self.queries
         if q is not None:
             q = tuple(q)

@@ -78,9 +78,7 @@ def object_parts(obj: ObjectInstance) -> list[tuple]:
         box((hx, 0.008, hy * 0.85), (0, hy - 0.01, hy * 0.85 + 0.02), c)
         box((hx * 0.9, 0.002, hy * 0.75), (0, hy - 0.02, hy * 0.85 + 0.02), (0.2, 0.45, 0.85))
     elif cat == "Mug":
-        r = min(hx, hy) * 0.75 if sx >= sy else min(hx, hy)
         parts += [("cylinder_z", (min(hx, hy), hz), (0, 0, hz), c), ("box", (0.012, 0.008, hz * 0.5), (min(hx, hy) + 0.01, 0, hz), c)]
-        del r
     elif cat == "Sofa":
         box((hx, hy, 0.2), (0, 0, 0.22), c)
         box((hx, 0.12, hz * 0.5), (0, hy - 0.12, hz * 0.5 + 0.2), _shade(c, 0.8))

@@ -159,8 +159,7 @@ class HouseNavigationEnv(BaseEnv):
         h = max(int(math.ceil(x.depth / res)) for x in self.houses)
         w = max(int(math.ceil(x.width / res)) for x in self.houses)
         self._visited_shape = (h, w)
-        n_total = (self.ht.obj_category >= 0).sum(-1)
-        self.n_total_targets = n_total
+        self.n_total_targets = (self.ht.obj_category >= 0).sum(-1)
         self._safety_offsets = O.safety_offsets(self.obj_cfg, self.device)
         self._alloc_state()
 

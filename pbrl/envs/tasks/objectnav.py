@@ -40,13 +40,12 @@ class ObjectNavEnv(HouseNavigationEnv):
     def __init__(self, *args, goal_categories: list[str] | None = None, least_sampled_probability: float = 0.8, **kwargs):
         self._goal_filter = None
         self.least_sampled_probability = least_sampled_probability
-        super_kwargs = kwargs
         if goal_categories is not None:
             from pbrl.envs.houses.presets import get_preset
 
             check_categories(goal_categories, get_preset(kwargs.get("house_preset", "procthor")).target_categories)
             self._goal_filter = list(goal_categories)
-        super().__init__(*args, **super_kwargs)
+        super().__init__(*args, **kwargs)
 
     # ------------------------------------------------------------------ state
     def _alloc_task_state(self):
