@@ -7,9 +7,15 @@ import json
 import os
 import sys
 
+#: command -> (config name under pbrl/configs, "module:function" taking the composed config).
 COMMANDS = {
     "demo": ("demo", "pbrl.evaluation.house_tour:render_house_tour"),
     "render-house": ("render_house", "pbrl.evaluation.house_tour:render_house_tour"),
+}
+
+#: command -> "module:function" taking the raw argument list (Hydra apps with their own ``-m``/``--cfg``).
+HYDRA_APPS = {
+    "train": "pbrl.training.app:main",
 }
 
 
@@ -30,7 +36,7 @@ def load_config(name: str, overrides: list[str]):
 
 
 def _usage() -> str:
-    return "usage: pbrl <command> [key=value ...]\ncommands: " + ", ".join(COMMANDS)
+    return "usage: pbrl <command> [key=value ...]\ncommands: " + ", ".join([*HYDRA_APPS, *COMMANDS])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,6 +45,11 @@ def main(argv: list[str] | None = None) -> int:
         print(_usage())
         return 0
     cmd, overrides = argv[0], argv[1:]
+    if cmd in HYDRA_APPS:
+        import importlib
+
+        module, fn = HYDRA_APPS[cmd].split(":")
+        return getattr(importlib.import_module(module), fn)(overrides) or 0
     if cmd not in COMMANDS:
         print(f"pbrl: unknown command {cmd!r}\n{_usage()}", file=sys.stderr)
         return 2
