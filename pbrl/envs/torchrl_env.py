@@ -3,7 +3,8 @@ factory ``make_env(cfg)`` that builds it (optionally with the RewardWeightTransf
 
 Keys of a step (TorchRL conventions, batch = ``[num_envs]``):
   observations: ``rgb`` uint8 [H, W, 3] · ``depth`` float [H, W, 1] · ``state`` float [S] ·
-  ``goal`` int64 (ObjectNav) · ``sub_rewards`` float [K] · ``task_reward`` float [1] ·
+  ``goal`` int64 (ObjectNav) · ``pose`` float [4] (x, y in metres, heading rad, camera horizon
+  deg down; for maps and logs, not a policy input) · ``sub_rewards`` float [K] · ``task_reward`` float [1] ·
   ``success`` float [1] and the task's episode metrics (valid where ``done``);
   ``reward`` float [1] (task reward + uniform-weighted sub-rewards until a RewardWeightTransform
   overwrites it) · ``done`` / ``terminated`` / ``truncated`` bool [1]; action: ``action`` int64.
@@ -48,6 +49,7 @@ class NavigationTorchRLEnv(EnvBase):
             obs["state"] = Unbounded(shape=(n, env.state_dim()), dtype=torch.float32, device=self.device)
         if "goal" in env.single_observation_space.spaces:
             obs["goal"] = Categorical(len(env.target_categories), shape=(n,), dtype=torch.int64, device=self.device)
+        obs["pose"] = Unbounded(shape=(n, 4), dtype=torch.float32, device=self.device)
         obs["sub_rewards"] = Unbounded(shape=(n, k), dtype=torch.float32, device=self.device)
         obs["task_reward"] = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
         for m in self.metric_keys:
@@ -64,6 +66,9 @@ class NavigationTorchRLEnv(EnvBase):
     def _observation_td(self, obs: dict, info: dict) -> dict:
         n = self.env.num_envs
         out = {k: v.to(self.device) for k, v in obs.items()}
+        e = self.env
+        out["pose"] = torch.cat([e.pos.reshape(n, 2).float(), e.heading().reshape(n, 1), e.horizon.reshape(n, 1).float()],
+                                dim=-1).to(self.device)
         out["sub_rewards"] = info["sub_rewards"].to(self.device, torch.float32).reshape(n, -1)
         out["task_reward"] = info["task_reward"].to(self.device, torch.float32).reshape(n, 1)
         for m in self.metric_keys:
