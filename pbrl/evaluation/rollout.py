@@ -1,0 +1,192 @@
+"""Batched evaluation episodes: a policy under one fixed reward-weight vector ``w`` on fixed seeds.
+
+Every weight configuration of a table (or a sweep, a Pareto sample, a path picture) runs the same
+episode seeds, so its rows are comparable: batch ``b`` is reset with seed ``seed + b`` (a seeded reset
+rebuilds the house drawn from that seed, the start pose and the goal), and holds ``num_envs``
+episodes (ManiSkill's GPU backend; on the CPU backend ``num_envs`` is 1, so episode ``e`` has seed
+``seed + e``). The episode loop is TorchRL's ``env.rollout``; ``w`` is a
+:class:`~pbrl.envs.reward_weights.RewardWeightTransform` in ``fixed`` mode appended to the env.
+
+Policies are TensorDict callables: a ``PromptableActorCritic`` policy operator (argmax or sampled
+actions), TorchRL's ``RandomPolicy``, or :class:`ScriptedPolicy` (the privileged greedy agent).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_type
+
+from pbrl.envs.reward_weights import RewardWeightTransform
+from pbrl.envs.scripted import GreedyGeodesicAgent
+from pbrl.envs.tasks.navigation import HouseNavigationEnv
+from pbrl.envs.torchrl_env import NavigationTorchRLEnv
+
+__all__ = ["EpisodeResult", "EpisodeRunner", "ScriptedPolicy", "RandomPolicy", "navigation_env", "with_fixed_weights"]
+
+
+@dataclass
+class EpisodeResult:
+    """One finished episode: summed sub-rewards, task return, end-of-episode metrics."""
+
+    seed: int  # reset seed of the batch the episode ran in
+    index: int  # env index inside that batch
+    reward_weights: list[float]
+    sub_rewards: dict[str, float]  # Σ_t r_k,t per objective
+    task_reward: float  # Σ_t task reward
+    metrics: dict[str, float]  # the env's metric keys at the last step
+    steps: int
+    house: dict | None = None  # {"preset", "seed"} where the env can tell
+    goal: str | None = None
+    trajectory: TensorDictBase | None = field(default=None, repr=False)  # [T] steps of env.rollout
+
+    def to_json(self) -> dict:
+        """Everything but the trajectory, as JSON-ready values."""
+        return {"seed": self.seed, "index": self.index, "reward_weights": self.reward_weights,
+                "sub_rewards": self.sub_rewards, "task_reward": self.task_reward, "metrics": self.metrics,
+                "steps": self.steps, "house": self.house, "goal": self.goal}
+
+
+def navigation_env(env: EnvBase) -> HouseNavigationEnv | None:
+    """The ManiSkill task under a (transformed) TorchRL env, or ``None`` (e.g. inside ``ParallelEnv`` workers)."""
+    base = _base(env)
+    return base.env if isinstance(base, NavigationTorchRLEnv) else None
+
+
+def with_fixed_weights(env: EnvBase, weights: Sequence[float] | torch.Tensor) -> TransformedEnv:
+    """``env`` with ``w`` fixed for every episode (observation ``reward_weights``, scalar ``reward``).
+
+    ``env`` must not carry a RewardWeightTransform of its own (``make_env(reward_weights={"mode": "none"})``);
+    the inner transforms (``InitTracker``, recurrent primer) are kept as they are, not cloned.
+    """
+    w = torch.as_tensor(weights, dtype=torch.float32)
+    return TransformedEnv(env, RewardWeightTransform("fixed", w, num_objectives=int(w.shape[-1])), auto_unwrap=False)
+
+
+class ScriptedPolicy:
+    """:class:`~pbrl.envs.scripted.GreedyGeodesicAgent` as a TensorDict policy (writes ``action``).
+
+    It reads the task's tensors (an oracle): the env must be in this process, not a ParallelEnv worker.
+    """
+
+    def __init__(self, env: EnvBase, random_prob: float = 0.0):
+        nav = navigation_env(env)
+        if nav is None:
+            raise ValueError("the scripted policy needs the navigation task in this process (not a ParallelEnv)")
+        self.agent = GreedyGeodesicAgent(nav, random_prob=random_prob)
+
+    def reseed(self, seed: int) -> None:
+        self.agent.gen.manual_seed(int(seed))
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        return td.set("action", self.agent.act().to(td.device).reshape(td.batch_size))
+
+
+class EpisodeRunner:
+    """Run ``policy`` in ``env`` for N episodes on fixed seeds under a given fixed ``w``.
+
+    Args:
+        env: the TorchRL env without reward weights (what the policy needs besides: ``InitTracker``
+            and the recurrent primer for the actor-critic).
+        policy: a TensorDict callable; one with ``reseed(seed)`` is reseeded per batch. Sampled
+            actions and ``RandomPolicy`` draw from torch's RNG, which is seeded per batch (forked, so
+            the caller's RNG is untouched): the same seed gives the same episodes.
+        objectives: names of the K sub-rewards (``env.objectives`` of the task).
+        deterministic: argmax actions (TorchRL ``ExplorationType.DETERMINISTIC``) or sampled ones.
+        keep_trajectory: keep each episode's steps (``pose``, ``rgb``, ``action``, ``next`` …) on its result.
+        on_episode: called with every finished :class:`EpisodeResult` (with its trajectory), e.g. a recorder.
+    """
+
+    def __init__(self, env: EnvBase, policy: Callable[[TensorDictBase], TensorDictBase], objectives: Sequence[str],
+                 *, metric_keys: Sequence[str] | None = None, deterministic: bool = True, keep_trajectory: bool = False,
+                 on_episode: Callable[[EpisodeResult], None] | None = None):
+        self.env = env
+        self.policy = policy
+        self.objectives = tuple(objectives)
+        self.nav = navigation_env(env)
+        if metric_keys is None:
+            if self.nav is None:
+                raise ValueError("pass metric_keys: they cannot be read from this env")
+            metric_keys = _base(env).metric_keys
+        self.metric_keys = tuple(metric_keys)
+        self.deterministic = deterministic
+        self.keep_trajectory = keep_trajectory or on_episode is not None
+        self.on_episode = on_episode
+        self.max_steps = self.nav.max_episode_steps if self.nav is not None else None
+
+    @property
+    def batch_size(self) -> int:
+        return max(1, self.env.batch_size.numel())
+
+    def run(self, weights: Sequence[float] | torch.Tensor, episodes: int, seed: int = 0, progress=None,
+            max_steps: int | None = None) -> list[EpisodeResult]:
+        """``episodes`` results under ``w = weights``; ``progress``: a tqdm bar to advance per episode."""
+        if episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {episodes}")
+        w = torch.as_tensor(weights, dtype=torch.float32)
+        if w.shape != (len(self.objectives),):
+            raise ValueError(f"reward weights must have K={len(self.objectives)} entries ({', '.join(self.objectives)}), "
+                             f"got shape {tuple(w.shape)}")
+        horizon = max_steps or self.max_steps
+        if horizon is None:
+            raise ValueError("pass max_steps: the episode length cannot be read from this env")
+        env = with_fixed_weights(self.env, w)
+        results: list[EpisodeResult] = []
+        batch = 0
+        while len(results) < episodes:
+            for r in self._run_batch(env, seed + batch, horizon + 1)[: episodes - len(results)]:
+                results.append(r)
+                if self.on_episode is not None:
+                    self.on_episode(r)
+                if not self.keep_trajectory:
+                    r.trajectory = None
+                if progress is not None:
+                    progress.update(1)
+            batch += 1
+        return results
+
+    def _run_batch(self, env: EnvBase, seed: int, horizon: int) -> list[EpisodeResult]:
+        exploration = ExplorationType.DETERMINISTIC if self.deterministic else ExplorationType.RANDOM
+        with torch.random.fork_rng(devices=[]), set_exploration_type(exploration), torch.no_grad():
+            torch.manual_seed(seed)
+            if hasattr(self.policy, "reseed"):
+                self.policy.reseed(seed)
+            env.set_seed(seed)
+            td = env.rollout(horizon, self.policy, break_when_any_done=False, break_when_all_done=True)
+        td = td.reshape(self.batch_size, -1)  # [B, T] whatever the env's batch shape
+        done = td["next", "done"].reshape(self.batch_size, -1)
+        if not done.any(-1).all():
+            raise RuntimeError(f"an episode of seed {seed} did not end within {horizon} steps")
+        ends = done.float().argmax(-1)  # first done per env; later steps belong to the next episode
+        out = []
+        for b, end in enumerate(ends.tolist()):
+            steps = td[b, : end + 1]
+            nxt = steps["next"]
+            out.append(EpisodeResult(
+                seed=seed, index=b, reward_weights=[round(float(x), 6) for x in steps[0]["reward_weights"]],
+                sub_rewards={k: float(v) for k, v in zip(self.objectives, nxt["sub_rewards"].sum(0).tolist())},
+                task_reward=float(nxt["task_reward"].sum()),
+                metrics={m: float(nxt[m][-1]) for m in self.metric_keys},
+                steps=end + 1, house=self._house(b), goal=self._goal(steps, b), trajectory=steps))
+        return out
+
+    def _house(self, b: int) -> dict | None:
+        if self.nav is None or not self.nav.houses:
+            return None
+        h = self.nav.houses[b]
+        return {"preset": h.preset, "seed": int(h.seed)}
+
+    def _goal(self, steps: TensorDictBase, b: int) -> str | None:
+        if self.nav is None or "goal" not in steps.keys():
+            return None
+        return self.nav.target_categories[int(steps[0]["goal"])]
+
+
+def _base(env: EnvBase) -> EnvBase:
+    while isinstance(env, TransformedEnv):
+        env = env.base_env
+    return env
