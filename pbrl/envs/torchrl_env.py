@@ -129,7 +129,7 @@ def _task_id(env) -> str:
 
 ENV_KEYS = {"task", "num_envs", "obs_mode", "resolution", "max_steps", "house", "objectives", "reward_weights",
             "sim_backend", "mirror_probability", "randomize_materials", "visibility_distance",
-            "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance", "seed"}
+            "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance", "seed", "env_id"}
 
 
 def make_env(cfg) -> EnvBase:
@@ -151,8 +151,10 @@ def make_env(cfg) -> EnvBase:
     if unknown:
         raise ValueError(f"unknown env config key(s) {sorted(unknown)}; known: {sorted(ENV_KEYS)}")
     task = c.get("task", "objectnav")
+    if task == "mo_gym":
+        return _make_mo_gym_env(c)
     if task not in TASK_IDS:
-        raise ValueError(f"unknown task {task!r}; known tasks: {sorted(TASK_IDS)}")
+        raise ValueError(f"unknown task {task!r}; known tasks: {sorted([*TASK_IDS, 'mo_gym'])}")
     house = dict(c.get("house") or {})
     bad = set(house) - {"preset", "split", "source", "change_every", "seeds"}
     if bad:
@@ -179,3 +181,25 @@ def make_env(cfg) -> EnvBase:
         env = TransformedEnv(env, RewardWeightTransform(mode=rw.get("mode", "dirichlet"), weights=rw.get("weights"),
                                                         seed=rw.get("seed"), num_objectives=len(base.OBJECTIVES)))
     return env
+
+
+def _make_mo_gym_env(c: dict) -> EnvBase:
+    """``task: mo_gym, env_id: <MO-Gymnasium id>``: a standard MORL benchmark with the same transform, so
+    the weight-conditioned trainer can be checked off our houses (vector reward → ``sub_rewards``)."""
+    from torchrl.envs import TransformedEnv
+    from torchrl.envs.libs.gym import MOGymEnv
+
+    from pbrl.envs.reward_weights import RewardWeightTransform
+
+    if not c.get("env_id"):
+        raise ValueError("task 'mo_gym' needs env_id (an MO-Gymnasium id such as 'minecart-v0')")
+    try:
+        import mo_gymnasium  # noqa: F401
+    except ImportError as e:
+        raise ImportError("task 'mo_gym' needs MO-Gymnasium: pip install mo-gymnasium") from e
+    env = MOGymEnv(env_name=c["env_id"])
+    if c.get("seed") is not None:
+        env.set_seed(int(c["seed"]))
+    rw = dict(c.get("reward_weights") or {"mode": "dirichlet"})
+    return TransformedEnv(env, RewardWeightTransform.for_mo_gymnasium(mode=rw.get("mode", "dirichlet"),
+                                                                      weights=rw.get("weights"), seed=rw.get("seed")))

@@ -23,6 +23,7 @@ from pbrl.modules.simplex import check_reward_weights
 __all__ = [
     "CodebookWeightEncoder",
     "LookupWeightEncoder",
+    "NoWeightEncoder",
     "RawWeightEncoder",
     "WEIGHT_ENCODERS",
     "make_weight_encoder",
@@ -115,11 +116,24 @@ class RawWeightEncoder(_WeightEncoder):
         return self._checked(weights)
 
 
+class NoWeightEncoder(_WeightEncoder):
+    """``w [..., K]`` → an empty embedding ``[..., 0]``: the policy ignores ``w`` (the single-objective
+    EmbCLIP and Prioritized EmbCLIP baselines, which are trained on one fixed reward)."""
+
+    def __init__(self, num_objectives: int, validate: bool = True):
+        super().__init__(num_objectives, validate)
+        self.out_features = 0
+
+    def forward(self, weights: torch.Tensor) -> torch.Tensor:
+        return self._checked(weights)[..., :0]
+
+
 #: Weight encoders by the name a model config uses.
 WEIGHT_ENCODERS: dict[str, type[_WeightEncoder]] = {
     "codebook": CodebookWeightEncoder,
     "lookup": LookupWeightEncoder,
     "raw": RawWeightEncoder,
+    "none": NoWeightEncoder,
 }
 
 

@@ -1,0 +1,10 @@
+# @package _global_
+# Small CNN on 64x64 RGB (CPU); otherwise the paper's architecture.
+model:
+  visual_encoder:
+    name: small_cnn
+  weight_encoder:
+    name: codebook       # codebook | lookup | raw
+env:
+  obs_mode: rgb
+  resolution: 64

@@ -1,0 +1,74 @@
+"""The training config as the loop reads it: resolved to plain dicts, checked, baselines applied."""
+
+from __future__ import annotations
+
+import copy
+
+ALGO_KEYS = {"lr", "lr_schedule", "clip_epsilon", "value_coef", "clip_value", "entropy_coef", "epochs", "minibatches",
+             "max_grad_norm", "gamma", "lmbda", "normalize_advantage", "rollout_length", "rollout_schedule"}
+BASELINES = ("promptable", "embclip", "prioritized")
+
+
+def to_plain(cfg) -> dict:
+    """A DictConfig (or dict) as plain nested dicts with interpolations resolved, without Hydra's node."""
+    from omegaconf import DictConfig, OmegaConf
+
+    c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else copy.deepcopy(dict(cfg))
+    c.pop("hydra", None)
+    return c
+
+
+def check_train_config(c: dict) -> None:
+    """Errors that name the bad entry, before anything is built or written."""
+    a = c["algo"]
+    unknown = set(a) - ALGO_KEYS
+    if unknown:
+        raise ValueError(f"unknown algo key(s) {sorted(unknown)}; known: {sorted(ALGO_KEYS)}")
+    for k in ("lr", "clip_epsilon", "gamma", "lmbda", "max_grad_norm"):
+        if not float(a[k]) > 0:
+            raise ValueError(f"algo.{k} must be > 0, got {a[k]}")
+    for k in ("epochs", "minibatches", "rollout_length"):
+        if int(a[k]) < 1:
+            raise ValueError(f"algo.{k} must be >= 1, got {a[k]}")
+    if a["lr_schedule"] not in ("constant", "linear"):
+        raise ValueError(f"algo.lr_schedule must be 'constant' or 'linear', got {a['lr_schedule']!r}")
+    for frames, length in a["rollout_schedule"]:
+        if int(length) % int(a["rollout_length"]):
+            raise ValueError(f"algo.rollout_schedule length {length} is not a multiple of rollout_length {a['rollout_length']}")
+    col = c["collector"]
+    if int(col["num_workers"]) < 1 or int(col["total_frames"]) < 1:
+        raise ValueError(f"collector.num_workers and collector.total_frames must be >= 1, got {col}")
+    n_envs = int(col["num_workers"]) * int(c["env"].get("num_envs", 1))
+    if n_envs % int(a["minibatches"]):
+        raise ValueError(f"algo.minibatches={a['minibatches']} must divide the number of envs ({n_envs}): "
+                         "minibatches split whole sequences along the env dimension")
+    if c["baseline"]["name"] not in BASELINES:
+        raise ValueError(f"unknown baseline {c['baseline']['name']!r}; known: {BASELINES}")
+    if c["device"] not in ("auto", "cpu", "cuda") and not str(c["device"]).startswith("cuda:"):
+        raise ValueError(f"device must be auto, cpu or cuda[:i], got {c['device']!r}")
+
+
+def spiked_weights(k: int, objective: int, nu: float) -> list[float]:
+    """The prioritised weight vector: objective ``objective`` ``nu`` times each other one, summing to 1."""
+    if not 0 <= objective < k:
+        raise ValueError(f"objective index {objective} out of range for K={k}")
+    if not nu > 0:
+        raise ValueError(f"nu must be > 0, got {nu}")
+    raw = [float(nu) if i == objective else 1.0 for i in range(k)]
+    return [x / sum(raw) for x in raw]
+
+
+def apply_baseline(c: dict, num_objectives: int) -> dict:
+    """EmbCLIP: fixed uniform w, no weight input. Prioritized EmbCLIP: fixed spiked w, no weight input."""
+    name = c["baseline"]["name"]
+    if name == "promptable":
+        return c
+    k = num_objectives
+    if name == "embclip":
+        w = [1.0 / k] * k
+    else:
+        w = spiked_weights(k, int(c["baseline"]["objective"]), float(c.get("nu", 4)))
+    c["env"]["reward_weights"] = {"mode": "fixed", "weights": w}
+    c["model"].setdefault("weight_encoder", {})
+    c["model"]["weight_encoder"] = {"name": "none"}
+    return c

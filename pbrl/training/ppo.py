@@ -1,0 +1,276 @@
+"""Multi-objective PPO (paper Sec. 3.2): one recurrent policy trained over random reward weights.
+
+Each episode draws ``w`` on the simplex (``RewardWeightTransform``); the policy sees ``w`` and is
+trained on the scalar reward ``w·sub_rewards + task_reward``, so that at test time the person's
+``w`` prompts its behaviour. The loop reads top to bottom:
+
+1. config → run dir, seeds, (resume) checkpoint;
+2. the actor-critic (from the env's specs) and TorchRL's ``ClipPPOLoss`` + ``GAE``;
+3. a TorchRL ``Collector`` over a ``ParallelEnv`` of env processes (or one batched GPU env);
+4. per update: collect ``[envs, T]`` sequences → GAE → epochs × minibatches of the clipped PPO loss
+   with the GRU in recurrent mode → all-reduce gradients across ranks (DD-PPO) → clip → Adam step;
+5. log per-objective returns and metrics, checkpoint every N frames and at exit.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import signal
+import time
+import warnings
+from collections import deque
+from pathlib import Path
+
+import torch
+from torchrl.collectors import Collector
+from torchrl.envs import ParallelEnv
+from torchrl.modules import set_recurrent_mode
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from pbrl.envs.torchrl_env import make_env
+from pbrl.modules.actor_critic import make_actor_critic
+from pbrl.training.checkpoint import (LAST, CheckpointError, check_compatible, load_checkpoint, save_checkpoint,
+                                      set_rng_state)
+from pbrl.training.config import apply_baseline, check_train_config, to_plain
+from pbrl.training.distributed import DistributedContext
+from pbrl.training.env_factory import make_policy_env, objective_names
+from pbrl.training.run_logger import RunLogger
+
+
+def train(cfg) -> dict:
+    """Train from a composed config (see ``pbrl/configs/train.yaml``); returns a summary dict."""
+    c = to_plain(cfg)
+    check_train_config(c)
+    a, col = c["algo"], c["collector"]
+    device = torch.device("cuda" if (c["device"] == "auto" and torch.cuda.is_available()) else
+                          ("cpu" if c["device"] == "auto" else c["device"]))
+    ctx = DistributedContext.from_environment(device)
+    if device.type == "cuda" and ctx.enabled:
+        device = torch.device("cuda", ctx.local_rank)
+    run_dir = Path(c["run_dir"])
+    ckpt_path = run_dir / "checkpoints" / LAST
+
+    # -- 1. resume or start fresh (an existing checkpoint is never overwritten without resume=true)
+    state = None
+    if ckpt_path.exists():
+        if not c["resume"]:
+            raise SystemExit(f"pbrl train: {run_dir} already holds a checkpoint; pass resume=true to continue it, "
+                             "or choose another name/run_dir")
+        state = load_checkpoint(ckpt_path)
+    counters = dict(state["counters"]) if state else {"frames": 0, "updates": 0, "episodes": 0}
+    torch.manual_seed(int(c["seed"]) + 1000 * ctx.rank + counters["updates"])
+
+    # -- 2. model and loss (sizes from the env's specs; baselines fix w and drop the weight input)
+    probe = make_env({**c["env"], "num_envs": 1})
+    objectives = objective_names(probe)
+    c = apply_baseline(c, len(objectives))
+    model = make_actor_critic(c["model"], probe.observation_spec, probe.action_spec)
+    probe.close()
+    if state:
+        check_compatible(state, model, task=c["env"]["task"])
+        model.load_state_dict(state["model"])
+    model.to(device)
+    ctx.broadcast_parameters(model)
+    policy, value = model.get_policy_operator(), model.get_value_operator()
+    loss_module = ClipPPOLoss(policy, value, clip_epsilon=a["clip_epsilon"], entropy_coeff=a["entropy_coef"],
+                              critic_coeff=a["value_coef"], loss_critic_type="l2", clip_value=bool(a["clip_value"]),
+                              normalize_advantage=bool(a["normalize_advantage"]))
+    gae = GAE(gamma=a["gamma"], lmbda=a["lmbda"], value_network=value, shifted=True)
+    params = [p for p in model.parameters() if p.requires_grad]
+    optim = torch.optim.Adam(params, lr=a["lr"])
+    if state:
+        if state["optimizer"] is not None:
+            optim.load_state_dict(state["optimizer"])
+        if state.get("rng") and ctx.world_size == state["extra"].get("world_size", 1):
+            set_rng_state(state["rng"])
+
+    # -- 3. collector: T steps from every env per batch, as [envs, T] sequences
+    n_workers = int(col["num_workers"])
+    env_fn = functools.partial(make_policy_env, c["env"], model.recurrent_state_primer())
+    env = ParallelEnv(n_workers, env_fn, mp_start_method="spawn") if n_workers > 1 else env_fn()
+    n_envs = n_workers * int(c["env"].get("num_envs", 1))
+    base_len = int(a["rollout_length"])
+    collector = Collector(env, policy, frames_per_batch=n_envs * base_len, total_frames=-1, device=device)
+    collector.set_seed(int(c["seed"]) + 7919 * ctx.rank + counters["frames"])
+    batches = iter(collector)
+
+    total = int(col["total_frames"])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if ctx.is_main:
+        (run_dir / "config.json").write_text(json.dumps(c, indent=1, default=str))
+    logger = RunLogger(run_dir, c, total_frames=total, start_frames=counters["frames"], enabled=ctx.is_main,
+                       use_wandb=c["logging"]["wandb"], wandb_project=c["logging"]["wandb_project"],
+                       jsonl=c["logging"]["jsonl"], progress=c["logging"]["progress"])
+    window = EpisodeWindow(objectives, int(c["logging"]["episode_window"]), n_envs)
+
+    def checkpoint() -> Path | None:
+        if not ctx.is_main:
+            return None
+        return save_checkpoint(ckpt_path, model=model, optimizer=optim, counters=counters, config=c,
+                               extra={"world_size": ctx.world_size, "objectives": objectives})
+
+    previous_sigterm = _raise_on_sigterm()
+    interrupted = False
+    last_saved = counters["frames"]
+    try:
+        # -- 4. the loop
+        while counters["frames"] < total:
+            t0 = time.perf_counter()
+            m = rollout_length(counters["frames"], base_len, a["rollout_schedule"]) // base_len
+            data = torch.cat([next(batches).reshape(n_envs, base_len) for _ in range(m)], dim=-1)
+            t_collect = time.perf_counter() - t0
+            window.add(data)
+
+            if a["lr_schedule"] == "linear":
+                for group in optim.param_groups:
+                    group["lr"] = a["lr"] * max(0.0, 1.0 - counters["frames"] / total)
+            losses = []
+            with set_recurrent_mode(True):
+                with torch.no_grad():
+                    gae(data)
+                for _ in range(int(a["epochs"])):
+                    for idx in torch.randperm(n_envs, device=data.device).chunk(int(a["minibatches"])):
+                        out = loss_module(data[idx])
+                        loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                        optim.zero_grad(set_to_none=True)
+                        loss.backward()
+                        ctx.average_gradients(params)
+                        grad_norm = torch.nn.utils.clip_grad_norm_(params, a["max_grad_norm"])
+                        optim.step()
+                        losses.append(torch.stack([out["loss_objective"], out["loss_critic"], out["loss_entropy"],
+                                                   out["entropy"], grad_norm]).detach())
+            collector.update_policy_weights_()
+
+            new_frames = int(ctx.sum(data.numel()))
+            counters["frames"] += new_frames
+            counters["updates"] += 1
+            counters["episodes"] = window.episodes_total + state_episodes(state)
+            dt = time.perf_counter() - t0
+            lv = torch.stack(losses).mean(0).tolist()
+            metrics = {"perf/fps": new_frames / dt, "perf/collect_fraction": t_collect / dt,
+                       "loss/objective": lv[0], "loss/critic": lv[1], "loss/entropy": lv[2], "train/entropy": lv[3],
+                       "train/grad_norm": lv[4], "train/lr": optim.param_groups[0]["lr"],
+                       "train/rollout_length": m * base_len, **window.summary()}
+            logger.log(counters["frames"], metrics, new_frames)
+            if counters["frames"] - last_saved >= int(c["checkpoint"]["every_frames"]):
+                checkpoint()
+                last_saved = counters["frames"]
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        _restore_sigterm(previous_sigterm)
+        saved = checkpoint() if (c["checkpoint"]["at_exit"] and counters["updates"] > 0) else None
+        collector.shutdown()
+        logger.close()
+
+    # -- 5. summary (ranks must hold identical parameters: check it, DD-PPO's invariant)
+    checksum = float(sum(p.detach().double().sum() for p in model.parameters()).item())
+    checksums = ctx.gather_floats(checksum)
+    ctx.close()
+    summary = {"run_dir": str(run_dir), "checkpoint": str(saved or ckpt_path), "interrupted": interrupted,
+               **counters, "objectives": objectives, "world_size": ctx.world_size, "rank_param_checksums": checksums,
+               "last": window.summary()}
+    if ctx.is_main:
+        (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    if interrupted:
+        raise KeyboardInterrupt(f"training interrupted; checkpoint saved at {saved}")
+    return summary
+
+
+def rollout_length(frames: int, base: int, schedule: list) -> int:
+    """Steps per env per update at ``frames`` (paper preset: 32 → 64 after 10M → 128 after 20M)."""
+    length = base
+    for threshold, value in sorted(schedule):
+        if frames >= float(threshold):
+            length = int(value)
+    return length
+
+
+def state_episodes(state: dict | None) -> int:
+    return int(state["counters"].get("episodes", 0)) if state else 0
+
+
+class EpisodeWindow:
+    """Per-episode sums of the K sub-rewards, returns and end-of-episode metrics over the last episodes.
+
+    Episodes span collector batches, so the running sums carry over; the loop is over time steps of
+    a batch (vectorised over envs). Also logs, per objective, the correlation between ``w_k`` and the
+    episode's sub-return ``k`` across episodes: positive when the policy responds to its prompt.
+    """
+
+    METRICS = ("success", "spl", "distance_to_goal", "plopl", "distance_to_furthest", "episode_length", "collisions")
+
+    def __init__(self, objectives: list[str], size: int, n_envs: int):
+        self.objectives = objectives
+        self.sub = torch.zeros(n_envs, len(objectives))
+        self.ret = torch.zeros(n_envs)
+        self.rows: deque = deque(maxlen=size)
+        self.episodes_total = 0
+
+    def add(self, data) -> None:
+        nxt = data["next"]
+        done = nxt["done"].reshape(data.shape).cpu()
+        sub = nxt["sub_rewards"].reshape(*data.shape, -1).float().cpu()
+        rew = nxt["reward"].reshape(data.shape).float().cpu()
+        w = data["reward_weights"].reshape(*data.shape, -1).float().cpu()
+        metrics = {m: nxt[m].reshape(data.shape).float().cpu() for m in self.METRICS if m in nxt.keys()}
+        for t in range(data.shape[1]):
+            self.sub += sub[:, t]
+            self.ret += rew[:, t]
+            ended = done[:, t].nonzero().flatten()
+            for i in ended.tolist():
+                self.rows.append({"w": w[i, t], "sub": self.sub[i].clone(), "return": float(self.ret[i]),
+                                  **{m: float(v[i, t]) for m, v in metrics.items()}})
+            self.sub[ended] = 0
+            self.ret[ended] = 0
+            self.episodes_total += len(ended)
+
+    def summary(self) -> dict:
+        if not self.rows:
+            return {}
+        rows = list(self.rows)
+        out = {"train/episodes": self.episodes_total, "train/return": sum(r["return"] for r in rows) / len(rows)}
+        for m in self.METRICS:
+            if m in rows[0]:
+                out[f"train/{m}"] = sum(r[m] for r in rows) / len(rows)
+        sub = torch.stack([r["sub"] for r in rows])
+        w = torch.stack([r["w"] for r in rows])
+        for k, name in enumerate(self.objectives):
+            out[f"sub_return/{name}"] = float(sub[:, k].mean())
+            if len(rows) >= 8:
+                corr = _pearson(w[:, k], sub[:, k])
+                if not math.isnan(corr):
+                    out[f"respond/{name}"] = corr
+        return out
+
+
+def _pearson(x: torch.Tensor, y: torch.Tensor) -> float:
+    x, y = x - x.mean(), y - y.mean()
+    denom = float(x.norm() * y.norm())
+    return float((x * y).sum()) / denom if denom > 1e-12 else float("nan")
+
+
+def _raise_on_sigterm():
+    """SIGTERM (a scheduler stopping the job) ends training like Ctrl-C: checkpoint, then exit."""
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt("SIGTERM")
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread
+        warnings.warn("not in the main thread: SIGTERM will not checkpoint", stacklevel=2)
+        return signal.getsignal(signal.SIGTERM)
+
+
+__all__ = ["CheckpointError", "EpisodeWindow", "rollout_length", "train"]
+
+
+def _restore_sigterm(previous) -> None:
+    try:
+        signal.signal(signal.SIGTERM, previous)
+    except ValueError:
+        pass
