@@ -1,0 +1,414 @@
+"""Read pbrl episode datasets (MCAP files written by :class:`~pbrl.data.mcap_writer.EpisodeRecorder`).
+
+:class:`EpisodeDataset` streams one or many files (or a directory of them) and yields episodes
+lazily, one ``[T]`` TensorDict at a time in the keys of a TorchRL rollout, so a data set of
+thousands of episodes is never held in memory. :meth:`EpisodeDataset.summaries` is the cheap path
+for the preference learners: it reads only the per-episode summary records (summed sub-rewards,
+reward weights, metrics) that lie between chunks, and decompresses and decodes nothing else.
+
+Files are read sequentially record by record, so a file whose writer was killed (no summary
+section, a chunk cut in half) reads up to its last complete chunk; the reader then warns with
+:class:`TruncatedFileWarning`, naming the file, the byte offset and the episode it stopped at.
+A file that is not MCAP, not a pbrl dataset, or of another task / K than asked for raises
+:class:`DatasetFormatError` / :class:`DatasetMismatchError`.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import struct
+import warnings
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from mcap.exceptions import EndOfFile
+from mcap.records import Channel, Chunk, Message, Metadata
+from mcap.stream_reader import StreamReader, breakup_chunk
+from tensordict import TensorDict
+from torch.utils.data import IterableDataset
+
+from pbrl.data import mcap_layout as L
+
+__all__ = ["EpisodeDataset", "DatasetFormatError", "DatasetMismatchError", "TruncatedFileWarning", "DatasetInfo",
+           "read_dataset_info"]
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class DatasetFormatError(ValueError):
+    """The file is not MCAP, or not a pbrl episode dataset, or of an unsupported format version."""
+
+
+class DatasetMismatchError(ValueError):
+    """The file records another task / number of objectives / objectives than requested."""
+
+
+class TruncatedFileWarning(UserWarning):
+    """A file ended mid-record (its writer was killed): read up to its last complete chunk."""
+
+
+@dataclass
+class DatasetInfo:
+    """The file-level ``pbrl.dataset`` record."""
+
+    path: Path
+    task: str
+    objectives: list[str]
+    actions: list[str]
+    format_version: int
+    extra: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def num_objectives(self) -> int:
+        return len(self.objectives)
+
+    @classmethod
+    def from_record(cls, path: Path, data: dict[str, str]) -> "DatasetInfo":
+        if data.get("format") != L.FORMAT:
+            raise DatasetFormatError(f"{path}: its '{L.DATASET_RECORD}' record has format {data.get('format')!r}, "
+                                     f"expected {L.FORMAT!r}")
+        version = int(data.get("format_version", "0"))
+        if version > L.FORMAT_VERSION:
+            raise DatasetFormatError(f"{path}: format version {version} is newer than this reader "
+                                     f"(reads up to {L.FORMAT_VERSION}); update pbrl")
+        known = {"format", "format_version", "task", "objectives", "actions", "num_objectives"}
+        return cls(path, data["task"], json.loads(data["objectives"]), json.loads(data["actions"]), version,
+                   {k: v for k, v in data.items() if k not in known})
+
+
+def read_dataset_info(path: str | Path) -> DatasetInfo:
+    """The task, objectives and format of one file (reads only its first records)."""
+    for kind, value in _Records(Path(path), decode_chunks=False):
+        if kind == "info":
+            return value
+    raise DatasetFormatError(f"{path}: no '{L.DATASET_RECORD}' record (truncated before it, or not a pbrl dataset)")
+
+
+class _Records:
+    """Iterate a file's records in file order as (kind, value): ``("info", DatasetInfo)``,
+    ``("message", (topic, bytes))`` when ``decode_chunks``, ``("episode", dict)`` for summary records;
+    on a cut-off file, stop and keep ``truncated_at`` / ``size``."""
+
+    def __init__(self, path: Path, decode_chunks: bool):
+        self.path, self.decode_chunks = path, decode_chunks
+        self.truncated_at: int | None = None
+        self.size = 0
+        self.error = ""
+
+    def __iter__(self) -> Iterator[tuple[str, object]]:
+        path = self.path
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such file")
+        self.size = os.path.getsize(path)
+        with open(path, "rb") as f:
+            magic = f.read(len(MCAP_MAGIC))
+            if magic != MCAP_MAGIC:
+                raise DatasetFormatError(f"{path} is not an MCAP file (it starts with {magic!r}, "
+                                         f"MCAP files start with {MCAP_MAGIC!r})")
+            f.seek(0)
+            topics: dict[int, str] = {}
+            info_seen = False
+            good = len(MCAP_MAGIC)
+            records = StreamReader(f, emit_chunks=True).records
+            while True:
+                try:
+                    record = next(records)
+                except StopIteration:
+                    return
+                except Exception as e:  # noqa: BLE001 - any failure past the magic is a cut-off or damaged tail
+                    self.truncated_at, self.error = good, _describe(e)
+                    return
+                if isinstance(record, Metadata):
+                    if record.name == L.DATASET_RECORD:
+                        info_seen = True
+                        yield "info", DatasetInfo.from_record(path, record.metadata)
+                    elif record.name == L.EPISODE_RECORD:
+                        yield "episode", {"summary": json.loads(record.metadata["summary"]),
+                                          "metadata": json.loads(record.metadata.get("metadata", "{}"))}
+                elif isinstance(record, Chunk) and self.decode_chunks:
+                    if not info_seen:
+                        raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
+                                                 f"(no '{L.DATASET_RECORD}' metadata record before its data)")
+                    try:
+                        inner = breakup_chunk(record, validate_crc=True)
+                    except Exception as e:  # noqa: BLE001 - a damaged chunk ends the readable part
+                        self.truncated_at, self.error = good, f"damaged chunk: {_describe(e)}"
+                        return
+                    for r in inner:
+                        if isinstance(r, Channel):
+                            topics[r.id] = r.topic
+                        elif isinstance(r, Message):
+                            yield "message", (topics.get(r.channel_id), r.data)
+                elif isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                good = f.tell()
+
+
+def _describe(e: Exception) -> str:
+    if isinstance(e, (EndOfFile, struct.error)):
+        return "the file ends inside a record"
+    return f"{type(e).__name__}: {e}"
+
+
+def _quaternion_yaw(q) -> float:
+    return 2.0 * math.atan2(q.z, q.w)
+
+
+def _quaternion_pitch(q) -> float:
+    return 2.0 * math.atan2(q.y, q.w)
+
+
+def decode_image(data: bytes) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+
+
+def _log_prob(v) -> float:
+    return -math.inf if v is None else float(v)
+
+
+class _EpisodeBuilder:
+    """Collects one episode's messages (in file order) and turns them into a rollout TensorDict."""
+
+    def __init__(self, start: dict, info: DatasetInfo, decode_images: bool):
+        self.start, self.info, self.decode_images = start, info, decode_images
+        self.images: list[bytes] = []
+        self.poses: list[list[float]] = []
+        self.horizons: list[float] = []
+        self.weights: list[tuple[int, list[float]]] = []
+        self.actions: list[int] = []
+        self.log_probs: list[list[float] | None] = []
+        self.action_log_prob: list[float] = []
+        self.sub_rewards: list[list[float]] = []
+        self.task_reward: list[float] = []
+        self.reward: list[float | None] = []
+
+    @property
+    def steps(self) -> int:
+        return len(self.actions)
+
+    def add(self, topic: str, data: bytes) -> None:
+        names = self.info.objectives
+        if topic == L.IMAGE_TOPIC:
+            from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+
+            self.images.append(CompressedImage.FromString(data).data if self.decode_images else b"")
+        elif topic == L.POSE_TOPIC:
+            p = PoseInFrame.FromString(data).pose
+            self.poses.append([p.position.x, p.position.y, _quaternion_yaw(p.orientation)])
+        elif topic == L.TF_TOPIC:
+            tf = FrameTransform.FromString(data)
+            if tf.child_frame_id == L.CAMERA_FRAME:
+                self.horizons.append(math.degrees(_quaternion_pitch(tf.rotation)))
+        elif topic == L.ACTION_TOPIC:
+            self.actions.append(int(json.loads(data)["action"]))
+        elif topic == L.LOG_PROBS_TOPIC:
+            m = json.loads(data)
+            self.log_probs.append(None if m["log_probs"] is None else [_log_prob(m["log_probs"][a]) for a in self.info.actions])
+            self.action_log_prob.append(_log_prob(m["action_log_prob"]))
+        elif topic == L.SUB_REWARDS_TOPIC:
+            m = json.loads(data)["sub_rewards"]
+            self.sub_rewards.append([m[n] for n in names])
+        elif topic == L.TASK_REWARD_TOPIC:
+            m = json.loads(data)
+            self.task_reward.append(m["task_reward"])
+            self.reward.append(m["reward"])
+        elif topic == L.REWARD_WEIGHTS_TOPIC:
+            m = json.loads(data)
+            self.weights.append((int(m["step"]), [m["reward_weights"][n] for n in names]))
+
+    def build(self, end: dict, file_index: int) -> TensorDict:
+        t = self.steps
+        where = f"{self.info.path} episode {end['episode']}"
+        for name, got, want in (("poses", len(self.poses), t + 1), ("sub_rewards", len(self.sub_rewards), t),
+                                ("task rewards", len(self.task_reward), t), ("camera transforms", len(self.horizons), t + 1)):
+            if got != want:
+                raise DatasetFormatError(f"{where}: {got} {name} for {t} steps (expected {want}); the file is damaged")
+        if t != end["length"]:
+            raise DatasetFormatError(f"{where}: {t} actions but the episode end says length {end['length']}")
+        pose = torch.tensor([p + [h] for p, h in zip(self.poses, self.horizons)], dtype=torch.float32)
+        w = torch.empty(t, len(self.info.objectives), dtype=torch.float32)
+        for i, (step, values) in enumerate(self.weights):
+            until = self.weights[i + 1][0] if i + 1 < len(self.weights) else t
+            w[step:until] = torch.tensor(values, dtype=torch.float32)
+        false = torch.zeros(t, 1, dtype=torch.bool)
+        done = false.clone()
+        done[-1] = True
+        nxt = {"pose": pose[1:], "reward_weights": w.clone(),
+               "sub_rewards": torch.tensor(self.sub_rewards, dtype=torch.float32),
+               "task_reward": torch.tensor(self.task_reward, dtype=torch.float32)[:, None],
+               "done": done, "terminated": done & bool(end["terminated"]), "truncated": done & bool(end["truncated"])}
+        if all(r is not None for r in self.reward):
+            nxt["reward"] = torch.tensor(self.reward, dtype=torch.float32)[:, None]
+        for k, v in end["metrics"].items():  # valid where done, as in the env
+            m = torch.zeros(t, 1)
+            m[-1] = v
+            nxt[k] = m
+        td = {"pose": pose[:-1], "reward_weights": w, "action": torch.tensor(self.actions, dtype=torch.int64),
+              "done": false, "terminated": false.clone(), "truncated": false.clone()}
+        if self.start.get("goal") is not None:
+            td["goal"] = torch.full((t,), int(self.start["goal"]), dtype=torch.int64)
+            nxt["goal"] = td["goal"].clone()
+        if self.action_log_prob:
+            td["action_log_prob"] = torch.tensor(self.action_log_prob, dtype=torch.float32)
+            if all(lp is not None for lp in self.log_probs):
+                td["logits"] = torch.tensor(self.log_probs, dtype=torch.float32)
+        if self.images and self.decode_images:
+            frames = torch.from_numpy(np.stack([decode_image(b) for b in self.images]))
+            td["rgb"], nxt["rgb"] = frames[:t], frames[1:]
+        out = TensorDict({**td, "next": TensorDict(nxt, batch_size=[t])}, batch_size=[t])
+        out.set_non_tensor("episode_info", {"file": str(self.info.path), "file_index": file_index,
+                                            "episode": end["episode"], "task": self.start["task"],
+                                            "target": self.start.get("target"), "house": self.start.get("house"),
+                                            "metadata": self.start.get("metadata", {}), "summary": end})
+        return out
+
+
+def _summary_td(s: dict, names: list[str], file_index: int) -> TensorDict:
+    """One episode's summary record as a ``[]`` TensorDict (float64 sums, float32 weights)."""
+    return TensorDict({
+        "sub_rewards": torch.tensor([s["sub_rewards"][n] for n in names], dtype=torch.float64),
+        "reward_weights": torch.tensor([s["reward_weights"][n] for n in names], dtype=torch.float32),
+        "task_return": torch.tensor(s["task_return"], dtype=torch.float64),
+        "return": torch.tensor(math.nan if s.get("return") is None else s["return"], dtype=torch.float64),
+        "length": torch.tensor(s["length"], dtype=torch.int64),
+        "terminated": torch.tensor(bool(s["terminated"])), "truncated": torch.tensor(bool(s["truncated"])),
+        "metrics": TensorDict({k: torch.tensor(v, dtype=torch.float64) for k, v in s["metrics"].items()}, []),
+        "episode": torch.tensor(s["episode"], dtype=torch.int64), "file_index": torch.tensor(file_index),
+    }, batch_size=[])
+
+
+class EpisodeDataset(IterableDataset):
+    """Episodes of one or more pbrl MCAP files, read lazily.
+
+    Args:
+        paths: a file, a directory (its ``*.mcap`` files, sorted), or a list of those.
+        task / num_objectives / objectives: what the data must be; a file recording something else
+            raises :class:`DatasetMismatchError`. Unset, the first file decides and the others must agree.
+        decode_images: decode the camera frames into ``rgb`` (set ``False`` to skip images entirely).
+
+    Iterating yields ``[T]`` TensorDicts with the keys of ``env.rollout`` (``rgb``, ``pose``,
+    ``goal``, ``reward_weights``, ``action``, ``logits`` (= log π of all 6 actions),
+    ``action_log_prob``, ``("next", "sub_rewards" | "task_reward" | "reward" | metrics | done flags |
+    "rgb" | "pose")``) and the non-tensor ``episode_info`` (file, episode index, house, target,
+    policy/checkpoint metadata, summary).
+    """
+
+    def __init__(self, paths: str | Path | Iterable[str | Path], *, task: str | None = None,
+                 num_objectives: int | None = None, objectives: list[str] | None = None, decode_images: bool = True):
+        super().__init__()
+        self.files = _expand(paths)
+        self.task, self.decode_images = task, decode_images
+        self.objectives = list(objectives) if objectives is not None else None
+        self.num_objectives = len(self.objectives) if self.objectives is not None else num_objectives
+        if objectives is not None and num_objectives is not None and len(objectives) != num_objectives:
+            raise ValueError(f"objectives {objectives} do not have num_objectives={num_objectives} entries")
+
+    # ------------------------------------------------------------------ checks
+    def _check(self, info: DatasetInfo) -> None:
+        want = {"task": self.task, "K": self.num_objectives, "objectives": self.objectives}
+        got = {"task": info.task, "K": info.num_objectives, "objectives": info.objectives}
+        for key in ("task", "K", "objectives"):
+            if want[key] is not None and want[key] != got[key]:
+                raise DatasetMismatchError(f"{info.path} records {key} = {got[key]!r} (task {info.task}, "
+                                           f"objectives {info.objectives}) but {key} = {want[key]!r} was requested")
+        if self.task is None:  # the first file decides for the rest
+            self.task, self.num_objectives, self.objectives = info.task, info.num_objectives, info.objectives
+
+    @staticmethod
+    def _warn_truncated(records: _Records, complete: int, partial: str) -> None:
+        if records.truncated_at is not None:
+            warnings.warn(f"{records.path} is truncated or damaged after byte {records.truncated_at} of {records.size} "
+                          f"({records.error}); read {complete} complete episode(s){partial}",
+                          TruncatedFileWarning, stacklevel=3)
+
+    # ------------------------------------------------------------------ full episodes
+    def __iter__(self) -> Iterator[TensorDict]:
+        for file_index, path in enumerate(self.files):
+            records = _Records(path, decode_chunks=True)
+            info, current, complete = None, None, 0
+            for kind, value in records:
+                if kind == "info":
+                    info = value
+                    self._check(info)
+                elif kind == "message":
+                    topic, data = value
+                    if topic == L.EPISODE_START_TOPIC:
+                        current = _EpisodeBuilder(json.loads(data), info, self.decode_images)
+                    elif topic == L.EPISODE_END_TOPIC:
+                        if current is None:
+                            raise DatasetFormatError(f"{path}: an episode end without its start; the file is damaged")
+                        episode = current.build(json.loads(data), file_index)
+                        current, complete = None, complete + 1
+                        yield episode
+                    elif current is not None:
+                        current.add(topic, data)
+            if info is None and records.truncated_at is None:
+                raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
+                                         f"(no '{L.DATASET_RECORD}' metadata record)")
+            partial = (f"; dropped the incomplete episode {current.start['episode']} ({current.steps} step(s) "
+                       "recorded)") if current is not None else ""
+            self._warn_truncated(records, complete, partial)
+
+    # ------------------------------------------------------------------ summaries only
+    def summaries(self, with_info: bool = False) -> Iterator[TensorDict]:
+        """Per-episode ``[]`` TensorDicts: summed ``sub_rewards`` [K] (float64), ``reward_weights``,
+        ``task_return``, ``return``, ``length``, ``terminated``/``truncated``, ``metrics``,
+        ``episode`` and ``file_index``; with ``with_info`` also the non-tensor ``episode_info``.
+        Reads only the summary records between chunks: no decompression, no image decoding."""
+        for file_index, path in enumerate(self.files):
+            records = _Records(path, decode_chunks=False)
+            names, complete = None, 0
+            for kind, value in records:
+                if kind == "info":
+                    self._check(value)
+                    names = value.objectives
+                elif kind == "episode":
+                    if names is None:
+                        raise DatasetFormatError(f"{path}: episode record before the '{L.DATASET_RECORD}' record")
+                    td = _summary_td(value["summary"], names, file_index)
+                    if with_info:
+                        s = value["summary"]
+                        td.set_non_tensor("episode_info", {"file": str(path), "episode": s["episode"], "task": s["task"],
+                                                           "target": s.get("target"), "house": s.get("house"),
+                                                           "metadata": value["metadata"]})
+                    complete += 1
+                    yield td
+            if names is None and records.truncated_at is None:
+                raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
+                                         f"(no '{L.DATASET_RECORD}' metadata record)")
+            self._warn_truncated(records, complete, "")
+
+    def summary_table(self) -> TensorDict:
+        """All episodes' summaries stacked into one ``[N]`` TensorDict (``sub_rewards`` is ``[N, K]``)."""
+        rows = list(self.summaries())
+        if not rows:
+            raise ValueError(f"no complete episodes in {[str(f) for f in self.files]}")
+        return torch.stack(rows)
+
+
+def _expand(paths) -> list[Path]:
+    items = [paths] if isinstance(paths, (str, Path)) else list(paths)
+    files: list[Path] = []
+    for p in map(Path, items):
+        if p.is_dir():
+            found = sorted(p.glob("*.mcap"))
+            if not found:
+                raise FileNotFoundError(f"{p}: directory holds no *.mcap files")
+            files.extend(found)
+        elif p.is_file():
+            files.append(p)
+        else:
+            raise FileNotFoundError(f"{p}: no such file or directory")
+    if not files:
+        raise ValueError("no dataset files given")
+    return files
