@@ -11,6 +11,8 @@ import sys
 COMMANDS = {
     "demo": ("demo", "pbrl.evaluation.house_tour:render_house_tour"),
     "render-house": ("render_house", "pbrl.evaluation.house_tour:render_house_tour"),
+    "serve": ("serve", "pbrl.serve.app:serve"),
+    "eval": ("eval", "pbrl.evaluation.evaluate:run_eval"),
 }
 
 #: command -> "module:function" taking the raw argument list (Hydra apps with their own ``-m``/``--cfg``).

@@ -1,0 +1,45 @@
+# pbrl eval: the paper's K+1 prioritisation table (uniform w, and each objective prioritised nu x the
+# others) over fixed validation seeds; writes table.md, table.csv, episodes.jsonl (+ plots) to out_dir.
+#   pbrl eval checkpoint=runs/x/last.pt episodes=50
+#   pbrl eval policy=scripted task=fleenav episodes=5 env.house.preset=small plots=[sweep,pareto,paths]
+defaults:
+  - task: null           # task=objectnav | task=fleenav (as pbrl train); unset = the checkpoints' task (objectnav without one)
+  - _self_
+
+policy: ours             # ours (needs checkpoint) | random | scripted | untrained (random-init network)
+checkpoint: null         # path, or a list of paths (one K+1 block each)
+baselines:
+  embclip: null          # EmbCLIP checkpoint: one row, under its training weights
+  prioritized: []        # Prioritized EmbCLIP: one checkpoint per objective
+episodes: 20             # per weight configuration; the same seeds for every row
+seed: 0                  # batch b is reset with seed + b (CPU: one episode per batch)
+nu: auto                 # auto = the paper's: 4 ObjectNav, 3 FleeNav, 10 RoboTHOR preset
+deterministic: false     # true: argmax actions; false: sampled (seeded per batch)
+random_prob: 0.1         # policy=scripted: chance of a random move/turn
+model: {}                # policy=untrained: model config for make_actor_critic
+env:                     # evaluation episodes; a checkpoint keeps its own resolution / obs_mode
+  resolution: 64
+  obs_mode: rgb
+  max_steps: 500
+  num_envs: 1            # >1 needs ManiSkill's GPU backend
+  house:
+    preset: null         # null = the checkpoint's (procthor without one); procthor | robothor | small
+    split: val
+out_dir: outputs/eval
+plots: []                # any of: sweep, pareto, paths (for the first method)
+sweep:                   # Fig. 4a: one objective's weight from low to high, the others equal
+  objectives: all        # all, or a list of objective names
+  low: 0.2
+  high: 0.9
+  points: 8
+  episodes: null         # null = episodes
+pareto:                  # Supp. Fig. 7-8: the K+1 table weights + samples drawn from Dirichlet(1)
+  pairs: auto            # auto = the paper's pairs, or [[time_efficiency, house_exploration], ...]
+  samples: 20
+  seed: 0
+  episodes: null
+paths:                   # Fig. 4b: one episode under uniform and each objective prioritised nu x
+  nu: 10
+  seed: null             # null = seed
+  video: true
+  video_format: mp4      # mp4 | gif

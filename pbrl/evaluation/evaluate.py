@@ -1,0 +1,245 @@
+"""``pbrl eval``: the paper's K+1 prioritisation table for one or more policies, and its plots.
+
+Every method runs the same episode seeds of the validation split under each of its weight
+configurations (:mod:`pbrl.evaluation.rollout`); rows are averaged and the table is built by
+:mod:`pbrl.evaluation.table`. Methods:
+
+* ours — ``checkpoint=PATH`` (a list gives one K+1 block per checkpoint), or without a checkpoint
+  ``policy=random`` (TorchRL's ``RandomPolicy``), ``policy=scripted`` (the privileged greedy agent) or
+  ``policy=untrained`` (a randomly initialised actor-critic): K+1 rows.
+* ``baselines.embclip=PATH``: EmbCLIP, one row, under its own training weights (it has no weight input).
+* ``baselines.prioritized=[PATH, ...]``: Prioritized EmbCLIP, one checkpoint per objective, one row each.
+
+``plots=[sweep,pareto,paths]`` adds the figures of :mod:`pbrl.evaluation.plots` for the first method.
+Writes ``table.md``, ``table.csv`` and ``episodes.jsonl`` (one line per episode) to ``out_dir``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from tqdm import tqdm
+
+from pbrl.evaluation.rollout import EpisodeRunner, RandomPolicy, ScriptedPolicy, navigation_env
+from pbrl.evaluation.table import EvalTable, TableRow, build_table, default_nu, prioritized_weights, row_from_episodes
+
+POLICIES = ("ours", "random", "scripted", "untrained")
+PLOTS = ("sweep", "pareto", "paths")
+
+
+@dataclass
+class Method:
+    """A policy in its env, and the weight configurations (rows) it is evaluated under."""
+
+    name: str
+    runner: EpisodeRunner
+    rows: list[tuple[str | None, list[float]]]
+    checkpoint: dict | None = None  # {"path", "sha256", "step"} of a loaded checkpoint
+    extra_envs: list = field(default_factory=list)  # per-row envs (Prioritized EmbCLIP: one per checkpoint)
+    row_runners: list[EpisodeRunner] | None = None
+
+    def runner_for(self, i: int) -> EpisodeRunner:
+        return self.row_runners[i] if self.row_runners is not None else self.runner
+
+    def close(self) -> None:
+        for r in self.row_runners or [self.runner]:
+            r.env.close(raise_if_closed=False)
+
+
+# ----------------------------------------------------------------------------- config
+def _plain(cfg) -> dict:
+    from omegaconf import DictConfig, OmegaConf
+
+    return OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+
+
+def _as_list(x) -> list:
+    if x is None:
+        return []
+    return list(x) if isinstance(x, (list, tuple)) else [x]
+
+
+def load_checkpoint_policy(path: str, task: str | None):
+    """``load_policy(path)``, with a clear error for a missing file or a policy of another task."""
+    from pbrl.training.checkpoint import load_policy
+
+    if not Path(path).exists():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    bundle = load_policy(path)
+    if task is not None and bundle.task != task:
+        raise ValueError(f"checkpoint {path} is a {bundle.task} policy (objectives {', '.join(bundle.objectives)}), "
+                         f"but this evaluation is task={task}; pass task={bundle.task} or a {task} checkpoint")
+    return bundle
+
+
+def _env_overrides(c: dict) -> dict:
+    """What evaluation changes in a checkpoint's env config: the houses, episode length, batch; no w."""
+    e = c["env"]
+    return {"house": {k: v for k, v in e["house"].items() if v is not None}, "max_steps": int(e["max_steps"]),
+            "num_envs": int(e["num_envs"]), "reward_weights": {"mode": "none"}, "seed": None}
+
+
+def _own_weights(bundle, k: int) -> list[float]:
+    """The fixed weights a baseline was trained with (uniform when its config does not fix them)."""
+    rw = bundle.config.get("env", {}).get("reward_weights") or {}
+    if rw.get("mode") == "fixed" and rw.get("weights") is not None:
+        return [float(x) for x in rw["weights"]]
+    return [1.0 / k] * k
+
+
+def check_eval_config(c: dict) -> None:
+    """Errors naming the bad entry, before anything is run or written."""
+    if c["policy"] not in POLICIES:
+        raise ValueError(f"unknown policy {c['policy']!r}; choose one of {', '.join(POLICIES)}")
+    if c["policy"] == "ours" and not _as_list(c["checkpoint"]):
+        raise ValueError("policy=ours needs checkpoint=PATH (or run policy=random|scripted|untrained without one)")
+    if c["policy"] != "ours" and _as_list(c["checkpoint"]):
+        raise ValueError(f"policy={c['policy']} runs without a checkpoint; drop checkpoint= or use policy=ours")
+    if int(c["episodes"]) < 1:
+        raise ValueError(f"episodes must be >= 1, got {c['episodes']}")
+    if c["nu"] != "auto":
+        prioritized_weights(["x"], c["nu"])  # validates ν
+    bad = [p for p in _as_list(c["plots"]) if p not in PLOTS]
+    if bad:
+        raise ValueError(f"unknown plot(s) {bad}; choose from {', '.join(PLOTS)}")
+
+
+# ----------------------------------------------------------------------------- methods
+def build_methods(c: dict) -> tuple[str, tuple[str, ...], float, list[Method]]:
+    """Load checkpoints, build envs and runners; returns (task, objectives, ν, methods)."""
+    from pbrl.envs.torchrl_env import make_env
+
+    task = c["env"].get("task")
+    ours = [load_checkpoint_policy(p, task) for p in _as_list(c["checkpoint"])]
+    task = task or (ours[0].task if ours else "objectnav")
+    embclip = load_checkpoint_policy(c["baselines"]["embclip"], task) if c["baselines"]["embclip"] else None
+    prioritized = [load_checkpoint_policy(p, task) for p in _as_list(c["baselines"]["prioritized"])]
+    for b in ours[1:] + ([embclip] if embclip else []) + prioritized:
+        if b.task != task:
+            raise ValueError(f"checkpoint {b.path} is a {b.task} policy but {ours[0].path if ours else 'this table'} is {task}")
+
+    env_cfg = {k: v for k, v in c["env"].items() if v is not None}  # no checkpoint: the eval env as configured
+    env_cfg.update(task=task, reward_weights={"mode": "none"}, house=_env_overrides(c)["house"])
+    first = (ours + ([embclip] if embclip else []) + prioritized)[:1]
+    preset = env_cfg["house"].get("preset") or (first[0].config["env"].get("house", {}).get("preset") if first else None)
+    nu = default_nu(task, preset) if c["nu"] == "auto" else float(c["nu"])
+    deterministic = bool(c["deterministic"])
+    methods: list[Method] = []
+    try:
+        if ours:
+            for b in ours:
+                env = b.make_env(**_env_overrides(c))
+                objectives = tuple(b.objectives)
+                name = "Promptable Behaviors" if len(ours) == 1 else f"Promptable Behaviors ({Path(b.path).stem})"
+                runner = EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, deterministic=deterministic)
+                methods.append(Method(name, runner, prioritized_weights(objectives, nu),
+                                      {"path": b.path, "sha256": b.sha256, "step": b.step}))
+        else:
+            env = make_env(env_cfg)
+            objectives = tuple(navigation_env(env).OBJECTIVES)
+            policy: Any
+            if c["policy"] == "random":
+                policy = RandomPolicy(env.action_spec)
+            elif c["policy"] == "scripted":
+                policy = ScriptedPolicy(env, float(c["random_prob"]))
+            else:
+                env, policy = _untrained_policy(env, c.get("model") or {})
+            runner = EpisodeRunner(env, policy, objectives, deterministic=deterministic)
+            methods.append(Method(c["policy"], runner, prioritized_weights(objectives, nu)))
+        k = len(objectives)
+        if embclip is not None:
+            env = embclip.make_env(**_env_overrides(c))
+            runner = EpisodeRunner(env, embclip.actor_critic.get_policy_operator(), objectives, deterministic=deterministic)
+            methods.append(Method("EmbCLIP", runner, [(None, _own_weights(embclip, k))],
+                                  {"path": embclip.path, "sha256": embclip.sha256, "step": embclip.step}))
+        if prioritized:
+            methods.append(_prioritized_method(prioritized, objectives, nu, c, deterministic))
+    except BaseException:
+        for m in methods:
+            m.close()
+        raise
+    return task, objectives, nu, methods
+
+
+def _untrained_policy(env, model_cfg: dict):
+    from torchrl.envs import Compose, InitTracker, TransformedEnv
+
+    from pbrl.evaluation.rollout import with_fixed_weights
+    from pbrl.modules.actor_critic import make_actor_critic
+
+    spec = with_fixed_weights(env, [1.0 / len(navigation_env(env).OBJECTIVES)] * len(navigation_env(env).OBJECTIVES))
+    ac = make_actor_critic(model_cfg, spec.observation_spec, env.action_spec).eval()
+    env = TransformedEnv(env, Compose(InitTracker(), ac.recurrent_state_primer()))
+    return env, ac.get_policy_operator()
+
+
+def _prioritized_method(bundles, objectives, nu, c, deterministic) -> Method:
+    """Prioritized EmbCLIP: checkpoint i prioritises objective i (its config's ``baseline.objective`` when set)."""
+    if len(bundles) != len(objectives):
+        raise ValueError(f"baselines.prioritized needs one checkpoint per objective ({len(objectives)}: "
+                         f"{', '.join(objectives)}), got {len(bundles)}")
+    order = []
+    for i, b in enumerate(bundles):
+        j = (b.config.get("baseline") or {}).get("objective", i)
+        order.append(int(j))
+    if sorted(order) != list(range(len(objectives))):
+        raise ValueError(f"baselines.prioritized: the checkpoints prioritise objectives {order}; need each of "
+                         f"0..{len(objectives) - 1} once")
+    runners, rows, ckpts = [], [], []
+    spiked = dict(prioritized_weights(objectives, nu)[1:])
+    for i, b in sorted(zip(order, bundles), key=lambda t: t[0]):
+        env = b.make_env(**_env_overrides(c))
+        runners.append(EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, deterministic=deterministic))
+        rows.append((objectives[i], _own_weights(b, len(objectives)) if b.config.get("baseline") else spiked[objectives[i]]))
+        ckpts.append({"path": b.path, "sha256": b.sha256, "step": b.step})
+    return Method("Prioritized EmbCLIP", runners[0], rows, {"checkpoints": ckpts}, row_runners=runners)
+
+
+# ----------------------------------------------------------------------------- running
+def evaluate_methods(methods: list[Method], episodes: int, seed: int, out_dir: Path) -> list[tuple[TableRow, list]]:
+    """Run every row of every method; each episode is appended to ``episodes.jsonl`` as it finishes."""
+    total = sum(len(m.rows) for m in methods) * episodes
+    out: list[tuple[TableRow, list]] = []
+    with open(out_dir / "episodes.jsonl", "w") as log, tqdm(total=total, desc="eval", unit="episode") as bar:
+        for m in methods:
+            for i, (prio, w) in enumerate(m.rows):
+                bar.set_postfix_str(f"{m.name} · {prio or 'uniform'}")
+                results = m.runner_for(i).run(w, episodes, seed=seed, progress=bar)
+                for r in results:
+                    log.write(json.dumps({"method": m.name, "prioritized": prio, **r.to_json()}) + "\n")
+                log.flush()
+                out.append((row_from_episodes(m.name, prio, results, reward_weights=w), results))
+    return out
+
+
+def run_eval(cfg) -> dict:
+    """``pbrl eval``: validate, build, run, write table.md / table.csv / episodes.jsonl (+ plots)."""
+    from pbrl.evaluation import plots as P
+
+    c = _plain(cfg)
+    check_eval_config(c)
+    task, objectives, nu, methods = build_methods(c)
+    try:
+        P.check_plot_config(c, objectives)
+        out_dir = Path(c["out_dir"])
+        out_dir.mkdir(parents=True, exist_ok=True)
+        rows = evaluate_methods(methods, int(c["episodes"]), int(c["seed"]), out_dir)
+        table: EvalTable = build_table([r for r, _ in rows], task, objectives, nu=nu)
+        files = {"table_md": out_dir / "table.md", "table_csv": out_dir / "table.csv",
+                 "episodes": out_dir / "episodes.jsonl"}
+        files["table_md"].write_text(table.to_markdown())
+        files["table_csv"].write_text(table.to_csv())
+        print(table.to_markdown())
+        for name in _as_list(c["plots"]):
+            files.update(P.PLOT_RUNNERS[name](methods[0], objectives, c, out_dir))
+    finally:
+        for m in methods:
+            m.close()
+    return {"task": task, "nu": nu, "episodes": int(c["episodes"]),
+            "promptability": {m: f"{s}/{n}" for m, (s, n) in table.promptability.items()},
+            "checkpoints": [m.checkpoint for m in methods if m.checkpoint],
+            "files": {k: str(v) for k, v in files.items()}}
