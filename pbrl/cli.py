@@ -13,6 +13,7 @@ COMMANDS = {
     "render-house": ("render_house", "pbrl.evaluation.house_tour:render_house_tour"),
     "serve": ("serve", "pbrl.serve.app:serve"),
     "eval": ("eval", "pbrl.evaluation.evaluate:run_eval"),
+    "record": ("record", "pbrl.data.record:run_record"),
 }
 
 #: command -> "module:function" taking the raw argument list (Hydra apps with their own ``-m``/``--cfg``).

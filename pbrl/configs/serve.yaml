@@ -1,0 +1,41 @@
+# pbrl serve: the web interface where a person teaches the robot their preferences
+# (docs/web_interface.md). `pbrl serve checkpoint=runs/x/checkpoint.pt port=8000 data_dir=outputs/serve`
+checkpoint: null         # training checkpoint; null = a randomly initialised policy (the page warns)
+host: 127.0.0.1          # bind address; only local by default
+port: 8000
+data_dir: outputs/serve  # every file the app reads or writes lies inside this folder
+log_level: warning
+env:                     # make_env keys; with a checkpoint they override its env config (task: the checkpoint's)
+  task: objectnav        # objectnav | fleenav (without a checkpoint)
+  resolution: 64         # low: rollouts run on the CPU
+  max_steps: 60          # short episodes for comparisons and behaviour views
+  house:
+    preset: small
+    split: train
+    seeds: [0]           # the houses episodes are drawn in (one house: the same map for every trajectory)
+  seed: 0
+model: {}                # model config of the randomly initialised policy (pbrl.modules.actor_critic defaults)
+demonstration:
+  max_steps: 200         # the person's episode length limit is env.max_steps; this is Adam's
+  num_starts: 5          # DemonstrationLearner starts (uniform + Dirichlet draws)
+compare:                 # Algorithm 1 (group comparisons)
+  group_size: 2          # M trajectories per group
+  num_queries: 10        # N: stop after N answers
+  active: true           # active queries (information gain) and early stopping
+  num_candidates: 3      # candidate group queries rolled out per active round
+  gap: 0.1               # Euclidean band between the two weight groups
+  stop_std: 0.05         # active: stop when every objective's posterior std <= this
+  min_information: 0.01  # active: stop when no candidate query tells more (nats)
+  alpha: 0.6667          # the alpha-rule threshold
+  delta: 0.05            # Theorem 1's error bound
+  num_particles: 1000    # SMC posterior particles
+  seed: 0
+language:
+  backend: offline       # offline (sentence embeddings, no server) | chat (OpenAI-compatible endpoint)
+  variant: cot           # plain | icl | cot | icl+cot
+  base_url: null         # chat: endpoint base URL (default $OPENAI_BASE_URL)
+  model: null            # chat: model name (default $OPENAI_MODEL)
+  api_key_env: OPENAI_API_KEY
+behaviour:
+  episodes: 2            # episodes shown under the inferred and under uniform weights
+  seed: 100              # first episode seed (the same episodes for both weight vectors)

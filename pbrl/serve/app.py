@@ -1,0 +1,385 @@
+"""``pbrl serve``: the FastAPI app of the web interface (paper Sec. 3.3 and 4.2, "Human Evaluation").
+
+Three ways for a person to say what they want – drive the robot (demonstration), compare groups
+of trajectories (Algorithm 1), or type an instruction (LanguageLearner) – then see the policy's
+behaviour under the inferred weights beside uniform weights, save the weights and the session,
+and reload a session later. The page (``static/``) is plain HTML/JS; it puts server data on the
+page through ``textContent`` only. Every request body is a pydantic model
+(:mod:`pbrl.serve.schemas`); every file path is resolved inside the data folder
+(:class:`pbrl.serve.data_folder.DataFolder`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import threading
+from pathlib import Path
+
+import numpy as np
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from pbrl.envs.tasks.navigation import ACTIONS
+from pbrl.preferences.estimate import WeightEstimate
+from pbrl.preferences.group import GroupComparisonLearner
+from pbrl.serve import schemas
+from pbrl.serve.comparison import AnswerError, ComparisonSession
+from pbrl.serve.data_folder import DataFolder, UnsafePathError
+from pbrl.serve.demonstration import DemonstrationDrive
+from pbrl.serve.jobs import JobBoard
+from pbrl.serve.media import map_extent, png_data_url, save_episode_gif, save_house_map
+from pbrl.serve.policy_runner import PolicyRunner, Trajectory, load_served_policy
+from pbrl.serve.recording import record_trajectories
+from pbrl.serve.session_file import SessionFileError, read_session, session_record
+
+STATIC = Path(__file__).resolve().parent / "static"
+RANDOM_POLICY_WARNING = ("No checkpoint: this is a randomly initialised policy. Its behaviour and the weights "
+                         "inferred from it mean nothing; use it only to try the flows. Start with "
+                         "`pbrl serve checkpoint=<path>` for a trained policy.")
+
+
+def estimate_view(est: WeightEstimate | None, objectives) -> dict | None:
+    if est is None:
+        return None
+    return {"objectives": list(objectives), "weights": est.weights.tolist(),
+            "std": None if est.std is None else est.std.tolist(), "method": est.method,
+            "num_queries": est.num_queries}
+
+
+class ServeState:
+    """Everything one running app holds: the policy, the data folder and the three flows' state."""
+
+    def __init__(self, cfg, runner: PolicyRunner | None = None):
+        self.cfg = cfg
+        self.folder = DataFolder(cfg.data_dir)
+        self.runner = runner or PolicyRunner(load_served_policy(cfg.checkpoint, cfg.env, cfg.model))
+        self.policy = self.runner.policy
+        self.jobs = JobBoard()
+        self.demo = DemonstrationDrive(self.runner)
+        self.demo_files: list[str] = []
+        self.comparison: ComparisonSession | None = None
+        self.instructions: list[dict] = []
+        self.estimates: dict[str, WeightEstimate] = {}
+        self.lock = threading.RLock()
+        self._language = None
+
+    # ------------------------------------------------------------------ media
+    def house_map(self, house) -> dict:
+        name = f"cache/maps/{house.preset}-{house.seed}.png"
+        path = self.folder.resolve(name)
+        if not path.exists():
+            save_house_map(house, path)
+        return {"url": f"/data/{name}", "extent": map_extent(house)}
+
+    def trajectory_view(self, t: Trajectory) -> dict:
+        key = hashlib.sha1(f"{np.round(t.weights, 6).tolist()}|{t.episode_seed}|{len(t.actions)}".encode()).hexdigest()[:16]
+        name = f"cache/rollouts/{key}.gif"
+        path = self.folder.resolve(name)
+        if not path.exists():
+            save_episode_gif(t.frames, path)
+        return {"gif": f"/data/{name}", "path": t.path.tolist(), "map": self.house_map(t.house),
+                "weights": t.weights.tolist(), "sub_rewards": dict(zip(self.policy.objectives, t.sub_rewards.tolist())),
+                "steps": int(len(t.actions)), "goal": t.goal, "episode_seed": t.episode_seed,
+                "metrics": t.info.get("metrics", {})}
+
+    # ------------------------------------------------------------------ learners
+    def group_learner(self) -> GroupComparisonLearner:
+        c = self.cfg.compare
+        return GroupComparisonLearner(alpha=float(c.alpha), delta=float(c.delta), estimator="posterior_mean",
+                                      num_particles=int(c.num_particles), seed=int(c.seed))
+
+    def new_comparison(self, group_size=None, num_queries=None, active=None) -> ComparisonSession:
+        c = self.cfg.compare
+        return ComparisonSession(self.runner, self.group_learner(),
+                                 group_size=int(group_size or c.group_size),
+                                 num_queries=int(num_queries or c.num_queries),
+                                 active=bool(c.active if active is None else active),
+                                 num_candidates=int(c.num_candidates), gap=float(c.gap), stop_std=float(c.stop_std),
+                                 min_information=float(c.min_information), seed=int(c.seed))
+
+    def language_learner(self):
+        if self._language is None:
+            from pbrl.preferences.language import LanguageLearner
+
+            c = self.cfg.language
+            if c.backend == "offline":
+                from pbrl.preferences.embedding_backend import EmbeddingBackend
+
+                backend = EmbeddingBackend()
+            elif c.backend == "chat":
+                from pbrl.preferences.chat_completions import ChatCompletionsBackend
+
+                backend = ChatCompletionsBackend(c.base_url, c.model, os.environ.get(c.api_key_env))
+            else:
+                raise ValueError(f"unknown language backend {c.backend!r}; choose 'offline' or 'chat'")
+            self._language = LanguageLearner(backend, task=self.policy.task, variant=c.variant)
+        return self._language
+
+    def comparison_view(self) -> dict:
+        s = self.comparison
+        if s is None:
+            return {"status": "idle"}
+        with s._lock:
+            shown = s.shown
+            view = {"status": s.status, "progress": vars(s.progress).copy(), "num_answers": len(s.data),
+                    "num_queries": s.num_queries, "group_size": s.group_size, "active": s.active,
+                    "stop_reason": s.stop_reason, "error": s.error,
+                    "answers": [{1: "left", 0: "right", -1: "cant_tell"}[int(y)] for y in s.data.labels],
+                    "estimate": estimate_view(s.estimate, self.policy.objectives), "history": list(s.estimates)}
+        view["query"] = None if shown is None else {
+            "index": shown.index, "information": shown.information,
+            "left": [self.trajectory_view(t) for t in shown.first],
+            "right": [self.trajectory_view(t) for t in shown.second]}
+        return view
+
+    def demo_view(self, v: dict) -> dict:
+        return {**{k: v[k] for k in ("path", "steps", "done", "sub_rewards", "goal", "episode_seed", "max_steps")},
+                "frame": png_data_url(v["frame"]), "map": self.house_map(v["house"])}
+
+
+def _error(status: int, message: str) -> JSONResponse:
+    return JSONResponse(status_code=status, content={"detail": message})
+
+
+def create_app(cfg, runner: PolicyRunner | None = None) -> FastAPI:
+    """The app for a composed serve config (``pbrl/configs/serve.yaml``)."""
+    state = ServeState(cfg, runner)
+    app = FastAPI(title="pbrl – Promptable Behaviors", docs_url=None, redoc_url=None)
+    app.state.pbrl = state
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError):
+        parts = []
+        for e in exc.errors():
+            where = ".".join(str(x) for x in e.get("loc", ()) if x != "body") or "body"
+            parts.append(f"{where}: {e.get('msg', 'invalid')}".replace("Value error, ", ""))
+        return _error(422, "invalid request – " + "; ".join(parts))
+
+    @app.exception_handler(UnsafePathError)
+    async def _unsafe(request: Request, exc: UnsafePathError):
+        return _error(400, str(exc))
+
+    @app.exception_handler(AnswerError)
+    async def _answer(request: Request, exc: AnswerError):
+        return _error(409, str(exc))
+
+    @app.exception_handler(SessionFileError)
+    async def _session(request: Request, exc: SessionFileError):
+        return _error(400, str(exc))
+
+    @app.exception_handler(FileNotFoundError)
+    async def _missing(request: Request, exc: FileNotFoundError):
+        return _error(404, str(exc))
+
+    @app.exception_handler(FileExistsError)
+    async def _exists(request: Request, exc: FileExistsError):
+        return _error(409, str(exc))
+
+    @app.exception_handler(ValueError)
+    async def _value(request: Request, exc: ValueError):
+        return _error(400, str(exc))
+
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+
+    @app.get("/")
+    def index():
+        return FileResponse(STATIC / "index.html")
+
+    @app.get("/data/{name:path}")
+    def data_file(name: str):
+        path = state.folder.resolve(name)
+        if not path.is_file():
+            raise FileNotFoundError(f"no file {name!r} in the data folder")
+        return FileResponse(path)
+
+    @app.get("/api/status")
+    def status():
+        p = state.policy
+        return {"task": p.task, "objectives": list(p.objectives), "actions": list(ACTIONS),
+                "randomly_initialised": p.randomly_initialised,
+                "warning": RANDOM_POLICY_WARNING if p.randomly_initialised else None,
+                "checkpoint": p.checkpoint, "sha256": p.sha256, "step": p.step,
+                "compare": {"group_size": int(cfg.compare.group_size), "num_queries": int(cfg.compare.num_queries),
+                            "active": bool(cfg.compare.active)},
+                "language_backend": str(cfg.language.backend), "data_dir": str(state.folder.root)}
+
+    # ---------------------------------------------------------------- demonstrate
+    @app.post("/api/demo/reset")
+    def demo_reset(body: schemas.DemoReset):
+        seed = body.seed if body.seed is not None else int(cfg.env.seed or 0) + len(state.demo_files)
+        return state.demo_view(state.demo.reset(seed))
+
+    @app.post("/api/demo/step")
+    def demo_step(body: schemas.DemoStep):
+        return state.demo_view(state.demo.step(body.action))
+
+    @app.post("/api/demo/finish")
+    def demo_finish():
+        episode = state.demo.episode()
+        trajectory = state.demo.trajectory()
+        with state.lock:
+            i = len(state.demo_files)
+            while state.folder.resolve(f"demonstrations/demo-{i:03d}.mcap").exists():
+                i += 1
+            name = f"demonstrations/demo-{i:03d}.mcap"
+            state.demo_files.append(name)
+        record_trajectories(state.folder.resolve(name), [trajectory], state.runner, "demonstration")
+
+        def infer(job):
+            from pbrl.preferences.demonstration import DemonstrationLearner
+
+            job.message = "fitting w to the demonstration (Eq. 1)"
+            learner = DemonstrationLearner(state.policy.actor_critic, num_starts=int(cfg.demonstration.num_starts),
+                                           max_steps=int(cfg.demonstration.max_steps),
+                                           objectives=state.policy.objectives)
+            est = learner.fit(episode)
+            state.estimates["demonstrate"] = est
+            job.advance(1)
+            return {"estimate": estimate_view(est, state.policy.objectives), "file": name}
+
+        job = state.jobs.start("demonstration", 1, infer)
+        return {"file": name, "job": job.view()}
+
+    # ---------------------------------------------------------------- compare
+    @app.post("/api/compare/start")
+    def compare_start(body: schemas.CompareStart):
+        with state.lock:
+            s = state.comparison
+            if s is not None and s.status == "generating":
+                raise AnswerError("a comparison query is being prepared; wait for it before starting again")
+            state.comparison = state.new_comparison(body.group_size, body.num_queries, body.active)
+            state.comparison.start()
+        return state.comparison_view()
+
+    @app.get("/api/compare/state")
+    def compare_state():
+        return state.comparison_view()
+
+    @app.post("/api/compare/answer")
+    def compare_answer(body: schemas.CompareAnswer):
+        s = state.comparison
+        if s is None:
+            raise AnswerError("no comparison session: press Start first")
+        est = s.answer(body.query, body.choice)
+        if est is not None:
+            state.estimates["compare"] = est
+        state.folder.write_json("sessions/autosave/labels.json", session_record(state), overwrite=True)
+        return state.comparison_view()
+
+    # ---------------------------------------------------------------- instruct
+    @app.post("/api/instruct")
+    def instruct(body: schemas.Instruction):
+        est = state.language_learner().fit(body.instruction)
+        reply = str(est.info.get("reply", ""))
+        rationale = reply.split("Answer:")[0].replace("Rationale:", "").strip()
+        state.estimates["instruct"] = est
+        entry = {"instruction": body.instruction, "weights": est.weights.tolist(), "rationale": rationale,
+                 "method": est.method}
+        state.instructions.append(entry)
+        return {**entry, "estimate": estimate_view(est, state.policy.objectives)}
+
+    # ---------------------------------------------------------------- behaviour
+    def weights_for(source: str, custom) -> np.ndarray:
+        if source == "custom":
+            if custom is None:
+                raise ValueError("source 'custom' needs weights")
+            w = np.asarray(custom, dtype=np.float64)
+            k = len(state.policy.objectives)
+            if w.shape != (k,) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+                raise ValueError(f"weights must be {k} non-negative finite numbers (not all 0), got {list(custom)}")
+            return w / w.sum()
+        if source not in state.estimates:
+            raise ValueError(f"no weights inferred from '{source}' yet: finish that flow first")
+        return state.estimates[source].weights
+
+    @app.post("/api/behaviour")
+    def behaviour(body: schemas.Behaviour):
+        w = weights_for(body.source, body.weights)
+        k = len(state.policy.objectives)
+        uniform = np.full(k, 1.0 / k)
+        n = int(body.episodes or cfg.behaviour.episodes)
+        seeds = [int(cfg.behaviour.seed) + i for i in range(n)]
+
+        def run(job):
+            out = {"objectives": list(state.policy.objectives), "inferred": [], "uniform": [],
+                   "weights": {"inferred": w.tolist(), "uniform": uniform.tolist()}}
+            for s in seeds:
+                for label, weights in (("inferred", w), ("uniform", uniform)):
+                    out[label].append(state.trajectory_view(state.runner.rollout(weights, s)))
+                    job.advance(1, f"{label} weights, episode seed {s}")
+            return out
+
+        return state.jobs.start("behaviour", 2 * n, run).view()
+
+    @app.get("/api/jobs/{job_id}")
+    def job(job_id: int):
+        try:
+            return state.jobs.get(job_id).view()
+        except KeyError as e:
+            raise HTTPException(404, str(e.args[0])) from None
+
+    # ---------------------------------------------------------------- save / load
+    @app.post("/api/save/weights")
+    def save_weights(body: schemas.SaveWeights):
+        if body.source not in state.estimates:
+            raise ValueError(f"no weights inferred from '{body.source}' yet: finish that flow first")
+        est = state.estimates[body.source]
+        record = {"task": state.policy.task, "source": body.source, "method": est.method,
+                  "weights": dict(zip(state.policy.objectives, est.weights.tolist())),
+                  "std": None if est.std is None else dict(zip(state.policy.objectives, est.std.tolist())),
+                  "num_queries": est.num_queries, "checkpoint_sha256": state.policy.sha256}
+        name = f"weights/{body.name}.json"
+        state.folder.write_json(name, record)
+        return {"file": name, "record": record}
+
+    @app.post("/api/save/session")
+    def save_session(body: schemas.SaveSession):
+        folder = f"sessions/{body.name}"
+        if state.folder.resolve(folder).exists():
+            raise FileExistsError(f"a session named {body.name!r} already exists; choose another name")
+        files = {}
+        trajectories = [] if state.comparison is None else state.comparison.answered_trajectories()
+        if trajectories:
+            files["trajectories"] = f"{folder}/comparisons.mcap"
+            record_trajectories(state.folder.resolve(files["trajectories"]), trajectories, state.runner, "comparison")
+        record = session_record(state, files)
+        files["labels"] = f"{folder}/labels.json"
+        state.folder.write_json(files["labels"], record)
+        return {"files": files}
+
+    @app.post("/api/load/session")
+    def load_session(body: schemas.LoadSession):
+        record = read_session(state.folder, body.path, state.policy)   # validated before anything changes
+        with state.lock:
+            s = state.comparison
+            if s is not None and s.status == "generating":
+                raise AnswerError("a comparison query is being prepared; wait for it before loading a session")
+            data = record["comparisons"]
+            state.comparison = state.new_comparison(group_size=data.group_size if len(data) else None,
+                                                    num_queries=record.get("num_queries"))
+            state.comparison.load(data)
+            if state.comparison.estimate is not None:
+                state.estimates["compare"] = state.comparison.estimate
+            state.instructions = list(record["instructions"])
+            state.demo_files = list(record["demonstrations"])
+        return {"loaded": body.path, "compare": state.comparison_view(), "instructions": state.instructions,
+                "demonstrations": state.demo_files}
+
+    return app
+
+
+def serve(cfg) -> dict:
+    """``pbrl serve``: start the app with uvicorn (127.0.0.1 unless ``host=`` is given)."""
+    import uvicorn
+
+    app = create_app(cfg)
+    state = app.state.pbrl
+    if state.policy.randomly_initialised:
+        print(f"pbrl serve: WARNING – {RANDOM_POLICY_WARNING}")
+    print(f"pbrl serve: http://{cfg.host}:{cfg.port}/  (data folder {state.folder.root})")
+    uvicorn.run(app, host=str(cfg.host), port=int(cfg.port), log_level=str(cfg.log_level))
+    state.runner.close()
+    return {"stopped": True, "data_dir": str(state.folder.root)}

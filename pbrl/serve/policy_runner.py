@@ -1,0 +1,180 @@
+"""The policy the web interface shows: loaded from a checkpoint, or randomly initialised.
+
+All simulation runs on one thread (SAPIEN scenes are used from the thread that built them):
+:meth:`PolicyRunner.call` queues a function for that thread and waits for it, so rollouts of the
+comparison flow and key presses of the demonstration flow interleave step by step instead of
+racing on the renderer. Two envs live on that thread: one for rollouts of the policy and one the
+person drives.
+"""
+
+from __future__ import annotations
+
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import Compose, InitTracker, TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+
+@dataclass
+class Trajectory:
+    """One rollout of the policy at fixed weights: what the page shows and the learners read."""
+
+    weights: np.ndarray            # (K,) reward weights the policy was conditioned on
+    episode_seed: int
+    frames: np.ndarray             # (T + 1, H, W, 3) uint8 agent-view frames
+    path: np.ndarray               # (T + 1, 2) x, y in metres
+    sub_rewards: np.ndarray        # (K,) summed over the episode, r(τ) of Sec. 3.3
+    actions: np.ndarray            # (T,)
+    episode: TensorDictBase        # the env.rollout TensorDict [1, T]
+    house: Any
+    goal: str | None = None
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class ServedPolicy:
+    """What ``pbrl serve`` runs: the actor-critic and how to build its env."""
+
+    actor_critic: Any
+    task: str
+    objectives: tuple[str, ...]
+    make_env: Callable[[], Any]
+    checkpoint: str | None = None
+    sha256: str | None = None
+    step: int | None = None
+
+    @property
+    def randomly_initialised(self) -> bool:
+        return self.checkpoint is None
+
+
+def env_overrides(env_cfg) -> dict:
+    """The serve config's env section as ``make_env`` keys (null entries dropped)."""
+    from omegaconf import OmegaConf
+
+    c = OmegaConf.to_container(env_cfg, resolve=True) if not isinstance(env_cfg, dict) else dict(env_cfg)
+    return {k: v for k, v in c.items() if v is not None}
+
+
+def load_served_policy(checkpoint: str | None, env_cfg, model_cfg=None) -> ServedPolicy:
+    """The checkpoint's policy (``load_policy``), or without one a randomly initialised policy on ``env_cfg``."""
+    overrides = env_overrides(env_cfg)
+    if checkpoint:
+        from pbrl.training.checkpoint import load_policy
+
+        bundle = load_policy(checkpoint)
+        overrides.pop("task", None)  # the checkpoint decides the task
+        return ServedPolicy(bundle.actor_critic, bundle.task, tuple(bundle.objectives),
+                            lambda: bundle.make_env(**overrides), checkpoint=str(checkpoint),
+                            sha256=bundle.sha256, step=bundle.step)
+    from pbrl.envs.torchrl_env import make_env
+    from pbrl.modules.actor_critic import make_actor_critic
+
+    probe = make_env({**overrides, "max_steps": 1})
+    objectives = tuple(probe.base_env.objectives)
+    torch.manual_seed(int(overrides.get("seed") or 0))
+    ac = make_actor_critic(model_cfg or {}, probe.observation_spec, probe.action_spec).eval().requires_grad_(False)
+    probe.close()
+
+    def build():
+        return TransformedEnv(make_env(overrides), Compose(InitTracker(), ac.recurrent_state_primer()))
+
+    return ServedPolicy(ac, overrides.get("task", "objectnav"), objectives, build)
+
+
+class PolicyRunner:
+    """Rolls the served policy out at given weights on the simulation thread; caches the rollouts."""
+
+    def __init__(self, policy: ServedPolicy):
+        self.policy = policy
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pbrl-sim")
+        self._envs: dict[str, Any] = {}
+        self._cache: dict[tuple, Trajectory] = {}
+        self._cache_lock = threading.Lock()
+        self._policy_operator = policy.actor_critic.get_policy_operator()
+
+    @property
+    def objectives(self) -> tuple[str, ...]:
+        return self.policy.objectives
+
+    @property
+    def num_objectives(self) -> int:
+        return len(self.policy.objectives)
+
+    def call(self, fn: Callable, *args):
+        """Run ``fn(*args)`` on the simulation thread and return its result."""
+        return self._executor.submit(fn, *args).result()
+
+    def env(self, name: str):
+        """The env ``name`` ("rollout" or "demonstration"); only on the simulation thread."""
+        if threading.current_thread().name.split("_")[0] != "pbrl-sim":
+            raise RuntimeError("envs are used on the simulation thread only (PolicyRunner.call)")
+        if name not in self._envs:
+            self._envs[name] = self.policy.make_env()
+        return self._envs[name]
+
+    def target_categories(self) -> list[str]:
+        """Goal index -> category name of the task (for recorded episode metadata)."""
+        return self.call(lambda: list(self.env("rollout").base_env.env.target_categories))
+
+    def _key(self, weights: np.ndarray, episode_seed: int) -> tuple:
+        return (tuple(np.round(weights, 6).tolist()), int(episode_seed))
+
+    def rollout(self, weights, episode_seed: int) -> Trajectory:
+        """One episode of the policy at ``weights`` from the episode drawn by ``episode_seed`` (cached)."""
+        w = np.asarray(weights, dtype=np.float64).reshape(-1)
+        if w.shape[0] != self.num_objectives or np.any(w < -1e-9) or abs(w.sum() - 1.0) > 1e-6:
+            raise ValueError(f"weights must be {self.num_objectives} non-negative numbers summing to 1, got {w.tolist()}")
+        key = self._key(w, episode_seed)
+        with self._cache_lock:
+            if key in self._cache:
+                return self._cache[key]
+        traj = self.call(self._rollout, w, int(episode_seed))
+        with self._cache_lock:
+            self._cache[key] = traj
+        return traj
+
+    def _rollout(self, w: np.ndarray, episode_seed: int) -> Trajectory:
+        env = self.env("rollout")
+        env.set_seed(episode_seed)
+        td = env.reset()
+        td["reward_weights"] = torch.as_tensor(w, dtype=torch.float32).reshape(td["reward_weights"].shape)
+        torch.manual_seed(episode_seed)
+        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+            ep = env.rollout(int(env.base_env.env.max_episode_steps), self._policy_operator, tensordict=td,
+                             auto_reset=False, break_when_any_done=True)
+        return trajectory_from_episode(ep, env, w, episode_seed)
+
+    def close(self):
+        def _close():
+            for e in self._envs.values():
+                e.close()
+            self._envs.clear()
+
+        try:
+            self.call(_close)
+        finally:
+            self._executor.shutdown(wait=True)
+
+
+def trajectory_from_episode(ep: TensorDictBase, env, weights, episode_seed: int) -> Trajectory:
+    """A :class:`Trajectory` from an ``env.rollout``-shaped episode TensorDict ``[1, T]``."""
+    ep0 = ep[0]
+    frames = torch.cat([ep0["rgb"], ep0["next", "rgb"][-1:]]).numpy()
+    pose = torch.cat([ep0["pose"], ep0["next", "pose"][-1:]]).numpy()
+    base = env.base_env.env
+    goal = None
+    if "goal" in ep0.keys():
+        goal = base.target_categories[int(ep0["goal"][0])]
+    metrics = {k: float(ep0["next", k][-1]) for k in env.base_env.metric_keys}
+    return Trajectory(weights=np.asarray(weights, dtype=np.float64), episode_seed=int(episode_seed), frames=frames,
+                      path=pose[:, :2].astype(np.float64), sub_rewards=ep0["next", "sub_rewards"].sum(0).double().numpy(),
+                      actions=ep0["action"].reshape(ep0.shape[0], -1).argmax(-1).numpy()
+                      if ep0["action"].ndim > 1 else ep0["action"].numpy(),
+                      episode=ep, house=base.houses[0], goal=goal, info={"metrics": metrics})
