@@ -1,0 +1,178 @@
+"""``pbrl record``: roll N episodes of a policy and write them to one MCAP file.
+
+The policy is a checkpoint (``checkpoint=PATH``, through ``load_policy``), or, where none exists,
+``policy=random`` (uniform over the 6 actions), ``policy=scripted`` (the greedy geodesic agent) or
+``policy=untrained`` (a randomly initialised actor-critic). Episodes run through the evaluation
+:class:`~pbrl.evaluation.rollout.EpisodeRunner` on fixed seeds (episode batch ``i`` is reset with
+``seed + i``) under ``w`` fixed, from a list, or drawn from Dirichlet(1) per batch; each finished
+episode goes straight to :class:`~pbrl.data.mcap_writer.EpisodeRecorder`.
+
+Policies without a distribution of their own get their exact one recorded as ``logits``: uniform
+for ``random``; for ``scripted`` the mixture ``(1 − p)·δ(greedy action) + p·U{MoveAhead,
+RotateRight, RotateLeft}`` that :class:`~pbrl.envs.scripted.GreedyGeodesicAgent` samples from.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from tqdm import tqdm
+
+from pbrl.data.mcap_writer import EpisodeRecorder
+from pbrl.envs.scripted import GreedyGeodesicAgent
+from pbrl.envs.tasks.navigation import ACTIONS, MOVE_AHEAD, ROTATE_LEFT, ROTATE_RIGHT
+from pbrl.evaluation.rollout import EpisodeResult, EpisodeRunner, RandomPolicy, ScriptedPolicy, navigation_env
+from pbrl.preferences.simplex import sample_dirichlet, validate_weights
+
+__all__ = ["run_record", "UniformLogits", "ScriptedLogits", "episode_weights"]
+
+POLICIES = ("ours", "random", "scripted", "untrained")
+WEIGHT_MODES = ("dirichlet", "fixed", "list")
+
+
+class UniformLogits:
+    """TorchRL's ``RandomPolicy`` (uniform actions) plus its distribution: ``logits`` = 0, log π = −log 6."""
+
+    def __init__(self, action_spec):
+        self.policy = RandomPolicy(action_spec)
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        td = self.policy(td)
+        td.set("logits", torch.zeros(*td.batch_size, len(ACTIONS), device=td.device))
+        return td.set("action_log_prob", torch.full(td.batch_size, -math.log(len(ACTIONS)), device=td.device))
+
+
+class ScriptedLogits:
+    """:class:`~pbrl.evaluation.rollout.ScriptedPolicy` plus the log-probabilities of its action mixture."""
+
+    RANDOM_ACTIONS = (MOVE_AHEAD, ROTATE_RIGHT, ROTATE_LEFT)  # what GreedyGeodesicAgent draws with random_prob
+
+    def __init__(self, env, random_prob: float):
+        self.policy = ScriptedPolicy(env, random_prob)
+        self.greedy = GreedyGeodesicAgent(navigation_env(env), random_prob=0.0)
+        self.random_prob = float(random_prob)
+
+    def reseed(self, seed: int) -> None:
+        self.policy.reseed(seed)
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        greedy = self.greedy.act().to(td.device).reshape(-1)  # reads the env's state only
+        td = self.policy(td)
+        p = self.random_prob
+        probs = torch.zeros(greedy.shape[0], len(ACTIONS), device=td.device)
+        probs[:, list(self.RANDOM_ACTIONS)] = p / len(self.RANDOM_ACTIONS)
+        probs[torch.arange(len(greedy)), greedy] += 1.0 - p
+        logits = probs.log()  # -inf for actions the agent never takes here
+        action = td.get("action").reshape(-1)
+        td.set("logits", logits.reshape(*td.batch_size, len(ACTIONS)))
+        return td.set("action_log_prob", logits.gather(1, action[:, None]).reshape(td.batch_size))
+
+
+def episode_weights(rw: dict, num_objectives: int, batches: int) -> list[list[float]]:
+    """One ``w`` per episode batch: ``fixed`` (``weights``), ``list`` (rows cycled) or ``dirichlet`` (seeded draws)."""
+    mode = rw.get("mode", "dirichlet")
+    if mode not in WEIGHT_MODES:
+        raise ValueError(f"reward_weights.mode must be one of {', '.join(WEIGHT_MODES)}, got {mode!r}")
+    weights = rw.get("weights")
+    if mode == "dirichlet":
+        if weights is not None:
+            raise ValueError("reward_weights.mode=dirichlet draws its own weights; set weights only with fixed or list")
+        return sample_dirichlet(num_objectives, batches, rng=rw.get("seed")).tolist()
+    if weights is None:
+        raise ValueError(f"reward_weights.mode={mode} needs reward_weights.weights")
+    rows = [weights] if mode == "fixed" else list(weights)
+    if mode == "list" and not rows:
+        raise ValueError("reward_weights.mode=list needs at least one row of weights")
+    rows = [validate_weights(r, num_objectives, name="reward_weights.weights").tolist() for r in rows]
+    return [rows[i % len(rows)] for i in range(batches)]
+
+
+def _check_config(c: dict) -> None:
+    if c["policy"] not in POLICIES:
+        raise ValueError(f"unknown policy {c['policy']!r}; choose one of {', '.join(POLICIES)}")
+    if c["policy"] == "ours" and not c["checkpoint"]:
+        raise ValueError("policy=ours needs checkpoint=PATH (or record policy=random|scripted|untrained without one)")
+    if c["policy"] != "ours" and c["checkpoint"]:
+        raise ValueError(f"policy={c['policy']} runs without a checkpoint; drop checkpoint= or use policy=ours")
+    if int(c["episodes"]) < 1:
+        raise ValueError(f"episodes must be >= 1, got {c['episodes']}")
+    out = Path(c["out"])
+    if out.suffix != ".mcap":
+        raise ValueError(f"out must be a .mcap file path, got {out}")
+    if out.exists() and not c["overwrite"]:
+        raise FileExistsError(f"{out} exists; pass overwrite=true or another out=")
+
+
+def _build_policy(c: dict):
+    """(env without w, policy, objectives, task, checkpoint info or None)."""
+    from pbrl.envs.torchrl_env import make_env
+    from pbrl.evaluation.evaluate import _env_overrides, _untrained_policy, load_checkpoint_policy
+
+    task = c["env"].get("task")
+    if c["policy"] == "ours":
+        bundle = load_checkpoint_policy(c["checkpoint"], task)
+        env = bundle.make_env(**_env_overrides(c))
+        ckpt = {"path": bundle.path, "sha256": bundle.sha256, "step": bundle.step, "config": bundle.config}
+        return env, bundle.actor_critic.get_policy_operator(), tuple(bundle.objectives), bundle.task, ckpt
+    task = task or "objectnav"
+    env_cfg = {k: v for k, v in c["env"].items() if v is not None}
+    env_cfg.update(task=task, reward_weights={"mode": "none"}, house=_env_overrides(c)["house"])
+    env = make_env(env_cfg)
+    objectives = tuple(navigation_env(env).OBJECTIVES)
+    if c["policy"] == "random":
+        policy = UniformLogits(env.action_spec)
+    elif c["policy"] == "scripted":
+        policy = ScriptedLogits(env, float(c["random_prob"]))
+    else:
+        env, policy = _untrained_policy(env, c.get("model") or {})
+    return env, policy, objectives, task, None
+
+
+def run_record(cfg) -> dict:
+    """``pbrl record``: validate, build the policy, record ``episodes`` episodes, print the output path."""
+    from pbrl.evaluation.evaluate import _plain
+
+    c = _plain(cfg)
+    _check_config(c)
+    env, policy, objectives, task, ckpt = _build_policy(c)
+    nav = navigation_env(env)
+    out = Path(c["out"])
+    episodes = int(c["episodes"])
+    batch = max(1, env.batch_size.numel())
+    weights = episode_weights(c["reward_weights"], len(objectives), -(-episodes // batch))
+    checkpoint = None if ckpt is None else {k: ckpt[k] for k in ("path", "sha256", "step")}
+    info = {"record_config": json.dumps(c, default=str), "policy": c["policy"]}
+    if ckpt is not None:
+        info.update(checkpoint=json.dumps(checkpoint), training_config=json.dumps(ckpt["config"], default=str))
+    recorder = EpisodeRecorder(out, task=task, objectives=objectives, target_categories=nav.target_categories,
+                               image_format=c["image_format"], jpeg_quality=int(c["jpeg_quality"]),
+                               compression=c["compression"], chunk_size=int(c["chunk_size"]),
+                               step_seconds=float(c["step_seconds"]), camera_height=nav.camera_height,
+                               dataset_info=info)
+
+    def write(result: EpisodeResult) -> None:
+        recorder.write_episode(result.trajectory, house=nav.houses[result.index], metadata={
+            "policy": c["policy"], "checkpoint": checkpoint, "seed": result.seed, "env_index": result.index,
+            "deterministic": bool(c["deterministic"])})
+
+    runner = EpisodeRunner(env, policy, objectives, deterministic=bool(c["deterministic"]), on_episode=write)
+    seed, written = int(c["seed"]), 0
+    try:
+        with tqdm(total=episodes, desc=f"record → {out.name}", unit="episode") as bar:
+            for i, w in enumerate(weights):
+                n = min(batch, episodes - written)
+                runner.run(w, n, seed=seed + i, progress=bar)
+                written += n
+    finally:
+        recorder.close()
+        env.close(raise_if_closed=False)
+    sizes = out.stat().st_size
+    tqdm.write(f"pbrl record: wrote {written} episodes to {out} ({sizes / 1e6:.2f} MB)")
+    return {"out": str(out), "episodes": written, "task": task, "objectives": list(objectives),
+            "policy": c["policy"], "checkpoint": checkpoint, "bytes": sizes,
+            "reward_weights": np.round(np.asarray(weights), 4).tolist()[:10]}
