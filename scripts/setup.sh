@@ -51,6 +51,19 @@ install_system_packages() {
   mesa_ok || { log "Mesa lavapipe >= 24.3 could not be installed (have: $(dpkg-query -W -f='${Version}' mesa-vulkan-drivers 2>/dev/null || echo none))"; exit 1; }
 }
 
+# Headless Chromium for the web interface's browser tests (Playwright drives Debian's chromium
+# through its executablePath; without it those tests skip).
+chromium_ok() { command -v chromium >/dev/null 2>&1; }
+
+install_chromium() {
+  if chromium_ok; then return; fi
+  if ! command -v apt-get >/dev/null 2>&1; then
+    log "no apt-get: install Chromium by hand for the pbrl serve browser tests (they skip without it)"; return
+  fi
+  as_root apt-get update -q
+  as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium
+}
+
 # --- python ----------------------------------------------------------------------------------------
 fingerprint() { cat "$ROOT/pyproject.toml" "$ROOT/scripts/setup.sh" | sha256sum | cut -d' ' -f1; }
 
@@ -75,10 +88,12 @@ install_python() {
   "${pip[@]}" -e "$ROOT[test]"
 }
 
-if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$(fingerprint)" ] && { have_nvidia || mesa_ok; }; then
+if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$(fingerprint)" ] && { have_nvidia || mesa_ok; } \
+   && { chromium_ok || ! command -v apt-get >/dev/null 2>&1; }; then
   exit 0
 fi
 install_system_packages
+install_chromium
 install_python
 fingerprint > "$STAMP"
 log "done: $VENV"
