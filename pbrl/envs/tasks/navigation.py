@@ -53,7 +53,7 @@ class HouseNavigationEnv(BaseEnv):
         houses: list | None = None,
         house_seeds: list[int] | None = None,
         house_change_every: int = 10,
-        ai2thor_dataset: str = "ProcTHOR",
+        ai2thor_dataset: str | None = None,
         resolution: int = 64,
         max_steps: int = 500,
         step_size: float = 0.25,
@@ -94,7 +94,14 @@ class HouseNavigationEnv(BaseEnv):
         self.target_categories = list(self.preset.target_categories)
         self._explicit_houses = [h if isinstance(h, House) else House.from_json(h) for h in (houses or [])]
         self._house_seeds = list(house_seeds) if house_seeds is not None else None
-        self._ai2thor_dataset = ai2thor_dataset
+        self._ai2thor = None  # AI2THORHouseSource when house_source == "ai2thor"
+        if house_source == "ai2thor":
+            from pbrl.envs.houses.ai2thor import AI2THORHouseSource, dataset_for_preset
+
+            self._ai2thor = AI2THORHouseSource(dataset_for_preset(house_preset, ai2thor_dataset), self.target_categories,
+                                               self.preset.name, self.preset.grid_resolution, self.preset.agent_radius,
+                                               success_distance)
+            self._ai2thor.split_seeds(house_split)
         self._field_cache = DistanceFieldCache()
         self._house_cursor = 0
         self._category_counts: dict[str, int] = {}
@@ -123,18 +130,16 @@ class HouseNavigationEnv(BaseEnv):
             out = [self._explicit_houses[(self._house_cursor + i) % len(self._explicit_houses)] for i in range(self.num_envs)]
             self._house_cursor += self.num_envs
             return out
-        if self.house_source == "ai2thor":
-            from pbrl.envs.houses.ai2thor import load_ai2thor_houses
-
-            return load_ai2thor_houses(self, self._ai2thor_dataset)
         if self._forced_seed is not None:
             seeds = [self._forced_seed] * self.num_envs
         elif self._house_seeds is not None:
             seeds = [self._house_seeds[(self._house_cursor + i) % len(self._house_seeds)] for i in range(self.num_envs)]
             self._house_cursor += self.num_envs
         else:
-            split = self.preset.seeds(self.house_split)
+            split = self._ai2thor.split_seeds(self.house_split) if self._ai2thor else self.preset.seeds(self.house_split)
             seeds = [int(split[int(self._batched_episode_rng[i].randint(len(split)))]) for i in range(self.num_envs)]
+        if self._ai2thor is not None:
+            return [self._ai2thor.house(self.house_split, s) for s in seeds]
         return [generate_house(s, self.preset) for s in seeds]
 
     _forced_seed: int | None = None
@@ -145,8 +150,11 @@ class HouseNavigationEnv(BaseEnv):
         b = self.scene.create_actor_builder()
         b.initial_pose = sapien.Pose([0, 0, self.camera_height])
         self.agent_mount = b.build_kinematic(name="agent_mount")
-        rng = np.random.default_rng(int(self._episode_seed[0])) if self.randomize_materials > 0 else None
-        built = HouseSceneBuilder(self, self.randomize_materials).build(self.houses, rng)
+        if self._ai2thor is not None:  # ManiSkill's own AI2-THOR scene builder
+            built = self._ai2thor.build(self, self.houses)
+        else:
+            rng = np.random.default_rng(int(self._episode_seed[0])) if self.randomize_materials > 0 else None
+            built = HouseSceneBuilder(self, self.randomize_materials).build(self.houses, rng)
         self.object_actors = [b.object_actors for b in built]
 
     def _load_lighting(self, options: dict):
@@ -155,6 +163,9 @@ class HouseNavigationEnv(BaseEnv):
 
     def _after_reconfigure(self, options):
         self.ht = HouseTensors.build(self.houses, self.object_actors, self.target_categories, self.device)
+        # world position of each house frame (AI2-THOR scenes are built where their scene file puts them)
+        self._world_origin = torch.tensor([list(getattr(h, "origin", (0.0, 0.0, 0.0))) for h in self.houses],
+                                          dtype=torch.float32, device=self.device)
         res = self.obj_cfg.house_explore_cell
         h = max(int(math.ceil(x.depth / res)) for x in self.houses)
         w = max(int(math.ceil(x.width / res)) for x in self.houses)
@@ -247,7 +258,7 @@ class HouseNavigationEnv(BaseEnv):
         a, b = torch.cos(yaw / 2), torch.sin(yaw / 2)
         c, d = torch.cos(pitch / 2), torch.sin(pitch / 2)
         q = torch.stack([a * c, -b * d, a * d, b * c], -1)
-        p = torch.cat([self.pos, torch.full((self.num_envs, 1), self.camera_height, device=self.device)], -1)
+        p = torch.cat([self.pos, torch.full((self.num_envs, 1), self.camera_height, device=self.device)], -1) + self._world_origin
         self.agent_mount.set_pose(Pose.create_from_pq(p, q))
 
     def _parse_action(self, action) -> torch.Tensor:
