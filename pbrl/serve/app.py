@@ -246,10 +246,7 @@ def create_app(cfg, runner: PolicyRunner | None = None) -> FastAPI:
     # ---------------------------------------------------------------- compare
     @app.post("/api/compare/start")
     def compare_start(body: schemas.CompareStart):
-        with state.lock:
-            s = state.comparison
-            if s is not None and s.status == "generating":
-                raise AnswerError("a comparison query is being prepared; wait for it before starting again")
+        with state.lock:  # a query still being prepared for the previous session is discarded
             state.comparison = state.new_comparison(body.group_size, body.num_queries, body.active)
             state.comparison.start()
         return state.comparison_view()
@@ -354,9 +351,6 @@ def create_app(cfg, runner: PolicyRunner | None = None) -> FastAPI:
     def load_session(body: schemas.LoadSession):
         record = read_session(state.folder, body.path, state.policy)   # validated before anything changes
         with state.lock:
-            s = state.comparison
-            if s is not None and s.status == "generating":
-                raise AnswerError("a comparison query is being prepared; wait for it before loading a session")
             data = record["comparisons"]
             state.comparison = state.new_comparison(group_size=data.group_size if len(data) else None,
                                                     num_queries=record.get("num_queries"))
