@@ -16,7 +16,8 @@ from pbrl.modules.actor_critic import PromptableActorCritic, make_actor_critic
 def make_policy_env(env_cfg: dict, primer=None) -> EnvBase:
     """The env for a recurrent policy: ``make_env(env_cfg)`` + ``InitTracker`` (+ the recurrent primer)."""
     env = make_env(env_cfg)
-    transforms = [InitTracker()] + ([primer] if primer is not None else [])
+    # a copy: appending sets the transform's parent, and the factory must stay picklable for workers
+    transforms = [InitTracker()] + ([primer.clone()] if primer is not None else [])
     if isinstance(env, TransformedEnv):
         for t in transforms:
             env.append_transform(t)

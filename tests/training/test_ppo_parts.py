@@ -1,0 +1,50 @@
+"""The training loop's pieces against hand computations."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from pbrl.training.config import spiked_weights
+from pbrl.training.ppo import EpisodeWindow, rollout_length
+
+
+def test_spiked_weights_match_the_paper_prioritisation():
+    assert spiked_weights(5, 1, 4) == pytest.approx([1 / 8, 4 / 8, 1 / 8, 1 / 8, 1 / 8])
+    assert spiked_weights(3, 0, 3) == pytest.approx([0.6, 0.2, 0.2])
+    with pytest.raises(ValueError, match="out of range"):
+        spiked_weights(3, 3, 3)
+    with pytest.raises(ValueError, match="nu must be > 0"):
+        spiked_weights(3, 0, 0)
+
+
+def test_rollout_length_schedule():
+    sched = [[10_000_000, 64], [20_000_000, 128]]
+    assert rollout_length(0, 32, sched) == 32
+    assert rollout_length(9_999_999, 32, sched) == 32
+    assert rollout_length(10_000_000, 32, sched) == 64
+    assert rollout_length(25_000_000, 32, sched) == 128
+
+
+def _batch(sub, done, w, success):
+    n, t = done.shape
+    nxt = TensorDict({"sub_rewards": sub, "reward": (sub * w).sum(-1, keepdim=True), "done": done[..., None],
+                      "success": success[..., None]}, batch_size=[n, t])
+    return TensorDict({"reward_weights": w, "next": nxt}, batch_size=[n, t])
+
+
+def test_episode_window_sums_sub_rewards_across_batches():
+    win = EpisodeWindow(["a", "b"], size=10, n_envs=2)
+    w = torch.tensor([[0.25, 0.75], [0.5, 0.5]])[:, None].expand(2, 3, 2)
+    sub = torch.tensor([[[1.0, 0.0], [1.0, 2.0], [0.0, 1.0]], [[0.0, 1.0], [0.0, 1.0], [3.0, 0.0]]])
+    # env 0 ends at t=1 of the first batch; env 1 runs on into the next batch
+    done = torch.tensor([[False, True, False], [False, False, False]])
+    win.add(_batch(sub, done, w, torch.tensor([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])))
+    assert win.episodes_total == 1
+    assert win.rows[0]["sub"].tolist() == [2.0, 2.0] and win.rows[0]["return"] == pytest.approx(0.5 + 1.5)
+    done2 = torch.tensor([[False, False, False], [True, False, False]])
+    win.add(_batch(sub, done2, w, torch.zeros(2, 3)))
+    assert win.episodes_total == 2
+    assert win.rows[1]["sub"].tolist() == [3.0 + 0.0, 2.0 + 1.0]  # 3 steps of batch 1 + first of batch 2
+    s = win.summary()
+    assert s["train/success"] == pytest.approx(0.5)
+    assert s["sub_return/a"] == pytest.approx((2.0 + 3.0) / 2)

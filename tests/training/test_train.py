@@ -1,0 +1,119 @@
+"""`pbrl train` end to end on the smoke preset: train, checkpoint, resume, reload the policy; bad input."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from pbrl.cli import main as pbrl
+from pbrl.training.checkpoint import CheckpointError, load_checkpoint, load_policy
+
+
+def _train(run_dir: Path, *overrides: str) -> dict:
+    pbrl(["train", "experiment=smoke", f"hydra.run.dir={run_dir}", "logging.progress=false", *overrides])
+    return json.loads((run_dir / "summary.json").read_text())
+
+
+def _rows(run_dir: Path) -> list[dict]:
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_smoke_train_checkpoint_resume_and_reload(tmp_path):
+    run = tmp_path / "run"
+    first = _train(run)
+    assert first["frames"] == 256 and first["updates"] == 8
+    state = load_checkpoint(run / "checkpoints" / "last.pt")
+    assert state["counters"]["frames"] == 256
+    assert state["config"]["env"]["task"] == "objectnav"
+    rows = _rows(run)
+    assert [r["frames"] for r in rows] == [32 * i for i in range(1, 9)]
+    assert {"loss/objective", "loss/critic", "perf/fps", "train/success", "sub_return/safety"} <= set(rows[-1])
+    assert (run / "wandb").is_dir()  # offline wandb run beside the JSONL
+
+    # a second run into the same dir without resume=true must not touch the checkpoint
+    before = (run / "checkpoints" / "last.pt").read_bytes()
+    with pytest.raises(SystemExit, match="resume=true"):
+        _train(run)
+    assert (run / "checkpoints" / "last.pt").read_bytes() == before
+
+    # resume (with two env worker processes): the step count continues
+    second = _train(run, "resume=true", "collector.total_frames=384", "collector.num_workers=2")
+    assert second["frames"] == 384 and second["updates"] == 8 + 2
+    frames = [r["frames"] for r in _rows(run)]
+    assert frames[:8] == [32 * i for i in range(1, 9)] and frames[8:] == [320, 384]
+
+    # the saved policy reloads into the same network and runs in its env
+    bundle = load_policy(run / "checkpoints")
+    assert bundle.task == "objectnav" and bundle.step == 384 and len(bundle.objectives) == 5
+    saved = load_checkpoint(run / "checkpoints" / "last.pt")["model"]
+    for k, v in bundle.actor_critic.state_dict().items():
+        assert torch.equal(v, saved[k]), k
+    env = bundle.make_env(reward_weights={"mode": "fixed", "weights": [0.6, 0.1, 0.1, 0.1, 0.1]})
+    td = env.rollout(5, bundle.actor_critic.get_policy_operator(), break_when_any_done=False)
+    assert td["reward_weights"][0, 0, 0].item() == pytest.approx(0.6)
+    env.close()
+
+
+def _fails(capsys, run_dir, *overrides) -> str:
+    """Hydra reports a failing job on stderr and exits 1; return what it said."""
+    with pytest.raises(SystemExit):
+        _train(run_dir, *overrides)
+    return capsys.readouterr().err
+
+
+def test_checkpoint_of_another_architecture_or_task_is_refused(tmp_path, capsys):
+    run = tmp_path / "run"
+    _train(run, "collector.total_frames=32")
+    err = _fails(capsys, run, "resume=true", "collector.total_frames=64", "model.recurrent.hidden_size=16")
+    assert "CheckpointError" in err and "is another architecture" in err and "gru.weight_hh_l0 (96, 32) vs (48, 16)" in err
+    err = _fails(capsys, run, "resume=true", "collector.total_frames=64", "task=fleenav")
+    assert "trained on task 'objectnav', not 'fleenav'" in err
+    assert load_checkpoint(run / "checkpoints")["counters"]["frames"] == 32  # nothing lost
+    bad = tmp_path / "not_a_checkpoint.pt"
+    bad.write_bytes(b"hello")
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        load_policy(bad)
+
+
+def test_bad_config_is_named(tmp_path, capsys):
+    assert "Key 'lrr' is not in struct" in _fails(capsys, tmp_path / "a", "algo.lrr=1")
+    assert "algo.minibatches=3 must divide the number of envs (1)" in _fails(capsys, tmp_path / "b", "algo.minibatches=3")
+    assert "unknown weight encoder 'bogus'" in _fails(capsys, tmp_path / "c", "model.weight_encoder.name=bogus")
+    assert "Could not find 'experiment/nope'" in _fails(capsys, tmp_path / "d", "experiment=nope")
+    assert not (tmp_path / "b" / "checkpoints").exists()
+
+
+def test_baselines_fix_weights_and_drop_the_weight_input(tmp_path):
+    run = tmp_path / "prio"
+    _train(run, "baseline=prioritized", "baseline.objective=2", "collector.total_frames=32")
+    cfg = load_checkpoint(run / "checkpoints")["config"]
+    assert cfg["env"]["reward_weights"] == {"mode": "fixed", "weights": [1 / 8, 1 / 8, 4 / 8, 1 / 8, 1 / 8]}
+    assert cfg["model"]["weight_encoder"] == {"name": "none"}
+    bundle = load_policy(run / "checkpoints")
+    assert bundle.actor_critic.weight_encoder.module.out_features == 0
+
+
+def test_mo_gymnasium_task(tmp_path):
+    pytest.importorskip("mo_gymnasium")
+    summary = _train(tmp_path / "mo", "task=mo_gym", "env_id=deep-sea-treasure-v0", "collector.total_frames=64")
+    assert summary["frames"] == 64 and summary["objectives"] == ["objective_0", "objective_1"]
+
+
+@pytest.mark.slow
+def test_torchrun_two_ranks_on_gloo_end_with_identical_parameters(tmp_path):
+    """DD-PPO: two CPU processes (gloo), each collecting its own experience; gradients all-reduced."""
+    run = tmp_path / "ddp"
+    env = {**os.environ, "WANDB_MODE": "offline", "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29531",
+           "-m", "pbrl.cli", "train", "experiment=smoke", f"hydra.run.dir={run}", "logging.progress=false",
+           "logging.wandb=false", "collector.total_frames=128"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["world_size"] == 2 and summary["frames"] == 128 and summary["updates"] == 2
+    a, b = summary["rank_param_checksums"]
+    assert a == b
