@@ -17,7 +17,6 @@ from typing import Any, Callable
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs import Compose, InitTracker, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 
@@ -55,7 +54,7 @@ class ServedPolicy:
 
 
 def env_overrides(env_cfg) -> dict:
-    """The serve config's env section as ``make_env`` keys (null entries dropped)."""
+    """A config section as a plain dict with null entries dropped (the env section: ``make_env`` keys)."""
     from omegaconf import OmegaConf
 
     c = OmegaConf.to_container(env_cfg, resolve=True) if not isinstance(env_cfg, dict) else dict(env_cfg)
@@ -73,19 +72,14 @@ def load_served_policy(checkpoint: str | None, env_cfg, model_cfg=None) -> Serve
         return ServedPolicy(bundle.actor_critic, bundle.task, tuple(bundle.objectives),
                             lambda: bundle.make_env(**overrides), checkpoint=str(checkpoint),
                             sha256=bundle.sha256, step=bundle.step)
-    from pbrl.envs.torchrl_env import make_env
-    from pbrl.modules.actor_critic import make_actor_critic
+    from pbrl.training.env_factory import build_actor_critic, make_policy_env
 
-    probe = make_env({**overrides, "max_steps": 1})
-    objectives = tuple(probe.base_env.objectives)
+    # the same construction as load_policy, without loading weights
     torch.manual_seed(int(overrides.get("seed") or 0))
-    ac = make_actor_critic(model_cfg or {}, probe.observation_spec, probe.action_spec).eval().requires_grad_(False)
-    probe.close()
-
-    def build():
-        return TransformedEnv(make_env(overrides), Compose(InitTracker(), ac.recurrent_state_primer()))
-
-    return ServedPolicy(ac, overrides.get("task", "objectnav"), objectives, build)
+    ac, objectives = build_actor_critic({"env": overrides, "model": env_overrides(model_cfg or {})})
+    ac.eval().requires_grad_(False)
+    return ServedPolicy(ac, overrides.get("task", "objectnav"), tuple(objectives),
+                        lambda: make_policy_env(overrides, ac.recurrent_state_primer()))
 
 
 class PolicyRunner:
