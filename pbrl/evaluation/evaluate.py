@@ -17,14 +17,13 @@ Writes ``table.md``, ``table.csv`` and ``episodes.jsonl`` (one line per episode)
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import torch
 from tqdm import tqdm
 
-from pbrl.evaluation.rollout import EpisodeRunner, RandomPolicy, ScriptedPolicy, navigation_env
+from pbrl.evaluation.rollout import EpisodeRunner, RandomPolicy, ScriptedPolicy
 from pbrl.evaluation.table import EvalTable, TableRow, build_table, default_nu, prioritized_weights, row_from_episodes
 
 POLICIES = ("ours", "random", "scripted", "untrained")
@@ -39,8 +38,7 @@ class Method:
     runner: EpisodeRunner
     rows: list[tuple[str | None, list[float]]]
     checkpoint: dict | None = None  # {"path", "sha256", "step"} of a loaded checkpoint
-    extra_envs: list = field(default_factory=list)  # per-row envs (Prioritized EmbCLIP: one per checkpoint)
-    row_runners: list[EpisodeRunner] | None = None
+    row_runners: list[EpisodeRunner] | None = None  # one per row (Prioritized EmbCLIP: one checkpoint each)
 
     def runner_for(self, i: int) -> EpisodeRunner:
         return self.row_runners[i] if self.row_runners is not None else self.runner
@@ -109,69 +107,106 @@ def check_eval_config(c: dict) -> None:
 
 
 # ----------------------------------------------------------------------------- methods
-def build_methods(c: dict) -> tuple[str, tuple[str, ...], float, list[Method]]:
-    """Load checkpoints, build envs and runners; returns (task, objectives, ν, methods)."""
-    from pbrl.envs.torchrl_env import make_env
+@dataclass
+class Checkpoints:
+    """The loaded checkpoints of one table, all of one task."""
+
+    ours: list
+    embclip: Any
+    prioritized: list
+
+    @property
+    def all(self) -> list:
+        return self.ours + ([self.embclip] if self.embclip is not None else []) + self.prioritized
+
+
+def load_checkpoints(c: dict) -> tuple[str, tuple[str, ...], Checkpoints]:
+    """Load every checkpoint; returns (task, objectives, checkpoints). Another task is an error naming the file."""
+    from pbrl.envs.tasks.objectives import FLEENAV_OBJECTIVES, OBJECTNAV_OBJECTIVES
 
     task = c["env"].get("task")
     ours = [load_checkpoint_policy(p, task) for p in _as_list(c["checkpoint"])]
-    task = task or (ours[0].task if ours else "objectnav")
+    task = task or (ours[0].task if ours else None)
     embclip = load_checkpoint_policy(c["baselines"]["embclip"], task) if c["baselines"]["embclip"] else None
+    task = task or (embclip.task if embclip is not None else None)
     prioritized = [load_checkpoint_policy(p, task) for p in _as_list(c["baselines"]["prioritized"])]
-    for b in ours[1:] + ([embclip] if embclip else []) + prioritized:
+    ck = Checkpoints(ours, embclip, prioritized)
+    task = task or (prioritized[0].task if prioritized else "objectnav")
+    for b in ck.all:
         if b.task != task:
-            raise ValueError(f"checkpoint {b.path} is a {b.task} policy but {ours[0].path if ours else 'this table'} is {task}")
+            raise ValueError(f"checkpoint {b.path} is a {b.task} policy but this table is {task}")
+    if ck.all:
+        objectives = tuple(ck.all[0].objectives)
+        for b in ck.all[1:]:
+            if tuple(b.objectives) != objectives:
+                raise ValueError(f"checkpoint {b.path} has objectives {b.objectives}, not {list(objectives)}")
+    elif task == "fleenav":
+        objectives = FLEENAV_OBJECTIVES + (("far_from_initial",) if c["env"].get("weighted_distance") else ())
+    else:
+        objectives = OBJECTNAV_OBJECTIVES
+    return task, tuple(objectives), ck
 
-    env_cfg = {k: v for k, v in c["env"].items() if v is not None}  # no checkpoint: the eval env as configured
-    env_cfg.update(task=task, reward_weights={"mode": "none"}, house=_env_overrides(c)["house"])
-    first = (ours + ([embclip] if embclip else []) + prioritized)[:1]
-    preset = env_cfg["house"].get("preset") or (first[0].config["env"].get("house", {}).get("preset") if first else None)
-    nu = default_nu(task, preset) if c["nu"] == "auto" else float(c["nu"])
+
+def table_nu(c: dict, task: str, ck: Checkpoints) -> float:
+    """ν: the configured one, or the paper's for the task and house preset."""
+    if c["nu"] != "auto":
+        return float(c["nu"])
+    preset = c["env"]["house"].get("preset")
+    if preset is None and ck.all:
+        preset = ck.all[0].config["env"].get("house", {}).get("preset")
+    return default_nu(task, preset)
+
+
+def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck: Checkpoints) -> list[Method]:
+    """Envs and runners for every method of the table (closed again if one fails to build)."""
+    from pbrl.envs.torchrl_env import make_env
+
     deterministic = bool(c["deterministic"])
     methods: list[Method] = []
     try:
-        if ours:
-            for b in ours:
+        if ck.ours:
+            for b in ck.ours:
                 env = b.make_env(**_env_overrides(c))
-                objectives = tuple(b.objectives)
-                name = "Promptable Behaviors" if len(ours) == 1 else f"Promptable Behaviors ({Path(b.path).stem})"
+                name = "Promptable Behaviors" if len(ck.ours) == 1 else f"Promptable Behaviors ({Path(b.path).stem})"
                 runner = EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, deterministic=deterministic)
                 methods.append(Method(name, runner, prioritized_weights(objectives, nu),
                                       {"path": b.path, "sha256": b.sha256, "step": b.step}))
         else:
+            env_cfg = {k: v for k, v in c["env"].items() if v is not None}  # no checkpoint: the eval env as configured
+            env_cfg.update(task=task, reward_weights={"mode": "none"}, house=_env_overrides(c)["house"])
             env = make_env(env_cfg)
-            objectives = tuple(navigation_env(env).OBJECTIVES)
             policy: Any
             if c["policy"] == "random":
                 policy = RandomPolicy(env.action_spec)
             elif c["policy"] == "scripted":
                 policy = ScriptedPolicy(env, float(c["random_prob"]))
             else:
-                env, policy = _untrained_policy(env, c.get("model") or {})
+                env, policy = _untrained_policy(env, c.get("model") or {}, len(objectives))
             runner = EpisodeRunner(env, policy, objectives, deterministic=deterministic)
             methods.append(Method(c["policy"], runner, prioritized_weights(objectives, nu)))
-        k = len(objectives)
-        if embclip is not None:
-            env = embclip.make_env(**_env_overrides(c))
-            runner = EpisodeRunner(env, embclip.actor_critic.get_policy_operator(), objectives, deterministic=deterministic)
-            methods.append(Method("EmbCLIP", runner, [(None, _own_weights(embclip, k))],
-                                  {"path": embclip.path, "sha256": embclip.sha256, "step": embclip.step}))
-        if prioritized:
-            methods.append(_prioritized_method(prioritized, objectives, nu, c, deterministic))
+        if ck.embclip is not None:
+            b = ck.embclip
+            runner = EpisodeRunner(b.make_env(**_env_overrides(c)), b.actor_critic.get_policy_operator(), objectives,
+                                   deterministic=deterministic)
+            methods.append(Method("EmbCLIP", runner, [(None, _own_weights(b, len(objectives)))],
+                                  {"path": b.path, "sha256": b.sha256, "step": b.step}))
+        if ck.prioritized:
+            methods.append(_prioritized_method(ck.prioritized, objectives, nu, c, deterministic))
     except BaseException:
         for m in methods:
             m.close()
         raise
-    return task, objectives, nu, methods
+    return methods
 
 
-def _untrained_policy(env, model_cfg: dict):
+def _untrained_policy(env, model_cfg: dict, k: int):
+    """A randomly initialised actor-critic (a pipeline check before training: its rows depend on w)."""
     from torchrl.envs import Compose, InitTracker, TransformedEnv
 
     from pbrl.evaluation.rollout import with_fixed_weights
     from pbrl.modules.actor_critic import make_actor_critic
 
-    spec = with_fixed_weights(env, [1.0 / len(navigation_env(env).OBJECTIVES)] * len(navigation_env(env).OBJECTIVES))
+    spec = with_fixed_weights(env, [1.0 / k] * k)
     ac = make_actor_critic(model_cfg, spec.observation_spec, env.action_spec).eval()
     env = TransformedEnv(env, Compose(InitTracker(), ac.recurrent_state_primer()))
     return env, ac.get_policy_operator()
@@ -200,11 +235,21 @@ def _prioritized_method(bundles, objectives, nu, c, deterministic) -> Method:
 
 
 # ----------------------------------------------------------------------------- running
-def evaluate_methods(methods: list[Method], episodes: int, seed: int, out_dir: Path) -> list[tuple[TableRow, list]]:
-    """Run every row of every method; each episode is appended to ``episodes.jsonl`` as it finishes."""
+def _write(path: Path, text: str) -> Path:
+    """Write through a temporary file and rename: a failure never leaves half a file over a good one."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+    return path
+
+
+def evaluate_methods(methods: list[Method], episodes: int, seed: int, out_dir: Path) -> list[TableRow]:
+    """Run every row of every method. Episodes are appended to ``episodes.jsonl.partial`` as they
+    finish (kept if the run dies) and the file becomes ``episodes.jsonl`` once all rows are done."""
     total = sum(len(m.rows) for m in methods) * episodes
-    out: list[tuple[TableRow, list]] = []
-    with open(out_dir / "episodes.jsonl", "w") as log, tqdm(total=total, desc="eval", unit="episode") as bar:
+    partial = out_dir / "episodes.jsonl.partial"
+    rows: list[TableRow] = []
+    with open(partial, "w") as log, tqdm(total=total, desc="eval", unit="episode") as bar:
         for m in methods:
             for i, (prio, w) in enumerate(m.rows):
                 bar.set_postfix_str(f"{m.name} · {prio or 'uniform'}")
@@ -212,27 +257,29 @@ def evaluate_methods(methods: list[Method], episodes: int, seed: int, out_dir: P
                 for r in results:
                     log.write(json.dumps({"method": m.name, "prioritized": prio, **r.to_json()}) + "\n")
                 log.flush()
-                out.append((row_from_episodes(m.name, prio, results, reward_weights=w), results))
-    return out
+                rows.append(row_from_episodes(m.name, prio, results, reward_weights=w))
+    partial.replace(out_dir / "episodes.jsonl")
+    return rows
 
 
 def run_eval(cfg) -> dict:
-    """``pbrl eval``: validate, build, run, write table.md / table.csv / episodes.jsonl (+ plots)."""
+    """``pbrl eval``: check everything, build, run; write table.md / table.csv / episodes.jsonl (+ plots)."""
     from pbrl.evaluation import plots as P
 
     c = _plain(cfg)
     check_eval_config(c)
-    task, objectives, nu, methods = build_methods(c)
+    task, objectives, ck = load_checkpoints(c)
+    P.check_plot_config(c, objectives)
+    nu = table_nu(c, task, ck)
+    methods = build_methods(c, task, objectives, nu, ck)
     try:
-        P.check_plot_config(c, objectives)
         out_dir = Path(c["out_dir"])
         out_dir.mkdir(parents=True, exist_ok=True)
         rows = evaluate_methods(methods, int(c["episodes"]), int(c["seed"]), out_dir)
-        table: EvalTable = build_table([r for r, _ in rows], task, objectives, nu=nu)
-        files = {"table_md": out_dir / "table.md", "table_csv": out_dir / "table.csv",
+        table: EvalTable = build_table(rows, task, objectives, nu=nu)
+        files = {"table_md": _write(out_dir / "table.md", table.to_markdown()),
+                 "table_csv": _write(out_dir / "table.csv", table.to_csv()),
                  "episodes": out_dir / "episodes.jsonl"}
-        files["table_md"].write_text(table.to_markdown())
-        files["table_csv"].write_text(table.to_csv())
         print(table.to_markdown())
         for name in _as_list(c["plots"]):
             files.update(P.PLOT_RUNNERS[name](methods[0], objectives, c, out_dir))

@@ -1,0 +1,82 @@
+"""``pbrl eval`` end to end on a small real env (scripted policy, real checkpoints), and its errors."""
+
+import csv
+import json
+
+import pytest
+
+from pbrl.cli import main
+
+SMALL = ["env.house.preset=small", "env.resolution=32", "env.max_steps=12"]
+
+
+def test_scripted_end_to_end_writes_table_episodes_and_paths(tmp_path, capsys):
+    out = tmp_path / "eval"
+    assert main(["eval", "policy=scripted", "episodes=2", *SMALL, f"out_dir={out}", "plots=[paths]",
+                 "paths.video_format=gif"]) == 0
+    printed = capsys.readouterr().out
+    md = (out / "table.md").read_text()
+    assert md in printed  # the Markdown table is printed
+    assert len([line for line in md.splitlines() if line.startswith("| ")]) == 1 + 6  # header + K+1 rows
+    rows = list(csv.DictReader((out / "table.csv").open()))
+    assert [r["prioritized"] for r in rows] == ["", "time_efficiency", "path_efficiency", "house_exploration",
+                                                "object_exploration", "safety"]
+    assert rows[1]["reward_weights"] == "0.5 0.125 0.125 0.125 0.125"  # ν = 4 (ObjectNav default)
+    episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert len(episodes) == 12 and not (out / "episodes.jsonl.partial").exists()
+    by_row = {}
+    for e in episodes:
+        by_row.setdefault(e["prioritized"], []).append((e["seed"], e["house"]["seed"], e["goal"]))
+    assert len(set(map(tuple, by_row.values()))) == 1  # every row ran the same episodes
+    # the scripted agent ignores w: identical rows, so no objective is "best when prioritised"
+    result = json.loads(printed[printed.index("{\n"):])
+    assert result["promptability"] == {"scripted": "0/5"}
+    assert (out / "paths.png").stat().st_size > 0 and (out / "paths_safety.gif").stat().st_size > 0
+
+
+@pytest.mark.parametrize("args,message", [
+    (["policy=scripted", "nu=0"], "nu .* must be a finite number > 0"),
+    (["policy=scripted", "nu=-3"], "nu .* must be a finite number > 0"),
+    (["policy=scripted", "plots=[pareto]", "pareto.pairs=[[time_efficiency,speed]]"], "unknown objective 'speed' in Pareto pair"),
+    (["policy=scripted", "task=fleenav", "plots=[sweep]", "sweep.objectives=[path_efficiency]"],
+     "unknown objective 'path_efficiency' in sweep.objectives"),
+    (["policy=ours"], "policy=ours needs checkpoint=PATH"),
+    (["policy=scripted", "plots=[heatmap]"], r"unknown plot\(s\) \['heatmap'\]"),
+    (["checkpoint=/nonexistent/last.pt"], "checkpoint /nonexistent/last.pt does not exist"),
+])
+def test_bad_input_is_a_clear_error_and_keeps_old_results(tmp_path, args, message):
+    out = tmp_path / "eval"
+    out.mkdir()
+    (out / "table.md").write_text("an earlier table")
+    with pytest.raises((ValueError, FileNotFoundError), match=message):
+        main(["eval", *args, *SMALL, f"out_dir={out}"])
+    assert sorted(p.name for p in out.iterdir()) == ["table.md"] and (out / "table.md").read_text() == "an earlier table"
+
+
+def _checkpoint(path, task):
+    from pbrl.training.checkpoint import save_checkpoint
+    from pbrl.training.env_factory import build_actor_critic
+
+    config = {"env": {"task": task, "resolution": 32, "max_steps": 12, "house": {"preset": "small"}}, "model": {}}
+    model, _ = build_actor_critic(config)
+    return save_checkpoint(path, model=model, optimizer=None, counters={"frames": 0}, config=config)
+
+
+def test_checkpoint_for_another_task(tmp_path):
+    ckpt = _checkpoint(tmp_path / "flee.pt", "fleenav")
+    with pytest.raises(ValueError, match=r"flee.pt is a fleenav policy .* but this evaluation is task=objectnav"):
+        main(["eval", f"checkpoint={ckpt}", "task=objectnav", *SMALL, f"out_dir={tmp_path / 'eval'}"])
+    assert not (tmp_path / "eval").exists()
+
+
+@pytest.mark.slow
+def test_checkpoint_end_to_end(tmp_path):
+    """A saved (untrained) checkpoint through load_policy: K+1 rows, its hash in the result."""
+    ckpt = _checkpoint(tmp_path / "flee.pt", "fleenav")
+    out = tmp_path / "eval"
+    assert main(["eval", f"checkpoint={ckpt}", "episodes=1", "env.max_steps=6", "deterministic=true",
+                 f"out_dir={out}"]) == 0
+    rows = list(csv.DictReader((out / "table.csv").open()))
+    assert [r["prioritized"] for r in rows] == ["", "time_efficiency", "house_exploration", "safety"]
+    assert rows[1]["reward_weights"] == "0.6 0.2 0.2"  # ν = 3 (FleeNav default)
+    assert "PLOPL" in (out / "table.md").read_text()

@@ -1,0 +1,93 @@
+"""The episode runner on a real (small, 32x32, 15-step) ObjectNav env: seeds reproduce episodes, the
+per-episode sums equal a hand-stepped loop's, every weight configuration sees the same episodes."""
+
+import pytest
+import torch
+from torchrl.envs import Compose, InitTracker, TransformedEnv
+from torchrl.envs.utils import step_mdp
+
+from pbrl.envs.torchrl_env import make_env
+from pbrl.evaluation.rollout import EpisodeRunner, RandomPolicy, ScriptedPolicy, with_fixed_weights
+from pbrl.modules.actor_critic import make_actor_critic
+
+UNIFORM = [0.2] * 5
+SAFETY = [0.1, 0.1, 0.1, 0.1, 0.6]
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = make_env({"task": "objectnav", "resolution": 32, "max_steps": 15, "house": {"preset": "small", "split": "val"},
+                  "reward_weights": {"mode": "none"}})
+    yield e
+    e.close()
+
+
+def _summary(results):
+    return [(r.seed, r.steps, r.house["seed"], r.goal, r.sub_rewards, r.metrics, r.task_reward) for r in results]
+
+
+def test_sums_equal_hand_stepped_loop(env):
+    runner = EpisodeRunner(env, ScriptedPolicy(env, random_prob=0.3), env.objectives)
+    results = runner.run(SAFETY, 2, seed=7)
+    assert [r.seed for r in results] == [7, 8]
+    for r in results:  # the same episode, stepped by hand with env.step
+        weighted = with_fixed_weights(env, SAFETY)
+        policy = ScriptedPolicy(env, random_prob=0.3)
+        policy.reseed(r.seed)
+        weighted.set_seed(r.seed)
+        td = weighted.reset()
+        total, task, steps = torch.zeros(5), 0.0, 0
+        while True:
+            td = weighted.step(policy(td))
+            total += td["next", "sub_rewards"].reshape(5)
+            task += float(td["next", "task_reward"])
+            steps += 1
+            assert torch.allclose(td["next", "reward"], (td["next", "sub_rewards"] * torch.tensor(SAFETY)).sum(-1, keepdim=True)
+                                  + td["next", "task_reward"], atol=1e-6)
+            if td["next", "done"].any():
+                break
+            td = step_mdp(td)
+        assert steps == r.steps
+        assert list(r.sub_rewards.values()) == pytest.approx(total.tolist(), abs=1e-5)
+        assert r.task_reward == pytest.approx(task)
+        assert r.metrics["episode_length"] == steps
+        assert r.reward_weights == pytest.approx(SAFETY)
+
+
+def test_identical_seeds_identical_results_and_trajectories(env):
+    wb = with_fixed_weights(env, UNIFORM)  # only to read the specs the policy is built from
+    ac = make_actor_critic({}, wb.observation_spec, env.action_spec).eval()
+    penv = TransformedEnv(env, Compose(InitTracker(), ac.recurrent_state_primer()))
+    seen = []
+    runner = EpisodeRunner(penv, ac.get_policy_operator(), env.objectives, deterministic=False, on_episode=seen.append)
+    torch.manual_seed(123)
+    a = runner.run(UNIFORM, 2, seed=0)
+    torch.manual_seed(456)  # the caller's RNG does not matter: each batch is seeded by its episode seed
+    b = runner.run(UNIFORM, 2, seed=0)
+    assert _summary(a) == _summary(b)
+    assert len(seen) == 4 and all(r.trajectory is not None for r in seen)
+    t = seen[0].trajectory
+    assert t["pose"].shape == (seen[0].steps, 4) and t["rgb"].shape == (seen[0].steps, 32, 32, 3)
+    assert torch.allclose(t["next", "sub_rewards"].sum(0), torch.tensor(list(seen[0].sub_rewards.values())), atol=1e-5)
+    assert torch.equal(seen[0].trajectory["action"], seen[2].trajectory["action"])
+    c = runner.run(UNIFORM, 2, seed=5)
+    assert [r.house["seed"] for r in c] != [r.house["seed"] for r in a]  # other seeds: other episodes
+
+
+def test_every_weight_sees_the_same_episodes(env):
+    runner = EpisodeRunner(env, RandomPolicy(env.action_spec), env.objectives)
+    u, s = runner.run(UNIFORM, 2, seed=3), runner.run(SAFETY, 2, seed=3)
+    # the random policy ignores w, so with the same seeds the episodes are the same; only w differs
+    assert _summary(u) == _summary(s)
+    assert u[0].reward_weights != s[0].reward_weights
+    assert u[0].trajectory is None  # not kept unless asked
+
+
+def test_bad_weights(env):
+    runner = EpisodeRunner(env, RandomPolicy(env.action_spec), env.objectives)
+    with pytest.raises(ValueError, match=r"K=5 entries .*got shape \(3,\)"):
+        runner.run([0.3, 0.3, 0.4], 1)
+    with pytest.raises(ValueError, match="episodes must be >= 1"):
+        runner.run(UNIFORM, 0)
+    with pytest.raises(ValueError, match="simplex|sum|weights"):
+        runner.run([0.5, 0.5, 0.5, 0.0, 0.0], 1)

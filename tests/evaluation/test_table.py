@@ -1,0 +1,124 @@
+"""The table's formulas against hand computations: ν-prioritised weights, z-normalisation across all
+rows, per-column best, the promptability score, Markdown/CSV output; the Pareto front."""
+
+import csv
+import io
+import math
+
+import pytest
+import torch
+
+from pbrl.evaluation.plots import pareto_front, pareto_pairs
+from pbrl.evaluation.table import (TableRow, build_table, default_nu, prioritized_weights, promptability,
+                                   row_from_episodes, sweep_weights, z_normalize)
+from pbrl.evaluation.rollout import EpisodeResult
+
+OBJ = ("time_efficiency", "safety")
+
+
+def _row(method, prio, te, sa, success=0.5):
+    return TableRow(method, prio, {"success": success, "spl": 0.4, "distance_to_goal": 1.0, "episode_length": 50.0},
+                    {"time_efficiency": te, "safety": sa}, episodes=2)
+
+
+def hand_table():
+    # ours: uniform [1, 4], time-prioritised [3, 2], safety-prioritised [2, 6]  -> 2/2
+    # base: time-prioritised [1, 5], safety-prioritised [0, 3]                  -> 1/2 (its safety row is not its best safety)
+    return [_row("ours", None, 1, 4), _row("ours", "time_efficiency", 3, 2, success=0.9),
+            _row("ours", "safety", 2, 6), _row("base", "time_efficiency", 1, 5), _row("base", "safety", 0, 3)]
+
+
+def test_prioritized_weights_hand():
+    cfgs = prioritized_weights(("a", "b", "c", "d", "e"), 4)
+    assert cfgs[0] == (None, [0.2] * 5)
+    name, w = cfgs[3]
+    assert name == "c" and w == pytest.approx([1 / 8, 1 / 8, 4 / 8, 1 / 8, 1 / 8])  # 4 / (4 + 5 - 1)
+    assert len(cfgs) == 6 and all(sum(w) == pytest.approx(1.0) for _, w in cfgs)
+    assert prioritized_weights(("a", "b", "c"), 3)[1][1] == pytest.approx([0.6, 0.2, 0.2])
+    assert default_nu("objectnav") == 4 and default_nu("fleenav") == 3 and default_nu("fleenav", "robothor") == 10
+
+
+@pytest.mark.parametrize("nu", [0, -2, float("nan")])
+def test_nu_must_be_positive(nu):
+    with pytest.raises(ValueError, match="nu .* must be a finite number > 0"):
+        prioritized_weights(OBJ, nu)
+
+
+def test_sweep_weights():
+    ws = sweep_weights(("a", "b", "c"), "b", [0.2, 0.9])
+    assert ws[0] == pytest.approx([0.4, 0.2, 0.4]) and ws[1] == pytest.approx([0.05, 0.9, 0.05])
+    with pytest.raises(ValueError, match="unknown objective 'z'"):
+        sweep_weights(("a", "b"), "z", [0.5])
+
+
+def test_z_normalisation_hand():
+    rows = hand_table()
+    table = build_table(rows, "objectnav", OBJ)
+    # time column [1, 3, 2, 1, 0]: mean 7/5, population var (0.16 + 2.56 + 0.36 + 0.16 + 1.96) / 5 = 1.04
+    te = torch.tensor([1, 3, 2, 1, 0.0])
+    expected = (te - 1.4) / math.sqrt(1.04)
+    assert torch.allclose(table.normalized[:, 0], expected.double(), atol=1e-9)
+    # safety column [4, 2, 6, 5, 3]: mean 4, var (0 + 4 + 4 + 1 + 1) / 5 = 2
+    assert torch.allclose(table.normalized[:, 1], ((torch.tensor([4, 2, 6, 5, 3.0]) - 4) / math.sqrt(2)).double())
+    assert table.best["time_efficiency"] == [1] and table.best["safety"] == [2]
+    assert table.best["success"] == [1]
+    assert table.best["spl"] == [0, 1, 2, 3, 4]  # ties: every row holding the best value
+    # a constant column normalises to 0, not NaN
+    assert torch.equal(z_normalize(torch.ones(3, 1)), torch.zeros(3, 1, dtype=torch.float64))
+
+
+def test_promptability_hand():
+    rows = hand_table()
+    assert promptability(rows, OBJ) == {"ours": (2, 2), "base": (1, 2)}
+    # a tie with another row of the same method scores no point (a w-blind policy gets 0/K)
+    tied = [_row("s", None, 1, 1), _row("s", "time_efficiency", 1, 1), _row("s", "safety", 1, 1)]
+    assert promptability(tied, OBJ) == {"s": (0, 2)}
+    # a method with no prioritised rows (EmbCLIP) has no score
+    assert "embclip" not in promptability(rows + [_row("embclip", None, 9, 9)], OBJ)
+    assert build_table(rows, "objectnav", OBJ).promptability == {"ours": (2, 2), "base": (1, 2)}
+
+
+def test_markdown_and_csv():
+    table = build_table(hand_table(), "objectnav", OBJ, nu=4)
+    md = table.to_markdown()
+    lines = [l for l in md.splitlines() if l.startswith("| ")]
+    assert len(lines) == 1 + 5
+    assert "Success ↑" in lines[0] and "Distance to Goal ↓" in lines[0] and "Safety ↑" in lines[0]
+    assert "| b | ours | Time Efficiency | **0.900** |" in md  # the best success is bold
+    assert "ours 2/2, base 1/2" in md
+    parsed = list(csv.DictReader(io.StringIO(table.to_csv())))
+    assert [r["prioritized"] for r in parsed] == ["", "time_efficiency", "safety", "time_efficiency", "safety"]
+    assert float(parsed[2]["safety"]) == pytest.approx(2 / math.sqrt(2), abs=1e-5)
+    assert float(parsed[2]["safety_raw"]) == 6.0
+    assert "safety" in parsed[2]["best"].split(";")
+    fleenav = build_table([TableRow("x", None, {"success": 1, "plopl": 1, "distance_to_furthest": 2, "episode_length": 3},
+                                    {"time_efficiency": 0, "safety": 0})], "fleenav", OBJ)
+    assert "PLOPL ↑" in fleenav.to_markdown() and "Distance to Furthest ↓" in fleenav.to_markdown()
+
+
+def test_rows_from_episodes_and_bad_rows():
+    eps = [EpisodeResult(0, 0, [0.5, 0.5], {"time_efficiency": -1.0, "safety": 2.0}, 0.0,
+                         {"success": 1.0, "spl": 0.5, "distance_to_goal": 0.0, "episode_length": 10}, 10),
+           EpisodeResult(1, 0, [0.5, 0.5], {"time_efficiency": -3.0, "safety": 0.0}, 0.0,
+                         {"success": 0.0, "spl": 0.0, "distance_to_goal": 2.0, "episode_length": 30}, 30)]
+    row = row_from_episodes("m", None, eps)
+    assert row.sub_rewards == {"time_efficiency": -2.0, "safety": 1.0} and row.metrics["episode_length"] == 20
+    with pytest.raises(ValueError, match="prioritises unknown objective 'speed'"):
+        build_table([_row("m", "speed", 1, 1)], "objectnav", OBJ)
+    with pytest.raises(ValueError, match="no episodes"):
+        row_from_episodes("m", None, [])
+
+
+def test_pareto_front_hand():
+    pts = torch.tensor([[0.0, 3.0], [1.0, 2.0], [0.5, 1.0], [2.0, 0.0], [1.0, 2.0], [2.0, -1.0]])
+    # [0.5, 1] is dominated by [1, 2]; [2, -1] by [2, 0]; the duplicate [1, 2] pair dominate nothing of each other
+    assert pareto_front(pts).tolist() == [True, True, False, True, True, False]
+
+
+def test_unknown_objective_in_pair():
+    objs = ("time_efficiency", "house_exploration", "safety")
+    with pytest.raises(ValueError, match="unknown objective 'speed' in Pareto pair"):
+        pareto_pairs({"pareto": {"pairs": [["time_efficiency", "speed"]]}}, objs)
+    with pytest.raises(ValueError, match="two different objectives"):
+        pareto_pairs({"pareto": {"pairs": [["safety", "safety"]]}}, objs)
+    assert pareto_pairs({"pareto": {"pairs": "auto"}}, objs) == [("time_efficiency", "house_exploration")]
