@@ -22,12 +22,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import transforms3d
+import trimesh
 
 from pbrl.envs.houses.ai2thor import AI2THORHouseSource, check_ai2thor_assets, dataset_for_preset, scene_list
 from pbrl.envs.houses.ai2thor_extraction import AI2THORHouse, AI2THORLayout, extract_house, stage_rotation
 from pbrl.envs.houses.categories import PROCTHOR_TARGETS
-
-trimesh = pytest.importorskip("trimesh")
 
 ORIGIN = (1.75, -4.25, 0.0)  # world position of the house frame's (0, 0, 0)
 SCENE = "./2/ProcTHOR-Train-293.scene_instance.json"  # the first train scene of ManiSkill's ProcTHOR list
@@ -48,8 +47,11 @@ OBJECTS = [
     ("objects/Doorway_1", "Doorway", None, None, 0.0),  # a frame: posts y in [1.22,1.27], [2.27,2.32]
     ("objects/Painting_1", "Painting", (0.45, 1.5, 1.7), (0.6, 0.6, 0.04), 90.0),
     ("objects/Vase_1", "Vase", (6.40, 1.05, 0.15), (0.1, 0.3, 0.1), 0.0),
+    ("objects/Fridge_1", "Fridge", (2.6, 2.85, 0.9), (0.6, 1.8, 0.5), 0.0),  # closed box: x 2.3..2.9, y 2.6..3.1
+    ("objects/Mug_1", "Mug", (2.6, 2.85, 0.85), (0.1, 0.1, 0.1), 0.0),  # inside the fridge
 ]
-SEMANTIC_IDS = {"CounterTop": 11, "Apple": 12, "GarbageCan": 13, "Bed": 14, "Doorway": 15, "Painting": 16, "Vase": 17}
+SEMANTIC_IDS = {"CounterTop": 11, "Apple": 12, "GarbageCan": 13, "Bed": 14, "Doorway": 15, "Painting": 16, "Vase": 17,
+                "Fridge": 18, "Mug": 19}
 _X90 = transforms3d.quaternions.axangle2quat([1, 0, 0], math.radians(90))
 
 
@@ -162,14 +164,16 @@ def test_rooms_and_door(tiny):
 def test_objects_targets_and_parents(tiny):
     _, _, house = tiny
     cats = {o.category: o for o in house.objects}
-    assert set(cats) == {"CounterTop", "Apple", "GarbageCan", "Bed", "Vase"}  # door and the high painting left out
-    assert [o.id for o in house.objects] == [0, 1, 2, 3, 6]  # ids = indices into object_instances
-    assert {o.category for o in house.targets()} == {"Apple", "GarbageCan", "Bed", "Vase"}
+    # the door and the high painting are left out
+    assert set(cats) == {"CounterTop", "Apple", "GarbageCan", "Bed", "Vase", "Fridge", "Mug"}
+    assert [o.id for o in house.objects] == [0, 1, 2, 3, 6, 7, 8]  # ids = indices into object_instances
+    assert {o.category for o in house.targets()} == {"Apple", "GarbageCan", "Bed", "Vase", "Mug"}
     bed = cats["Bed"]  # yawed 90 degrees: local (1.4 wide, 0.6 high, 2.0 long) -> world (2.0, 1.4, 0.6)
     assert bed.bbox_min == pytest.approx([4.0, 1.6, 0.0], abs=1e-6)
     assert bed.bbox_max == pytest.approx([6.0, 3.0, 0.6], abs=1e-6)
     assert cats["Apple"].parent == cats["CounterTop"].id and cats["Apple"].position[2] == pytest.approx(0.9)
     assert cats["CounterTop"].parent == -1 and cats["Bed"].parent == -1
+    assert cats["Mug"].parent == -1  # inside the fridge, not on it
     rooms = {r.room_type: r.id for r in house.rooms}
     assert cats["Bed"].room_id == rooms["bedroom"] and cats["GarbageCan"].room_id == rooms["kitchen"]
     assert cats["Vase"].room_id == -1
@@ -209,7 +213,8 @@ def test_source_splits_and_unreachable_targets(tiny):
     assert len(src.split_seeds("train")) == 10_000 and len(src.split_seeds("val")) == 1000
     assert src.splits["train"][0] == SCENE == scene_list("ProcTHOR")[0]
     house = src.house("train", 0)
-    # the Vase behind the east wall is visible from no reachable cell: not a target instance
+    # the Vase behind the east wall and the Mug in the fridge are visible from no reachable cell within
+    # 1 m: not target instances
     assert {o.category for o in house.targets()} == {"Apple", "GarbageCan", "Bed"}
     assert src.house("train", 0) is house  # cached
     with pytest.raises(FileNotFoundError, match="scene not found"):
@@ -292,7 +297,8 @@ def test_env_builds_through_maniskills_ai2thor_builder(tiny):
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT")][-1]
     out = json.loads(line[len("RESULT"):])
     assert out["is_ai2thor"]
-    assert [n.split("/")[-1] for n in out["names"]] == ["CounterTop_1_0", "Apple_1_1", "GarbageCan_1_2", "Bed_1_3"]
+    assert [n.split("/")[-1] for n in out["names"]] == ["CounterTop_1_0", "Apple_1_1", "GarbageCan_1_2", "Bed_1_3",
+                                                          "Fridge_1_7"]
     assert out["lut_ok"]
     assert out["bed_pixels"] > 0
     assert out["visible"]["Bed"] and not out["visible"]["GarbageCan"]

@@ -111,6 +111,7 @@ class AI2THORHouseSource:
                                   agent_radius=self.agent_radius)
             house.objects = [o for o in house.objects if o.category not in self.target_categories
                              or visible_goal_cells(house, o, self.success_distance).any()]
+            house.__dict__.pop("grid", None)  # the grid stays what the house's own geometry gives (as from JSON)
             self._cache[key] = house
         return self._cache[key]
 

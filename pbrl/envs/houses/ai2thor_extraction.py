@@ -360,8 +360,10 @@ def _floor_level(tris, normals, up, path) -> float:
 
 
 def _assign_parents(objects: list[ObjectInstance]) -> None:
-    """An object above the floor stands on (or in) the smallest object under its centre whose top
-    reaches its bottom: it is then no obstacle of its own (as on procedural receptacles)."""
+    """An object above the floor stands on the smallest larger object under its centre whose top is
+    at its bottom (within 0.15 m below to 0.05 m above): it is then no obstacle of its own, as on
+    procedural receptacles. Objects inside a closed one (a mug in a fridge) get no parent, so the
+    container occludes them."""
     for o in objects:
         if o.position[2] < 0.02:
             continue
@@ -371,7 +373,7 @@ def _assign_parents(objects: list[ObjectInstance]) -> None:
                 continue
             lo, hi = p.bbox_min, p.bbox_max
             inside = lo[0] <= o.position[0] <= hi[0] and lo[1] <= o.position[1] <= hi[1]
-            if inside and lo[2] <= o.position[2] + 0.01 and hi[2] >= o.position[2] - 0.15:
+            if inside and o.position[2] - 0.15 <= hi[2] <= o.position[2] + 0.05:
                 area = p.size[0] * p.size[1]
                 if area > o.size[0] * o.size[1] and area < best_area:
                     best, best_area = p.id, area
