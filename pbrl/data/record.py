@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -73,8 +74,9 @@ class ScriptedLogits:
         return td.set("action_log_prob", logits.gather(1, action[:, None]).reshape(td.batch_size))
 
 
-def episode_weights(rw: dict, num_objectives: int, batches: int) -> list[list[float]]:
-    """One ``w`` per episode batch: ``fixed`` (``weights``), ``list`` (rows cycled) or ``dirichlet`` (seeded draws)."""
+def episode_weights(rw: dict, num_objectives: int | None, batches: int) -> list[list[float]]:
+    """One ``w`` per episode batch: ``fixed`` (``weights``), ``list`` (rows cycled) or ``dirichlet`` (seeded draws).
+    ``num_objectives=None`` only validates the configured rows (before the env is built)."""
     mode = rw.get("mode", "dirichlet")
     if mode not in WEIGHT_MODES:
         raise ValueError(f"reward_weights.mode must be one of {', '.join(WEIGHT_MODES)}, got {mode!r}")
@@ -82,6 +84,8 @@ def episode_weights(rw: dict, num_objectives: int, batches: int) -> list[list[fl
     if mode == "dirichlet":
         if weights is not None:
             raise ValueError("reward_weights.mode=dirichlet draws its own weights; set weights only with fixed or list")
+        if num_objectives is None:
+            return []
         return sample_dirichlet(num_objectives, batches, rng=rw.get("seed")).tolist()
     if weights is None:
         raise ValueError(f"reward_weights.mode={mode} needs reward_weights.weights")
@@ -106,6 +110,7 @@ def _check_config(c: dict) -> None:
         raise ValueError(f"out must be a .mcap file path, got {out}")
     if out.exists() and not c["overwrite"]:
         raise FileExistsError(f"{out} exists; pass overwrite=true or another out=")
+    episode_weights(c["reward_weights"], None, 1)
 
 
 def _build_policy(c: dict):
@@ -172,7 +177,7 @@ def run_record(cfg) -> dict:
         recorder.close()
         env.close(raise_if_closed=False)
     sizes = out.stat().st_size
-    tqdm.write(f"pbrl record: wrote {written} episodes to {out} ({sizes / 1e6:.2f} MB)")
+    tqdm.write(f"pbrl record: wrote {written} episodes to {out} ({sizes / 1e6:.2f} MB)", file=sys.stderr)
     return {"out": str(out), "episodes": written, "task": task, "objectives": list(objectives),
             "policy": c["policy"], "checkpoint": checkpoint, "bytes": sizes,
             "reward_weights": np.round(np.asarray(weights), 4).tolist()[:10]}
