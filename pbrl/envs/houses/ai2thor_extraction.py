@@ -254,9 +254,12 @@ def extract_house(
     meshes = [(v @ rot.T, f) for v, f in load_glb(layout.stage_glb(stage))]
     tris_all = [v[f] for v, f in meshes]
     normals = [np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]) for t in tris_all]
-    up = [(n[:, 2] > 0.9 * np.linalg.norm(n, axis=1)) & (np.linalg.norm(n, axis=1) > 0) for n in normals]
-    floor_z = _floor_level(tris_all, normals, up, path)
-    floor_tris = [t[u & (np.abs(t[..., 2] - floor_z).max(1) < 0.03)] for t, u in zip(tris_all, up)]
+    # upward faces; if the stage has none (flipped winding), horizontal faces of either side
+    flat = [(n[:, 2] > 0.9 * np.linalg.norm(n, axis=1)) & (np.linalg.norm(n, axis=1) > 0) for n in normals]
+    if not any(f.any() for f in flat):
+        flat = [(np.abs(n[:, 2]) > 0.9 * np.linalg.norm(n, axis=1)) & (np.linalg.norm(n, axis=1) > 0) for n in normals]
+    floor_z = _floor_level(tris_all, normals, flat, path)
+    floor_tris = [t[u & (np.abs(t[..., 2] - floor_z).max(1) < 0.03)] for t, u in zip(tris_all, flat)]
     pts = np.concatenate([t.reshape(-1, 3) for t in floor_tris])[:, :2]
     x0 = math.floor((pts[:, 0].min() - margin) / res) * res
     y0 = math.floor((pts[:, 1].min() - margin) / res) * res
@@ -268,14 +271,13 @@ def extract_house(
             floor_id[raster.fill_triangles(t[..., :2]) & (floor_id == 0)] = k
     everything = np.concatenate(tris_all)
     ceiling = float(everything[..., 2].max()) - floor_z
-    wall_top = np.zeros(shape, np.float32)
-    for h in np.arange(0.1, max(ceiling - 0.05, 0.15), 0.2):
+    wall_top = np.zeros(shape, np.float32)  # top of the highest slice through each cell
+    blocking = np.zeros(shape, bool)  # cut by a slice below agent height
+    for h in np.arange(0.1, max(ceiling - 0.05, agent_height), 0.2):
         hit = raster.mark_segments(slice_segments(everything, floor_z + h))
-        wall_top[hit] = np.maximum(wall_top[hit], min(h + 0.1, ceiling))
-    blocking = np.zeros(shape, bool)
-    for h in np.arange(0.1, agent_height, 0.2):
-        blocking |= raster.mark_segments(slice_segments(everything, floor_z + h))
-    wall_top[blocking & (wall_top == 0)] = agent_height
+        wall_top[hit] = np.maximum(wall_top[hit], min(h + 0.1, max(ceiling, agent_height)))
+        if h < agent_height:
+            blocking |= hit
 
     # ---- objects
     mapping = _read_json(layout.semantic_mapping(), "object_semantic_id_mapping")
@@ -347,12 +349,13 @@ def _object_vertices(path: Path) -> list:
     return _VERTEX_CACHE[key]
 
 
-def _floor_level(tris, normals, up, path) -> float:
-    """Height of the floor: the lowest upward level holding at least half the largest upward area."""
-    z = np.concatenate([t[u][..., 2].mean(1) for t, u in zip(tris, up)])
-    area = np.concatenate([np.linalg.norm(n[u], axis=1) / 2 for n, u in zip(normals, up)])
+def _floor_level(tris, normals, flat, path) -> float:
+    """Height of the floor: the lowest horizontal level holding at least half the largest level's area
+    (the ceiling and a roof hold as much, but lie higher)."""
+    z = np.concatenate([t[u][..., 2].mean(1) for t, u in zip(tris, flat)])
+    area = np.concatenate([np.linalg.norm(n[u], axis=1) / 2 for n, u in zip(normals, flat)])
     if len(z) == 0:
-        raise ValueError(f"AI2-THOR scene {path}: its stage has no upward-facing floor")
+        raise ValueError(f"AI2-THOR scene {path}: its stage has no horizontal floor")
     levels = np.round(z, 2)
     uniq, inv = np.unique(levels, return_inverse=True)
     per_level = np.bincount(inv, weights=area)
