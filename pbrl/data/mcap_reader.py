@@ -30,6 +30,7 @@ import torch
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from mcap.exceptions import EndOfFile
+from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Message, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
 from tensordict import TensorDict
@@ -113,6 +114,12 @@ class _Records:
             if magic != MCAP_MAGIC:
                 raise DatasetFormatError(f"{path} is not an MCAP file (it starts with {magic!r}, "
                                          f"MCAP files start with {MCAP_MAGIC!r})")
+            if not self.decode_chunks:
+                indexed = _indexed_metadata(f)
+                if indexed is not None:  # a complete file: seek to its metadata records, skip the chunks
+                    for record in indexed:
+                        yield from self._metadata(record)
+                    return
             f.seek(0)
             topics: dict[int, str] = {}
             info_seen = False
@@ -127,12 +134,8 @@ class _Records:
                     self.truncated_at, self.error = good, _describe(e)
                     return
                 if isinstance(record, Metadata):
-                    if record.name == L.DATASET_RECORD:
-                        info_seen = True
-                        yield "info", DatasetInfo.from_record(path, record.metadata)
-                    elif record.name == L.EPISODE_RECORD:
-                        yield "episode", {"summary": json.loads(record.metadata["summary"]),
-                                          "metadata": json.loads(record.metadata.get("metadata", "{}"))}
+                    info_seen = info_seen or record.name == L.DATASET_RECORD
+                    yield from self._metadata(record)
                 elif isinstance(record, Chunk) and self.decode_chunks:
                     if not info_seen:
                         raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
@@ -150,6 +153,26 @@ class _Records:
                 elif isinstance(record, Channel):
                     topics[record.id] = record.topic
                 good = f.tell()
+
+
+    def _metadata(self, record: Metadata) -> Iterator[tuple[str, object]]:
+        if record.name == L.DATASET_RECORD:
+            yield "info", DatasetInfo.from_record(self.path, record.metadata)
+        elif record.name == L.EPISODE_RECORD:
+            yield "episode", {"summary": json.loads(record.metadata["summary"]),
+                              "metadata": json.loads(record.metadata.get("metadata", "{}"))}
+
+
+def _indexed_metadata(f) -> list[Metadata] | None:
+    """The metadata records of a file with an intact summary section (via its metadata index), else None."""
+    try:
+        reader = SeekingReader(f)
+        summary = reader.get_summary()
+        if summary is None or not summary.metadata_indexes:
+            return None
+        return list(reader.iter_metadata())
+    except Exception:  # noqa: BLE001 - no intact footer/summary (cut-off file): stream it instead
+        return None
 
 
 def _describe(e: Exception) -> str:
