@@ -124,6 +124,10 @@ class AI2THORHouseSource:
         if self.layout.root.resolve() != ai2thor_asset_dir().resolve():
             raise ValueError(f"ManiSkill's builder reads the assets under MS_ASSET_DIR ({ai2thor_asset_dir()}), "
                              f"not {self.layout.root}; set MS_ASSET_DIR instead of passing another root")
+        bad = [i for i, h in enumerate(houses) if not isinstance(h, AI2THORHouse) or h.dataset != self.dataset]
+        if bad:
+            raise ValueError(f"house_source='ai2thor' builds {self.dataset} scenes only; house(s) {bad} are not "
+                             f"AI2THORHouse objects of that dataset")
         builder = getattr(variants, f"{self.dataset}SceneBuilder")(env)
         configs = [c.config_file for c in builder.build_configs]
         builder.build([configs.index(h.scene_file) for h in houses])

@@ -163,9 +163,9 @@ class HouseNavigationEnv(BaseEnv):
 
     def _after_reconfigure(self, options):
         self.ht = HouseTensors.build(self.houses, self.object_actors, self.target_categories, self.device)
-        # world position of each house frame (AI2-THOR scenes are built where their scene file puts them)
-        self._world_origin = torch.tensor([list(getattr(h, "origin", (0.0, 0.0, 0.0))) for h in self.houses],
-                                          dtype=torch.float32, device=self.device)
+        # world position of each house frame: ManiSkill builds AI2-THOR scenes where their scene files put them
+        origins = [list(h.origin) if self._ai2thor is not None else [0.0, 0.0, 0.0] for h in self.houses]
+        self._world_origin = torch.tensor(origins, dtype=torch.float32, device=self.device)
         res = self.obj_cfg.house_explore_cell
         h = max(int(math.ceil(x.depth / res)) for x in self.houses)
         w = max(int(math.ceil(x.width / res)) for x in self.houses)
