@@ -357,6 +357,9 @@ def create_app(cfg, runner: PolicyRunner | None = None) -> FastAPI:
             state.comparison.load(data)
             if state.comparison.estimate is not None:
                 state.estimates["compare"] = state.comparison.estimate
+            for source, e in record["estimates"].items():   # instruction / demonstration weights come back too
+                if source != "compare":
+                    state.estimates[source] = e
             state.instructions = list(record["instructions"])
             state.demo_files = list(record["demonstrations"])
         return {"loaded": body.path, "compare": state.comparison_view(), "instructions": state.instructions,

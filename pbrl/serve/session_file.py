@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from pbrl.preferences.comparisons import GroupComparisons, GroupQuery
+from pbrl.preferences.estimate import WeightEstimate
 
 FORMAT, VERSION = "pbrl-serve-session", 1
 LABEL_NAMES = {1: "left", 0: "right", -1: "cant_tell"}
@@ -73,4 +74,12 @@ def read_session(folder, name: str, policy) -> dict:
         raise SessionFileError(f"{name!r} has malformed instructions or demonstrations; nothing was loaded")
     for d in demos:
         folder.resolve(d)  # a session cannot point outside the data folder
-    return {**rec, "comparisons": data, "instructions": instructions, "demonstrations": demos}
+    estimates = {}
+    try:
+        for source, e in (rec.get("estimates") or {}).items():
+            estimates[source] = WeightEstimate(weights=np.asarray(e["weights"]), method=str(e["method"]),
+                                               std=None if e.get("std") is None else np.asarray(e["std"]),
+                                               objectives=objectives)
+    except (KeyError, TypeError, ValueError) as e:
+        raise SessionFileError(f"{name!r} has malformed estimates ({e}); nothing was loaded") from None
+    return {**rec, "comparisons": data, "instructions": instructions, "demonstrations": demos, "estimates": estimates}

@@ -112,6 +112,7 @@ def test_instruct_then_behaviour_save_and_reload(page, server):
     page.fill("#load-path", "sessions/browser/labels.json")
     page.click("#load-session")
     page.wait_for_selector("#message:has-text('reloaded')")
+    assert "1 instructions" in page.locator("#message").text_content()
 
 
 def test_user_text_is_never_html(page):
