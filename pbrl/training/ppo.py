@@ -121,6 +121,7 @@ def train(cfg) -> dict:
             t0 = time.perf_counter()
             m = rollout_length(counters["frames"], base_len, a["rollout_schedule"]) // base_len
             data = torch.cat([next(batches).reshape(n_envs, base_len) for _ in range(m)], dim=-1)
+            data.refine_names(None, "time")  # GAE and the recurrent loss read time from the last dim
             t_collect = time.perf_counter() - t0
             window.add(data)
 

@@ -29,3 +29,26 @@ def test_unknown_config_key():
         make_env({"task": "objectnav", "colour": "red"})
     with pytest.raises(ValueError, match="unknown task 'flee'"):
         make_env({"task": "flee"})
+
+
+def test_parallel_env_workers_pass_specs_and_draw_their_own_weights():
+    """CPU vectorisation: one ManiSkill env per TorchRL ParallelEnv worker process."""
+    import functools
+
+    from torchrl.envs import ParallelEnv
+    from torchrl.envs.utils import check_env_specs
+
+    from pbrl.training.env_factory import make_policy_env
+
+    cfg = {"task": "fleenav", "obs_mode": "state", "resolution": 32, "max_steps": 20, "house": {"preset": "small"}}
+    env = ParallelEnv(2, functools.partial(make_policy_env, cfg), mp_start_method="spawn")
+    try:
+        env.set_seed(0)
+        check_env_specs(env)
+        td = env.rollout(8, break_when_any_done=False)
+        assert td.batch_size == (2, 1, 8)
+        w = td["reward_weights"][:, 0, 0]
+        assert not torch.allclose(w[0], w[1])  # each worker draws its own w
+        assert torch.allclose(w.sum(-1), torch.ones(2))
+    finally:
+        env.close()

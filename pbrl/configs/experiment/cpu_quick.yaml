@@ -11,7 +11,7 @@ env:
   max_steps: 150
   resolution: 32
   house:
-    change_every: 5
+    change_every: 20
 model:
   recurrent:
     hidden_size: 128

@@ -1,0 +1,85 @@
+"""Training frames/s for the ``cpu_quick`` preset beside bare env stepping in the same run.
+
+Bare: the same env workers (TorchRL ``ParallelEnv``) driven by a TorchRL ``Collector`` with a random
+policy, no learning. Train: ``pbrl train experiment=cpu_quick`` for the same number of frames. The
+ratio train/bare is the learner's overhead (goal: training at >= 50% of bare env speed).
+
+    .venv/bin/python benchmarks/train_throughput.py [--frames 6144] [--task objectnav]
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import tempfile
+import time
+
+import torch
+
+
+def compose(task: str, frames: int, run_dir: str):
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+
+    with initialize_config_module(config_module="pbrl.configs", version_base="1.3"):
+        return hydra_compose("train", overrides=[
+            "experiment=cpu_quick", f"task={task}", f"collector.total_frames={frames}", f"run_dir={run_dir}",
+            "logging.wandb=false", "logging.progress=false", f"checkpoint.every_frames={10 * frames}"])
+
+
+def bare_fps(cfg, frames: int) -> float:
+    from torchrl.collectors import Collector
+    from torchrl.envs import ParallelEnv
+
+    from pbrl.training.config import to_plain
+    from pbrl.training.env_factory import make_policy_env
+
+    c = to_plain(cfg)
+    workers = int(c["collector"]["num_workers"])
+    fn = functools.partial(make_policy_env, c["env"])
+    env = ParallelEnv(workers, fn, mp_start_method="spawn") if workers > 1 else fn()
+    per_batch = workers * int(c["algo"]["rollout_length"])
+    collector = Collector(env, None, frames_per_batch=per_batch, total_frames=frames + per_batch)
+    it = iter(collector)
+    next(it)  # start-up (worker spawn, first reset) is not measured
+    t0, n = time.perf_counter(), 0
+    for batch in it:
+        n += batch.numel()
+    dt = time.perf_counter() - t0
+    collector.shutdown()
+    return n / dt
+
+
+def train_fps(cfg) -> float:
+    from pbrl.training.ppo import train
+
+    summary_t0 = time.perf_counter()
+    summary = train(cfg)
+    wall = time.perf_counter() - summary_t0
+    rows = [json.loads(x) for x in open(os.path.join(summary["run_dir"], "metrics.jsonl"))]
+    # steady state: skip the first update (spawn, first reset), as for the bare run
+    frames = sum(r2["frames"] - r1["frames"] for r1, r2 in zip(rows, rows[1:]))
+    seconds = sum(r2["time"] - r1["time"] for r1, r2 in zip(rows, rows[1:]))
+    print(f"  train wall {wall:.1f}s for {summary['frames']} frames (incl. start-up)")
+    return frames / seconds
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--frames", type=int, default=6144)
+    p.add_argument("--task", default="objectnav")
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    os.environ.setdefault("MS_RENDERER_LOG_LEVEL", "error")
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = compose(args.task, args.frames, os.path.join(tmp, "run"))
+        bare = bare_fps(cfg, args.frames)
+        trained = train_fps(cfg)
+    print(f"cpu_quick {args.task}: bare env {bare:.0f} frames/s, training {trained:.0f} frames/s, "
+          f"ratio train/bare {trained / bare:.2f} (goal >= 0.50)")
+
+
+if __name__ == "__main__":
+    main()
