@@ -34,9 +34,9 @@ def build(args):
                     "house": {"preset": args.preset, "split": "val"}, "reward_weights": {"mode": "none"}})
     if args.policy == "scripted":
         return env, ScriptedLogits(env, random_prob=0.1)
-    from pbrl.evaluation.evaluate import _untrained_policy
+    from pbrl.data.record import untrained_policy
 
-    return _untrained_policy(env, {})
+    return untrained_policy(env, {})
 
 
 def main():

@@ -82,13 +82,13 @@ def json_schemas(objectives: list[str]) -> dict[str, dict]:
             [*step, "sub_rewards"]),
         TASK_REWARD_TOPIC: _object("pbrl.TaskReward", {
             **_INDEX, "task_reward": {"type": "number", "description": "unweighted task reward"},
-            "reward": {"type": "number", "description": "scalarised reward w·r + task reward"}},
+            "reward": {"type": ["number", "null"], "description": "scalarised reward w·r + task reward"}},
             [*step, "task_reward", "reward"]),
         EPISODE_END_TOPIC: _object("pbrl.EpisodeEnd", {
             "episode": _INDEX["episode"], "length": {"type": "integer"},
             "terminated": {"type": "boolean"}, "truncated": {"type": "boolean"},
             "sub_rewards": _named(objectives, "per-episode sums of the sub-rewards"),
-            "task_return": {"type": "number"}, "return": {"type": "number"},
+            "task_return": {"type": "number"}, "return": {"type": ["number", "null"]},
             "metrics": {"type": "object", "description": "the task's episode metrics (success, SPL, ...)"}},
             ["episode", "length", "sub_rewards", "task_return", "return", "metrics"]),
     }

@@ -87,7 +87,7 @@ class DatasetInfo:
 
 def read_dataset_info(path: str | Path) -> DatasetInfo:
     """The task, objectives and format of one file (reads only its first records)."""
-    for kind, value in _Records(Path(path), decode_chunks=False):
+    for kind, value in _Records(Path(path), decode_chunks=False, use_index=False):
         if kind == "info":
             return value
     raise DatasetFormatError(f"{path}: no '{L.DATASET_RECORD}' record (truncated before it, or not a pbrl dataset)")
@@ -96,10 +96,11 @@ def read_dataset_info(path: str | Path) -> DatasetInfo:
 class _Records:
     """Iterate a file's records in file order as (kind, value): ``("info", DatasetInfo)``,
     ``("message", (topic, bytes))`` when ``decode_chunks``, ``("episode", dict)`` for summary records;
-    on a cut-off file, stop and keep ``truncated_at`` / ``size``."""
+    on a cut-off file, stop and keep ``truncated_at`` / ``size``. Without ``decode_chunks`` and with
+    ``use_index``, a complete file's metadata records are read through its index (chunks not read)."""
 
-    def __init__(self, path: Path, decode_chunks: bool):
-        self.path, self.decode_chunks = path, decode_chunks
+    def __init__(self, path: Path, decode_chunks: bool, use_index: bool = True):
+        self.path, self.decode_chunks, self.use_index = path, decode_chunks, use_index
         self.truncated_at: int | None = None
         self.size = 0
         self.error = ""
@@ -114,7 +115,7 @@ class _Records:
             if magic != MCAP_MAGIC:
                 raise DatasetFormatError(f"{path} is not an MCAP file (it starts with {magic!r}, "
                                          f"MCAP files start with {MCAP_MAGIC!r})")
-            if not self.decode_chunks:
+            if not self.decode_chunks and self.use_index:
                 indexed = _indexed_metadata(f)
                 if indexed is not None:  # a complete file: seek to its metadata records, skip the chunks
                     for record in indexed:
@@ -166,6 +167,7 @@ class _Records:
 def _indexed_metadata(f) -> list[Metadata] | None:
     """The metadata records of a file with an intact summary section (via its metadata index), else None."""
     try:
+        f.seek(0)
         reader = SeekingReader(f)
         summary = reader.get_summary()
         if summary is None or not summary.metadata_indexes:
@@ -319,7 +321,8 @@ class EpisodeDataset(IterableDataset):
             raises :class:`DatasetMismatchError`. Unset, the first file decides and the others must agree.
         decode_images: decode the camera frames into ``rgb`` (set ``False`` to skip images entirely).
 
-    Iterating yields ``[T]`` TensorDicts with the keys of ``env.rollout`` (``rgb``, ``pose``,
+    In a ``DataLoader`` with workers, each worker reads every n-th file (use ``batch_size=None``: episodes
+    differ in length). Iterating yields ``[T]`` TensorDicts with the keys of ``env.rollout`` (``rgb``, ``pose``,
     ``goal``, ``reward_weights``, ``action``, ``logits`` (= log π of all 6 actions),
     ``action_log_prob``, ``("next", "sub_rewards" | "task_reward" | "reward" | metrics | done flags |
     "rgb" | "pose")``) and the non-tensor ``episode_info`` (file, episode index, house, target,
@@ -355,8 +358,16 @@ class EpisodeDataset(IterableDataset):
                           TruncatedFileWarning, stacklevel=3)
 
     # ------------------------------------------------------------------ full episodes
+    def _my_files(self) -> list[tuple[int, Path]]:
+        """(index, path) of the files this process reads: all, or every n-th in a DataLoader worker."""
+        from torch.utils.data import get_worker_info
+
+        worker = get_worker_info()
+        files = list(enumerate(self.files))
+        return files if worker is None else files[worker.id::worker.num_workers]
+
     def __iter__(self) -> Iterator[TensorDict]:
-        for file_index, path in enumerate(self.files):
+        for file_index, path in self._my_files():
             records = _Records(path, decode_chunks=True)
             info, current, complete = None, None, 0
             for kind, value in records:
@@ -388,7 +399,7 @@ class EpisodeDataset(IterableDataset):
         ``task_return``, ``return``, ``length``, ``terminated``/``truncated``, ``metrics``,
         ``episode`` and ``file_index``; with ``with_info`` also the non-tensor ``episode_info``.
         Reads only the summary records between chunks: no decompression, no image decoding."""
-        for file_index, path in enumerate(self.files):
+        for file_index, path in self._my_files():
             records = _Records(path, decode_chunks=False)
             names, complete = None, 0
             for kind, value in records:

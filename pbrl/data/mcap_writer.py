@@ -133,7 +133,8 @@ class EpisodeRecorder:
         ``sub_rewards``, ``task_reward``, ``reward``, ``terminated``/``truncated``, the task's
         metrics, ``rgb`` and ``pose`` (the last observation). ``house``: the episode's
         :class:`~pbrl.envs.houses.house.House` (its grid becomes ``/map``; preset and seed go to
-        the metadata). ``metadata``: JSON-able extras (policy, checkpoint, seed, config, ...).
+        the metadata; without one, ``metadata["house"]`` may carry that dict). ``metadata``:
+        JSON-able extras (policy, checkpoint, seed, config, ...).
         """
         if self._closed:
             raise RuntimeError(f"{self.path}: recorder is closed")
@@ -151,6 +152,8 @@ class EpisodeRecorder:
         """One step: a ``[]`` (or ``[1]``) TensorDict as ``env.step(policy(td))`` returns it."""
         if self._pending is None:
             raise RuntimeError("add_step before begin_episode")
+        if step.batch_size.numel() != 1:
+            raise ValueError(f"add_step takes one env's step ([] or [1]), got batch size {list(step.batch_size)}")
         self._steps.append(step.reshape(-1)[0] if step.batch_dims else step)
 
     def end_episode(self) -> int:

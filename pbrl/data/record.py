@@ -30,7 +30,7 @@ from pbrl.envs.tasks.navigation import ACTIONS, MOVE_AHEAD, ROTATE_LEFT, ROTATE_
 from pbrl.evaluation.rollout import EpisodeResult, EpisodeRunner, RandomPolicy, ScriptedPolicy, navigation_env
 from pbrl.preferences.simplex import sample_dirichlet, validate_weights
 
-__all__ = ["run_record", "UniformLogits", "ScriptedLogits", "episode_weights"]
+__all__ = ["run_record", "UniformLogits", "ScriptedLogits", "episode_weights", "untrained_policy"]
 
 POLICIES = ("ours", "random", "scripted", "untrained")
 WEIGHT_MODES = ("dirichlet", "fixed", "list")
@@ -113,10 +113,29 @@ def _check_config(c: dict) -> None:
     episode_weights(c["reward_weights"], None, 1)
 
 
+def _env_overrides(c: dict) -> dict:
+    """What recording sets in any env config: houses, episode length, batch; w comes from the runner."""
+    e = c["env"]
+    return {"house": {k: v for k, v in e["house"].items() if v is not None}, "max_steps": int(e["max_steps"]),
+            "num_envs": int(e["num_envs"]), "reward_weights": {"mode": "none"}, "seed": None}
+
+
+def untrained_policy(env, model_cfg: dict):
+    """A randomly initialised actor-critic and its env (InitTracker + recurrent primer): the whole
+    pipeline before any checkpoint exists."""
+    from torchrl.envs import Compose, InitTracker, TransformedEnv
+
+    from pbrl.modules.actor_critic import make_actor_critic
+
+    k = len(navigation_env(env).OBJECTIVES)
+    ac = make_actor_critic(model_cfg, env.observation_spec, env.action_spec, num_objectives=k).eval()
+    return TransformedEnv(env, Compose(InitTracker(), ac.recurrent_state_primer())), ac.get_policy_operator()
+
+
 def _build_policy(c: dict):
     """(env without w, policy, objectives, task, checkpoint info or None)."""
     from pbrl.envs.torchrl_env import make_env
-    from pbrl.evaluation.evaluate import _env_overrides, _untrained_policy, load_checkpoint_policy
+    from pbrl.evaluation.evaluate import load_checkpoint_policy
 
     task = c["env"].get("task")
     if c["policy"] == "ours":
@@ -134,15 +153,15 @@ def _build_policy(c: dict):
     elif c["policy"] == "scripted":
         policy = ScriptedLogits(env, float(c["random_prob"]))
     else:
-        env, policy = _untrained_policy(env, c.get("model") or {})
+        env, policy = untrained_policy(env, c.get("model") or {})
     return env, policy, objectives, task, None
 
 
 def run_record(cfg) -> dict:
     """``pbrl record``: validate, build the policy, record ``episodes`` episodes, print the output path."""
-    from pbrl.evaluation.evaluate import _plain
+    from omegaconf import DictConfig, OmegaConf
 
-    c = _plain(cfg)
+    c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     _check_config(c)
     env, policy, objectives, task, ckpt = _build_policy(c)
     nav = navigation_env(env)

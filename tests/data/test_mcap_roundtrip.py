@@ -106,3 +106,18 @@ def test_images_can_be_skipped(tmp_path):
     ep = synthetic_episode(4)
     (got,) = EpisodeDataset(_write(tmp_path / "x.mcap", [(ep, None, {})]), decode_images=False)
     assert "rgb" not in got.keys() and torch.equal(got["pose"], ep["pose"])
+
+
+def _identity(x):
+    return x
+
+
+def test_dataloader_workers_split_the_files(tmp_path):
+    from torch.utils.data import DataLoader
+
+    for name, seed in (("a", 0), ("b", 1), ("c", 2)):
+        _write(tmp_path / f"{name}.mcap", [(synthetic_episode(3, seed=seed), None, {"file": name})])
+    loader = DataLoader(EpisodeDataset(tmp_path), batch_size=None, num_workers=2, collate_fn=_identity,
+                        multiprocessing_context="fork")
+    got = sorted(ep.get_non_tensor("episode_info")["metadata"]["file"] for ep in loader)
+    assert got == ["a", "b", "c"]
