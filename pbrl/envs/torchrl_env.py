@@ -129,7 +129,7 @@ def _task_id(env) -> str:
 
 ENV_KEYS = {"task", "num_envs", "obs_mode", "resolution", "max_steps", "house", "objectives", "reward_weights",
             "sim_backend", "mirror_probability", "randomize_materials", "visibility_distance",
-            "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance", "seed", "env_id"}
+            "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance", "seed", "env_id", "ai2thor_dataset"}
 
 
 def make_env(cfg) -> EnvBase:
@@ -165,7 +165,7 @@ def make_env(cfg) -> EnvBase:
                   house_source=house.get("source", "procedural"), house_change_every=int(house.get("change_every", 10)),
                   house_seeds=house.get("seeds"), objectives=c.get("objectives"))
     for k in ("sim_backend", "mirror_probability", "randomize_materials", "visibility_distance",
-              "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance"):
+              "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance", "ai2thor_dataset"):
         if c.get(k) is not None:
             kwargs[k] = c[k]
     base = gym.make(TASK_IDS[task], **kwargs).unwrapped

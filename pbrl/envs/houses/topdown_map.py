@@ -55,7 +55,7 @@ def draw_top_down(house: House, paths: dict[str, np.ndarray] | None = None, ax=N
             ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], facecolor=col, edgecolor="k",
                                    lw=lw, zorder=7 if o.parent >= 0 else 6, label=lbl))
         else:
-            ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], facecolor=CATEGORIES[o.category].colors[0],
+            ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], facecolor=_furniture_colour(o.category),
                                    edgecolor="0.3", lw=0.5, alpha=0.6, zorder=5))
     for i, (label, xy) in enumerate((paths or {}).items()):
         xy = np.asarray(xy)
@@ -82,3 +82,9 @@ def save_top_down(house: House, path: str | Path, **kw) -> Path:
 
     plt.close(fig)
     return Path(path)
+
+
+def _furniture_colour(category: str):
+    """A procedural category's own colour; grey for names outside our table (AI2-THOR furniture)."""
+    spec = CATEGORIES.get(category)
+    return spec.colors[0] if spec is not None else "0.55"
