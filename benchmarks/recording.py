@@ -2,7 +2,9 @@
 
 Same run, same seeds, interleaved: episode i runs once without recording and once with
 :class:`EpisodeRecorder` writing it (what ``pbrl record`` does); the ratio of their episodes/s is the
-recording overhead (goal ≤ 1.2×). Then the reader on a file of ``--copies`` × the recorded episodes:
+recording overhead (goal ≤ 1.2×). Each of those episodes starts with a seeded reset that rebuilds
+its house, so a second pass times rollouts in one house against rollouts + writes in the same loop
+(the overhead where stepping, not house building, dominates). Then the reader on a file of ``--copies`` × the recorded episodes:
 episodes/s with full decode (JPEG frames → ``rgb``), without images, and summaries only (the
 preference learners' path), against the writer's own episodes/s.
 
@@ -22,11 +24,12 @@ from pathlib import Path
 os.environ.setdefault("MS_RENDERER_LOG_LEVEL", "error")
 
 import torch  # noqa: E402
+from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
 
 from pbrl.data import EpisodeDataset, EpisodeRecorder  # noqa: E402
 from pbrl.data.record import ScriptedLogits  # noqa: E402
 from pbrl.envs.torchrl_env import make_env  # noqa: E402
-from pbrl.evaluation.rollout import EpisodeRunner, navigation_env  # noqa: E402
+from pbrl.evaluation.rollout import EpisodeRunner, navigation_env, with_fixed_weights  # noqa: E402
 
 
 def build(args):
@@ -80,6 +83,20 @@ def main():
         t2 = time.perf_counter()
         assert a.steps == b.steps and a.sub_rewards == b.sub_rewards, "the same seed must give the same episode"
         t_plain, t_rec, steps = t_plain + t1 - t0, t_rec + t2 - t1, steps + a.steps
+    # the same without the seeded reset (house rebuild) per episode: rollouts in one house, each
+    # followed by writing it; time of the rollouts alone vs rollouts + writes, same loop
+    env_w = with_fixed_weights(env, w)
+    t_roll = t_write = 0.0
+    steady_steps = 0
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        env_w.set_seed(123)
+        for _ in range(args.episodes):
+            t0 = time.perf_counter()
+            td = env_w.rollout(args.max_steps + 1, policy, break_when_any_done=True)
+            t1 = time.perf_counter()
+            rec.write_episode(td, house=nav.houses[0])
+            t_roll, t_write = t_roll + t1 - t0, t_write + time.perf_counter() - t1
+            steady_steps += td.numel()
     rec.close()
     env.close()
     n = args.episodes
@@ -88,7 +105,11 @@ def main():
     print(f"{'rollout, no recording':34} {n / t_plain:11.2f} {steps / t_plain:9.1f}")
     print(f"{'rollout + recording':34} {n / t_rec:11.2f} {steps / t_rec:9.1f}")
     print(f"recording overhead: {t_rec / t_plain:.3f}x (goal <= 1.2x) · writer alone {write_s[0] / steps * 1e3:.3f} ms/step, "
-          f"{n / write_s[0]:.1f} episodes/s · {steps / n:.1f} steps/episode · {size / n / 1e3:.1f} kB/episode")
+          f"{n / write_s[0]:.1f} episodes/s · {steps / n:.1f} steps/episode · {size / rec.num_episodes / 1e3:.1f} kB/episode")
+
+    print(f"\none house, no seeded reset ({steady_steps} steps): rollout {steady_steps / t_roll:.1f} steps/s, "
+          f"rollout + recording {steady_steps / (t_roll + t_write):.1f} steps/s · overhead "
+          f"{(t_roll + t_write) / t_roll:.3f}x · writer {t_write / steady_steps * 1e3:.3f} ms/step")
 
     big = tmp / "big.mcap"
     t0 = time.perf_counter()
