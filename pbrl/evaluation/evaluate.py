@@ -43,9 +43,29 @@ class Method:
     def runner_for(self, i: int) -> EpisodeRunner:
         return self.row_runners[i] if self.row_runners is not None else self.runner
 
+
+class EnvPool:
+    """The envs of one table: checkpoints whose eval env config and recurrent state agree share one
+    (Prioritized EmbCLIP's K policies would otherwise hold K copies of the simulator)."""
+
+    def __init__(self, overrides: dict):
+        self.overrides = overrides
+        self.envs: dict[str, Any] = {}
+
+    def for_checkpoint(self, bundle):
+        key = json.dumps([bundle.env_config(**self.overrides), bundle.actor_critic.config["recurrent"]],
+                         sort_keys=True, default=str)
+        if key not in self.envs:
+            self.envs[key] = bundle.make_env(**self.overrides)
+        return self.envs[key]
+
+    def add(self, env):
+        self.envs[str(id(env))] = env
+        return env
+
     def close(self) -> None:
-        for r in self.row_runners or [self.runner]:
-            r.env.close(raise_if_closed=False)
+        for env in self.envs.values():
+            env.close(raise_if_closed=False)
 
 
 # ----------------------------------------------------------------------------- config
@@ -120,21 +140,29 @@ class Checkpoints:
         return self.ours + ([self.embclip] if self.embclip is not None else []) + self.prioritized
 
 
-def load_checkpoints(c: dict) -> tuple[str, tuple[str, ...], Checkpoints]:
-    """Load every checkpoint; returns (task, objectives, checkpoints). Another task is an error naming the file."""
+def load_checkpoints(c: dict, pool: EnvPool) -> tuple[str, tuple[str, ...], Checkpoints]:
+    """Load every checkpoint; returns (task, objectives, checkpoints). Another task is an error naming the file.
+
+    Each checkpoint's eval env is built into ``pool`` as soon as it is loaded: while an env lives SAPIEN
+    keeps its render device, so the next ``load_policy`` (which builds and drops an env) does not pay
+    the device's first frame again (~10 s with lavapipe on a loaded CPU).
+    """
     from pbrl.envs.tasks.objectives import FLEENAV_OBJECTIVES, OBJECTNAV_OBJECTIVES
 
     task = c["env"].get("task")
-    ours = [load_checkpoint_policy(p, task) for p in _as_list(c["checkpoint"])]
-    task = task or (ours[0].task if ours else None)
-    embclip = load_checkpoint_policy(c["baselines"]["embclip"], task) if c["baselines"]["embclip"] else None
-    task = task or (embclip.task if embclip is not None else None)
-    prioritized = [load_checkpoint_policy(p, task) for p in _as_list(c["baselines"]["prioritized"])]
+
+    def load(path):
+        nonlocal task
+        bundle = load_checkpoint_policy(path, task)
+        task = task or bundle.task
+        pool.for_checkpoint(bundle)
+        return bundle
+
+    ours = [load(p) for p in _as_list(c["checkpoint"])]
+    embclip = load(c["baselines"]["embclip"]) if c["baselines"]["embclip"] else None
+    prioritized = [load(p) for p in _as_list(c["baselines"]["prioritized"])]
     ck = Checkpoints(ours, embclip, prioritized)
-    task = task or (prioritized[0].task if prioritized else "objectnav")
-    for b in ck.all:
-        if b.task != task:
-            raise ValueError(f"checkpoint {b.path} is a {b.task} policy but this table is {task}")
+    task = task or "objectnav"
     if ck.all:
         objectives = tuple(ck.all[0].objectives)
         for b in ck.all[1:]:
@@ -157,50 +185,46 @@ def table_nu(c: dict, task: str, ck: Checkpoints) -> float:
     return default_nu(task, preset)
 
 
-def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck: Checkpoints) -> list[Method]:
-    """Envs and runners for every method of the table (closed again if one fails to build)."""
+def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck: Checkpoints,
+                  pool: EnvPool) -> list[Method]:
+    """Envs (in ``pool``, which the caller closes) and runners for every method of the table."""
     from pbrl.envs.torchrl_env import make_env
 
     deterministic = bool(c["deterministic"])
     methods: list[Method] = []
-    try:
-        if ck.ours:
-            for b in ck.ours:
-                env = b.make_env(**_env_overrides(c))
-                name = "Promptable Behaviors" if len(ck.ours) == 1 else f"Promptable Behaviors ({Path(b.path).stem})"
-                runner = EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, deterministic=deterministic)
-                methods.append(Method(name, runner, prioritized_weights(objectives, nu),
-                                      {"path": b.path, "sha256": b.sha256, "step": b.step}))
-        else:
-            env_cfg = {k: v for k, v in c["env"].items() if v is not None}  # no checkpoint: the eval env as configured
-            env_cfg.update(task=task, reward_weights={"mode": "none"}, house=_env_overrides(c)["house"])
-            env = make_env(env_cfg)
-            policy: Any
-            if c["policy"] == "random":
-                policy = RandomPolicy(env.action_spec)
-            elif c["policy"] == "scripted":
-                policy = ScriptedPolicy(env, float(c["random_prob"]))
-            else:
-                env, policy = _untrained_policy(env, c.get("model") or {}, len(objectives))
-            runner = EpisodeRunner(env, policy, objectives, deterministic=deterministic)
-            methods.append(Method(c["policy"], runner, prioritized_weights(objectives, nu)))
-        if ck.embclip is not None:
-            b = ck.embclip
-            runner = EpisodeRunner(b.make_env(**_env_overrides(c)), b.actor_critic.get_policy_operator(), objectives,
-                                   deterministic=deterministic)
-            methods.append(Method("EmbCLIP", runner, [(None, _own_weights(b, len(objectives)))],
+    if ck.ours:
+        for b in ck.ours:
+            env = pool.for_checkpoint(b)
+            name = "Promptable Behaviors" if len(ck.ours) == 1 else f"Promptable Behaviors ({Path(b.path).stem})"
+            runner = EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, deterministic=deterministic)
+            methods.append(Method(name, runner, prioritized_weights(objectives, nu),
                                   {"path": b.path, "sha256": b.sha256, "step": b.step}))
-        if ck.prioritized:
-            methods.append(_prioritized_method(ck.prioritized, objectives, nu, c, deterministic))
-    except BaseException:
-        for m in methods:
-            m.close()
-        raise
+    else:
+        env_cfg = {k: v for k, v in c["env"].items() if v is not None}  # no checkpoint: the eval env as configured
+        env_cfg.update(task=task, reward_weights={"mode": "none"}, house=_env_overrides(c)["house"])
+        env = pool.add(make_env(env_cfg))
+        policy: Any
+        if c["policy"] == "random":
+            policy = RandomPolicy(env.action_spec)
+        elif c["policy"] == "scripted":
+            policy = ScriptedPolicy(env, float(c["random_prob"]))
+        else:
+            env, policy = _untrained_policy(env, c.get("model") or {}, len(objectives))
+        runner = EpisodeRunner(env, policy, objectives, deterministic=deterministic)
+        methods.append(Method(c["policy"], runner, prioritized_weights(objectives, nu)))
+    if ck.embclip is not None:
+        b = ck.embclip
+        runner = EpisodeRunner(pool.for_checkpoint(b), b.actor_critic.get_policy_operator(), objectives,
+                               deterministic=deterministic)
+        methods.append(Method("EmbCLIP", runner, [(None, _own_weights(b, len(objectives)))],
+                              {"path": b.path, "sha256": b.sha256, "step": b.step}))
+    if ck.prioritized:
+        methods.append(_prioritized_method(ck.prioritized, objectives, nu, pool, deterministic))
     return methods
 
 
 def _untrained_policy(env, model_cfg: dict, k: int):
-    """A randomly initialised actor-critic (a pipeline check before training: its rows depend on w)."""
+    """A randomly initialised actor-critic: a check of the whole pipeline before any training."""
     from torchrl.envs import Compose, InitTracker, TransformedEnv
 
     from pbrl.evaluation.rollout import with_fixed_weights
@@ -212,7 +236,7 @@ def _untrained_policy(env, model_cfg: dict, k: int):
     return env, ac.get_policy_operator()
 
 
-def _prioritized_method(bundles, objectives, nu, c, deterministic) -> Method:
+def _prioritized_method(bundles, objectives, nu, pool: EnvPool, deterministic) -> Method:
     """Prioritized EmbCLIP: checkpoint i prioritises objective i (its config's ``baseline.objective`` when set)."""
     if len(bundles) != len(objectives):
         raise ValueError(f"baselines.prioritized needs one checkpoint per objective ({len(objectives)}: "
@@ -227,7 +251,7 @@ def _prioritized_method(bundles, objectives, nu, c, deterministic) -> Method:
     runners, rows, ckpts = [], [], []
     spiked = dict(prioritized_weights(objectives, nu)[1:])
     for i, b in sorted(zip(order, bundles), key=lambda t: t[0]):
-        env = b.make_env(**_env_overrides(c))
+        env = pool.for_checkpoint(b)
         runners.append(EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, deterministic=deterministic))
         rows.append((objectives[i], _own_weights(b, len(objectives)) if b.config.get("baseline") else spiked[objectives[i]]))
         ckpts.append({"path": b.path, "sha256": b.sha256, "step": b.step})
@@ -268,11 +292,12 @@ def run_eval(cfg) -> dict:
 
     c = _plain(cfg)
     check_eval_config(c)
-    task, objectives, ck = load_checkpoints(c)
-    P.check_plot_config(c, objectives)
-    nu = table_nu(c, task, ck)
-    methods = build_methods(c, task, objectives, nu, ck)
+    pool = EnvPool(_env_overrides(c))
     try:
+        task, objectives, ck = load_checkpoints(c, pool)
+        P.check_plot_config(c, objectives)
+        nu = table_nu(c, task, ck)
+        methods = build_methods(c, task, objectives, nu, ck, pool)
         out_dir = Path(c["out_dir"])
         out_dir.mkdir(parents=True, exist_ok=True)
         rows = evaluate_methods(methods, int(c["episodes"]), int(c["seed"]), out_dir)
@@ -284,8 +309,7 @@ def run_eval(cfg) -> dict:
         for name in _as_list(c["plots"]):
             files.update(P.PLOT_RUNNERS[name](methods[0], objectives, c, out_dir))
     finally:
-        for m in methods:
-            m.close()
+        pool.close()
     return {"task": task, "nu": nu, "episodes": int(c["episodes"]),
             "promptability": {m: f"{s}/{n}" for m, (s, n) in table.promptability.items()},
             "checkpoints": [m.checkpoint for m in methods if m.checkpoint],

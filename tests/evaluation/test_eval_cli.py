@@ -53,30 +53,47 @@ def test_bad_input_is_a_clear_error_and_keeps_old_results(tmp_path, args, messag
     assert sorted(p.name for p in out.iterdir()) == ["table.md"] and (out / "table.md").read_text() == "an earlier table"
 
 
-def _checkpoint(path, task):
+def _checkpoint(path, task, baseline=None, objective=0, model=None):
+    """An untrained policy saved as training saves it (baselines: fixed w, no weight input). Baselines
+    share one architecture, so ``model`` may be reused between them."""
     from pbrl.training.checkpoint import save_checkpoint
+    from pbrl.training.config import apply_baseline
     from pbrl.training.env_factory import build_actor_critic
 
-    config = {"env": {"task": task, "resolution": 32, "max_steps": 12, "house": {"preset": "small"}}, "model": {}}
-    model, _ = build_actor_critic(config)
-    return save_checkpoint(path, model=model, optimizer=None, counters={"frames": 0}, config=config)
+    config = {"env": {"task": task, "resolution": 32, "max_steps": 12, "house": {"preset": "small"}}, "model": {},
+              "baseline": {"name": baseline or "promptable", "objective": objective}, "nu": 3}
+    config = apply_baseline(config, 5 if task == "objectnav" else 3)
+    model = model if model is not None else build_actor_critic(config)[0]
+    return save_checkpoint(path, model=model, optimizer=None, counters={"frames": 0}, config=config), model
 
 
 def test_checkpoint_for_another_task(tmp_path):
-    ckpt = _checkpoint(tmp_path / "flee.pt", "fleenav")
+    ckpt, _ = _checkpoint(tmp_path / "flee.pt", "fleenav")
     with pytest.raises(ValueError, match=r"flee.pt is a fleenav policy .* but this evaluation is task=objectnav"):
         main(["eval", f"checkpoint={ckpt}", "task=objectnav", *SMALL, f"out_dir={tmp_path / 'eval'}"])
     assert not (tmp_path / "eval").exists()
 
 
 @pytest.mark.slow
-def test_checkpoint_end_to_end(tmp_path):
-    """A saved (untrained) checkpoint through load_policy: K+1 rows, its hash in the result."""
-    ckpt = _checkpoint(tmp_path / "flee.pt", "fleenav")
+def test_checkpoints_with_baselines_end_to_end(tmp_path, capsys):
+    """Saved checkpoints through load_policy: ours (K+1 rows), EmbCLIP (1 row), Prioritized EmbCLIP (K rows,
+    given out of order: each checkpoint's own baseline.objective decides its row)."""
+    ours, _ = _checkpoint(tmp_path / "ours.pt", "fleenav")
+    embclip, model = _checkpoint(tmp_path / "embclip.pt", "fleenav", "embclip")
+    prio = [_checkpoint(tmp_path / f"prio{i}.pt", "fleenav", "prioritized", i, model)[0] for i in (2, 0, 1)]
     out = tmp_path / "eval"
-    assert main(["eval", f"checkpoint={ckpt}", "episodes=1", "env.max_steps=6", "deterministic=true",
-                 f"out_dir={out}"]) == 0
+    assert main(["eval", f"checkpoint={ours}", f"baselines.embclip={embclip}", f"baselines.prioritized=[{','.join(map(str, prio))}]",
+                 "episodes=1", "env.max_steps=6", "deterministic=true", f"out_dir={out}"]) == 0
     rows = list(csv.DictReader((out / "table.csv").open()))
-    assert [r["prioritized"] for r in rows] == ["", "time_efficiency", "house_exploration", "safety"]
+    assert [(r["method"], r["prioritized"]) for r in rows] == [
+        ("Promptable Behaviors", ""), ("Promptable Behaviors", "time_efficiency"),
+        ("Promptable Behaviors", "house_exploration"), ("Promptable Behaviors", "safety"), ("EmbCLIP", ""),
+        ("Prioritized EmbCLIP", "time_efficiency"), ("Prioritized EmbCLIP", "house_exploration"),
+        ("Prioritized EmbCLIP", "safety")]
     assert rows[1]["reward_weights"] == "0.6 0.2 0.2"  # ν = 3 (FleeNav default)
+    assert rows[4]["reward_weights"] == "0.3333 0.3333 0.3333" and rows[7]["reward_weights"] == "0.2 0.2 0.6"
     assert "PLOPL" in (out / "table.md").read_text()
+    printed = capsys.readouterr().out
+    result = json.loads(printed[printed.index("{\n"):])
+    assert set(result["promptability"]) == {"Promptable Behaviors", "Prioritized EmbCLIP"}
+    assert result["checkpoints"][0]["sha256"] and len(result["checkpoints"][2]["checkpoints"]) == 3
