@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import torch
 
+from pbrl.training.config import spiked_weights  # the weights Prioritized EmbCLIP is trained with
+
 __all__ = ["METRIC_COLUMNS", "OBJECTIVE_TITLES", "EvalTable", "TableRow", "build_table", "default_nu",
            "prioritized_weights", "promptability", "row_from_episodes", "sweep_weights", "z_normalize"]
 
@@ -59,10 +61,7 @@ def prioritized_weights(objectives: Sequence[str], nu: float) -> list[tuple[str 
     nu, k = _check_nu(nu), len(objectives)
     if k < 1:
         raise ValueError("need at least one objective")
-    out: list[tuple[str | None, list[float]]] = [(None, [1.0 / k] * k)]
-    for i, name in enumerate(objectives):
-        out.append((name, [nu / (nu + k - 1) if j == i else 1.0 / (nu + k - 1) for j in range(k)]))
-    return out
+    return [(None, [1.0 / k] * k)] + [(name, spiked_weights(k, i, nu)) for i, name in enumerate(objectives)]
 
 
 def sweep_weights(objectives: Sequence[str], objective: str, values: Iterable[float]) -> list[list[float]]:
