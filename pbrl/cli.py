@@ -11,6 +11,7 @@ import sys
 COMMANDS = {
     "demo": ("demo", "pbrl.evaluation.house_tour:render_house_tour"),
     "render-house": ("render_house", "pbrl.evaluation.house_tour:render_house_tour"),
+    "infer": ("infer", "pbrl.preferences.infer:infer"),
     "serve": ("serve", "pbrl.serve.app:serve"),
     "eval": ("eval", "pbrl.evaluation.evaluate:run_eval"),
     "record": ("record", "pbrl.data.record:run_record"),

@@ -1,0 +1,53 @@
+# pbrl infer: the reward weights w on the simplex for one person (paper Sec. 3.3), saved as JSON.
+#   pbrl infer method=demonstration checkpoint=runs/x/last.pt demonstrations=demos.mcap
+#   pbrl infer method=pairwise scenario=urgent comparisons.num_queries=100
+#   pbrl infer method=language instruction="'I am late, find my phone quickly'"   (quote text with , or apostrophes)
+method: demonstration     # demonstration | pairwise | group | language
+checkpoint: null          # trained policy (pbrl train); null: a randomly initialised policy (random_policy below)
+task: objectnav           # objectnav | fleenav (must match the checkpoint's task)
+seed: 0
+out: outputs/infer/weights.json
+
+# --- demonstration (Eq. 1 through the frozen policy)
+demonstrations: null      # .mcap episodes (pbrl record), .pt TensorDict(s), or a directory of them;
+                          # null: the simulated user of `scenario` demonstrates (policy rollouts at its w*)
+demonstration:
+  num_starts: 5           # Adam starts (the first is uniform)
+  max_steps: 300          # Adam iterations at most (stops earlier once the loss has converged)
+  lr: 0.1
+  num_demonstrations: 1   # simulated user only
+  episode_steps: 200      # simulated user only: episode length cap
+
+# --- simulated user (pairwise / group labels; demonstrations without a file)
+scenario: null            # a key of pbrl/configs/scenarios/<task>.yaml (its expert weights are w*)
+user:
+  rationality: 1.0        # Bradley-Terry beta
+  skip_margin: 0.0        # skip pairs with |w*.(r1 - r2)| below this
+  alpha: 0.6666666666666666   # group rule: a group wins with at least alpha*M of the M pairs
+  action_noise: 0.0       # demonstrations: chance of a random action per step
+
+# --- pairwise / group comparisons
+comparisons:
+  num_queries: 50
+  group_size: 2           # M (group only)
+  delta: 0.05             # Theorem 1: constraints only where the guarantee holds at this delta
+  estimator: mle          # mle (the paper) | posterior_mean
+  active: false           # active query selection (expected information) instead of random queries
+  rollouts: env           # env: episodes of the policy | synthetic: pbrl/preferences/synthetic.py vectors
+  episode_steps: 100      # env: episode length cap
+  pool_size: null         # env: roll out a pool of this many episodes and answer each query with the nearest prompt
+
+# --- language
+instruction: null
+language:
+  backend: offline        # offline (sentence embeddings, no server) | chat (OpenAI-compatible endpoint)
+  variant: cot            # plain | icl | cot | icl+cot
+  base_url: null          # chat: default $OPENAI_BASE_URL; key from $OPENAI_API_KEY (never written)
+  model: null             # chat: default $OPENAI_MODEL
+  timeout: 60.0
+  max_attempts: 3
+
+# --- the policy when there is no checkpoint (randomly initialised; the output JSON says so)
+random_policy:
+  env: {obs_mode: state, resolution: 64, house: {preset: small}, seed: 0}
+  model: {visual_encoder: {name: state_mlp}, weight_encoder: {name: raw}, recurrent: {hidden_size: 64}}

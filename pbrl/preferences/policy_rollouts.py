@@ -1,0 +1,58 @@
+"""Trajectories of the promptable policy for comparison queries: weights → summed sub-rewards r(τ).
+
+The comparison learners see a trajectory only through r(τ) = Σ_t r_t ∈ R^K. :class:`PolicyRollouts`
+is the *rollout* function of :mod:`pbrl.preferences.sessions` backed by the real environment: one
+episode of the policy per requested weight vector, run by the evaluation's
+:class:`~pbrl.evaluation.rollout.EpisodeRunner` (fixed w for the episode, seeded resets).
+
+``pool_size`` trades fidelity for time: the policy is rolled out once at ``pool_size`` weights
+drawn uniformly from Δ_K, and a request for w returns the pool trajectory whose prompt is nearest
+to w (Euclidean), so a long session (pairwise N = 500 needs 1,000 trajectories) costs
+``pool_size`` episodes. Without a pool every request is a fresh episode.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from pbrl.preferences.simplex import sample_dirichlet
+
+
+class PolicyRollouts:
+    """``rollouts(weights (n, K)) -> (n, K)`` summed sub-rewards of policy episodes (see module docstring)."""
+
+    def __init__(self, runner, *, seed: int = 0, pool_size: int | None = None, progress: bool = True):
+        self.runner, self.seed, self.episodes = runner, int(seed), 0
+        self.objectives = tuple(runner.objectives)
+        self.pool_weights = self.pool_returns = None
+        if pool_size is not None:
+            if pool_size < 2:
+                raise ValueError("a trajectory pool needs at least two episodes")
+            self.pool_weights = sample_dirichlet(len(self.objectives), pool_size, rng=self.seed)
+            bar = tqdm(total=pool_size, desc="trajectory pool", unit="episode", disable=not progress, leave=False)
+            self.pool_returns = np.stack([self._episode(w) for w in self.pool_weights])
+            for _ in range(pool_size):
+                bar.update(1)
+            bar.close()
+
+    def _episode(self, w: np.ndarray) -> np.ndarray:
+        (result,) = self.runner.run(np.asarray(w, dtype=np.float32), 1, seed=self.seed + self.episodes)
+        self.episodes += 1
+        r = np.array([result.sub_rewards[k] for k in self.objectives])
+        if not np.all(np.isfinite(r)):
+            raise ValueError(f"episode {self.episodes - 1} returned non-finite sub-rewards {r.tolist()}")
+        return r
+
+    def __call__(self, weights) -> np.ndarray:
+        w = np.asarray(weights, dtype=np.float64)
+        single = w.ndim == 1
+        w = np.atleast_2d(w)
+        if w.shape[-1] != len(self.objectives):
+            raise ValueError(f"weights have K={w.shape[-1]} but the policy has K={len(self.objectives)} objectives")
+        if self.pool_returns is None:
+            r = np.stack([self._episode(row) for row in w])
+        else:
+            nearest = np.argmin(((w[:, None, :] - self.pool_weights[None]) ** 2).sum(-1), axis=1)
+            r = self.pool_returns[nearest]
+        return r[0] if single else r

@@ -1,0 +1,103 @@
+"""``pbrl infer`` end to end: a comparison method on policy rollouts, language offline, demonstrations
+from a file, bad input."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from pbrl.cli import main
+from pbrl.preferences.infer import load_demonstrations
+
+warnings.filterwarnings("ignore", category=UserWarning)
+
+
+def run(tmp_path, capsys, *overrides):
+    out = tmp_path / "w.json"
+    assert main(["infer", f"out={out}", *overrides]) == 0
+    text = capsys.readouterr().out
+    printed = json.loads(text[text.index("{\n"):])   # after any log lines
+    saved = json.loads(out.read_text())
+    assert printed["w"] == saved["w"] and printed["written_to"] == str(out)
+    w = np.array(saved["w"])
+    assert np.all(w >= 0) and w.sum() == pytest.approx(1.0, abs=1e-6)
+    assert list(saved["weights"]) == saved["objectives"]
+    return saved
+
+
+def test_pairwise_on_policy_rollouts(tmp_path, capsys):
+    saved = run(tmp_path, capsys, "method=pairwise", "scenario=urgent", "comparisons.num_queries=4",
+                "comparisons.episode_steps=4", "comparisons.estimator=posterior_mean")
+    assert saved["method"] == "pairwise" and len(saved["w"]) == 5
+    assert saved["metadata"]["policy"].startswith("random-init")
+    assert "episodes of the policy" in saved["metadata"]["trajectories"]
+    assert saved["metadata"]["scenario"]["key"] == "urgent"
+    assert 0 < saved["metadata"]["scenario"]["cosine_similarity"] <= 1
+    assert len(saved["uncertainty"]["std"]) == 5 and saved["metadata"]["num_queries"] == 4
+
+
+def test_language_offline(tmp_path, capsys):
+    saved = run(tmp_path, capsys, "method=language", "instruction='Find the mug quickly, I am in a hurry'",
+                "language.variant=plain")
+    assert saved["method"] == "language" and saved["metadata"]["backend"].startswith("offline")
+    assert saved["metadata"]["instruction"] == "Find the mug quickly, I am in a hurry"
+    from pbrl.preferences.embedding_backend import EmbeddingBackend
+    from pbrl.preferences.language import LanguageLearner
+
+    direct = LanguageLearner(EmbeddingBackend(), variant="plain").fit("Find the mug quickly, I am in a hurry")
+    np.testing.assert_allclose(saved["w"], direct.weights, atol=1e-12)
+
+
+def test_demonstrations_from_a_pt_file(tmp_path, capsys):
+    """The random-init policy of the config; demonstrations saved with torch.save (obs: state)."""
+    from tensordict import TensorDict
+
+    from pbrl.cli import load_config
+    from pbrl.preferences.infer import Policy
+
+    cfg = load_config("infer", [])
+    policy = Policy(cfg, lazy=True)
+    demo = policy.runner(5).run(np.full(5, 0.2), 1, seed=0)[0].trajectory
+    assert isinstance(demo, TensorDict)
+    path = tmp_path / "demos.pt"
+    torch.save([demo, demo], path)
+    saved = run(tmp_path, capsys, "method=demonstration", f"demonstrations={path}", "demonstration.num_starts=2",
+                "demonstration.max_steps=5")
+    assert len(saved["uncertainty"]["std"]) == 5 and saved["metadata"]["num_queries"] == 2
+    assert saved["metadata"]["data"] == str(path)
+
+
+def test_bad_input(tmp_path, capsys):
+    with pytest.raises(ValueError, match="unknown method 'guess'"):
+        main(["infer", "method=guess", f"out={tmp_path / 'a.json'}"])
+    with pytest.raises(ValueError, match=r"give scenario=<urgent\|"):
+        main(["infer", "method=group", "comparisons.rollouts=synthetic", f"out={tmp_path / 'a.json'}"])
+    with pytest.raises(ValueError, match="unknown scenario 'late'"):
+        main(["infer", "method=pairwise", "scenario=late", "comparisons.rollouts=synthetic", f"out={tmp_path / 'a.json'}"])
+    with pytest.raises(ValueError, match="needs instruction"):
+        main(["infer", "method=language", f"out={tmp_path / 'a.json'}"])
+    with pytest.raises(SystemExit, match="bad override"):
+        main(["infer", "methd=pairwise"])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ValueError, match="empty dataset"):
+        load_demonstrations(empty)
+    torch.save({"state": 1}, tmp_path / "x.pt")
+    with pytest.raises(ValueError, match="not a TensorDict"):
+        load_demonstrations(tmp_path / "x.pt")
+    assert not (tmp_path / "a.json").exists()     # nothing half-written
+
+
+def test_a_checkpoint_of_another_architecture(tmp_path):
+    checkpoint = pytest.importorskip("pbrl.training.checkpoint")
+    from pbrl.modules import make_actor_critic
+
+    model = make_actor_critic({"visual_encoder": {"name": "state_mlp"}}, num_objectives=5, num_actions=6, state_dim=3)
+    cfg = {"env": {"task": "objectnav", "obs_mode": "state", "house": {"preset": "small"}},
+           "model": {"visual_encoder": {"name": "state_mlp"}}}
+    path = checkpoint.save_checkpoint(tmp_path / "c.pt", model=model, optimizer=None, counters={"frames": 0}, config=cfg)
+    with pytest.raises(checkpoint.CheckpointError, match="another architecture"):
+        main(["infer", "method=demonstration", f"checkpoint={path}", "scenario=urgent", f"out={tmp_path / 'a.json'}"])
+    assert not (tmp_path / "a.json").exists()
