@@ -76,8 +76,10 @@ class ObjectNavEnv(HouseNavigationEnv):
         self._category_counts[category] = self._category_counts.get(category, 0) + 1
         field = self._field_cache.to_category(house, category, self.success_distance)
         ok = np.argwhere(np.isfinite(field) & (field > 0))
+        if len(ok) == 0:  # every reachable cell already sees a goal within the success distance (a tiny room)
+            ok = np.argwhere(np.isfinite(field))
         if len(ok) == 0:
-            raise RuntimeError(f"house {house.seed}: no start cell for {category}")
+            raise RuntimeError(f"house {house.preset}/{house.seed}: no reachable start cell for {category}")
         if "start_position" in options:
             start = np.asarray(options["start_position"], np.float64)
             if not house.grid.is_reachable(start):
