@@ -31,10 +31,12 @@ class PolicyRollouts:
                 raise ValueError("a trajectory pool needs at least two episodes")
             self.pool_weights = sample_dirichlet(len(self.objectives), pool_size, rng=self.seed)
             bar = tqdm(total=pool_size, desc="trajectory pool", unit="episode", disable=not progress, leave=False)
-            self.pool_returns = np.stack([self._episode(w) for w in self.pool_weights])
-            for _ in range(pool_size):
+            returns = []
+            for w in self.pool_weights:
+                returns.append(self._episode(w))
                 bar.update(1)
             bar.close()
+            self.pool_returns = np.stack(returns)
 
     def _episode(self, w: np.ndarray) -> np.ndarray:
         (result,) = self.runner.run(np.asarray(w, dtype=np.float32), 1, seed=self.seed + self.episodes)
