@@ -25,6 +25,7 @@ env:                     # evaluation episodes; a checkpoint keeps its own resol
   house:
     preset: null         # null = the checkpoint's (procthor without one); procthor | robothor | small
     split: val
+workers: 1               # >1: a TorchRL ParallelEnv of that many env processes (not with scripted / paths)
 out_dir: outputs/eval
 plots: []                # any of: sweep, pareto, paths (for the first method)
 sweep:                   # Fig. 4a: one objective's weight from low to high, the others equal

@@ -16,6 +16,7 @@ Writes ``table.md``, ``table.csv`` and ``episodes.jsonl`` (one line per episode)
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,20 +47,39 @@ class Method:
 
 class EnvPool:
     """The envs of one table: checkpoints whose eval env config and recurrent state agree share one
-    (Prioritized EmbCLIP's K policies would otherwise hold K copies of the simulator)."""
+    (Prioritized EmbCLIP's K policies would otherwise hold K copies of the simulator).
 
-    def __init__(self, overrides: dict):
+    ``workers > 1``: each env is a TorchRL ``ParallelEnv`` of that many processes (the CPU backend holds
+    one env per process), with ``InitTracker`` and the recurrent primer in the parent.
+    """
+
+    def __init__(self, overrides: dict, workers: int = 1):
         self.overrides = overrides
+        self.workers = workers
         self.envs: dict[str, Any] = {}
 
     def for_checkpoint(self, bundle):
-        key = json.dumps([bundle.env_config(**self.overrides), bundle.actor_critic.config["recurrent"]],
-                         sort_keys=True, default=str)
+        env_cfg = bundle.env_config(**self.overrides)
+        key = json.dumps([env_cfg, bundle.actor_critic.config["recurrent"]], sort_keys=True, default=str)
         if key not in self.envs:
-            self.envs[key] = bundle.make_env(**self.overrides)
+            if self.workers > 1:
+                from torchrl.envs import Compose, InitTracker, TransformedEnv
+
+                self.envs[key] = TransformedEnv(self.plain(env_cfg), Compose(InitTracker(), bundle.actor_critic.recurrent_state_primer()))
+            else:
+                self.envs[key] = bundle.make_env(**self.overrides)
         return self.envs[key]
 
-    def add(self, env):
+    def plain(self, env_cfg: dict):
+        """``make_env(env_cfg)``, in ``workers`` processes when there are several."""
+        from pbrl.envs.torchrl_env import make_env
+
+        if self.workers > 1:
+            from torchrl.envs import EnvCreator, ParallelEnv
+
+            env = ParallelEnv(self.workers, EnvCreator(functools.partial(make_env, env_cfg)))
+        else:
+            env = make_env(env_cfg)
         self.envs[str(id(env))] = env
         return env
 
@@ -121,6 +141,10 @@ def check_eval_config(c: dict) -> None:
         raise ValueError(f"episodes must be >= 1, got {c['episodes']}")
     if c["nu"] != "auto":
         prioritized_weights(["x"], c["nu"])  # validates ν
+    if int(c["workers"]) < 1:
+        raise ValueError(f"workers must be >= 1, got {c['workers']}")
+    if int(c["workers"]) > 1 and (c["policy"] == "scripted" or "paths" in _as_list(c["plots"])):
+        raise ValueError("policy=scripted and plots=[paths] read the task in this process: they need workers=1")
     bad = [p for p in _as_list(c["plots"]) if p not in PLOTS]
     if bad:
         raise ValueError(f"unknown plot(s) {bad}; choose from {', '.join(PLOTS)}")
@@ -188,21 +212,23 @@ def table_nu(c: dict, task: str, ck: Checkpoints) -> float:
 def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck: Checkpoints,
                   pool: EnvPool) -> list[Method]:
     """Envs (in ``pool``, which the caller closes) and runners for every method of the table."""
-    from pbrl.envs.torchrl_env import make_env
+    from pbrl.envs import TASK_IDS
+    from pbrl.envs.torchrl_env import METRIC_KEYS
 
-    deterministic = bool(c["deterministic"])
+    run_kw = {"deterministic": bool(c["deterministic"]), "metric_keys": METRIC_KEYS[TASK_IDS[task]],
+              "max_steps": int(c["env"]["max_steps"])}
     methods: list[Method] = []
     if ck.ours:
         for b in ck.ours:
             env = pool.for_checkpoint(b)
             name = "Promptable Behaviors" if len(ck.ours) == 1 else f"Promptable Behaviors ({Path(b.path).stem})"
-            runner = EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, deterministic=deterministic)
+            runner = EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, **run_kw)
             methods.append(Method(name, runner, prioritized_weights(objectives, nu),
                                   {"path": b.path, "sha256": b.sha256, "step": b.step}))
     else:
         env_cfg = {k: v for k, v in c["env"].items() if v is not None}  # no checkpoint: the eval env as configured
         env_cfg.update(task=task, reward_weights={"mode": "none"}, house=_env_overrides(c)["house"])
-        env = pool.add(make_env(env_cfg))
+        env = pool.plain(env_cfg)
         policy: Any
         if c["policy"] == "random":
             policy = RandomPolicy(env.action_spec)
@@ -210,16 +236,16 @@ def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck
             policy = ScriptedPolicy(env, float(c["random_prob"]))
         else:
             env, policy = _untrained_policy(env, c.get("model") or {}, len(objectives))
-        runner = EpisodeRunner(env, policy, objectives, deterministic=deterministic)
+        runner = EpisodeRunner(env, policy, objectives, **run_kw)
         methods.append(Method(c["policy"], runner, prioritized_weights(objectives, nu)))
     if ck.embclip is not None:
         b = ck.embclip
         runner = EpisodeRunner(pool.for_checkpoint(b), b.actor_critic.get_policy_operator(), objectives,
-                               deterministic=deterministic)
+                               **run_kw)
         methods.append(Method("EmbCLIP", runner, [(None, _own_weights(b, len(objectives)))],
                               {"path": b.path, "sha256": b.sha256, "step": b.step}))
     if ck.prioritized:
-        methods.append(_prioritized_method(ck.prioritized, objectives, nu, pool, deterministic))
+        methods.append(_prioritized_method(ck.prioritized, objectives, nu, pool, run_kw))
     return methods
 
 
@@ -236,7 +262,7 @@ def _untrained_policy(env, model_cfg: dict, k: int):
     return env, ac.get_policy_operator()
 
 
-def _prioritized_method(bundles, objectives, nu, pool: EnvPool, deterministic) -> Method:
+def _prioritized_method(bundles, objectives, nu, pool: EnvPool, run_kw: dict) -> Method:
     """Prioritized EmbCLIP: checkpoint i prioritises objective i (its config's ``baseline.objective`` when set)."""
     if len(bundles) != len(objectives):
         raise ValueError(f"baselines.prioritized needs one checkpoint per objective ({len(objectives)}: "
@@ -252,7 +278,7 @@ def _prioritized_method(bundles, objectives, nu, pool: EnvPool, deterministic) -
     spiked = dict(prioritized_weights(objectives, nu)[1:])
     for i, b in sorted(zip(order, bundles), key=lambda t: t[0]):
         env = pool.for_checkpoint(b)
-        runners.append(EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, deterministic=deterministic))
+        runners.append(EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, **run_kw))
         rows.append((objectives[i], _own_weights(b, len(objectives)) if b.config.get("baseline") else spiked[objectives[i]]))
         ckpts.append({"path": b.path, "sha256": b.sha256, "step": b.step})
     return Method("Prioritized EmbCLIP", runners[0], rows, {"checkpoints": ckpts}, row_runners=runners)
@@ -292,7 +318,7 @@ def run_eval(cfg) -> dict:
 
     c = _plain(cfg)
     check_eval_config(c)
-    pool = EnvPool(_env_overrides(c))
+    pool = EnvPool(_env_overrides(c), int(c["workers"]))
     try:
         task, objectives, ck = load_checkpoints(c, pool)
         P.check_plot_config(c, objectives)

@@ -96,14 +96,16 @@ class EpisodeRunner:
             actions and ``RandomPolicy`` draw from torch's RNG, which is seeded per batch (forked, so
             the caller's RNG is untouched): the same seed gives the same episodes.
         objectives: names of the K sub-rewards (``env.objectives`` of the task).
+        metric_keys, max_steps: the task's episode metrics and T; read from the task when it lives in
+            this process, required otherwise (a ``ParallelEnv``, whose workers each hold one env).
         deterministic: argmax actions (TorchRL ``ExplorationType.DETERMINISTIC``) or sampled ones.
         keep_trajectory: keep each episode's steps (``pose``, ``rgb``, ``action``, ``next`` …) on its result.
         on_episode: called with every finished :class:`EpisodeResult` (with its trajectory), e.g. a recorder.
     """
 
     def __init__(self, env: EnvBase, policy: Callable[[TensorDictBase], TensorDictBase], objectives: Sequence[str],
-                 *, metric_keys: Sequence[str] | None = None, deterministic: bool = True, keep_trajectory: bool = False,
-                 on_episode: Callable[[EpisodeResult], None] | None = None):
+                 *, metric_keys: Sequence[str] | None = None, max_steps: int | None = None, deterministic: bool = True,
+                 keep_trajectory: bool = False, on_episode: Callable[[EpisodeResult], None] | None = None):
         self.env = env
         self.policy = policy
         self.objectives = tuple(objectives)
@@ -116,7 +118,7 @@ class EpisodeRunner:
         self.deterministic = deterministic
         self.keep_trajectory = keep_trajectory or on_episode is not None
         self.on_episode = on_episode
-        self.max_steps = self.nav.max_episode_steps if self.nav is not None else None
+        self.max_steps = max_steps or (self.nav.max_episode_steps if self.nav is not None else None)
 
     @property
     def batch_size(self) -> int:

@@ -91,3 +91,31 @@ def test_bad_weights(env):
         runner.run(UNIFORM, 0)
     with pytest.raises(ValueError, match="simplex|sum|weights"):
         runner.run([0.5, 0.5, 0.5, 0.0, 0.0], 1)
+
+
+@pytest.mark.slow
+def test_batched_episodes_in_parallel_workers():
+    """B = 2 envs (TorchRL ParallelEnv, as the CPU backend batches): each env's first episode is cut at its
+    own first done while the other keeps going; batches are reproducible and trimmed to N episodes."""
+    import functools
+
+    from torchrl.envs import EnvCreator, ParallelEnv
+
+    from pbrl.envs.torchrl_env import METRIC_KEYS
+
+    cfg = {"task": "objectnav", "resolution": 32, "max_steps": 10, "house": {"preset": "small", "split": "val"},
+           "reward_weights": {"mode": "none"}}
+    penv = ParallelEnv(2, EnvCreator(functools.partial(make_env, cfg)))
+    try:
+        objectives = ("time_efficiency", "path_efficiency", "house_exploration", "object_exploration", "safety")
+        runner = EpisodeRunner(penv, RandomPolicy(penv.action_spec), objectives, metric_keys=METRIC_KEYS["PBRL-ObjectNav-v0"],
+                               max_steps=10, keep_trajectory=True)
+        a, b = runner.run(UNIFORM, 3, seed=4), runner.run(UNIFORM, 3, seed=4)
+        assert [(r.seed, r.index) for r in a] == [(4, 0), (4, 1), (5, 0)]
+        for x, y in zip(a, b):
+            assert (x.steps, x.sub_rewards, x.metrics) == (y.steps, y.sub_rewards, y.metrics)
+            assert x.metrics["episode_length"] == x.steps == x.trajectory.shape[0]
+            assert x.trajectory["next", "done"][-1].all() and not x.trajectory["next", "done"][:-1].any()
+            assert torch.allclose(x.trajectory["next", "sub_rewards"].sum(0), torch.tensor(list(x.sub_rewards.values())), atol=1e-5)
+    finally:
+        penv.close()
