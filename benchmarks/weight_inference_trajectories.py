@@ -1,0 +1,246 @@
+"""Weight inference on REAL trajectories of the env: the paper's Table 3 rows, and the demonstration
+learner's speed with vs without precomputed visual features.
+
+    .venv/bin/python benchmarks/weight_inference_trajectories.py                 # ~4 min on 2 cores
+    .venv/bin/python benchmarks/weight_inference_trajectories.py --checkpoint runs/x/last.pt
+
+Policy: ``--checkpoint`` (``load_policy``) when given. Otherwise a RANDOMLY INITIALISED policy
+(state observations, raw weight encoder, GRU 64) made w-sensitive (actor gain 3 instead of 0.01, the
+GRU's w inputs ×10) – not a trained policy, which the output says. Simulated users: the five
+ObjectNav scenarios (our expert weights, pbrl/configs/scenarios/objectnav.yaml) × ``--seeds``.
+
+* Trajectories for comparisons: ``--pool`` episodes of the policy (``--episode-steps`` max, small
+  house preset) at weights uniform on Δ_K; a query for w gets the pool episode whose prompt is
+  nearest to w (:class:`pbrl.preferences.policy_rollouts.PolicyRollouts`). The users label the
+  episodes' summed sub-rewards (Bradley–Terry β, group α-rule); learners: MLE (the paper's).
+* Demonstration: the user demonstrates once (N = 1): one episode of the policy sampled at w*
+  (``--demo-steps`` max); DemonstrationLearner fits Eq. 1 through the same frozen policy.
+* Language: the offline sentence-embedding backend on the scenarios' test instructions.
+* Speed: DemonstrationLearner Adam steps on rgb demonstrations through the small CNN at 64×64 (or
+  the checkpoint's policy), precomputed visual embedding vs the full policy per step, same data,
+  same starts; the ratio is measured in this run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+os.environ.setdefault("MS_RENDERER_LOG_LEVEL", "error")
+warnings.filterwarnings("ignore", category=UserWarning)
+
+from weight_inference import PAPER, fmt, write_section  # noqa: E402
+
+from pbrl.evaluation.rollout import EpisodeRunner  # noqa: E402
+from pbrl.preferences.demonstration import DemonstrationLearner, PolicyDemonstrator  # noqa: E402
+from pbrl.preferences.group import GroupComparisonLearner  # noqa: E402
+from pbrl.preferences.metrics import cosine_similarity, gini_index  # noqa: E402
+from pbrl.preferences.pairwise import PairwiseLearner  # noqa: E402
+from pbrl.preferences.policy_rollouts import PolicyRollouts  # noqa: E402
+from pbrl.preferences.scenarios import load_scenarios  # noqa: E402
+from pbrl.preferences.sessions import run_group_session, run_pairwise_session  # noqa: E402
+from pbrl.preferences.simulated_users import SimulatedUser  # noqa: E402
+
+SECTION = "## Weight inference on env trajectories (`benchmarks/weight_inference_trajectories.py`)"
+PAPER_DEMO = (0.707, 0.347)
+ROWS = [("demonstration", "-", 1), ("pairwise", 1, 500), ("group", 2, 25), ("group", 5, 10)]
+
+
+class RandomPolicySource:
+    """A randomly initialised, w-sensitive promptable policy and envs for it (no checkpoint)."""
+
+    def __init__(self, obs_mode="state", encoder="state_mlp", seed=0):
+        self.description = (f"randomly initialised policy ({obs_mode} obs, {encoder} encoder, raw weight encoder, GRU 64; "
+                            "actor gain 3, GRU w-inputs ×10), NOT trained")
+        self.env_cfg = {"task": "objectnav", "obs_mode": obs_mode, "resolution": 64, "house": {"preset": "small"},
+                        "seed": seed}
+        self.model_cfg = {"visual_encoder": {"name": encoder}, "weight_encoder": {"name": "raw"},
+                          "recurrent": {"hidden_size": 64}}
+        self.seed, self.actor_critic = seed, None
+
+    def make_env(self, max_steps):
+        from torchrl.envs import Compose, InitTracker, TransformedEnv
+
+        from pbrl.envs.torchrl_env import make_env
+        from pbrl.modules import make_actor_critic
+
+        env = make_env({**self.env_cfg, "max_steps": max_steps, "reward_weights": {"mode": "none"}})
+        if self.actor_critic is None:
+            torch.manual_seed(self.seed)
+            ac = make_actor_critic(self.model_cfg, env.observation_spec, env.action_spec, num_objectives=len(env.objectives))
+            with torch.no_grad():
+                torch.nn.init.orthogonal_(ac.module[1].module[0].module.weight, gain=3.0)
+                ac.recurrent_core.gru.weight_ih_l0[:, -len(env.objectives):] *= 10.0
+            self.actor_critic = ac.eval().requires_grad_(False)
+            self.objectives = tuple(env.objectives)
+        return TransformedEnv(env, Compose(InitTracker(), self.actor_critic.recurrent_state_primer()))
+
+
+class CheckpointSource:
+    def __init__(self, path):
+        from pbrl.training.checkpoint import load_policy
+
+        self.bundle = load_policy(path)
+        self.actor_critic, self.objectives = self.bundle.actor_critic, tuple(self.bundle.objectives)
+        self.description = f"checkpoint {path} (step {self.bundle.step}, sha256 {self.bundle.sha256[:12]})"
+
+    def make_env(self, max_steps):
+        return self.bundle.make_env(reward_weights={"mode": "none"}, max_steps=max_steps)
+
+
+def runner(source, max_steps):
+    env = source.make_env(max_steps)
+    return EpisodeRunner(env, source.actor_critic.get_policy_operator(), source.objectives, deterministic=False,
+                         keep_trajectory=True)
+
+
+def speed(source_factory, args) -> dict:
+    """Adam steps per second of the demonstration learner, precomputed features vs full forward."""
+    source = source_factory()
+    demos = PolicyDemonstrator(runner(source, args.speed_demo_steps), seed=123)
+    episodes = [demos(np.full(len(source.objectives), 1 / len(source.objectives))) for _ in range(2)]
+    out = {"steps": sum(e.shape[0] for e in episodes), "policy": source.description}
+    w = torch.full((3, len(source.objectives)), 1 / len(source.objectives))
+    losses = {}
+    for precompute in (True, False):
+        learner = DemonstrationLearner(source.actor_critic, num_starts=3, max_steps=args.speed_adam_steps,
+                                       tolerance=0.0, precompute_visual=precompute, progress=False)
+        t = time.perf_counter()
+        est = learner.fit(episodes)
+        out["precomputed" if precompute else "full"] = (time.perf_counter() - t) / est.info["adam_steps"]
+        losses[precompute] = learner.loss(w, learner.prepare(episodes)).detach()
+    out["loss_max_abs_diff"] = float((losses[True] - losses[False]).abs().max())
+    return out
+
+
+def run(args) -> str:
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    if args.checkpoint:
+        source = CheckpointSource(args.checkpoint)
+        speed_source = lambda: source  # noqa: E731
+    else:
+        source = RandomPolicySource()
+        speed_source = lambda: RandomPolicySource(obs_mode="rgb", encoder="small_cnn")  # noqa: E731
+    scenarios = load_scenarios("objectnav")
+    pool = PolicyRollouts(runner(source, args.episode_steps), seed=10_000, pool_size=args.pool)
+    t_pool = time.perf_counter() - t0
+    demonstrator = PolicyDemonstrator(runner(source, args.demo_steps), seed=20_000)
+    res: dict = {}
+    demo_lengths = []
+    for seed in range(args.seeds):
+        for si, sc in enumerate(scenarios):
+            base = 1000 * seed + 10 * si
+            user = SimulatedUser(sc.expert_weights, rationality=args.rationality, seed=base + 1)
+            t = time.perf_counter()
+            demo = user.demonstrate(demonstrator)
+            demo_lengths.append(demo.shape[0])
+            w = DemonstrationLearner(source.actor_critic, num_starts=args.starts, progress=False,
+                                     seed=base).fit(demo).weights
+            res.setdefault(("demonstration", "-", 1), []).append((w, sc.expert_weights, time.perf_counter() - t))
+            t = time.perf_counter()
+            sess = run_pairwise_session(PairwiseLearner(seed=seed), pool, user, 500, seed=base + 2,
+                                        objectives=source.objectives)
+            res.setdefault(("pairwise", 1, 500), []).append((sess.estimates[500].weights, sc.expert_weights,
+                                                             sess.fit_seconds[500]))
+            for m, n in ((2, 25), (5, 10)):
+                learner = GroupComparisonLearner(seed=seed)
+                sess = run_group_session(learner, pool, user, n, m, seed=base + 3 + m, objectives=source.objectives)
+                w = sess.estimates[n].weights if n in sess.estimates else np.full(len(source.objectives), 0.2)
+                res.setdefault(("group", m, n), []).append((w, sc.expert_weights, sess.fit_seconds.get(n, 0.0)))
+        print(f"  seed {seed} done ({time.perf_counter() - t0:.0f} s)", flush=True)
+    lang = None
+    if not args.no_language:
+        from pbrl.preferences.embedding_backend import EmbeddingBackend
+        from pbrl.preferences.language import LanguageLearner
+
+        backend = EmbeddingBackend()
+        lang = {}
+        for variant in ("plain", "icl", "cot", "icl+cot"):
+            learner = LanguageLearner(backend, variant=variant)
+            lang[variant] = [(learner.fit(sc.instruction).weights, sc.expert_weights, 0.0) for sc in scenarios]
+    sp = speed(speed_source, args)
+    return report(args, source, pool, res, lang, sp, demo_lengths, t_pool, time.perf_counter() - t0)
+
+
+def summary(rows):
+    sims = [cosine_similarity(w, e) for w, e, _ in rows]
+    ggis = [gini_index(w) for w, _, _ in rows]
+    return np.mean(sims), np.std(sims), np.mean(ggis), np.std(ggis), 1e3 * np.mean([s for _, _, s in rows])
+
+
+def report(args, source, pool, res, lang, sp, demo_lengths, t_pool, elapsed) -> str:
+    r = pool.pool_returns
+    uniform = np.full(5, 0.2)
+    u_sim = np.mean([cosine_similarity(uniform, sc.expert_weights) for sc in load_scenarios("objectnav")])
+    lines = [SECTION, "",
+             f"**Policy: {source.description}.** Trajectories are real episodes of `PBRL-ObjectNav-v0` (small house "
+             f"preset, state observations, ≤ {args.episode_steps} steps): a pool of {args.pool} episodes at weights "
+             "uniform on Δ_K, each query answered with the pool episode whose prompt is nearest to the query's "
+             "weights. Pool sub-reward sums (mean ± std per objective, time / path / house / object / safety): "
+             + ", ".join(f"{m:.2f} ± {s:.2f}" for m, s in zip(r.mean(0), r.std(0))) + ". "
+             f"Simulated users: the 5 ObjectNav scenarios (**our** expert weights) × {args.seeds} seed(s), "
+             f"Bradley–Terry β = {args.rationality:g}, group α = 2/3, δ = 0.05; MLE estimates (the paper's). "
+             f"Demonstration: one episode sampled from the policy at w* (≤ {args.demo_steps} steps; mean length "
+             f"{np.mean(demo_lengths):.1f}), {args.starts} Adam starts. Language: offline sentence-embedding backend, "
+             "not ChatGPT. Paper: Table 3 / S3, ProcTHOR ObjectNav, real users, trained policy.", "",
+             f"Command: `.venv/bin/python benchmarks/weight_inference_trajectories.py --seeds {args.seeds} --pool "
+             f"{args.pool}{' --checkpoint ' + args.checkpoint if args.checkpoint else ''}`; 2-core x86_64 VM shared "
+             f"with other jobs, no GPU, torch {torch.__version__}, 1 thread; pool {t_pool:.0f} s, total {elapsed:.0f} s.",
+             "", "| method | M | N | Sim (ours) | GGI (ours) | fit ms | paper Sim | paper GGI |", "|---|---|---|---|---|---|---|---|",
+             f"| uniform weights (reference) | – | 0 | {u_sim:.3f} | 0.000 | – | – | – |"]
+    for key in ROWS:
+        s = summary(res[key])
+        p = PAPER_DEMO if key[0] == "demonstration" else PAPER[key]
+        lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | {s[4]:.0f} "
+                     f"| {p[0]:.3f} | {p[1]:.3f} |")
+    if lang:
+        for variant, rows in lang.items():
+            s = summary(rows)
+            p = PAPER[("language", variant, 1)]
+            lines.append(f"| language, offline, {variant} | – | 1 | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | – "
+                         f"| {p[0]:.3f} | {p[1]:.3f} |")
+    lines += ["", "Demonstration fit ms includes the demonstration's rollout. Paper language rows are ChatGPT "
+              "(plain / ICL / CoT / ICL+CoT).", "",
+              f"**Demonstration learner speed** ({sp['policy']}; 2 demonstrations, {sp['steps']} steps in all, "
+              f"3 starts, {args.speed_adam_steps} Adam steps): precomputed visual embedding "
+              f"{1e3 * sp['precomputed']:.0f} ms/step vs full policy forward {1e3 * sp['full']:.0f} ms/step – "
+              f"**{sp['full'] / sp['precomputed']:.1f}× faster**; the two losses agree to "
+              f"{sp['loss_max_abs_diff']:.1e}."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", default=None, help="trained policy (load_policy); default: random-init policy")
+    ap.add_argument("--seeds", type=int, default=1, help="seeds per simulated user (default 1)")
+    ap.add_argument("--pool", type=int, default=40, help="policy episodes in the trajectory pool (default 40)")
+    ap.add_argument("--episode-steps", type=int, default=40, help="pool episode length cap (default 40)")
+    ap.add_argument("--demo-steps", type=int, default=60, help="demonstration length cap (default 60)")
+    ap.add_argument("--starts", type=int, default=4, help="demonstration learner's Adam starts (default 4)")
+    ap.add_argument("--rationality", type=float, default=1.0, help="simulated users' Bradley–Terry β")
+    ap.add_argument("--speed-demo-steps", type=int, default=30, help="speed test: demonstration length cap")
+    ap.add_argument("--speed-adam-steps", type=int, default=10, help="speed test: Adam steps per path")
+    ap.add_argument("--no-language", action="store_true")
+    ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
+    ap.add_argument("--no-write", action="store_true", help="print only, do not update RESULTS.md")
+    args = ap.parse_args(argv)
+    text = run(args)
+    print(text)
+    if not args.no_write:
+        write_section(args.results, text)
+        print(f"wrote section to {args.results}")
+
+
+if __name__ == "__main__":
+    main()
