@@ -101,3 +101,29 @@ def test_a_checkpoint_of_another_architecture(tmp_path):
     with pytest.raises(checkpoint.CheckpointError, match="another architecture"):
         main(["infer", "method=demonstration", f"checkpoint={path}", "scenario=urgent", f"out={tmp_path / 'a.json'}"])
     assert not (tmp_path / "a.json").exists()
+
+
+@pytest.mark.slow   # an rgb env and the small CNN: ~15 s on an idle 2-core machine
+def test_demonstrations_round_trip_through_mcap(tmp_path):
+    """Episodes recorded to MCAP (pbrl.data) are demonstrations: same Eq. 1 loss as the in-memory ones."""
+    from pbrl.cli import load_config
+    from pbrl.data import EpisodeRecorder
+    from pbrl.preferences.demonstration import DemonstrationLearner
+    from pbrl.preferences.infer import Policy
+
+    cfg = load_config("infer", ["random_policy.env.obs_mode=rgb", "random_policy.model.visual_encoder.name=small_cnn",
+                                "random_policy.model.recurrent.hidden_size=16"])
+    policy = Policy(cfg, lazy=True)
+    runner = policy.runner(6)
+    episodes = [r.trajectory for r in runner.run(np.full(5, 0.2), 2, seed=0)]
+    path = tmp_path / "demos.mcap"
+    with EpisodeRecorder(path, task="objectnav", objectives=policy.objectives, image_format="png") as rec:
+        for ep in episodes:
+            rec.write_episode(ep)
+    loaded = load_demonstrations(path, task="objectnav", objectives=policy.objectives)
+    assert len(loaded) == 2
+    learner = DemonstrationLearner(policy.actor_critic, num_starts=2, max_steps=3, progress=False)
+    w = torch.tensor([[0.6, 0.1, 0.1, 0.1, 0.1]])
+    torch.testing.assert_close(learner.loss(w, learner.prepare(loaded)), learner.loss(w, learner.prepare(episodes)))
+    with pytest.raises(Exception, match="fleenav"):
+        load_demonstrations(path, task="fleenav")
