@@ -251,9 +251,10 @@ def report(res: Results, scenarios, model, args, elapsed, lang_ok) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_section(path: Path, text: str) -> None:
+def write_section(path: Path, text: str, section: str = SECTION) -> None:
+    """Replace the ``section`` heading's section of RESULTS.md by ``text`` (append it when absent)."""
     old = path.read_text() if path.exists() else "# Benchmark results\n"
-    pattern = re.compile(r"^" + re.escape(SECTION) + r"\n.*?(?=^## |\Z)", flags=re.S | re.M)
+    pattern = re.compile(r"^" + re.escape(section) + r"\n.*?(?=^## |\Z)", flags=re.S | re.M)
     if pattern.search(old):
         new = pattern.sub(lambda _: text.rstrip("\n") + "\n\n", old)
     else:

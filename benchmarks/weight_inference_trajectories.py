@@ -108,7 +108,7 @@ def speed(source_factory, args) -> dict:
     """Adam steps per second of the demonstration learner, precomputed features vs full forward."""
     source = source_factory()
     demos = PolicyDemonstrator(runner(source, args.speed_demo_steps), seed=123)
-    episodes = [demos(np.full(len(source.objectives), 1 / len(source.objectives))) for _ in range(2)]
+    episodes = [demos(np.full(len(source.objectives), 1 / len(source.objectives))) for _ in range(args.speed_demos)]
     out = {"steps": sum(e.shape[0] for e in episodes), "policy": source.description}
     w = torch.full((3, len(source.objectives)), 1 / len(source.objectives))
     losses = {}
@@ -194,8 +194,7 @@ def report(args, source, pool, res, lang, sp, demo_lengths, t_pool, elapsed) -> 
              f"Demonstration: one episode sampled from the policy at w* (≤ {args.demo_steps} steps; mean length "
              f"{np.mean(demo_lengths):.1f}), {args.starts} Adam starts. Language: offline sentence-embedding backend, "
              "not ChatGPT. Paper: Table 3 / S3, ProcTHOR ObjectNav, real users, trained policy.", "",
-             f"Command: `.venv/bin/python benchmarks/weight_inference_trajectories.py --seeds {args.seeds} --pool "
-             f"{args.pool}{' --checkpoint ' + args.checkpoint if args.checkpoint else ''}`; 2-core x86_64 VM shared "
+             f"Command: `.venv/bin/python benchmarks/weight_inference_trajectories.py {' '.join(sys.argv[1:])}`; 2-core x86_64 VM shared "
              f"with other jobs, no GPU, torch {torch.__version__}, 1 thread; pool {t_pool:.0f} s, total {elapsed:.0f} s.",
              "", "| method | M | N | Sim (ours) | GGI (ours) | fit ms | paper Sim | paper GGI |", "|---|---|---|---|---|---|---|---|",
              f"| uniform weights (reference) | – | 0 | {u_sim:.3f} | 0.000 | – | – | – |"]
@@ -211,8 +210,15 @@ def report(args, source, pool, res, lang, sp, demo_lengths, t_pool, elapsed) -> 
             lines.append(f"| language, offline, {variant} | – | 1 | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | – "
                          f"| {p[0]:.3f} | {p[1]:.3f} |")
     lines += ["", "Demonstration fit ms includes the demonstration's rollout. Paper language rows are ChatGPT "
-              "(plain / ICL / CoT / ICL+CoT).", "",
-              f"**Demonstration learner speed** ({sp['policy']}; 2 demonstrations, {sp['steps']} steps in all, "
+              "(plain / ICL / CoT / ICL+CoT)."]
+    if not args.checkpoint:
+        lines += ["", "Reading (random-init policy): an untrained policy's episodes barely depend on their prompt, so "
+                  "the group queries' premise – trajectories from G₁ and G₂ differ systematically – fails and the "
+                  "group rows fall below the uniform reference; pairwise labels on the episodes' own sub-rewards "
+                  "do not need that premise. These rows are a pipeline check on real episodes, not a reproduction: "
+                  "rerun with `--checkpoint` once a trained policy exists."]
+    lines += ["",
+              f"**Demonstration learner speed** ({sp['policy']}; {args.speed_demos} demonstrations, {sp['steps']} steps in all, "
               f"3 starts, {args.speed_adam_steps} Adam steps): precomputed visual embedding "
               f"{1e3 * sp['precomputed']:.0f} ms/step vs full policy forward {1e3 * sp['full']:.0f} ms/step – "
               f"**{sp['full'] / sp['precomputed']:.1f}× faster**; the two losses agree to "
@@ -230,6 +236,7 @@ def main(argv=None):
     ap.add_argument("--starts", type=int, default=4, help="demonstration learner's Adam starts (default 4)")
     ap.add_argument("--rationality", type=float, default=1.0, help="simulated users' Bradley–Terry β")
     ap.add_argument("--speed-demo-steps", type=int, default=30, help="speed test: demonstration length cap")
+    ap.add_argument("--speed-demos", type=int, default=6, help="speed test: number of demonstrations")
     ap.add_argument("--speed-adam-steps", type=int, default=10, help="speed test: Adam steps per path")
     ap.add_argument("--no-language", action="store_true")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
@@ -238,7 +245,7 @@ def main(argv=None):
     text = run(args)
     print(text)
     if not args.no_write:
-        write_section(args.results, text)
+        write_section(args.results, text, SECTION)
         print(f"wrote section to {args.results}")
 
 
