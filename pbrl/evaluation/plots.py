@@ -11,6 +11,7 @@ points of the figure (as the paper's figures and tables).
 from __future__ import annotations
 
 import json
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -219,7 +220,10 @@ def run_paths(method, objectives, c: dict, out_dir: Path) -> dict:
             traj = r.trajectory
             xy = torch.cat([traj["pose"][:, :2], traj["next", "pose"][-1:, :2]]).cpu().numpy()
             paths[f"{label} ({r.steps} steps)"] = xy
-            if p["video"] and "rgb" in traj.keys():
+            if p["video"] and "rgb" not in traj.keys():
+                if len(paths) == 1:  # say it once
+                    print(f"paths: {method.name}'s env has no rgb observation; no agent-view videos", file=sys.stderr)
+            elif p["video"]:
                 frames = list(torch.cat([traj["rgb"], traj["next", "rgb"][-1:]]).cpu().numpy())
                 name = f"paths_{prio or 'uniform'}.{p['video_format']}"
                 files[f"video_{prio or 'uniform'}"] = write_video(frames, out_dir / name)
