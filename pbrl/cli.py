@@ -9,7 +9,7 @@ import sys
 
 #: command -> (config name under pbrl/configs, "module:function" taking the composed config).
 COMMANDS = {
-    "demo": ("demo", "pbrl.evaluation.house_tour:render_house_tour"),
+    "demo": ("demo", "pbrl.pipeline:run_pipeline"),
     "render-house": ("render_house", "pbrl.evaluation.house_tour:render_house_tour"),
     "infer": ("infer", "pbrl.preferences.infer:infer"),
     "serve": ("serve", "pbrl.serve.app:serve"),

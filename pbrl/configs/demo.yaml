@@ -1,13 +1,13 @@
-# pbrl demo (the main job for now): render-house with its defaults.
+# pbrl demo: the whole pipeline on this machine (README's main command).
+#   train cpu_quick (or reuse/resume the checkpoint it made before) → the K+1 prioritisation table
+#   → episodes to MCAP → a simulated user's weights inferred by group comparison and from language.
+#   pbrl demo                      ~30 min on 2 CPU cores
+#   pbrl demo pipeline=smoke       seconds (CI)
+#   pbrl demo task=fleenav scenario=...
+defaults:
+  - pipeline: full
+  - _self_
 task: objectnav          # objectnav | fleenav
-house:
-  preset: procthor       # procthor | robothor | small
-  split: train
-  seed: 3                # a seed of the split's generator (any int)
-agent: scripted          # scripted (greedy on the distance field) | random
-random_prob: 0.1         # scripted agent: chance of a random move/turn
-resolution: 128          # camera image size (square)
-max_steps: 200
-seed: 0                  # episode seed (start pose, goal)
-video_format: mp4        # mp4 | gif
+scenario: null           # a key of pbrl/configs/scenarios/<task>.yaml; null = the first one
 out_dir: outputs/demo
+seed: 0

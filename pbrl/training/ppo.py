@@ -61,6 +61,9 @@ def train(cfg) -> dict:
                              "or choose another name/run_dir")
         state = load_checkpoint(ckpt_path)
     counters = dict(state["counters"]) if state else {"frames": 0, "updates": 0, "episodes": 0}
+    if state and counters["frames"] >= int(col["total_frames"]):  # resuming a finished run: nothing to do
+        return {"run_dir": str(run_dir), "checkpoint": str(ckpt_path), "interrupted": False, **counters,
+                "objectives": state["extra"].get("objectives"), "world_size": ctx.world_size, "already_done": True}
     torch.manual_seed(int(c["seed"]) + 1000 * ctx.rank + counters["updates"])
 
     # -- 2. model and loss (sizes from the env's specs; baselines fix w and drop the weight input)

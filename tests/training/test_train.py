@@ -45,6 +45,7 @@ def test_smoke_train_checkpoint_resume_and_reload(tmp_path):
     assert second["frames"] == 384 and second["updates"] == 8 + 2
     frames = [r["frames"] for r in _rows(run)]
     assert frames[:8] == [32 * i for i in range(1, 9)] and frames[8:] == [320, 384]
+    assert _train(run, "resume=true", "collector.total_frames=384")["already_done"]  # finished: a no-op
 
     # the saved policy reloads into the same network and runs in its env
     bundle = load_policy(run / "checkpoints")

@@ -1,0 +1,17 @@
+# @package _global_
+# Seconds: every stage on the smoke settings (CI runs this end to end).
+train:
+  experiment: smoke
+  overrides: []
+eval:
+  episodes: 1
+  plots: []
+  overrides: []
+record:
+  episodes: 2
+  overrides: []
+infer:
+  queries: 2
+  group_size: 1
+  pool_size: 4
+  overrides: []

@@ -1,0 +1,129 @@
+"""``pbrl demo``: the whole idea on one machine, stage by stage (each is also its own command).
+
+1. train   ``pbrl train experiment=cpu_quick`` — reused when its checkpoint is complete, resumed when not;
+2. eval    ``pbrl eval`` — the paper's K+1 table (uniform w and each objective prioritised ν×) + pictures;
+3. record  ``pbrl record`` — episodes under Dirichlet-drawn w written to MCAP;
+4. infer   ``pbrl infer method=group`` — a simulated user (one of the paper's scenarios) labels group
+           comparisons of the trained policy's trajectories; Algorithm 1 recovers its w;
+5. infer   ``pbrl infer method=language`` — the same scenario's instruction, offline language backend.
+
+Everything lands in ``out_dir``; the summary printed at the end says where.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pbrl.training.checkpoint import LAST
+
+STAGES = ("train", "eval", "record", "infer group", "infer language")
+
+
+def _stage(i: int, name: str, what: str) -> None:
+    print(f"\n[{i}/{len(STAGES)}] {name}: {what}", flush=True)
+
+
+def _compose(name: str, overrides: list[str]):
+    from pbrl.cli import load_config
+
+    return load_config(name, [str(o) for o in overrides])
+
+
+def _infer_config(task: str, overrides: list[str]):
+    cfg = _compose("infer", overrides)
+    cfg.task = task  # a plain key of infer.yaml (``task=`` on a command line names the config group)
+    return cfg
+
+
+def run_pipeline(cfg) -> dict:
+    from pbrl.preferences.scenarios import load_scenarios
+
+    out = Path(cfg.out_dir)
+    task, seed = str(cfg.task), int(cfg.seed)
+    scenarios = {s.key: s for s in load_scenarios(task)}
+    key = cfg.scenario or next(iter(scenarios))
+    if key not in scenarios:
+        raise SystemExit(f"pbrl demo: unknown scenario {key!r} for {task}; choose one of {sorted(scenarios)}")
+    scenario = scenarios[key]
+
+    # 1. train (or reuse / resume)
+    run_dir = out / "train"
+    ckpt = run_dir / "checkpoints" / LAST
+    _stage(1, "train", f"experiment={cfg.train.experiment} task={task} → {run_dir}"
+           + (" (resuming / reusing the checkpoint there)" if ckpt.exists() else ""))
+    from pbrl.training.app import main as train_main
+
+    train_main([f"experiment={cfg.train.experiment}", f"task={task}", f"hydra.run.dir={run_dir}", f"seed={seed}",
+                *(["resume=true"] if ckpt.exists() else []), *cfg.train.overrides])
+    from pbrl.training.checkpoint import load_checkpoint
+
+    trained = load_checkpoint(ckpt)
+    env_cfg = trained["config"]["env"]
+    max_steps = int(env_cfg["max_steps"])
+    preset = env_cfg["house"]["preset"]
+    common = [f"checkpoint={ckpt}", f"env.max_steps={max_steps}", f"env.house.preset={preset}", f"seed={seed}"]
+
+    # 2. the K+1 prioritisation table (+ Fig. 4b pictures)
+    from pbrl.evaluation.evaluate import run_eval
+
+    _stage(2, "eval", f"{cfg.eval.episodes} episodes × (K+1) weight configurations on validation houses")
+    plots = "[" + ",".join(cfg.eval.plots) + "]"
+    ev = run_eval(_compose("eval", [*common, f"episodes={cfg.eval.episodes}", f"out_dir={out / 'eval'}",
+                                    f"plots={plots}", *cfg.eval.overrides]))
+
+    # 3. MCAP dataset
+    from pbrl.data.record import run_record
+
+    _stage(3, "record", f"{cfg.record.episodes} episodes under Dirichlet-drawn w → MCAP")
+    rec = run_record(_compose("record", [*common, f"episodes={cfg.record.episodes}",
+                                         f"out={out / 'record' / 'episodes.mcap'}", "overwrite=true",
+                                         *cfg.record.overrides]))
+
+    # 4-5. weight inference for the scenario's simulated user
+    from pbrl.preferences.infer import infer
+
+    _stage(4, "infer group", f"scenario {key!r}: {cfg.infer.queries} group comparisons (M={cfg.infer.group_size})")
+    group = infer(_infer_config(task, [
+        "method=group", f"checkpoint={ckpt}", f"scenario={key}", f"seed={seed}",
+        f"comparisons.num_queries={cfg.infer.queries}", f"comparisons.group_size={cfg.infer.group_size}",
+        f"comparisons.episode_steps={max_steps}", f"comparisons.pool_size={cfg.infer.pool_size}",
+        f"out={out / 'infer' / 'group.json'}", *cfg.infer.overrides]))
+    _stage(5, "infer language", f"offline backend on the scenario's instruction: {scenario.instruction!r}")
+    lang_cfg = _infer_config(task, ["method=language", f"scenario={key}", f"seed={seed}",
+                                    "language.backend=offline", f"out={out / 'infer' / 'language.json'}"])
+    lang_cfg.instruction = scenario.instruction  # set after composing: free text needs no override quoting
+    language = infer(lang_cfg)
+
+    summary = {
+        "table": ev.get("files", {}).get("table_md") if isinstance(ev, dict) else None,
+        "promptability": ev.get("promptability") if isinstance(ev, dict) else None,
+        "scenario": key,
+        "expert_weights": scenario.expert_weights.tolist(),
+        "inferred": {
+            "group": {"w": group["w"], "cosine": group["metadata"]["scenario"]["cosine_similarity"]},
+            "language": {"w": language["w"], "cosine": language["metadata"]["scenario"]["cosine_similarity"]},
+        },
+        "outputs": {"train": str(run_dir), "checkpoint": str(ckpt), "eval": str(out / "eval"),
+                    "mcap": rec.get("out"), "weights": str(out / "infer")},
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
+    _print_summary(out, ev, summary, scenario)
+    return summary
+
+
+def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
+    table = Path(summary["table"]) if summary["table"] else None
+    print("\n=== pbrl demo: done ===")
+    if table is not None and table.exists():
+        print(table.read_text())
+    names = ", ".join(scenario.objectives)
+    fmt = lambda w: "[" + ", ".join(f"{x:.2f}" for x in w) + "]"  # noqa: E731
+    print(f"scenario {summary['scenario']!r} — weights over ({names}):")
+    print(f"  expert (simulated user) {fmt(summary['expert_weights'])}")
+    for method, r in summary["inferred"].items():
+        print(f"  {method:<24}{fmt(r['w'])}  cosine similarity {r['cosine']:.3f}")
+    print("written:")
+    for k, v in summary["outputs"].items():
+        print(f"  {k:<10} {v}")
+    print(f"  summary    {out / 'summary.json'}")

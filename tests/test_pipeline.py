@@ -1,0 +1,30 @@
+"""`pbrl demo pipeline=smoke`: the README's main command end to end on the smoke settings."""
+
+import json
+
+import pytest
+
+from pbrl.cli import main as pbrl
+
+
+def test_pipeline_smoke_end_to_end(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert pbrl(["demo", "pipeline=smoke", f"out_dir={out}"]) == 0
+    printed = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+
+    # 1. training checkpoint, 2. the K+1 table (6 rows for ObjectNav), 3. MCAP, 4-5. weights
+    assert (out / "train" / "checkpoints" / "last.pt").is_file()
+    table = (out / "eval" / "table.md").read_text()
+    assert table.count("| Promptable Behaviors |") == 6 and "Promptability" in table
+    from pbrl.data import EpisodeDataset
+
+    episodes = list(EpisodeDataset(out / "record" / "episodes.mcap", task="objectnav", num_objectives=5))
+    assert len(episodes) == 2
+    for method in ("group", "language"):
+        w = json.loads((out / "infer" / f"{method}.json").read_text())["w"]
+        assert len(w) == 5 and sum(w) == pytest.approx(1.0) and min(w) >= 0
+    # the 'urgent' scenario's instruction puts time efficiency first
+    lang = summary["inferred"]["language"]["w"]
+    assert max(range(5), key=lambda i: lang[i]) == 0
+    assert "=== pbrl demo: done ===" in printed and "cosine similarity" in printed and str(out / "summary.json") in printed
