@@ -23,6 +23,6 @@ algo:
   rollout_length: 64
   epochs: 4
   minibatches: 2
-  entropy_coef: 0.01
+  entropy_coef: 0.05     # ObjectNav in small houses collapses to an immediate Done at 0.01 (safety averages -0.3/step)
 checkpoint:
   every_frames: 20000

@@ -161,6 +161,26 @@ class HouseNavigationEnv(BaseEnv):
         self.scene.set_ambient_light([0.3, 0.3, 0.3])
         self.scene.add_directional_light([0.3, 0.5, -1.0], [0.5, 0.5, 0.5])
 
+    #: ManiSkill's ``_clear`` runs a full ``gc.collect()`` at every house change (0.5-0.9 s in a process
+    #: holding torch, for a CPU scene that reference counting already frees): collect every N changes.
+    FULL_GC_EVERY = 10
+    _clears = 0
+
+    def _clear(self):
+        """ManiSkill's ``BaseEnv._clear`` (drop the scene, sensors, viewer), with the full GC thinned out."""
+        import gc
+
+        gpu = self.scene is not None and self.gpu_sim_enabled  # GPU memory is what the full GC releases
+        self._close_viewer()
+        self.agent = None
+        self._sensors = dict()
+        self._human_render_cameras = dict()
+        self.scene = None
+        self._hidden_objects = []
+        self._clears += 1
+        if gpu or self._clears % self.FULL_GC_EVERY == 0:
+            gc.collect()
+
     def _after_reconfigure(self, options):
         self.ht = HouseTensors.build(self.houses, self.object_actors, self.target_categories, self.device)
         # world position of each house frame: ManiSkill builds AI2-THOR scenes where their scene files put them
