@@ -124,3 +124,41 @@ def test_ai2thor_source_without_assets_says_how_to_get_them(tmp_path, monkeypatc
         ai2thor.check_ai2thor_assets("ProcTHOR")
     with pytest.raises(ValueError, match="unknown AI2-THOR dataset"):
         ai2thor.check_ai2thor_assets("Habitat")
+
+
+def _envs(*variants: dict):
+    """ObjectNav envs on the same small house that differ only in ``variants``."""
+    kw = dict(house_preset="small", obs_mode="rgb", resolution=32, house_seeds=[3])
+    return [gym.make("PBRL-ObjectNav-v0", **kw, **v).unwrapped for v in variants]
+
+
+def test_mirrored_episode_flips_the_image_and_swaps_the_turns():
+    """Training augmentation (the release, p = 0.5): the image is flipped, RotateLeft/Right swapped."""
+    plain, mirrored = _envs({"mirror_probability": 0.0}, {"mirror_probability": 1.0})
+    try:
+        oa, _ = plain.reset(seed=5)
+        ob, _ = mirrored.reset(seed=5)
+        assert mirrored.mirrored.all() and not plain.mirrored.any()
+        assert torch.equal(plain.pos, mirrored.pos) and torch.equal(plain.heading_idx, mirrored.heading_idx)
+        assert torch.equal(ob["rgb"], oa["rgb"].flip(2))
+        h0 = int(plain.heading_idx[0])
+        plain.step(1)  # RotateRight
+        mirrored.step(1)
+        steps = int(round(360 / plain.rotate_deg))
+        assert int(plain.heading_idx[0]) == (h0 - 1) % steps and int(mirrored.heading_idx[0]) == (h0 + 1) % steps
+    finally:
+        plain.close()
+        mirrored.close()
+
+
+def test_material_randomisation_changes_colours_not_geometry():
+    plain, jittered = _envs({"randomize_materials": 0.0}, {"randomize_materials": 1.0})
+    try:
+        oa, _ = plain.reset(seed=2)
+        ob, _ = jittered.reset(seed=2)
+        assert torch.equal(plain.pos, jittered.pos)
+        assert not torch.equal(oa["rgb"], ob["rgb"])  # colours differ
+        assert torch.equal(plain.visible, jittered.visible)  # same objects in view (segmentation)
+    finally:
+        plain.close()
+        jittered.close()

@@ -12,6 +12,12 @@ env:
   resolution: 32
   house:
     change_every: 20
+  objectives:
+    # The release's threshold (55 of the 169 cells of the 13x13 window) fires at 76% of the reachable
+    # positions of these small procedural houses (median 82 unreachable cells; measured over 2,000
+    # positions), so safety costs ~0.3 per step everywhere and ObjectNav collapses to an immediate
+    # Done. 100 fires at 29% of positions: near walls, corners and clutter, as the objective means.
+    safety_threshold: 100
 model:
   recurrent:
     hidden_size: 128
