@@ -62,8 +62,12 @@ def train(cfg) -> dict:
         state = load_checkpoint(ckpt_path)
     counters = dict(state["counters"]) if state else {"frames": 0, "updates": 0, "episodes": 0}
     if state and counters["frames"] >= int(col["total_frames"]):  # resuming a finished run: nothing to do
-        return {"run_dir": str(run_dir), "checkpoint": str(ckpt_path), "interrupted": False, **counters,
-                "objectives": state["extra"].get("objectives"), "world_size": ctx.world_size, "already_done": True}
+        summary = {"run_dir": str(run_dir), "checkpoint": str(ckpt_path), "interrupted": False, **counters,
+                   "objectives": state["extra"].get("objectives"), "world_size": ctx.world_size, "already_done": True}
+        if ctx.is_main:
+            (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+        ctx.close()
+        return summary
     torch.manual_seed(int(c["seed"]) + 1000 * ctx.rank + counters["updates"])
 
     # -- 2. model and loss (sizes from the env's specs; baselines fix w and drop the weight input)

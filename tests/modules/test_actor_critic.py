@@ -141,7 +141,7 @@ def test_sizes_from_specs_objectnav_and_fleenav():
     "cfg, match",
     [
         ({"visual_encoder": {"name": "vit_b16"}}, "unknown visual encoder 'vit_b16'; valid names: clip_rn50, small_cnn, state_mlp"),
-        ({"weight_encoder": {"name": "film"}}, "unknown weight encoder 'film'; valid names: codebook, lookup, raw"),
+        ({"weight_encoder": {"name": "film"}}, "unknown weight encoder 'film'; valid names: codebook, lookup, none, raw"),
         ({"policy": {}}, "unknown model config entries"),
         ({"recurrent": {"hidden": 256}}, "unknown entries"),
         ({"weight_encoder": {"name": "codebook", "n_codes": 3}}, "no option"),

@@ -96,7 +96,7 @@ def test_check_reward_weights_rejects_integers():
 
 
 def test_unknown_encoder_name_lists_valid_ones():
-    with pytest.raises(ValueError, match="codebook, lookup, raw"):
+    with pytest.raises(ValueError, match="codebook, lookup, none, raw"):
         make_weight_encoder("hypernet", K)
     with pytest.raises(ValueError, match="no option"):
         make_weight_encoder("codebook", K, codes=30)
@@ -110,3 +110,12 @@ def test_encoders_run_under_vmap():
         torch.testing.assert_close(torch.vmap(enc)(w), enc(w))
     with pytest.raises(ValueError, match="wrong number of objectives"):
         torch.vmap(make_weight_encoder("raw", K))(w[:, :3])
+
+
+def test_none_encoder_ignores_the_weights_but_still_checks_them():
+    """The baselines' encoder: an empty embedding, whatever w is (still validated on Δ_K)."""
+    enc = make_weight_encoder("none", 3)
+    assert enc.out_features == 0
+    assert enc(torch.tensor([[0.2, 0.3, 0.5], [1.0, 0.0, 0.0]])).shape == (2, 0)
+    with pytest.raises(ValueError):
+        enc(torch.tensor([0.5, 0.6, 0.1]))
