@@ -2,9 +2,12 @@
 #   pbrl infer method=demonstration checkpoint=runs/x/last.pt demonstrations=demos.mcap
 #   pbrl infer method=pairwise scenario=urgent comparisons.num_queries=100
 #   pbrl infer method=language instruction="'I am late, find my phone quickly'"   (quote text with , or apostrophes)
+defaults:
+  - task: objectnav       # task=objectnav | task=fleenav (the config group of pbrl train; must match the checkpoint)
+  - _self_
 method: demonstration     # demonstration | pairwise | group | language
 checkpoint: null          # trained policy (pbrl train); null: a randomly initialised policy (random_policy below)
-task: objectnav           # objectnav | fleenav (must match the checkpoint's task)
+task: ${env.task}         # set by the task group
 seed: 0
 out: outputs/infer/weights.json
 
