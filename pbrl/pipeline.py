@@ -30,12 +30,6 @@ def _compose(name: str, overrides: list[str]):
     return load_config(name, [str(o) for o in overrides])
 
 
-def _infer_config(task: str, overrides: list[str]):
-    cfg = _compose("infer", overrides)
-    cfg.task = task  # a plain key of infer.yaml (``task=`` on a command line names the config group)
-    return cfg
-
-
 def run_pipeline(cfg) -> dict:
     from pbrl.preferences.scenarios import load_scenarios
 
@@ -84,14 +78,14 @@ def run_pipeline(cfg) -> dict:
     from pbrl.preferences.infer import infer
 
     _stage(4, "infer group", f"scenario {key!r}: {cfg.infer.queries} group comparisons (M={cfg.infer.group_size})")
-    group = infer(_infer_config(task, [
-        "method=group", f"checkpoint={ckpt}", f"scenario={key}", f"seed={seed}",
+    group = infer(_compose("infer", [
+        "method=group", f"task={task}", f"checkpoint={ckpt}", f"scenario={key}", f"seed={seed}",
         f"comparisons.num_queries={cfg.infer.queries}", f"comparisons.group_size={cfg.infer.group_size}",
         f"comparisons.episode_steps={max_steps}", f"comparisons.pool_size={cfg.infer.pool_size}",
         f"out={out / 'infer' / 'group.json'}", *cfg.infer.overrides]))
     _stage(5, "infer language", f"offline backend on the scenario's instruction: {scenario.instruction!r}")
-    lang_cfg = _infer_config(task, ["method=language", f"scenario={key}", f"seed={seed}",
-                                    "language.backend=offline", f"out={out / 'infer' / 'language.json'}"])
+    lang_cfg = _compose("infer", ["method=language", f"task={task}", f"scenario={key}", f"seed={seed}",
+                                  "language.backend=offline", f"out={out / 'infer' / 'language.json'}"])
     lang_cfg.instruction = scenario.instruction  # set after composing: free text needs no override quoting
     language = infer(lang_cfg)
 

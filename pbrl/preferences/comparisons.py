@@ -59,8 +59,21 @@ def _validate_comparisons(data, ndim: int):
     return r1, r2, validate_labels(data.labels, r1.shape[0])
 
 
+class _LabelledQueries:
+    """What both comparison sets share: one label per query, skips counted apart."""
+
+    labels: np.ndarray
+
+    def __len__(self) -> int:
+        return self.labels.shape[0]
+
+    @property
+    def num_labelled(self) -> int:
+        return int(np.sum(self.labels != SKIP))
+
+
 @dataclass(frozen=True)
-class PairwiseComparisons:
+class PairwiseComparisons(_LabelledQueries):
     """N pairwise queries: r(τ_i1), r(τ_i2) (each (N, K)) and labels y_i ∈ {1, 0, −1}."""
 
     sub_rewards_first: np.ndarray
@@ -77,13 +90,6 @@ class PairwiseComparisons:
     @property
     def num_objectives(self) -> int:
         return self.sub_rewards_first.shape[1]
-
-    def __len__(self) -> int:
-        return self.labels.shape[0]
-
-    @property
-    def num_labelled(self) -> int:
-        return int(np.sum(self.labels != SKIP))
 
     def append(self, r_first, r_second, label: int) -> "PairwiseComparisons":
         """A new data set with one more query appended."""
@@ -133,7 +139,7 @@ class GroupQuery:
 
 
 @dataclass(frozen=True)
-class GroupComparisons:
+class GroupComparisons(_LabelledQueries):
     """N group queries: sub-rewards of both groups ((N, M, K) each), labels, optional queries.
 
     Pair j of query n is (τ¹_{n,j}, τ²_{n,j}) – the j-th rollout of each group – as in the paired
@@ -170,13 +176,6 @@ class GroupComparisons:
     @property
     def group_size(self) -> int:
         return self.sub_rewards_first.shape[1]
-
-    def __len__(self) -> int:
-        return self.labels.shape[0]
-
-    @property
-    def num_labelled(self) -> int:
-        return int(np.sum(self.labels != SKIP))
 
     def append(self, r_first, r_second, label: int, query: GroupQuery | None = None) -> "GroupComparisons":
         """A new data set with one more group comparison appended."""

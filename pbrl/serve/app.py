@@ -144,6 +144,13 @@ def _error(status: int, message: str) -> JSONResponse:
     return JSONResponse(status_code=status, content={"detail": message})
 
 
+def _status_handler(status: int):
+    async def handler(request: Request, exc: Exception) -> JSONResponse:
+        return _error(status, str(exc))
+
+    return handler
+
+
 def create_app(cfg, runner: PolicyRunner | None = None) -> FastAPI:
     """The app for a composed serve config (``pbrl/configs/serve.yaml``)."""
     state = ServeState(cfg, runner)
@@ -158,29 +165,10 @@ def create_app(cfg, runner: PolicyRunner | None = None) -> FastAPI:
             parts.append(f"{where}: {e.get('msg', 'invalid')}".replace("Value error, ", ""))
         return _error(422, "invalid request – " + "; ".join(parts))
 
-    @app.exception_handler(UnsafePathError)
-    async def _unsafe(request: Request, exc: UnsafePathError):
-        return _error(400, str(exc))
-
-    @app.exception_handler(AnswerError)
-    async def _answer(request: Request, exc: AnswerError):
-        return _error(409, str(exc))
-
-    @app.exception_handler(SessionFileError)
-    async def _session(request: Request, exc: SessionFileError):
-        return _error(400, str(exc))
-
-    @app.exception_handler(FileNotFoundError)
-    async def _missing(request: Request, exc: FileNotFoundError):
-        return _error(404, str(exc))
-
-    @app.exception_handler(FileExistsError)
-    async def _exists(request: Request, exc: FileExistsError):
-        return _error(409, str(exc))
-
-    @app.exception_handler(ValueError)
-    async def _value(request: Request, exc: ValueError):
-        return _error(400, str(exc))
+    # errors the flows raise, as the HTTP status the page shows them with (most specific first)
+    for exc_type, status in ((UnsafePathError, 400), (AnswerError, 409), (SessionFileError, 400),
+                             (FileNotFoundError, 404), (FileExistsError, 409), (ValueError, 400)):
+        app.add_exception_handler(exc_type, _status_handler(status))
 
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
 

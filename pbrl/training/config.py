@@ -69,6 +69,5 @@ def apply_baseline(c: dict, num_objectives: int) -> dict:
     else:
         w = spiked_weights(k, int(c["baseline"]["objective"]), float(c.get("nu", 4)))
     c["env"]["reward_weights"] = {"mode": "fixed", "weights": w}
-    c["model"].setdefault("weight_encoder", {})
     c["model"]["weight_encoder"] = {"name": "none"}
     return c

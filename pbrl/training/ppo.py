@@ -64,8 +64,7 @@ def train(cfg) -> dict:
     if state and counters["frames"] >= int(col["total_frames"]):  # resuming a finished run: nothing to do
         summary = {"run_dir": str(run_dir), "checkpoint": str(ckpt_path), "interrupted": False, **counters,
                    "objectives": state["extra"].get("objectives"), "world_size": ctx.world_size, "already_done": True}
-        if ctx.is_main:
-            (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+        _write_summary(run_dir, summary, ctx)
         ctx.close()
         return summary
     torch.manual_seed(int(c["seed"]) + 1000 * ctx.rank + counters["updates"])
@@ -181,11 +180,15 @@ def train(cfg) -> dict:
     summary = {"run_dir": str(run_dir), "checkpoint": str(saved or ckpt_path), "interrupted": interrupted,
                **counters, "objectives": objectives, "world_size": ctx.world_size, "rank_param_checksums": checksums,
                "last": window.summary()}
-    if ctx.is_main:
-        (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    _write_summary(run_dir, summary, ctx)
     if interrupted:
         raise KeyboardInterrupt(f"training interrupted; checkpoint saved at {saved}")
     return summary
+
+
+def _write_summary(run_dir: Path, summary: dict, ctx: DistributedContext) -> None:
+    if ctx.is_main:
+        (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
 
 
 def rollout_length(frames: int, base: int, schedule: list) -> int:
