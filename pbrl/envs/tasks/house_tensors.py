@@ -1,8 +1,11 @@
 """Per-env house data stacked into padded tensors, so every per-step quantity is one batched op.
 
-Built once per (re)configuration: the reachable raster, the object table (boxes, categories), the
-segmentation-id -> object-slot lookup. Distance fields are added per episode (they depend on the
-target), from a cache keyed by house and goal.
+One slot per env. A slot is (re)written when that env changes house (``set_house``), so envs change
+houses independently; the padded size grows when a larger house arrives (``grown`` tells the owner
+to re-pad its own rasters). Holds the reachable raster, the obstacle height map (for geometric line
+of sight), the object table (boxes, categories, receptacles) and, for the SAPIEN backend, the
+segmentation-id -> object-slot lookup. Distance fields are per episode (they depend on the target),
+from a cache keyed by house and goal.
 """
 
 from __future__ import annotations
@@ -16,45 +19,98 @@ from pbrl.envs.houses.generator import visible_goal_cells
 from pbrl.envs.houses.house import House
 
 
+def pad_to(t: torch.Tensor, shape: tuple[int, ...], fill) -> torch.Tensor:
+    """``t`` zero-copy when already ``shape``, else a larger tensor with ``t`` in its leading corner."""
+    if tuple(t.shape) == tuple(shape):
+        return t
+    out = torch.full(shape, fill, dtype=t.dtype, device=t.device)
+    out[tuple(slice(0, s) for s in t.shape)] = t
+    return out
+
+
 @dataclass
 class HouseTensors:
     resolution: float
     reachable: torch.Tensor  # bool [N, H, W]
+    heights: torch.Tensor  # float [N, H, W]: top of the tallest wall/obstacle over each cell (0 = floor)
     extent: torch.Tensor  # long [N, 2]: (rows, cols) of each house's grid
     obj_lo: torch.Tensor  # float [N, O, 3]
     obj_hi: torch.Tensor  # float [N, O, 3]
     obj_category: torch.Tensor  # long [N, O]: index into the preset's target categories, -1 for furniture
+    obj_parent: torch.Tensor  # long [N, O]: slot of the receptacle an object stands on, -1 on the floor
     obj_valid: torch.Tensor  # bool [N, O]
     seg_to_slot: torch.Tensor  # long [N, L]: segmentation id -> object slot, -1 for everything else
+    target_categories: tuple[str, ...] = ()
 
     @classmethod
-    def build(cls, houses: list[House], object_actors: list[list], target_categories: list[str], device) -> "HouseTensors":
-        n = len(houses)
-        res = houses[0].grid_resolution
-        h = max(x.grid.shape[0] for x in houses)
-        w = max(x.grid.shape[1] for x in houses)
-        o = max(max(len(x.objects) for x in houses), 1)
-        reach = np.zeros((n, h, w), bool)
-        lo = np.zeros((n, o, 3), np.float32)
-        hi = np.zeros((n, o, 3), np.float32)
-        cat = -np.ones((n, o), np.int64)
-        valid = np.zeros((n, o), bool)
-        ids = [[int(a.per_scene_id[0]) for a in actors] for actors in object_actors]
-        lut_len = max([max(i, default=0) for i in ids] + [0]) + 1
-        lut = -np.ones((n, lut_len), np.int64)
-        extent = np.zeros((n, 2), np.int64)
-        index = {c: k for k, c in enumerate(target_categories)}
+    def empty(cls, n: int, resolution: float, target_categories, device) -> "HouseTensors":
+        z = lambda *s, dtype=torch.float32, fill=0: torch.full(s, fill, dtype=dtype, device=device)  # noqa: E731
+        return cls(resolution, z(n, 1, 1, dtype=torch.bool), z(n, 1, 1), z(n, 2, dtype=torch.long), z(n, 1, 3),
+                   z(n, 1, 3), z(n, 1, dtype=torch.long, fill=-1), z(n, 1, dtype=torch.long, fill=-1),
+                   z(n, 1, dtype=torch.bool), z(n, 1, dtype=torch.long, fill=-1), tuple(target_categories))
+
+    @classmethod
+    def build(cls, houses: list[House], object_actors: list[list] | None, target_categories: list[str],
+              device) -> "HouseTensors":
+        """All slots at once (the SAPIEN backend: its envs change house together)."""
+        ht = cls.empty(len(houses), houses[0].grid_resolution, target_categories, device)
         for i, house in enumerate(houses):
-            g = house.grid
-            reach[i, : g.shape[0], : g.shape[1]] = g.reachable
-            extent[i] = g.shape
-            for k, ob in enumerate(house.objects):
-                lo[i, k], hi[i, k] = ob.bbox_min, ob.bbox_max
-                cat[i, k] = index.get(ob.category, -1)
-                valid[i, k] = True
-                lut[i, ids[i][k]] = k
-        t = lambda a: torch.as_tensor(a, device=device)  # noqa: E731
-        return cls(res, t(reach), t(extent), t(lo), t(hi), t(cat), t(valid), t(lut))
+            ht.set_house(i, house, None if object_actors is None else [int(a.per_scene_id[0]) for a in object_actors[i]])
+        return ht
+
+    @property
+    def num_envs(self) -> int:
+        return self.reachable.shape[0]
+
+    def set_house(self, i: int, house: House, seg_ids: list[int] | None = None) -> bool:
+        """Write ``house`` into slot ``i``; returns True when the padded raster size grew."""
+        if house.grid_resolution != self.resolution:
+            raise ValueError(f"house {house.preset}/{house.seed} has grid resolution {house.grid_resolution}, "
+                             f"the env's others {self.resolution}")
+        g = house.grid
+        h, w = g.shape
+        o = max(len(house.objects), 1)
+        n = self.num_envs
+        H, W = max(h, self.reachable.shape[1]), max(w, self.reachable.shape[2])
+        grown = (H, W) != tuple(self.reachable.shape[1:])
+        self.reachable, self.heights = pad_to(self.reachable, (n, H, W), False), pad_to(self.heights, (n, H, W), 0.0)
+        O = max(o, self.obj_valid.shape[1])
+        self.obj_lo, self.obj_hi = pad_to(self.obj_lo, (n, O, 3), 0.0), pad_to(self.obj_hi, (n, O, 3), 0.0)
+        self.obj_category, self.obj_parent = pad_to(self.obj_category, (n, O), -1), pad_to(self.obj_parent, (n, O), -1)
+        self.obj_valid = pad_to(self.obj_valid, (n, O), False)
+        dev = self.reachable.device
+        self.reachable[i] = False
+        self.reachable[i, :h, :w] = torch.as_tensor(g.reachable, device=dev)
+        self.heights[i] = 0.0
+        self.heights[i, :h, :w] = torch.as_tensor(g.heights, device=dev)
+        self.extent[i] = torch.tensor([h, w], device=dev)
+        index = {c: k for k, c in enumerate(self.target_categories)}
+        slot_of = {ob.id: k for k, ob in enumerate(house.objects)}
+        k = len(house.objects)
+        lo = np.zeros((O, 3), np.float32)
+        hi = np.zeros((O, 3), np.float32)
+        cat = -np.ones(O, np.int64)
+        parent = -np.ones(O, np.int64)
+        for j, ob in enumerate(house.objects):
+            lo[j], hi[j] = ob.bbox_min, ob.bbox_max
+            cat[j] = index.get(ob.category, -1)
+            parent[j] = slot_of.get(ob.parent, -1)
+        self.obj_lo[i], self.obj_hi[i] = torch.as_tensor(lo, device=dev), torch.as_tensor(hi, device=dev)
+        self.obj_category[i], self.obj_parent[i] = torch.as_tensor(cat, device=dev), torch.as_tensor(parent, device=dev)
+        self.obj_valid[i] = False
+        self.obj_valid[i, :k] = True
+        if seg_ids is not None:
+            L = max(max(seg_ids, default=0) + 1, self.seg_to_slot.shape[1])
+            self.seg_to_slot = pad_to(self.seg_to_slot, (n, L), -1)
+            self.seg_to_slot[i] = -1
+            if seg_ids:
+                self.seg_to_slot[i, torch.as_tensor(seg_ids, device=dev)] = torch.arange(k, device=dev)
+        return grown
+
+    @property
+    def is_target(self) -> torch.Tensor:
+        """bool [N, O]: target-category instances."""
+        return self.obj_valid & (self.obj_category >= 0)
 
     # ------------------------------------------------------------------ lookups
     def cell(self, xy: torch.Tensor) -> torch.Tensor:
