@@ -2,15 +2,24 @@
 
 A checkpoint is one ``torch.save`` file holding the model and optimiser states, the step counters,
 the RNG states and the resolved training config (from which the policy is rebuilt). Files are
-written to a temporary name and renamed, so a process killed mid-write leaves the previous
+written to a unique temporary name and renamed, so a process killed mid-write leaves the previous
 checkpoint intact.
+
+A checkpoint is data, never code: it is read with ``torch.load(weights_only=True)``, which unpickles
+only tensors and plain containers (dict, list, tuple, str, numbers, None). That is why the RNG states
+are stored as tensors and ints (format 2) instead of numpy/Python objects. Format-1 checkpoints,
+whose numpy RNG state is a plain uint32 array, still load: the only extra globals allowed are the
+ones that rebuild a numpy array (:data:`NUMPY_ARRAY_GLOBALS`). Anything else that needs a Python
+global to unpickle is refused with :class:`CheckpointError` before any of it runs.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import pickle
 import random
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +28,7 @@ import numpy as np
 import torch
 
 FORMAT = "pbrl-checkpoint"
-VERSION = 1
+VERSION = 2            # 2: RNG states as tensors/ints (loads with weights_only=True)
 LAST = "last.pt"
 
 
@@ -29,13 +38,31 @@ class CheckpointError(ValueError):
 
 # ----------------------------------------------------------------------------- RNG
 def rng_state() -> dict:
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+    """The torch, numpy and Python RNG states as tensors and ints (what ``weights_only`` loading accepts)."""
+    _, keys, pos, has_gauss, cached = np.random.get_state()
+    version, internal, gauss_next = random.getstate()
+    return {"torch": torch.get_rng_state(),
+            "numpy": {"keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos), "has_gauss": int(has_gauss),
+                      "cached_gaussian": float(cached)},
+            "python": {"version": int(version), "internal": torch.tensor(internal, dtype=torch.int64),
+                       "gauss_next": gauss_next}}
 
 
 def set_rng_state(state: dict) -> None:
+    """Restore :func:`rng_state`'s states (also the format-1 layout: numpy's tuple, Python's tuple)."""
     torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["python"])
+    n, py = state["numpy"], state["python"]
+    if isinstance(n, dict):
+        keys = np.asarray(n["keys"].numpy() if torch.is_tensor(n["keys"]) else n["keys"], dtype=np.int64)
+        np.random.set_state(("MT19937", keys.astype(np.uint32), int(n["pos"]), int(n["has_gauss"]),
+                             float(n["cached_gaussian"])))
+    else:
+        np.random.set_state(tuple(n))
+    if isinstance(py, dict):
+        internal = py["internal"].tolist() if torch.is_tensor(py["internal"]) else list(py["internal"])
+        random.setstate((int(py["version"]), tuple(int(x) for x in internal), py["gauss_next"]))
+    else:
+        random.setstate((py[0], tuple(py[1]), py[2]))
 
 
 # ----------------------------------------------------------------------------- save / load
@@ -60,10 +87,32 @@ def save_checkpoint(path: str | Path, *, model: torch.nn.Module, optimizer: torc
         "config": config,
         "extra": extra or {},
     }
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(state, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp's 0600 would make the checkpoint private to this user
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return path
+
+
+def _numpy_array_globals() -> list:
+    """The globals a pickled plain numpy array needs (format-1 checkpoints' numpy RNG state)."""
+    try:
+        from numpy._core.multiarray import _reconstruct
+    except ImportError:  # numpy < 2
+        from numpy.core.multiarray import _reconstruct
+    out = [_reconstruct, np.ndarray, np.dtype]
+    out += [type(np.dtype(t)) for t in (np.uint32, np.int64, np.float64)]
+    return out
+
+
+NUMPY_ARRAY_GLOBALS = _numpy_array_globals()
 
 
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
@@ -74,9 +123,17 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
     try:
-        state = torch.load(path, map_location=map_location, weights_only=False)
+        with torch.serialization.safe_globals(NUMPY_ARRAY_GLOBALS):
+            state = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as e:
+        globals_ = [line.strip() for line in str(e).splitlines() if "Unsupported global" in line]
+        if not globals_:  # not a pickle torch can read at all
+            raise CheckpointError(f"{path} is not a readable checkpoint (UnpicklingError)") from None
+        # weights_only refused a global: the file wants to call code (or holds objects that are not data)
+        raise CheckpointError(f"{path} was refused: it is not plain data and loading it could run code "
+                              f"({globals_[0].split('. ')[0]}); pbrl checkpoints hold only tensors and plain values") from None
     except Exception as e:  # torch raises several types for a corrupt/foreign file
-        raise CheckpointError(f"{path} is not a readable checkpoint ({type(e).__name__}: {e})") from None
+        raise CheckpointError(f"{path} is not a readable checkpoint ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a pbrl checkpoint (no '{FORMAT}' header)")
     if state.get("version", 0) > VERSION:
