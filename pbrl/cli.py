@@ -1,5 +1,13 @@
 """``pbrl <command> [key=value ...]``: each command is a Hydra config under pbrl/configs/ with
-overrides from the command line (``pbrl render-house house.preset=robothor house.seed=3``)."""
+overrides from the command line (``pbrl render-house house.preset=robothor house.seed=3``).
+
+On the command line (``pbrl ...``, ``python -m pbrl.cli ...``) a user error – a bad override or
+value, a missing or refused file, a checkpoint of another task, a damaged dataset: ``ValueError``/
+``OSError`` and their subclasses, config composition errors – ends the command with one line
+``pbrl <command>: <what is wrong>`` on stderr and exit code 2; ``PBRL_DEBUG=1`` shows the traceback
+instead. Anything else is a bug and keeps its traceback. Called from Python (``main([...])``), the
+exceptions propagate as they are.
+"""
 
 from __future__ import annotations
 
@@ -34,9 +42,59 @@ def load_config(name: str, overrides: list[str]):
             cfg = compose(config_name=name, overrides=overrides)
         except ConfigCompositionException as e:
             cause = e.__cause__ or e
-            raise SystemExit(f"pbrl: bad override for '{name}': {cause}") from None
+            raise SystemExit(f"pbrl: bad override for '{name}': {one_line(str(cause))}") from None
     OmegaConf.set_struct(cfg, True)
     return cfg
+
+
+class UsageError(ValueError):
+    """A mistake in what the user asked for (reported as one line, exit code 2)."""
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line: its non-empty lines joined, Hydra's "set HYDRA_FULL_ERROR" hint dropped."""
+    lines = [ln.strip() for ln in str(text).splitlines() if ln.strip() and "HYDRA_FULL_ERROR" not in ln]
+    return " ".join(lines) or "error"
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """Exception types that are the user's mistake, not pbrl's: reported without a traceback."""
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    return (ValueError, OSError, HydraException, OmegaConfBaseException)
+
+
+def error_line(cmd: str, exc: BaseException) -> str:
+    """``pbrl <cmd>: <message>``; the project's own error classes keep their name (``CheckpointError: …``)."""
+    if isinstance(exc, SystemExit):
+        message = str(exc.code)
+    else:
+        message = one_line(str(exc)) if str(exc) else type(exc).__name__
+        if type(exc).__module__.split(".")[0] == "pbrl" and not isinstance(exc, UsageError):
+            message = f"{type(exc).__name__}: {message}"
+    message = one_line(message)
+    for prefix in (f"pbrl {cmd}: ", "pbrl: "):  # messages that already name the command
+        if message.startswith(prefix):
+            message = message[len(prefix):]
+    return f"pbrl {cmd}: {message}"
+
+
+def set_torch_threads(value) -> int:
+    """``torch_threads`` of a command config: null/0/"auto" = every core this process may use."""
+    import torch
+
+    if value in (None, 0, "auto"):
+        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    else:
+        try:
+            n = int(value)
+        except (TypeError, ValueError):
+            raise UsageError(f"torch_threads must be a positive integer or null (all cores), got {value!r}") from None
+        if n < 1:
+            raise UsageError(f"torch_threads must be a positive integer or null (all cores), got {value!r}")
+    torch.set_num_threads(n)
+    return n
 
 
 def _usage() -> str:
@@ -44,28 +102,50 @@ def _usage() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """``pbrl`` on the command line (``argv`` None: one-line errors, exit code 2), or from Python with ``argv``."""
+    if argv is None:
+        return command_line(sys.argv[1:])
+    argv = list(argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())
         return 0
     cmd, overrides = argv[0], argv[1:]
-    if cmd in HYDRA_APPS:
-        import importlib
-
-        module, fn = HYDRA_APPS[cmd].split(":")
-        return getattr(importlib.import_module(module), fn)(overrides) or 0
-    if cmd not in COMMANDS:
+    if cmd not in HYDRA_APPS and cmd not in COMMANDS:
         print(f"pbrl: unknown command {cmd!r}\n{_usage()}", file=sys.stderr)
         return 2
-    os.environ.setdefault("MS_RENDERER_LOG_LEVEL", "error")
-    import torch
+    return _run(cmd, overrides)
 
-    torch.set_num_threads(max(1, min(torch.get_num_threads(), 2)))
-    config_name, target = COMMANDS[cmd]
-    cfg = load_config(config_name, overrides)
-    module, fn = target.split(":")
+
+def command_line(argv: list[str]) -> int:
+    """Run ``pbrl <argv>``; a user error is one line ``pbrl <cmd>: <message>`` on stderr and exit code 2."""
+    cmd = argv[0] if argv else ""
+    if os.environ.get("PBRL_DEBUG", "") not in ("", "0"):
+        return main(argv)
+    # Hydra's own handler prints a traceback and exits 1; with HYDRA_FULL_ERROR it raises, and we report
+    os.environ.setdefault("HYDRA_FULL_ERROR", "1")
+    try:
+        return main(argv)
+    except SystemExit as e:  # a command that stopped with a message (``raise SystemExit("pbrl x: ...")``)
+        if not isinstance(e.code, str):
+            raise
+        print(error_line(cmd, e), file=sys.stderr)
+        return 2
+    except user_errors() as e:
+        print(error_line(cmd, e), file=sys.stderr)
+        return 2
+
+
+def _run(cmd: str, overrides: list[str]) -> int:
     import importlib
 
+    if cmd in HYDRA_APPS:
+        module, fn = HYDRA_APPS[cmd].split(":")
+        return getattr(importlib.import_module(module), fn)(overrides) or 0
+    os.environ.setdefault("MS_RENDERER_LOG_LEVEL", "error")
+    config_name, target = COMMANDS[cmd]
+    cfg = load_config(config_name, overrides)
+    set_torch_threads(cfg.get("torch_threads"))
+    module, fn = target.split(":")
     result = getattr(importlib.import_module(module), fn)(cfg)
     print(json.dumps(result, indent=1, default=str))
     return 0

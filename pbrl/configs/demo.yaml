@@ -11,3 +11,4 @@ task: objectnav          # objectnav | fleenav
 scenario: null           # a key of pbrl/configs/scenarios/<task>.yaml; null = the first one
 out_dir: outputs/demo
 seed: 0
+torch_threads: null       # torch CPU threads of this command; null = every core this process may use

@@ -44,3 +44,4 @@ paths:                   # Fig. 4b: one episode under uniform and each objective
   seed: null             # null = seed
   video: true
   video_format: mp4      # mp4 | gif
+torch_threads: null       # torch CPU threads of this command; null = every core this process may use

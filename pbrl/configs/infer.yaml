@@ -54,3 +54,4 @@ language:
 random_policy:
   env: {obs_mode: state, resolution: 64, house: {preset: small}, seed: 0}
   model: {visual_encoder: {name: state_mlp}, weight_encoder: {name: raw}, recurrent: {hidden_size: 64}}
+torch_threads: null       # torch CPU threads of this command; null = every core this process may use

@@ -33,3 +33,4 @@ jpeg_quality: 90
 compression: zstd        # zstd | lz4 | none (per chunk)
 chunk_size: 1048576      # bytes; every episode also closes its chunk
 step_seconds: 0.1        # time between steps on the file's timeline (Foxglove playback rate)
+torch_threads: null       # torch CPU threads of this command; null = every core this process may use

@@ -11,3 +11,4 @@ max_steps: 200
 seed: 0                  # episode seed (start pose, goal)
 video_format: mp4        # mp4 | gif
 out_dir: outputs/render_house
+torch_threads: null       # torch CPU threads of this command; null = every core this process may use

@@ -39,3 +39,4 @@ language:
 behaviour:
   episodes: 2            # episodes shown under the inferred and under uniform weights
   seed: 100              # first episode seed (the same episodes for both weight vectors)
+torch_threads: null       # torch CPU threads of this command; null = every core this process may use
