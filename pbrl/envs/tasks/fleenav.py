@@ -1,4 +1,7 @@
-"""PBRL-FleeNav-v0: get as far from the start as the house allows."""
+"""PBRL-FleeNav-v0: get as far from the start as the house allows.
+
+``FleeNavRules`` is the task (backend-free, batched torch); ``FleeNavEnv`` is its ManiSkill/SAPIEN env.
+"""
 
 from __future__ import annotations
 
@@ -7,16 +10,17 @@ import torch
 from mani_skill.utils.registration import register_env
 
 from pbrl.envs.tasks import objectives as O
-from pbrl.envs.tasks.navigation import DONE, HouseNavigationEnv
+from pbrl.envs.tasks.house_tensors import pad_to
+from pbrl.envs.tasks.navigation import HouseNavigationEnv
+from pbrl.envs.tasks.rules import DONE, NavigationRules
 
 DONE_DISTANCE_SCALE = 2.0
 
 
-@register_env("PBRL-FleeNav-v0", max_episode_steps=None)
-class FleeNavEnv(HouseNavigationEnv):
+class FleeNavRules(NavigationRules):
     """**Task:** flee navigation (Sec. 3.1): maximise the distance from the initial location.
 
-    **Randomisations:** house, start cell and heading as in ObjectNav (no goal category).
+    **Randomisations:** start cell and heading as in ObjectNav (no goal category).
 
     **Success** (a score in [0, 1]): ℓ/ℓ_max, the Euclidean distance start → last position over the
     largest Euclidean distance start → any reachable cell. The episode ends on ``Done`` or after T.
@@ -37,19 +41,22 @@ class FleeNavEnv(HouseNavigationEnv):
             raise ValueError(f"fleenav distance must be 'geodesic' or 'euclidean', got {distance!r}")
         self.weighted_distance = weighted_distance
         self.distance = distance
-        self.OBJECTIVES = O.FLEENAV_OBJECTIVES + (("far_from_initial",) if weighted_distance else ())
+        self.OBJECTIVES = fleenav_objectives(weighted_distance)
         super().__init__(*args, **kwargs)
 
     def _alloc_task_state(self):
         n, d = self.num_envs, self.device
-        h, w = self.ht.reachable.shape[1:]
-        self.start_field = torch.full((n, h, w), float("inf"), device=d)
-        self.far_field = torch.full((n, h, w), float("inf"), device=d)
+        self.start_field = torch.full((n, 1, 1), float("inf"), device=d)
+        self.far_field = torch.full((n, 1, 1), float("inf"), device=d)
         self.far_point = torch.zeros(n, 2, device=d)
         self.max_euclidean = torch.ones(n, device=d)
         self.record = torch.zeros(n, device=d)
         self.far_best = torch.zeros(n, device=d)
         self.optimal = torch.zeros(n, device=d)
+
+    def _pad_task_rasters(self, h, w):
+        self.start_field = pad_to(self.start_field, (self.num_envs, h, w), float("inf"))
+        self.far_field = pad_to(self.far_field, (self.num_envs, h, w), float("inf"))
 
     def _sample_episode(self, i, house, rng, options):
         grid = house.grid
@@ -60,21 +67,21 @@ class FleeNavEnv(HouseNavigationEnv):
                 raise ValueError(f"start_position {start.tolist()} is not a reachable position")
         else:
             start = grid.cell_to_world(cells[int(rng.randint(len(cells)))])
-        from_start = self._field_cache.to_point(house, start)
+        from_start = self.field_cache.to_point(house, start)
         world = grid.cell_to_world(cells)
         if self.distance == "geodesic":
             far = cells[int(np.argmax(from_start[cells[:, 0], cells[:, 1]]))]
         else:
             far = cells[int(np.argmax(np.linalg.norm(world - start, axis=1)))]
         far_xy = grid.cell_to_world(far)
-        to_far = self._field_cache.to_point(house, far_xy)
+        to_far = self.field_cache.to_point(house, far_xy)
         h, w = grid.shape
         for dst, f in ((self.start_field, from_start), (self.far_field, to_far)):
             dst[i] = float("inf")
             dst[i, :h, :w] = torch.as_tensor(f, device=self.device)
         self.far_point[i] = torch.as_tensor(far_xy, dtype=torch.float32, device=self.device)
         self.max_euclidean[i] = float(max(np.linalg.norm(world - start, axis=1).max(), 1e-6))
-        heading = int(options["start_heading"]) if "start_heading" in options else self._random_heading(rng)
+        heading = int(options["start_heading"]) if "start_heading" in options else self.random_heading(rng)
         return start, heading
 
     def _from_start(self) -> torch.Tensor:
@@ -95,7 +102,7 @@ class FleeNavEnv(HouseNavigationEnv):
         self.far_best[idx] = d[idx]
         self.optimal[idx] = d[idx]
 
-    def _task_step(self, a, prev):
+    def _task_step(self, a):
         cfg, n = self.obj_cfg, self.num_envs
         newly_visited = self._mark_visited()
         d0 = self._from_start()
@@ -117,8 +124,7 @@ class FleeNavEnv(HouseNavigationEnv):
     def _episode_metrics(self, success):
         plopl = torch.where(self.optimal > 0, torch.minimum(self.path_length, self.optimal) / self.optimal.clamp(min=1e-6),
                             (self.path_length == 0).float())
-        return {"plopl": plopl, "distance_to_furthest": self._to_far(),
-                "episode_length": self._elapsed_steps.clone().float()}
+        return {"plopl": plopl, "distance_to_furthest": self._to_far(), "episode_length": self.elapsed.float()}
 
     def _state_task_part(self):
         """Displacement from the start in the agent's frame (/10) and distance from the start (/10)."""
@@ -127,3 +133,21 @@ class FleeNavEnv(HouseNavigationEnv):
         c, s = torch.cos(h), torch.sin(h)
         local = torch.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], -1)
         return torch.cat([local / 10, (self._from_start() / 10)[:, None]], -1)
+
+
+def fleenav_objectives(weighted_distance: bool) -> tuple[str, ...]:
+    return O.FLEENAV_OBJECTIVES + (("far_from_initial",) if weighted_distance else ())
+
+
+@register_env("PBRL-FleeNav-v0", max_episode_steps=None)
+class FleeNavEnv(HouseNavigationEnv):
+    """FleeNav (``FleeNavRules``) in a ManiSkill scene rendered by SAPIEN."""
+
+    RULES = FleeNavRules
+
+    def __init__(self, *args, weighted_distance: bool = False, distance: str = "geodesic", **kwargs):
+        if distance not in ("geodesic", "euclidean"):
+            raise ValueError(f"fleenav distance must be 'geodesic' or 'euclidean', got {distance!r}")
+        self._task_kwargs = dict(weighted_distance=weighted_distance, distance=distance)
+        self.OBJECTIVES = fleenav_objectives(weighted_distance)
+        super().__init__(*args, **kwargs)

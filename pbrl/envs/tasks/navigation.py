@@ -1,12 +1,12 @@
-"""The shared part of the navigation tasks: a kinematic mobile base with a camera in a house.
+"""The ManiSkill/SAPIEN backend of the navigation tasks: the task rules in a rendered house.
 
-No physics is simulated. The base moves on the house's reachability raster (a ``MoveAhead`` whose
-path leaves the reachable cells does not move and counts a collision); the camera is a ManiSkill
-sensor mounted on a kinematic actor whose pose is the base pose pitched by the camera horizon.
-Visibility of an object = enough of its pixels in the segmentation image (a fraction of the image,
-so 64x64 and 224x224 agree) within ``visibility_distance``. All per-step logic is batched torch over
-``num_envs`` (ManiSkill's GPU backend); on the CPU backend num_envs is 1 and vectorisation is across
-processes.
+No physics is simulated. The rules (``rules.py``: kinematics on the reachability raster, sub-rewards,
+metrics, state observation) are shared with the render-free grid backend; this class adds what
+needs a scene: the house built from SAPIEN primitives (or ManiSkill's AI2-THOR scene builder), the
+agent camera as a ManiSkill sensor on a kinematic mount posed at the base pose pitched by the
+camera horizon, and visibility from the segmentation image (enough pixels of an instance, a
+fraction of the image so 64x64 and 224x224 agree, within ``visibility_distance``). On the CPU
+backend num_envs is 1 and vectorisation is across processes; on the GPU backend it is batched.
 """
 
 from __future__ import annotations
@@ -26,22 +26,27 @@ from pbrl.envs.houses.generator import generate_house
 from pbrl.envs.houses.house import House
 from pbrl.envs.houses.presets import get_preset
 from pbrl.envs.houses.scene_builder import HouseSceneBuilder
-from pbrl.envs.tasks import objectives as O
-from pbrl.envs.tasks.house_tensors import DistanceFieldCache, HouseTensors
+from pbrl.envs.tasks.rules import (ACTIONS, DONE, LOOK_DOWN, LOOK_UP, MOVE_AHEAD, ROTATE_LEFT, ROTATE_RIGHT,
+                                   NavigationRules, parse_actions)
 
-ACTIONS = ("MoveAhead", "RotateRight", "RotateLeft", "Done", "LookUp", "LookDown")
-MOVE_AHEAD, ROTATE_RIGHT, ROTATE_LEFT, DONE, LOOK_UP, LOOK_DOWN = range(6)
 OBS_MODES = ("rgb", "rgbd", "state", "rgb+state", "rgbd+state")
 HOUSE_SOURCES = ("procedural", "ai2thor")
+__all__ = ["ACTIONS", "DONE", "LOOK_DOWN", "LOOK_UP", "MOVE_AHEAD", "ROTATE_LEFT", "ROTATE_RIGHT", "OBS_MODES",
+           "HouseNavigationEnv"]
 
 
 class HouseNavigationEnv(BaseEnv):
-    """Base class of PBRL-ObjectNav-v0 and PBRL-FleeNav-v0 (see their docstrings)."""
+    """Base class of PBRL-ObjectNav-v0 and PBRL-FleeNav-v0 (see their rules' docstrings).
+
+    The agent's state (``pos``, ``heading_idx``, ``horizon``, ``goal``, ``visible``, ``ht``, ...) lives
+    on ``self.rules``; reading it through the env (``env.pos``) is the same.
+    """
 
     SUPPORTED_OBS_MODES = OBS_MODES + ("rgb+depth+segmentation", "rgb+segmentation")
     SUPPORTED_REWARD_MODES = ("dense", "none")
+    RULES: type[NavigationRules] = NavigationRules
     OBJECTIVES: tuple[str, ...] = ()
-    STATE_TASK_DIM = 0
+    _task_kwargs: dict = {}
 
     def __init__(
         self,
@@ -83,15 +88,17 @@ class HouseNavigationEnv(BaseEnv):
         self.pbrl_obs_mode = obs_mode
         self.resolution = int(resolution)
         self.max_episode_steps = int(max_steps)
-        self.step_size, self.rotate_deg, self.look_deg = step_size, rotate_degrees, look_degrees
-        self.horizon_limits, self.start_horizon = tuple(horizon_limits), start_horizon
         self.camera_height, self.fov_degrees = camera_height, fov_degrees
         self.visibility_distance, self.visible_pixel_fraction = visibility_distance, visible_pixel_fraction
-        self.success_distance = success_distance
-        self.obj_cfg = O.ObjectiveConfig(**(objectives or {}))
-        self.obj_cfg.validate()
-        self.mirror_probability, self.randomize_materials = mirror_probability, randomize_materials
+        self.randomize_materials = randomize_materials
         self.target_categories = list(self.preset.target_categories)
+        self._rule_kwargs = dict(
+            target_categories=self.target_categories, max_steps=max_steps, step_size=step_size,
+            rotate_degrees=rotate_degrees, look_degrees=look_degrees, horizon_limits=horizon_limits,
+            start_horizon=start_horizon, camera_height=camera_height, fov_degrees=fov_degrees,
+            visibility_distance=visibility_distance, success_distance=success_distance, objectives=objectives,
+            mirror_probability=mirror_probability, grid_resolution=self.preset.grid_resolution, **self._task_kwargs)
+        self.rules: NavigationRules | None = None
         self._explicit_houses = [h if isinstance(h, House) else House.from_json(h) for h in (houses or [])]
         self._house_seeds = list(house_seeds) if house_seeds is not None else None
         self._ai2thor = None  # AI2THORHouseSource when house_source == "ai2thor"
@@ -102,9 +109,7 @@ class HouseNavigationEnv(BaseEnv):
                                                self.preset.name, self.preset.grid_resolution, self.preset.agent_radius,
                                                success_distance)
             self._ai2thor.split_seeds(house_split)
-        self._field_cache = DistanceFieldCache()
         self._house_cursor = 0
-        self._category_counts: dict[str, int] = {}
         self.houses: list[House] = []
         self.reward_weights: torch.Tensor | None = None
         if render_backend is None:
@@ -114,6 +119,23 @@ class HouseNavigationEnv(BaseEnv):
                          reconfiguration_freq=house_change_every, **kwargs)
         self.single_action_space = gym.spaces.Discrete(len(ACTIONS))
         self.action_space = self.single_action_space if self.num_envs == 1 else gym.spaces.MultiDiscrete([len(ACTIONS)] * self.num_envs)
+
+    def __getattr__(self, name: str):
+        rules = self.__dict__.get("rules")
+        if rules is not None and not name.startswith("__"):
+            try:
+                return getattr(rules, name)
+            except AttributeError:
+                pass
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def __setattr__(self, name: str, value):
+        """Assigning a rules attribute through the env (``env.heading_idx = ...``) sets it on the rules."""
+        rules = self.__dict__.get("rules")
+        if rules is not None and name not in self.__dict__ and name in rules.__dict__:
+            setattr(rules, name, value)
+        else:
+            super().__setattr__(name, value)
 
     # ================================================================== scene
     @property
@@ -182,66 +204,18 @@ class HouseNavigationEnv(BaseEnv):
             gc.collect()
 
     def _after_reconfigure(self, options):
-        self.ht = HouseTensors.build(self.houses, self.object_actors, self.target_categories, self.device)
+        if self.rules is None:
+            self.rules = self.RULES(self.num_envs, self.device, **self._rule_kwargs)
+        for i, (house, actors) in enumerate(zip(self.houses, self.object_actors)):
+            self.rules.set_house(i, house, [int(a.per_scene_id[0]) for a in actors])
         # world position of each house frame: ManiSkill builds AI2-THOR scenes where their scene files put them
         origins = [list(h.origin) if self._ai2thor is not None else [0.0, 0.0, 0.0] for h in self.houses]
         self._world_origin = torch.tensor(origins, dtype=torch.float32, device=self.device)
-        res = self.obj_cfg.house_explore_cell
-        h = max(int(math.ceil(x.depth / res)) for x in self.houses)
-        w = max(int(math.ceil(x.width / res)) for x in self.houses)
-        self._visited_shape = (h, w)
-        self.n_total_targets = (self.ht.obj_category >= 0).sum(-1)
-        self._safety_offsets = O.safety_offsets(self.obj_cfg, self.device)
-        self._alloc_state()
-
-    def _alloc_state(self):
-        n, d = self.num_envs, self.device
-        z = lambda *s, dtype=torch.float32: torch.zeros(*s, dtype=dtype, device=d)  # noqa: E731
-        self.pos, self.start_pos = z(n, 2), z(n, 2)
-        self.heading_idx = z(n, dtype=torch.long)
-        self.horizon = z(n)
-        self.mirrored = z(n, dtype=torch.bool)
-        self.path_length, self.collisions = z(n), z(n, dtype=torch.long)
-        self.visited = z(n, *self._visited_shape, dtype=torch.bool)
-        self.seen = z(n, self.ht.obj_valid.shape[1], dtype=torch.bool)
-        self.visible = z(n, self.ht.obj_valid.shape[1], dtype=torch.bool)
-        self.ever_saw_goal = z(n, dtype=torch.bool)
-        self.episode_done = z(n, dtype=torch.bool)
-        self._alloc_task_state()
-
-    def _alloc_task_state(self):
-        pass
 
     # ================================================================== episodes
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
-        for i in env_idx.tolist():
-            rng = self._batched_episode_rng[i]
-            house = self.houses[i]
-            start_xy, heading = self._sample_episode(i, house, rng, options)
-            self.pos[i] = torch.as_tensor(start_xy, dtype=torch.float32, device=self.device)
-            self.heading_idx[i] = int(heading)
-            self.mirrored[i] = bool(rng.rand() < self.mirror_probability)
-        idx = env_idx.to(self.device)
-        self.start_pos[idx] = self.pos[idx]
-        self.horizon[idx] = self.start_horizon
-        self.path_length[idx] = 0
-        self.collisions[idx] = 0
-        self.visited[idx] = False
-        self.seen[idx] = False
-        self.ever_saw_goal[idx] = False
-        self.episode_done[idx] = False
-        self._mark_visited(idx)
-        self._reset_task_state(idx)
+        self.rules.initialize_episodes(env_idx.tolist(), self._batched_episode_rng, options)
         self._update_mount()
-
-    def _sample_episode(self, i: int, house: House, rng, options) -> tuple[np.ndarray, int]:
-        raise NotImplementedError
-
-    def _reset_task_state(self, idx: torch.Tensor):
-        pass
-
-    def _random_heading(self, rng) -> int:
-        return int(rng.randint(int(round(360 / self.rotate_deg))))
 
     def reset(self, seed=None, options=None):
         """Reset (all envs, or ``options["env_idx"]``). A seeded reset restarts the env's random
@@ -251,89 +225,32 @@ class HouseNavigationEnv(BaseEnv):
         options = dict(options or {})
         if seed is not None and "env_idx" not in options:
             options.setdefault("reconfigure", True)
-            self._category_counts.clear()
+            if self.rules is not None:
+                self.rules.category_counts.clear()
             self._house_cursor = 0
         if "house_seed" in options:
             options["reconfigure"] = True
         obs, info = super().reset(seed=seed, options=options)
         if seed is not None:
             self._np_random, _ = gym.utils.seeding.np_random(int(np.atleast_1d(seed)[0]))
-        idx = options.get("env_idx", torch.arange(self.num_envs, device=self.device))
-        idx = torch.as_tensor(idx, device=self.device)
-        self.seen[idx] |= self.visible[idx]  # objects visible at the start are pre-marked
-        self._after_reset_observation(idx)
-        info.update(self._step_info(torch.zeros(self.num_envs, len(self.OBJECTIVES), device=self.device),
-                                    torch.zeros(self.num_envs, device=self.device)))
+        idx = torch.as_tensor(options.get("env_idx", torch.arange(self.num_envs, device=self.device)), device=self.device)
+        self.rules.observe_reset(idx, self.rules.visible)
+        if "state" in obs:  # the state's seen-object patch includes what the first view pre-marked
+            obs["state"] = self.rules.state_obs()
+        k = len(self.OBJECTIVES)
+        info.update(sub_rewards=torch.zeros(self.num_envs, k, device=self.device),
+                    task_reward=torch.zeros(self.num_envs, device=self.device), **self._counters())
         return obs, info
 
-    def _after_reset_observation(self, idx):
-        pass
-
-    # ================================================================== kinematics
-    def heading(self) -> torch.Tensor:
-        return self.heading_idx.float() * math.radians(self.rotate_deg)
-
+    # ================================================================== kinematics -> camera
     def _update_mount(self):
-        yaw, pitch = self.heading(), torch.deg2rad(self.horizon)
+        r = self.rules
+        yaw, pitch = r.heading(), torch.deg2rad(r.horizon)
         a, b = torch.cos(yaw / 2), torch.sin(yaw / 2)
         c, d = torch.cos(pitch / 2), torch.sin(pitch / 2)
         q = torch.stack([a * c, -b * d, a * d, b * c], -1)
-        p = torch.cat([self.pos, torch.full((self.num_envs, 1), self.camera_height, device=self.device)], -1) + self._world_origin
+        p = torch.cat([r.pos, torch.full((self.num_envs, 1), self.camera_height, device=self.device)], -1) + self._world_origin
         self.agent_mount.set_pose(Pose.create_from_pq(p, q))
-
-    def _parse_action(self, action) -> torch.Tensor:
-        if action is None:
-            raise ValueError("action is None; expected an integer in 0..5 per env")
-        a = torch.as_tensor(np.asarray(action) if not isinstance(action, torch.Tensor) else action, device=self.device)
-        if a.is_floating_point():
-            if not torch.all(a == torch.round(a)):
-                raise ValueError(f"actions must be integers 0..5 ({', '.join(ACTIONS)}), got {a.tolist()}")
-        a = a.long().reshape(-1)
-        if a.numel() != self.num_envs:
-            raise ValueError(f"expected {self.num_envs} action(s), got {a.numel()}")
-        if ((a < 0) | (a >= len(ACTIONS))).any():
-            raise ValueError(f"action out of range: {a.tolist()}; valid actions are 0..5 = {ACTIONS}")
-        return a
-
-    def _apply_action(self, a: torch.Tensor) -> torch.Tensor:
-        """Move / turn / look; returns the bool mask of blocked MoveAheads (collisions)."""
-        rr, rl = a == ROTATE_RIGHT, a == ROTATE_LEFT
-        rr, rl = torch.where(self.mirrored, rl, rr), torch.where(self.mirrored, rr, rl)
-        steps = int(round(360 / self.rotate_deg))
-        self.heading_idx = (self.heading_idx + rl.long() - rr.long()) % steps
-        self.horizon = (self.horizon + self.look_deg * ((a == LOOK_DOWN).float() - (a == LOOK_UP).float())).clamp(*self.horizon_limits)
-        move = a == MOVE_AHEAD
-        h = self.heading()
-        delta = torch.stack([torch.cos(h), torch.sin(h)], -1) * self.step_size
-        n_samples = max(int(math.ceil(self.step_size / (self.ht.resolution * 0.5))), 2)
-        t = torch.linspace(0, 1, n_samples + 1, device=self.device)[1:]
-        pts = self.pos[:, None, :] + t[None, :, None] * delta[:, None, :]
-        free = self.ht.lookup(self.ht.reachable, pts, False).all(-1)
-        ok = move & free
-        self.pos = torch.where(ok[:, None], self.pos + delta, self.pos)
-        self.path_length = self.path_length + ok.float() * self.step_size
-        blocked = move & ~free
-        self.collisions = self.collisions + blocked.long()
-        return blocked
-
-    def _mark_visited(self, idx=None) -> torch.Tensor:
-        """Mark the current 0.25 m exploration cell; returns bool [N] 'first visit'."""
-        res = self.obj_cfg.house_explore_cell
-        r = (self.pos[:, 1] / res).long().clamp(0, self._visited_shape[0] - 1)
-        c = (self.pos[:, 0] / res).long().clamp(0, self._visited_shape[1] - 1)
-        env = torch.arange(self.num_envs, device=self.device)
-        new = ~self.visited[env, r, c]
-        if idx is not None:
-            mask = torch.zeros_like(new)
-            mask[idx] = True
-            new = new & mask
-        self.visited[env[new], r[new], c[new]] = True
-        return new
-
-    def unreachable_in_window(self) -> torch.Tensor:
-        """Unreachable cells in the 13x13 safety window around the agent (beyond the house counts)."""
-        pts = self.pos[:, None, :] + self._safety_offsets[None]
-        return (~self.ht.lookup(self.ht.reachable, pts, False)).sum(-1)
 
     # ================================================================== observation
     def _render(self) -> dict:
@@ -347,7 +264,8 @@ class HouseNavigationEnv(BaseEnv):
             if want_depth:
                 out["depth"] = out["depth"].float() / 1000.0
             return out
-        # CPU renderer: read the two textures straight into tensors (no copies, no transforms)
+        # CPU renderer: read the two textures straight into tensors (ManiSkill's Camera wraps one
+        # SAPIEN render camera; its public get_obs copies and converts every texture: 1.5x slower)
         rc = cam.camera._render_cameras[0]
         rc.take_picture()
         color = torch.from_numpy(rc.get_picture("Color"))
@@ -359,20 +277,26 @@ class HouseNavigationEnv(BaseEnv):
 
     def _compute_visibility(self, seg: torch.Tensor) -> torch.Tensor:
         """bool [N, O]: instances with enough pixels in view and within the visibility distance."""
-        n, o = self.ht.obj_valid.shape
-        ids = seg.reshape(n, -1).long().clamp_(0, self.ht.seg_to_slot.shape[1] - 1)
-        slot = torch.gather(self.ht.seg_to_slot, 1, ids)
+        ht = self.rules.ht
+        n, o = ht.obj_valid.shape
+        ids = seg.reshape(n, -1).long().clamp_(0, ht.seg_to_slot.shape[1] - 1)
+        slot = torch.gather(ht.seg_to_slot, 1, ids)
         slot = torch.where(slot >= 0, slot, o) + (torch.arange(n, device=self.device) * (o + 1))[:, None]
         counts = torch.bincount(slot.reshape(-1), minlength=n * (o + 1)).view(n, o + 1)
         threshold = max(1, int(round(self.visible_pixel_fraction * seg.shape[1] * seg.shape[2])))
-        near = self.ht.box_distance(self.pos) <= self.visibility_distance
-        return (counts[:, :o] >= threshold) & near & self.ht.obj_valid
+        near = ht.box_distance(self.rules.pos) <= self.visibility_distance
+        return (counts[:, :o] >= threshold) & near & ht.obj_valid
 
-    def get_obs(self, info=None, unflattened=False):
+    def _observe(self) -> dict:
+        """Render at the current pose and update the rules' visibility; returns the sensor images."""
         sensor = self._render()
-        self.visible = self._compute_visibility(sensor["segmentation"])
-        if self.mirrored.any():
-            m = self.mirrored.view(-1, 1, 1, 1)
+        self.rules.visible = self._compute_visibility(sensor["segmentation"])
+        return sensor
+
+    def _obs_from(self, sensor: dict) -> dict:
+        mirrored = self.rules.mirrored
+        if mirrored.any():
+            m = mirrored.view(-1, 1, 1, 1)
             sensor = {k: torch.where(m, v.flip(2), v) for k, v in sensor.items()}
         obs: dict[str, torch.Tensor] = {}
         if "rgb" in self.pbrl_obs_mode:
@@ -380,81 +304,34 @@ class HouseNavigationEnv(BaseEnv):
         if "rgbd" in self.pbrl_obs_mode:
             obs["depth"] = sensor["depth"]
         if "state" in self.pbrl_obs_mode:
-            obs["state"] = self._state_obs()
-        obs.update(self._task_obs())
+            obs["state"] = self.rules.state_obs()
+        obs.update(self.rules.task_obs())
         return obs
 
-    def _task_obs(self) -> dict:
-        return {}
-
-    def _egocentric_points(self, window: int, cell: float) -> torch.Tensor:
-        half = window // 2
-        k = torch.arange(-half, half + 1, device=self.device, dtype=torch.float32) * cell
-        gx, gy = torch.meshgrid(k, k, indexing="xy")  # gx: forward, gy: left
-        local = torch.stack([gx.reshape(-1), gy.reshape(-1)], -1)
-        h = self.heading()
-        c, s = torch.cos(h)[:, None], torch.sin(h)[:, None]
-        world = torch.stack([c * local[None, :, 0] - s * local[None, :, 1], s * local[None, :, 0] + c * local[None, :, 1]], -1)
-        return self.pos[:, None, :] + world
-
-    def _state_obs(self) -> torch.Tensor:
-        """Compact state: pose, heading, horizon, task part, egocentric reachable and visited patches."""
-        h = self.heading()
-        pts = self._egocentric_points(self.obj_cfg.safety_window, self.obj_cfg.safety_cell)
-        reach = self.ht.lookup(self.ht.reachable, pts, False).float()
-        res = self.obj_cfg.house_explore_cell
-        rc = torch.stack([torch.floor(pts[..., 1] / res), torch.floor(pts[..., 0] / res)], -1).long()
-        inside = (rc >= 0).all(-1) & (rc[..., 0] < self._visited_shape[0]) & (rc[..., 1] < self._visited_shape[1])
-        env = torch.arange(self.num_envs, device=self.device)[:, None].expand_as(rc[..., 0])
-        vis = self.visited[env, rc[..., 0].clamp(0, self._visited_shape[0] - 1), rc[..., 1].clamp(0, self._visited_shape[1] - 1)]
-        vis = (vis & inside).float()
-        base = torch.stack([self.pos[:, 0] / 10, self.pos[:, 1] / 10, torch.cos(h), torch.sin(h), self.horizon / 60,
-                            self._elapsed_steps.float().to(self.device) / self.max_episode_steps], -1)
-        return torch.cat([base, self._state_task_part(), reach, vis], -1)
-
-    def _state_task_part(self) -> torch.Tensor:
-        return torch.zeros(self.num_envs, 0, device=self.device)
+    def get_obs(self, info=None, unflattened=False):
+        return self._obs_from(self._observe())
 
     def state_dim(self) -> int:
-        return 6 + self.STATE_TASK_DIM + 2 * self.obj_cfg.safety_window ** 2
+        return self.rules.state_dim()
 
     # ================================================================== step
     def step(self, action):
-        a = self._parse_action(action)
-        if self.episode_done.any():
-            done_envs = self.episode_done.nonzero().flatten().tolist()
-            raise RuntimeError(f"env(s) {done_envs} finished their episode; call reset() (with options env_idx) first")
-        prev = self._before_step_snapshot()
-        blocked = self._apply_action(a)
+        a = parse_actions(action, self.num_envs, self.device)
+        blocked = self.rules.apply_action(a)
         self._elapsed_steps += 1
         self._update_mount()
-        obs = self.get_obs()
-        sub, task_reward, success = self._task_step(a, prev)
-        terminated = a == DONE
-        truncated = (self._elapsed_steps.to(self.device) >= self.max_episode_steps) & ~terminated
-        self.episode_done = terminated | truncated
-        info = self._step_info(sub, task_reward)
-        info["collided"] = blocked
-        info["success"] = success
-        if self.episode_done.any():
-            info.update(self._episode_metrics(success))
-        info["episode_done"] = self.episode_done.clone()
+        sensor = self._render()
+        out = self.rules.step_rewards(a, self._compute_visibility(sensor["segmentation"]))
+        obs = self._obs_from(sensor)
+        terminated, truncated = out.pop("terminated"), out.pop("truncated")
+        info = {**out, **self._counters(), "collided": blocked, "episode_done": self.rules.episode_done.clone()}
         w = self.reward_weights if self.reward_weights is not None else torch.full((len(self.OBJECTIVES),), 1.0 / len(self.OBJECTIVES), device=self.device)
-        reward = task_reward + (sub * w).sum(-1)
+        reward = out["task_reward"] + (out["sub_rewards"] * w).sum(-1)
         return obs, reward, terminated, truncated, info
 
-    def _before_step_snapshot(self) -> dict:
-        return {}
-
-    def _task_step(self, a, prev) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        raise NotImplementedError
-
-    def _step_info(self, sub, task_reward) -> dict:
-        return {"sub_rewards": sub, "task_reward": task_reward, "elapsed_steps": self._elapsed_steps.clone(),
-                "collisions": self.collisions.clone(), "path_length": self.path_length.clone()}
-
-    def _episode_metrics(self, success) -> dict:
-        raise NotImplementedError
+    def _counters(self) -> dict:
+        r = self.rules
+        return {"elapsed_steps": r.elapsed.clone(), "collisions": r.collisions.clone(), "path_length": r.path_length.clone()}
 
     # ================================================================== ManiSkill hooks we do not use
     def evaluate(self) -> dict:

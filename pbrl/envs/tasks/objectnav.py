@@ -1,4 +1,8 @@
-"""PBRL-ObjectNav-v0: find an instance of the goal category and call Done next to it."""
+"""PBRL-ObjectNav-v0: find an instance of the goal category and call Done next to it.
+
+``ObjectNavRules`` is the task (backend-free, batched torch); ``ObjectNavEnv`` is its ManiSkill/SAPIEN
+env. The grid backend (``pbrl.envs.grid_env``) runs the same rules without rendering.
+"""
 
 from __future__ import annotations
 
@@ -9,56 +13,54 @@ from mani_skill.utils.registration import register_env
 
 from pbrl.envs.houses.categories import check_categories
 from pbrl.envs.tasks import objectives as O
-from pbrl.envs.tasks.navigation import DONE, HouseNavigationEnv
+from pbrl.envs.tasks.house_tensors import pad_to
+from pbrl.envs.tasks.navigation import HouseNavigationEnv
+from pbrl.envs.tasks.rules import DONE, NavigationRules
 
 TASK_SUCCESS_REWARD = 10.0
 
 
-@register_env("PBRL-ObjectNav-v0", max_episode_steps=None)
-class ObjectNavEnv(HouseNavigationEnv):
+class ObjectNavRules(NavigationRules):
     """**Task:** object-goal navigation (Sec. 3.1): the agent gets a goal category and must call
     ``Done`` while an instance of it is within ``success_distance`` (1 m) and visible.
 
-    **Randomisations:** the house (drawn from the preset's split, changed every
-    ``house_change_every`` episodes); the goal category (the least-sampled category present with
-    p = 0.8, else uniform, as the release); the start cell (uniform over reachable cells from which
-    a goal is reachable, not already at the goal) and heading (a multiple of 30 degrees); start
-    horizon 30 degrees down; optional mirroring (image flipped, RotateLeft/Right swapped) and
-    material randomisation.
+    **Randomisations:** the goal category (the least-sampled category present with p = 0.8, else
+    uniform, as the release); the start cell (uniform over reachable cells from which a goal is
+    reachable, not already at the goal) and heading (a multiple of 30 degrees); start horizon 30
+    degrees down; optional mirroring. The backend draws the house.
 
     **Success:** ``Done`` with a goal instance visible within 1 m; the episode also ends on a failed
     ``Done`` and is truncated after ``max_steps`` (T = 500).
 
     **Sub-rewards (K = 5):** time efficiency, path efficiency, house exploration, object exploration,
-    safety (DESIGN.md); task reward +10 on success. Metrics at episode end: success, SPL, distance to
-    goal, episode length, collisions.
+    safety (``objectives.py``); task reward +10 on success. Metrics at episode end: success, SPL,
+    distance to goal, episode length, collisions.
     """
 
     OBJECTIVES = O.OBJECTNAV_OBJECTIVES
-    STATE_TASK_DIM = 4
+    STATE_TASK_DIM = 7
 
     def __init__(self, *args, goal_categories: list[str] | None = None, least_sampled_probability: float = 0.8, **kwargs):
-        self._goal_filter = None
-        self.least_sampled_probability = least_sampled_probability
-        if goal_categories is not None:
-            from pbrl.envs.houses.presets import get_preset
-
-            check_categories(goal_categories, get_preset(kwargs.get("house_preset", "procthor")).target_categories)
-            self._goal_filter = list(goal_categories)
         super().__init__(*args, **kwargs)
+        if goal_categories is not None:
+            check_categories(goal_categories, self.target_categories)
+        self.goal_filter = None if goal_categories is None else list(goal_categories)
+        self.least_sampled_probability = least_sampled_probability
 
     # ------------------------------------------------------------------ state
     def _alloc_task_state(self):
         n, d = self.num_envs, self.device
-        h, w = self.ht.reachable.shape[1:]
         self.goal = torch.zeros(n, dtype=torch.long, device=d)
-        self.goal_field = torch.full((n, h, w), float("inf"), device=d)
+        self.goal_field = torch.full((n, 1, 1), float("inf"), device=d)
         self.d_best = torch.zeros(n, device=d)
         self.d_prev = torch.zeros(n, device=d)
         self.shortest_path = torch.zeros(n, device=d)
 
+    def _pad_task_rasters(self, h, w):
+        self.goal_field = pad_to(self.goal_field, (self.num_envs, h, w), float("inf"))
+
     def _sample_episode(self, i, house, rng, options):
-        present = [c for c in house.present_target_categories() if self._goal_filter is None or c in self._goal_filter]
+        present = [c for c in house.present_target_categories() if self.goal_filter is None or c in self.goal_filter]
         if "goal_category" in options:
             check_categories([options["goal_category"]], self.target_categories)
             if options["goal_category"] not in present:
@@ -66,15 +68,15 @@ class ObjectNavEnv(HouseNavigationEnv):
                                  f"{house.preset}/{house.seed}; present: {present}")
             category = options["goal_category"]
         elif not present:
-            raise ValueError(f"house {house.preset}/{house.seed} has no instance of the goal categories {self._goal_filter}")
+            raise ValueError(f"house {house.preset}/{house.seed} has no instance of the goal categories {self.goal_filter}")
         elif rng.rand() < self.least_sampled_probability:
-            least = min(self._category_counts.get(c, 0) for c in present)
-            ties = [c for c in present if self._category_counts.get(c, 0) == least]
+            least = min(self.category_counts.get(c, 0) for c in present)
+            ties = [c for c in present if self.category_counts.get(c, 0) == least]
             category = ties[int(rng.randint(len(ties)))]
         else:
             category = present[int(rng.randint(len(present)))]
-        self._category_counts[category] = self._category_counts.get(category, 0) + 1
-        field = self._field_cache.to_category(house, category, self.success_distance)
+        self.category_counts[category] = self.category_counts.get(category, 0) + 1
+        field = self.field_cache.to_category(house, category, self.success_distance)
         ok = np.argwhere(np.isfinite(field) & (field > 0))
         if len(ok) == 0:  # every reachable cell already sees a goal within the success distance (a tiny room)
             ok = np.argwhere(np.isfinite(field))
@@ -90,7 +92,7 @@ class ObjectNavEnv(HouseNavigationEnv):
         self.goal_field[i] = float("inf")
         self.goal_field[i, :h, :w] = torch.as_tensor(field, device=self.device)
         self.goal[i] = self.target_categories.index(category)
-        heading = int(options["start_heading"]) if "start_heading" in options else self._random_heading(rng)
+        heading = int(options["start_heading"]) if "start_heading" in options else self.random_heading(rng)
         return start, heading
 
     def _reset_task_state(self, idx):
@@ -100,7 +102,7 @@ class ObjectNavEnv(HouseNavigationEnv):
         self.shortest_path[idx] = self.ht.lookup(self.goal_field, self.pos[:, None], float("inf"))[idx, 0]
 
     # ------------------------------------------------------------------ per-step quantities
-    def _goal_mask(self) -> torch.Tensor:
+    def goal_mask(self) -> torch.Tensor:
         return self.ht.obj_valid & (self.ht.obj_category == self.goal[:, None])
 
     def _goal_distance(self) -> torch.Tensor:
@@ -111,29 +113,28 @@ class ObjectNavEnv(HouseNavigationEnv):
         centre = (self.ht.obj_lo + self.ht.obj_hi) / 2
         cam = torch.cat([self.pos, torch.full_like(self.pos[:, :1], self.camera_height)], -1)
         d = torch.linalg.norm(centre - cam[:, None], dim=-1)
-        return torch.where(self._goal_mask(), d, torch.full_like(d, float("inf"))).min(-1).values
+        return torch.where(self.goal_mask(), d, torch.full_like(d, float("inf"))).min(-1).values
 
     def goal_visible(self) -> torch.Tensor:
-        return (self.visible & self._goal_mask() & (self.ht.box_distance(self.pos) <= self.success_distance)).any(-1)
+        return (self.visible & self.goal_mask() & (self.ht.box_distance(self.pos) <= self.success_distance)).any(-1)
 
     def _after_reset_observation(self, idx):
         self.ever_saw_goal[idx] |= self.goal_visible()[idx]
 
-    def _task_step(self, a, prev):
+    def _task_step(self, a):
         cfg, n = self.obj_cfg, self.num_envs
         newly_visited = self._mark_visited()
         d = self._goal_distance()
         r_path = O.path_efficiency(cfg, self.d_best, self.d_prev, d)
         self.d_best = torch.minimum(self.d_best, d)
         self.d_prev = d
-        target_any = self.ht.obj_category >= 0
-        new_visible = self.visible & ~self.seen & target_any
+        new_visible = self.visible & ~self.seen & self.ht.is_target
         self.seen |= self.visible
         goal_seen = self.goal_visible()
         r_house = O.house_exploration(cfg, newly_visited, self.ever_saw_goal)
-        self.ever_saw_goal |= (self.visible & self._goal_mask()).any(-1)
+        self.ever_saw_goal |= (self.visible & self.goal_mask()).any(-1)
         r_obj = O.object_exploration(cfg, new_visible.sum(-1), self.n_total_targets)
-        near_goal = ((self.ht.box_distance(self.pos) <= cfg.safety_target_radius) & self._goal_mask()).any(-1)
+        near_goal = ((self.ht.box_distance(self.pos) <= cfg.safety_target_radius) & self.goal_mask()).any(-1)
         r_safe = O.safety(cfg, self.unreachable_in_window(), active=~near_goal)
         sub = torch.stack([O.time_efficiency(cfg, n, self.device), r_path, r_house, r_obj, r_safe], -1)
         success = (a == DONE) & goal_seen
@@ -144,28 +145,54 @@ class ObjectNavEnv(HouseNavigationEnv):
         d_end = self.ht.lookup(self.goal_field, self.pos[:, None], float("inf"))[:, 0]
         lmin = self.shortest_path
         spl = success.float() * lmin / torch.maximum(self.path_length, lmin).clamp(min=1e-6)
-        return {"spl": spl, "distance_to_goal": d_end, "episode_length": self._elapsed_steps.clone().float(),
+        return {"spl": spl, "distance_to_goal": d_end, "episode_length": self.elapsed.float(),
                 "shortest_path_length": lmin}
 
     # ------------------------------------------------------------------ observations
-    def _task_obs(self):
+    def task_obs(self):
         return {"goal": self.goal.clone()}
-
-    def _task_observation_spaces(self):
-        return {"goal": gym.spaces.Discrete(len(self.target_categories))}
 
     def _state_task_part(self):
         """Geodesic distance to the goal region (/10), the downhill direction of the distance field in
-        the agent's frame, and whether a goal instance is visible within 1 m."""
+        the agent's frame, whether a goal instance is visible within 1 m, and the direction (agent
+        frame) and distance (/10) of the nearest target instance not yet seen (object exploration)."""
         ang = torch.arange(8, device=self.device, dtype=torch.float32) * (np.pi / 4)
         ring = torch.stack([torch.cos(ang), torch.sin(ang)], -1) * 0.25
         pts = self.pos[:, None, :] + ring[None]
         vals = self.ht.lookup(self.goal_field, pts, float("inf"))
-        best = vals.argmin(-1)
-        world = ring[best] / 0.25
-        h = self.heading()
-        c, s = torch.cos(h), torch.sin(h)
-        local = torch.stack([c * world[:, 0] + s * world[:, 1], -s * world[:, 0] + c * world[:, 1]], -1)
+        world = ring[vals.argmin(-1)] / 0.25
         d = self.ht.lookup(self.goal_field, self.pos[:, None], float("inf"))[:, 0]
         d = torch.where(torch.isfinite(d), d, torch.full_like(d, 50.0))
-        return torch.cat([(d / 10)[:, None], local, self.goal_visible().float()[:, None]], -1)
+        centre = (self.ht.obj_lo[..., :2] + self.ht.obj_hi[..., :2]) / 2
+        dist = torch.where(self.ht.is_target & ~self.seen, self.ht.box_distance(self.pos), torch.full_like(self.seen, 1e3, dtype=torch.float32))
+        near = dist.argmin(-1)
+        v = centre[torch.arange(self.num_envs, device=self.device), near] - self.pos
+        dn = dist.gather(1, near[:, None])[:, 0]
+        any_left = dn < 1e3
+        v = torch.where(any_left[:, None], v / v.norm(dim=-1, keepdim=True).clamp(min=1e-6), torch.zeros_like(v))
+        dn = torch.where(any_left, dn, torch.zeros_like(dn))
+        return torch.cat([(d / 10)[:, None], self._to_agent_frame(world), self.goal_visible().float()[:, None],
+                          self._to_agent_frame(v), (dn / 10)[:, None]], -1)
+
+    def _to_agent_frame(self, v: torch.Tensor) -> torch.Tensor:
+        h = self.heading()
+        c, s = torch.cos(h), torch.sin(h)
+        return torch.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], -1)
+
+
+@register_env("PBRL-ObjectNav-v0", max_episode_steps=None)
+class ObjectNavEnv(HouseNavigationEnv):
+    """ObjectNav (``ObjectNavRules``) in a ManiSkill scene: the house is rendered by SAPIEN and a goal
+    instance is visible when enough of its pixels are in the segmentation image. The house is drawn
+    from the preset's split and changes every ``house_change_every`` episodes; material
+    randomisation is optional."""
+
+    RULES = ObjectNavRules
+    OBJECTIVES = ObjectNavRules.OBJECTIVES
+
+    def __init__(self, *args, goal_categories: list[str] | None = None, least_sampled_probability: float = 0.8, **kwargs):
+        self._task_kwargs = dict(goal_categories=goal_categories, least_sampled_probability=least_sampled_probability)
+        super().__init__(*args, **kwargs)
+
+    def _task_observation_spaces(self):
+        return {"goal": gym.spaces.Discrete(len(self.target_categories))}

@@ -1,0 +1,279 @@
+"""The rules of house navigation, batched torch over N envs, independent of any simulator.
+
+One implementation serves both backends: the ManiSkill/SAPIEN env (rendered camera, visibility from
+the segmentation image) and the render-free grid env (visibility from geometry). A backend owns
+the houses' sources, the random streams and the observation of visibility; the rules own the
+agent's state and everything the paper defines on it:
+
+- kinematics: ``MoveAhead`` 0.25 m (blocked where the agent's path leaves the reachable cells: a
+  collision), ``Rotate*`` 30 degrees (swapped in a mirrored episode), ``Look*`` 30 degrees, clamped;
+- the per-step sub-rewards (``objectives.py``), the task reward, success and the episode metrics;
+- the compact ``state`` observation (pose, task part, egocentric patches).
+
+A step is ``apply_action`` → the backend observes visibility at the new pose → ``step_rewards``.
+Each env changes house on its own (``set_house``); padded rasters grow when a larger house arrives.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from pbrl.envs.houses.house import House
+from pbrl.envs.tasks import objectives as O
+from pbrl.envs.tasks.house_tensors import DistanceFieldCache, HouseTensors, pad_to
+
+ACTIONS = ("MoveAhead", "RotateRight", "RotateLeft", "Done", "LookUp", "LookDown")
+MOVE_AHEAD, ROTATE_RIGHT, ROTATE_LEFT, DONE, LOOK_UP, LOOK_DOWN = range(6)
+
+
+class NavigationRules:
+    """Agent state and task rules over ``num_envs`` envs (a task subclass adds its own)."""
+
+    OBJECTIVES: tuple[str, ...] = ()
+    STATE_TASK_DIM = 0
+
+    def __init__(self, num_envs: int, device, *, target_categories, max_steps: int = 500, step_size: float = 0.25,
+                 rotate_degrees: float = 30.0, look_degrees: float = 30.0,
+                 horizon_limits: tuple[float, float] = (-30.0, 60.0), start_horizon: float = 30.0,
+                 camera_height: float = 0.87, fov_degrees: float = 63.453, visibility_distance: float = 1.0,
+                 success_distance: float = 1.0, objectives: O.ObjectiveConfig | dict | None = None,
+                 mirror_probability: float = 0.0, grid_resolution: float = 0.05):
+        self.num_envs, self.device = int(num_envs), torch.device(device)
+        self.target_categories = list(target_categories)
+        self.max_episode_steps = int(max_steps)
+        self.step_size, self.rotate_deg, self.look_deg = step_size, rotate_degrees, look_degrees
+        self.horizon_limits, self.start_horizon = tuple(horizon_limits), start_horizon
+        self.camera_height, self.fov_degrees = camera_height, fov_degrees
+        self.visibility_distance, self.success_distance = visibility_distance, success_distance
+        self.obj_cfg = objectives if isinstance(objectives, O.ObjectiveConfig) else O.ObjectiveConfig(**(objectives or {}))
+        self.obj_cfg.validate()
+        self.mirror_probability = mirror_probability
+        self.field_cache = DistanceFieldCache()
+        self.category_counts: dict[str, int] = {}
+        self.houses: list[House | None] = [None] * self.num_envs
+        self.ht = HouseTensors.empty(self.num_envs, grid_resolution, self.target_categories, self.device)
+        self._safety_offsets = O.safety_offsets(self.obj_cfg, self.device)
+        self._patch_local = _egocentric_grid(self.obj_cfg.safety_window, self.obj_cfg.safety_cell, self.device)
+        self._alloc_state()
+
+    # ================================================================== state
+    def _alloc_state(self):
+        n, d = self.num_envs, self.device
+        z = lambda *s, dtype=torch.float32: torch.zeros(*s, dtype=dtype, device=d)  # noqa: E731
+        self.pos, self.start_pos = z(n, 2), z(n, 2)
+        self.heading_idx = z(n, dtype=torch.long)
+        self.horizon = z(n)
+        self.mirrored = z(n, dtype=torch.bool)
+        self.elapsed = z(n, dtype=torch.long)
+        self.path_length, self.collisions = z(n), z(n, dtype=torch.long)
+        self.visited = z(n, 1, 1, dtype=torch.bool)
+        self.visited_extent = z(n, 2, dtype=torch.long)
+        self.seen = z(n, 1, dtype=torch.bool)
+        self.visible = z(n, 1, dtype=torch.bool)
+        self.ever_saw_goal = z(n, dtype=torch.bool)
+        self.episode_done = z(n, dtype=torch.bool)
+        self.n_total_targets = z(n, dtype=torch.long)
+        self._alloc_task_state()
+
+    def _alloc_task_state(self):
+        """Task state tensors [N, ...]; rasters [N, H, W] go in ``_pad_task_rasters``."""
+
+    def _pad_task_rasters(self, h: int, w: int):
+        """Grow the task's [N, H, W] rasters to the house tensors' padded size."""
+
+    def set_house(self, i: int, house: House, seg_ids: list[int] | None = None) -> None:
+        """Env ``i`` now lives in ``house`` (its next episode starts there)."""
+        self.ht.set_house(i, house, seg_ids)
+        self.houses[i] = house
+        n, (h, w) = self.num_envs, self.ht.reachable.shape[1:]
+        self._pad_task_rasters(h, w)
+        res = self.obj_cfg.house_explore_cell
+        vh, vw = int(math.ceil(house.depth / res)), int(math.ceil(house.width / res))
+        self.visited = pad_to(self.visited, (n, max(vh, self.visited.shape[1]), max(vw, self.visited.shape[2])), False)
+        self.visited_extent[i] = torch.tensor([vh, vw], device=self.device)
+        o = self.ht.obj_valid.shape[1]
+        self.seen, self.visible = pad_to(self.seen, (n, o), False), pad_to(self.visible, (n, o), False)
+        self.n_total_targets[i] = int((self.ht.is_target[i]).sum())
+
+    # ================================================================== episodes
+    def initialize_episodes(self, env_idx: list[int], rngs: list, options: dict) -> None:
+        """Start an episode in each env of ``env_idx`` (python loop over the envs that reset, not per
+        step); ``rngs[i]`` is env i's ``numpy.random.RandomState``. Visibility is observed afterwards."""
+        for i in env_idx:
+            rng = rngs[i]
+            start_xy, heading = self._sample_episode(i, self.houses[i], rng, options)
+            self.pos[i] = torch.as_tensor(np.asarray(start_xy, np.float32), device=self.device)
+            self.heading_idx[i] = int(heading)
+            self.mirrored[i] = bool(rng.rand() < self.mirror_probability)
+        idx = torch.as_tensor(env_idx, dtype=torch.long, device=self.device)
+        self.start_pos[idx] = self.pos[idx]
+        self.horizon[idx] = self.start_horizon
+        for t in (self.path_length, self.collisions, self.elapsed):
+            t[idx] = 0
+        for t in (self.visited, self.seen, self.visible, self.ever_saw_goal, self.episode_done):
+            t[idx] = False
+        self._mark_visited(idx)
+        self._reset_task_state(idx)
+
+    def observe_reset(self, idx: torch.Tensor, visible: torch.Tensor) -> None:
+        """The first observation of the episodes in ``idx``: objects visible at the start are pre-marked."""
+        self.visible[idx] = visible[idx]
+        self.seen[idx] |= visible[idx]
+        self._after_reset_observation(idx)
+
+    def _sample_episode(self, i: int, house: House, rng, options) -> tuple[np.ndarray, int]:
+        raise NotImplementedError
+
+    def _reset_task_state(self, idx: torch.Tensor):
+        pass
+
+    def _after_reset_observation(self, idx: torch.Tensor):
+        pass
+
+    def random_heading(self, rng) -> int:
+        return int(rng.randint(int(round(360 / self.rotate_deg))))
+
+    # ================================================================== kinematics
+    def heading(self) -> torch.Tensor:
+        return self.heading_idx.float() * math.radians(self.rotate_deg)
+
+    def apply_action(self, a: torch.Tensor) -> torch.Tensor:
+        """Move / turn / look; returns the bool mask of blocked MoveAheads (collisions)."""
+        if self.episode_done.any():
+            done_envs = self.episode_done.nonzero().flatten().tolist()
+            raise RuntimeError(f"env(s) {done_envs} finished their episode; call reset() (with options env_idx) first")
+        rr, rl = a == ROTATE_RIGHT, a == ROTATE_LEFT
+        rr, rl = torch.where(self.mirrored, rl, rr), torch.where(self.mirrored, rr, rl)
+        steps = int(round(360 / self.rotate_deg))
+        self.heading_idx = (self.heading_idx + rl.long() - rr.long()) % steps
+        look = (a == LOOK_DOWN).float() - (a == LOOK_UP).float()
+        self.horizon = (self.horizon + self.look_deg * look).clamp(*self.horizon_limits)
+        move = a == MOVE_AHEAD
+        h = self.heading()
+        delta = torch.stack([torch.cos(h), torch.sin(h)], -1) * self.step_size
+        n_samples = max(int(math.ceil(self.step_size / (self.ht.resolution * 0.5))), 2)
+        t = torch.linspace(0, 1, n_samples + 1, device=self.device)[1:]
+        pts = self.pos[:, None, :] + t[None, :, None] * delta[:, None, :]
+        free = self.ht.lookup(self.ht.reachable, pts, False).all(-1)
+        ok = move & free
+        self.pos = torch.where(ok[:, None], self.pos + delta, self.pos)
+        self.path_length = self.path_length + ok.float() * self.step_size
+        blocked = move & ~free
+        self.collisions = self.collisions + blocked.long()
+        self.elapsed = self.elapsed + 1
+        return blocked
+
+    def _visited_cell(self) -> tuple[torch.Tensor, torch.Tensor]:
+        res = self.obj_cfg.house_explore_cell
+        r = torch.minimum((self.pos[:, 1] / res).long().clamp(min=0), self.visited_extent[:, 0] - 1)
+        c = torch.minimum((self.pos[:, 0] / res).long().clamp(min=0), self.visited_extent[:, 1] - 1)
+        return r.clamp(min=0), c.clamp(min=0)
+
+    def _mark_visited(self, idx: torch.Tensor | None = None) -> torch.Tensor:
+        """Mark the current 0.25 m exploration cell; returns bool [N] 'first visit'."""
+        r, c = self._visited_cell()
+        env = torch.arange(self.num_envs, device=self.device)
+        new = ~self.visited[env, r, c]
+        if idx is not None:
+            mask = torch.zeros_like(new)
+            mask[idx] = True
+            new = new & mask
+        self.visited[env[new], r[new], c[new]] = True
+        return new
+
+    def unreachable_in_window(self) -> torch.Tensor:
+        """Unreachable cells in the 13x13 safety window around the agent (beyond the house counts)."""
+        pts = self.pos[:, None, :] + self._safety_offsets[None]
+        return (~self.ht.lookup(self.ht.reachable, pts, False)).sum(-1)
+
+    # ================================================================== step
+    def step_rewards(self, a: torch.Tensor, visible: torch.Tensor) -> dict:
+        """The rest of a step once visibility at the new pose is known: sub-rewards [N, K], task
+        reward, success, termination, and the episode metrics where an episode ended."""
+        self.visible = visible
+        sub, task_reward, success = self._task_step(a)
+        terminated = a == DONE
+        truncated = (self.elapsed >= self.max_episode_steps) & ~terminated
+        self.episode_done = terminated | truncated
+        out = {"sub_rewards": sub, "task_reward": task_reward, "success": success, "terminated": terminated,
+               "truncated": truncated}
+        out.update(self._episode_metrics(success))
+        out["collisions"] = self.collisions.clone()
+        return out
+
+    def _task_step(self, a: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        raise NotImplementedError
+
+    def _episode_metrics(self, success: torch.Tensor) -> dict:
+        raise NotImplementedError
+
+    # ================================================================== observation
+    def task_obs(self) -> dict:
+        return {}
+
+    def egocentric_points(self) -> torch.Tensor:
+        """[N, W*W, 2] world xy of the egocentric patch cells (forward = +row of the patch)."""
+        h = self.heading()
+        c, s = torch.cos(h)[:, None], torch.sin(h)[:, None]
+        lx, ly = self._patch_local[None, :, 0], self._patch_local[None, :, 1]
+        world = torch.stack([c * lx - s * ly, s * lx + c * ly], -1)
+        return self.pos[:, None, :] + world
+
+    def state_obs(self) -> torch.Tensor:
+        """Compact state: pose, heading, horizon, time, task part, then egocentric patches (13x13 at
+        0.25 m, agent-aligned): reachable, visited, unseen target instances, seen target instances."""
+        h = self.heading()
+        pts = self.egocentric_points()
+        reach = self.ht.lookup(self.ht.reachable, pts, False).float()
+        res = self.obj_cfg.house_explore_cell
+        r, c = torch.floor(pts[..., 1] / res).long(), torch.floor(pts[..., 0] / res).long()
+        ext = self.visited_extent[:, None, :]
+        inside = (r >= 0) & (c >= 0) & (r < ext[..., 0]) & (c < ext[..., 1])
+        env = torch.arange(self.num_envs, device=self.device)[:, None].expand_as(r)
+        vis = self.visited[env, r.clamp(0, self.visited.shape[1] - 1), c.clamp(0, self.visited.shape[2] - 1)]
+        vis = (vis & inside).float()
+        unseen, seen = self._target_patches(pts)
+        base = torch.stack([self.pos[:, 0] / 10, self.pos[:, 1] / 10, torch.cos(h), torch.sin(h), self.horizon / 60,
+                            self.elapsed.float() / self.max_episode_steps], -1)
+        return torch.cat([base, self._state_task_part(), reach, vis, unseen, seen], -1)
+
+    def _target_patches(self, pts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Patch cells covered by the footprint of a target instance not yet seen / already seen."""
+        lo, hi = self.ht.obj_lo[:, None, :, :2], self.ht.obj_hi[:, None, :, :2]
+        half = self.obj_cfg.safety_cell / 2  # a cell counts when the box overlaps it
+        p = pts[:, :, None, :]
+        inside = ((p >= lo - half) & (p <= hi + half)).all(-1)  # [N, P, O]
+        target = self.ht.is_target[:, None, :]
+        seen = self.seen[:, None, :]
+        return (inside & target & ~seen).any(-1).float(), (inside & target & seen).any(-1).float()
+
+    def _state_task_part(self) -> torch.Tensor:
+        return torch.zeros(self.num_envs, 0, device=self.device)
+
+    def state_dim(self) -> int:
+        return 6 + self.STATE_TASK_DIM + 4 * self.obj_cfg.safety_window ** 2
+
+
+def _egocentric_grid(window: int, cell: float, device) -> torch.Tensor:
+    half = window // 2
+    k = torch.arange(-half, half + 1, device=device, dtype=torch.float32) * cell
+    gx, gy = torch.meshgrid(k, k, indexing="xy")  # gx: forward, gy: left
+    return torch.stack([gx.reshape(-1), gy.reshape(-1)], -1)
+
+
+def parse_actions(action, num_envs: int, device) -> torch.Tensor:
+    """Integer actions 0..5, one per env, as a long tensor [N]; a clear error otherwise."""
+    if action is None:
+        raise ValueError("action is None; expected an integer in 0..5 per env")
+    a = torch.as_tensor(np.asarray(action) if not isinstance(action, torch.Tensor) else action, device=device)
+    if a.is_floating_point() and not torch.all(a == torch.round(a)):
+        raise ValueError(f"actions must be integers 0..5 ({', '.join(ACTIONS)}), got {a.tolist()}")
+    a = a.long().reshape(-1)
+    if a.numel() != num_envs:
+        raise ValueError(f"expected {num_envs} action(s), got {a.numel()}")
+    if ((a < 0) | (a >= len(ACTIONS))).any():
+        raise ValueError(f"action out of range: {a.tolist()}; valid actions are 0..5 = {ACTIONS}")
+    return a
