@@ -1,6 +1,7 @@
 # pbrl infer: the reward weights w on the simplex for one person (paper Sec. 3.3), saved as JSON.
 #   pbrl infer method=demonstration checkpoint=runs/x/last.pt demonstrations=demos.mcap
 #   pbrl infer method=pairwise scenario=urgent comparisons.num_queries=100
+#   pbrl infer method=group dataset=data/episodes.mcap labels=labels.json   (people's labels, docs/weight_inference.md)
 #   pbrl infer method=language instruction="'I am late, find my phone quickly'"   (quote text with , or apostrophes)
 defaults:
   - task: objectnav       # task=objectnav | task=fleenav (the config group of pbrl train; must match the checkpoint)
@@ -10,6 +11,7 @@ checkpoint: null          # trained policy (pbrl train); null: a randomly initia
 task: ${env.task}         # set by the task group
 seed: 0
 out: outputs/infer/weights.json
+overwrite: false          # an existing `out` is an error unless true
 
 # --- demonstration (Eq. 1 through the frozen policy)
 demonstrations: null      # .mcap episodes (pbrl record), .pt TensorDict(s), or a directory of them;
@@ -29,12 +31,19 @@ user:
   alpha: 0.6666666666666666   # group rule: a group wins with at least alpha*M of the M pairs
   action_noise: 0.0       # demonstrations: chance of a random action per step
 
+# --- pairwise / group comparisons from a labels file on a recorded dataset (no policy, no env)
+dataset: null             # an MCAP dataset (pbrl record): the episodes' summed sub-rewards
+labels: null              # a labels file (.json / .jsonl, format pbrl-labels v1: docs/mcap_format.md)
+
 # --- pairwise / group comparisons
 comparisons:
   num_queries: 50
   group_size: 2           # M (group only)
   delta: 0.05             # Theorem 1: constraints only where the guarantee holds at this delta
-  estimator: mle          # mle (the paper) | posterior_mean
+  estimator: posterior_mean   # posterior_mean (mean and std of p(w | labels), Dirichlet(1) prior) | mle (the paper)
+  likelihood: alpha_rule  # group: alpha_rule (the user's rule, Supp. A) | pairs (the label holds for each pair)
+  informative_skips: null # group: skipped queries enter the likelihood; null = on for posterior_mean + alpha_rule
+  num_particles: 2000     # posterior_mean: SMC particles
   active: false           # active query selection (expected information) instead of random queries
   rollouts: env           # env: episodes of the policy | synthetic: pbrl/preferences/synthetic.py vectors
   episode_steps: 100      # env: episode length cap

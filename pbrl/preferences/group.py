@@ -77,17 +77,24 @@ class GroupComparisonLearner:
     the α-rule likelihood (beyond the paper, which drops them); ``estimator`` ∈ {"mle",
     "posterior_mean"}; ``use_constraints=False`` gives the unconstrained MLE (an ablation);
     ``margin`` is κ of the constraint (Theorem 1's c(b₁ − b₂)/2).
+
+    Defaults: the posterior mean (with its std) of the α-rule likelihood with informative skips –
+    the best of the variants on the benchmark (``benchmarks/RESULTS.md``). ``informative_skips=None``
+    means: on for the posterior mean with the α-rule, off for ``estimator="mle"`` (the paper's
+    estimator, which drops skipped queries) and for the ``pairs`` likelihood.
     """
 
     def __init__(self, *, alpha: float = 2 / 3, delta: float = 0.05, rationality: float = 1.0,
-                 likelihood: str = "alpha_rule", informative_skips: bool = False,
-                 estimator: str = "mle", use_constraints: bool = True, margin: float = PAPER_MARGIN,
+                 likelihood: str = "alpha_rule", informative_skips: bool | None = None,
+                 estimator: str = "posterior_mean", use_constraints: bool = True, margin: float = PAPER_MARGIN,
                  prior_concentration=1.0, num_particles: int = 2000, with_posterior: bool = False,
                  num_starts: int = 3, seed: int | None = 0):
         required_count(2, alpha)                      # validates α
         group_size_bound(alpha, delta)                # validates δ
         if likelihood not in GROUP_LIKELIHOODS:
             raise ValueError(f"unknown group likelihood {likelihood!r}; choose one of {GROUP_LIKELIHOODS}")
+        if informative_skips is None:
+            informative_skips = estimator == "posterior_mean" and likelihood == "alpha_rule"
         if informative_skips and likelihood != "alpha_rule":
             raise ValueError("informative skips need the 'alpha_rule' group likelihood")
         if not np.isfinite(rationality) or rationality <= 0:
@@ -98,7 +105,7 @@ class GroupComparisonLearner:
         self.delta = delta
         self.rationality = float(rationality)
         self.likelihood = likelihood
-        self.informative_skips = informative_skips
+        self.informative_skips = bool(informative_skips)
         self.estimator = _check_estimator(estimator)
         self.use_constraints = use_constraints
         self.margin = margin

@@ -11,8 +11,11 @@ Data per method (``pbrl/configs/infer.yaml`` documents every key):
   (``.mcap`` episodes from :mod:`pbrl.data`, or ``.pt`` TensorDicts saved with ``torch.save``);
   without one, the simulated user of ``scenario`` demonstrates by rolling out the policy at its
   expert weights.
-* ``pairwise`` / ``group``: the simulated user of ``scenario`` labels queries whose trajectories
-  are episodes of the policy (``comparisons.rollouts=env``) or synthetic sub-reward vectors
+* ``pairwise`` / ``group``: people's labels from a labels file on the episodes of a recorded
+  dataset (``dataset=episodes.mcap labels=labels.json``, :mod:`pbrl.preferences.labels_file`: no
+  policy, no env, only the dataset's episode summaries are read), one estimate per labeller plus
+  the pooled one; or the simulated user of ``scenario`` labels queries whose trajectories are
+  episodes of the policy (``comparisons.rollouts=env``) or synthetic sub-reward vectors
   (``synthetic``, :mod:`pbrl.preferences.synthetic`).
 * ``language``: ``instruction`` through the paper's prompt template, answered by the offline
   sentence-embedding backend or any OpenAI-compatible endpoint (``language.backend=chat``).
@@ -20,12 +23,18 @@ Data per method (``pbrl/configs/infer.yaml`` documents every key):
 Without ``checkpoint`` the policy is randomly initialised (``random_policy`` config); the JSON says
 so. The JSON holds ``w``, ``weights`` (by objective name), ``uncertainty``, ``method`` and
 ``metadata`` (checkpoint hash, data, scenario and cosine similarity to its expert weights, timings).
+
+Input errors (a labels file that does not fit its dataset, an existing ``out`` without
+``overwrite=true``, a ``.pt`` file that holds more than tensors) are found before any work and end
+the command with one line ``pbrl infer: <what is wrong>`` on stderr and exit status 2
+(``PBRL_DEBUG=1`` raises them with their traceback instead); nothing is written.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -36,6 +45,10 @@ from omegaconf import DictConfig, OmegaConf
 from pbrl.preferences.estimate import WeightEstimate
 
 METHODS = ("demonstration", "pairwise", "group", "language")
+
+
+class InferInputError(ValueError):
+    """Bad input to ``pbrl infer`` found before any work (printed as one line, exit status 2)."""
 
 
 # ----------------------------------------------------------------------------- the policy
@@ -109,7 +122,7 @@ def load_demonstrations(path: str | Path, *, task: str | None = None, objectives
 
             episodes.extend(EpisodeDataset(f, task=task, objectives=list(objectives) if objectives else None))
         elif f.suffix == ".pt":
-            data = torch.load(f, map_location="cpu", weights_only=False)
+            data = _load_pt_safely(f)
             items = data if isinstance(data, (list, tuple)) else [data]
             for i, td in enumerate(items):
                 if not isinstance(td, TensorDictBase):
@@ -120,6 +133,23 @@ def load_demonstrations(path: str | Path, *, task: str | None = None, objectives
     if not episodes:
         raise ValueError(f"empty dataset: {p} holds no demonstration episodes")
     return episodes
+
+
+def _load_pt_safely(f: Path):
+    """``torch.load(weights_only=True)``: tensors and TensorDicts only, no code from the file runs."""
+    import pickle
+
+    import tensordict._reductions  # noqa: F401  (allowlists the TensorDict classes for weights_only)
+
+    try:
+        return torch.load(f, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        detail = next((ln.strip() for ln in str(e).splitlines() if "Unsupported global" in ln), "")
+        detail = detail.split(" was not an allowed global")[0].replace("WeightsUnpickler error: ", "")
+        detail = detail or "not loadable with weights_only=True"
+        raise InferInputError(f"{f} holds more than tensors and TensorDicts ({detail}), so it is not loaded: a "
+                              "pickle can run code. Record demonstrations to MCAP (pbrl record) or torch.save "
+                              "TensorDicts of episodes") from None
 
 
 def _scenario(task: str, key: str | None):
@@ -164,11 +194,93 @@ def _demonstration(cfg, meta) -> WeightEstimate:
     return learner.fit(demos)
 
 
-def _comparisons(cfg, meta) -> WeightEstimate:
+def _comparison_learner(cfg):
+    """The pairwise / group learner of ``cfg.comparisons`` (estimator, likelihood, skips, particles)."""
     from pbrl.preferences.group import GroupComparisonLearner
     from pbrl.preferences.pairwise import PairwiseLearner
+
+    c = cfg.comparisons
+    kw = dict(estimator=c.estimator, rationality=cfg.user.rationality, num_particles=int(c.num_particles),
+              seed=int(cfg.seed))
+    if cfg.method == "pairwise":
+        return PairwiseLearner(**kw)
+    return GroupComparisonLearner(alpha=cfg.user.alpha, delta=c.delta, likelihood=c.likelihood,
+                                  informative_skips=c.informative_skips, **kw)
+
+
+def _check_comparison_options(cfg) -> None:
+    c = cfg.comparisons
+    from pbrl.preferences.pairwise import ESTIMATORS
+
+    if c.estimator not in ESTIMATORS:
+        raise InferInputError(f"comparisons.estimator={c.estimator} is not one of {'|'.join(ESTIMATORS)}")
+    try:
+        _comparison_learner(cfg)
+    except ValueError as e:
+        raise InferInputError(str(e)) from None
+
+
+class _LabelledData:
+    """``dataset=`` + ``labels=``: the labels file checked against the dataset, before any fit."""
+
+    def __init__(self, cfg):
+        from pbrl.preferences.labels_file import DatasetEpisodes, LabelsFileError, comparisons_from_labels, read_labels_file
+
+        if not cfg.dataset or not cfg.labels:
+            raise InferInputError(f"dataset= and labels= go together (got dataset={cfg.dataset}, labels={cfg.labels})")
+        try:
+            self.labels = read_labels_file(cfg.labels)
+            self.dataset = DatasetEpisodes.read(cfg.dataset)
+            for w in self.dataset.warnings:
+                print(f"pbrl infer: warning: {w}", file=sys.stderr)
+            self.pooled = comparisons_from_labels(self.labels, self.dataset, cfg.method)
+            labellers = self.labels.labellers
+            self.by_labeller = ({name: comparisons_from_labels(self.labels, self.dataset, cfg.method, labeller=name)
+                                 for name in labellers} if len(labellers) > 1 else {})
+        except LabelsFileError as e:
+            raise InferInputError(str(e)) from None
+        if cfg.task and self.dataset.task != cfg.task:
+            raise InferInputError(f"dataset {cfg.dataset} records task {self.dataset.task!r} but task={cfg.task}")
+        if self.pooled.num_labelled == 0 and not (cfg.method == "group" and _comparison_learner(cfg).informative_skips):
+            raise InferInputError(f"{cfg.labels}: all {len(self.pooled)} queries are skipped: no label to learn from "
+                                  "with this estimator")
+
+
+def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
+    """One estimate from all labels (returned) and, for several labellers, one per labeller (in meta)."""
+    learner = _comparison_learner(cfg)
+    ds, lab = data.dataset, data.labels
+    meta.update(data=f"labels {cfg.labels} on the episodes of dataset {cfg.dataset}", dataset={
+        "path": str(cfg.dataset), "files": [str(f) for f in ds.files], "task": ds.task,
+        "objectives": list(ds.objectives), "episodes": ds.info["episodes"], "warnings": ds.warnings,
+        **{k: v for k, v in ds.info.items() if k in ("policy", "checkpoint")}},
+        labels={"path": str(cfg.labels), "queries": len(lab.queries), "labelled": int(data.pooled.num_labelled),
+                "skipped": len(lab.queries) - int(data.pooled.num_labelled), "group_size": lab.group_size,
+                "labellers": [name for name in lab.labellers]})
+    if cfg.method == "group":
+        meta["group_size"] = lab.group_size
+    if data.by_labeller:
+        per = {}
+        for name, d in data.by_labeller.items():
+            key = name if name is not None else "(no labeller)"
+            try:
+                est = learner.fit(d)
+            except ValueError as e:         # e.g. every query of this labeller skipped (estimator=mle)
+                per[key] = {"w": None, "error": str(e), "num_queries": len(d)}
+                continue
+            per[key] = {"w": est.weights.tolist(), "weights": est.as_dict(),
+                        "std": None if est.std is None else est.std.tolist(),
+                        "num_queries": len(d), "num_labelled": int(d.num_labelled)}
+        meta["labellers"] = per
+    meta["labelled"] = int(data.pooled.num_labelled)
+    return learner.fit(data.pooled)
+
+
+def _comparisons(cfg, meta, labelled: "_LabelledData | None" = None) -> WeightEstimate:
     from pbrl.preferences.sessions import run_group_session, run_pairwise_session
 
+    if labelled is not None:
+        return _from_labels(cfg, meta, labelled)
     c = cfg.comparisons
     if c.rollouts == "env":
         from pbrl.preferences.policy_rollouts import PolicyRollouts
@@ -193,12 +305,11 @@ def _comparisons(cfg, meta) -> WeightEstimate:
     if tuple(sc.objectives) != tuple(objectives):
         raise ValueError(f"scenario objectives {sc.objectives} differ from the policy's {objectives}")
     user = _user(cfg, sc)
-    kw = dict(estimator=c.estimator, rationality=cfg.user.rationality, seed=int(cfg.seed))
+    learner = _comparison_learner(cfg)
     if cfg.method == "pairwise":
-        session = run_pairwise_session(PairwiseLearner(**kw), rollout, user, int(c.num_queries), active=c.active,
+        session = run_pairwise_session(learner, rollout, user, int(c.num_queries), active=c.active,
                                        seed=int(cfg.seed), objectives=tuple(objectives))
     else:
-        learner = GroupComparisonLearner(alpha=cfg.user.alpha, delta=c.delta, **kw)
         session = run_group_session(learner, rollout, user, int(c.num_queries), int(c.group_size), active=c.active,
                                     seed=int(cfg.seed), objectives=tuple(objectives))
         meta["group_size"] = int(c.group_size)
@@ -239,15 +350,52 @@ def write_json_atomically(path: Path, payload: dict) -> None:
 
 
 def infer(cfg: DictConfig) -> dict:
-    """Run one inference (see module docstring), write ``cfg.out`` and return its content."""
+    """Run one inference (see module docstring), write ``cfg.out`` and return its content.
+
+    Input errors print ``pbrl infer: <message>`` and exit with status 2 (``PBRL_DEBUG=1``: raised)."""
+    try:
+        return run_infer(cfg)
+    except InferInputError as e:
+        if os.environ.get("PBRL_DEBUG") == "1":
+            raise
+        print(f"pbrl infer: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+def _check_inputs(cfg) -> "_LabelledData | None":
+    """What can be checked before any work: the output path, the comparison options, labels vs dataset."""
+    out = Path(cfg.out)
+    if out.exists() and not cfg.overwrite:
+        raise InferInputError(f"{out} exists; pass overwrite=true to replace it, or choose another out=")
+    if out.is_dir():
+        raise InferInputError(f"out={out} is a directory; give a .json file path")
+    if cfg.method in ("pairwise", "group"):
+        _check_comparison_options(cfg)
+        if cfg.dataset or cfg.labels:
+            data = _LabelledData(cfg)
+            if cfg.scenario:
+                try:
+                    _scenario(data.dataset.task, cfg.scenario)
+                except ValueError as e:
+                    raise InferInputError(str(e)) from None
+            return data
+    elif cfg.dataset or cfg.labels:
+        raise InferInputError(f"dataset= and labels= are for method=pairwise|group, not method={cfg.method}")
+    return None
+
+
+def run_infer(cfg: DictConfig) -> dict:
+    """:func:`infer` raising :class:`InferInputError` instead of exiting."""
     if cfg.method not in METHODS:
         raise ValueError(f"unknown method {cfg.method!r}; choose one of {METHODS}")
+    labelled = _check_inputs(cfg)
     torch.manual_seed(int(cfg.seed))
-    meta: dict = {"task": cfg.task, "seed": int(cfg.seed)}
+    meta: dict = {"task": cfg.task if labelled is None else labelled.dataset.task, "seed": int(cfg.seed)}
     t = time.perf_counter()
-    run = {"demonstration": _demonstration, "pairwise": _comparisons, "group": _comparisons,
-           "language": _language}[cfg.method]
-    est = run(cfg, meta)
+    if cfg.method in ("pairwise", "group"):
+        est = _comparisons(cfg, meta, labelled)
+    else:
+        est = {"demonstration": _demonstration, "language": _language}[cfg.method](cfg, meta)
     meta["seconds"] = round(time.perf_counter() - t, 3)
     meta["estimator"] = est.method
     meta["num_queries"] = est.num_queries
@@ -268,6 +416,8 @@ def infer(cfg: DictConfig) -> dict:
                                                      else "posterior std"},
         "metadata": meta,
     }
+    if "labellers" in meta:
+        payload["labellers"] = meta.pop("labellers")
     out = Path(cfg.out)
     write_json_atomically(out, payload)
     payload["written_to"] = str(out)

@@ -40,10 +40,11 @@ class PairwiseLearner:
     ``rationality`` is the β the likelihood assumes (the paper: 1). ``prior_concentration`` and
     ``num_particles`` configure the posterior (``estimator="posterior_mean"``); the posterior
     std/covariance/samples are attached to the estimate whenever the posterior is computed
-    (``with_posterior=True`` adds them to an MLE estimate too).
+    (``with_posterior=True`` adds them to an MLE estimate too). The default is the posterior mean;
+    ``estimator="mle"`` is the paper's estimate.
     """
 
-    def __init__(self, *, estimator: str = "mle", rationality: float = 1.0, prior_concentration=1.0,
+    def __init__(self, *, estimator: str = "posterior_mean", rationality: float = 1.0, prior_concentration=1.0,
                  num_particles: int = 2000, with_posterior: bool = False, num_starts: int = 1,
                  seed: int | None = 0):
         if not np.isfinite(rationality) or rationality <= 0:
