@@ -66,14 +66,8 @@ def user_errors() -> tuple[type[BaseException], ...]:
 
 
 def error_line(cmd: str, exc: BaseException) -> str:
-    """``pbrl <cmd>: <message>``; the project's own error classes keep their name (``CheckpointError: …``)."""
-    if isinstance(exc, SystemExit):
-        message = str(exc.code)
-    else:
-        message = one_line(str(exc)) if str(exc) else type(exc).__name__
-        if type(exc).__module__.split(".")[0] == "pbrl" and not isinstance(exc, UsageError):
-            message = f"{type(exc).__name__}: {message}"
-    message = one_line(message)
+    """``pbrl <cmd>: <message>`` (the exception's message on one line; its type name when it has none)."""
+    message = one_line(str(exc.code) if isinstance(exc, SystemExit) else (str(exc) or type(exc).__name__))
     for prefix in (f"pbrl {cmd}: ", "pbrl: "):  # messages that already name the command
         if message.startswith(prefix):
             message = message[len(prefix):]

@@ -1,8 +1,18 @@
 # pbrl serve: the web interface where a person teaches the robot their preferences
 # (docs/web_interface.md). `pbrl serve checkpoint=runs/x/checkpoint.pt port=8000 data_dir=outputs/serve`
 checkpoint: null         # training checkpoint; null = a randomly initialised policy (the page warns)
-host: 127.0.0.1          # bind address; only local by default
+host: 127.0.0.1          # bind address; only local by default (any other address needs allow_remote=true)
 port: 8000
+allow_remote: false      # true: allow a non-loopback host; every request then needs the access token
+token: null              # access token (>= 16 chars); null: generated and printed when serving remotely
+trusted_hosts: []        # extra Host header names (e.g. the machine's DNS name); loopback names and host are always allowed
+max_body_bytes: 1048576  # larger request bodies get 413
+rollout_cache_size: 256  # rollouts kept in memory (least recently used evicted; evicted ones are rolled out again)
+jobs:
+  max_pending: 4         # background jobs queued or running at once; more get 429
+  keep_finished: 32      # finished jobs kept for polling (older ones are forgotten)
+media:
+  max_files: 512         # rollout GIFs kept in data_dir/cache/rollouts (least recently used deleted)
 data_dir: outputs/serve  # every file the app reads or writes lies inside this folder
 log_level: warning
 env:                     # make_env keys; with a checkpoint they override its env config (task: the checkpoint's)

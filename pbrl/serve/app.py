@@ -6,7 +6,10 @@ behaviour under the inferred weights beside uniform weights, save the weights an
 and reload a session later. The page (``static/``) is plain HTML/JS; it puts server data on the
 page through ``textContent`` only. Every request body is a pydantic model
 (:mod:`pbrl.serve.schemas`); every file path is resolved inside the data folder
-(:class:`pbrl.serve.data_folder.DataFolder`).
+(:class:`pbrl.serve.data_folder.DataFolder`). Who may connect, the Host header and the body size
+are checked before a request reaches a route (:mod:`pbrl.serve.security`); background work goes
+through one bounded job queue (:class:`pbrl.serve.jobs.JobBoard`, 429 when full) and the rollout
+cache and the GIF folder are bounded.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from pbrl.envs.tasks.navigation import ACTIONS
 from pbrl.preferences.estimate import WeightEstimate
@@ -29,10 +33,11 @@ from pbrl.serve import schemas
 from pbrl.serve.comparison import AnswerError, ComparisonSession
 from pbrl.serve.data_folder import DataFolder, UnsafePathError
 from pbrl.serve.demonstration import DemonstrationDrive
-from pbrl.serve.jobs import JobBoard
-from pbrl.serve.media import map_extent, png_data_url, save_episode_gif, save_house_map
+from pbrl.serve.jobs import JobBoard, JobQueueFull
+from pbrl.serve.media import map_extent, png_data_url, prune_files, save_episode_gif, save_house_map
 from pbrl.serve.policy_runner import PolicyRunner, Trajectory, load_served_policy
 from pbrl.serve.recording import record_trajectories
+from pbrl.serve.security import BodySizeLimitMiddleware, TokenMiddleware, access_token, trusted_hosts
 from pbrl.serve.session_file import SessionFileError, read_session, session_record
 
 STATIC = Path(__file__).resolve().parent / "static"
@@ -55,9 +60,11 @@ class ServeState:
     def __init__(self, cfg, runner: PolicyRunner | None = None):
         self.cfg = cfg
         self.folder = DataFolder(cfg.data_dir)
-        self.runner = runner or PolicyRunner(load_served_policy(cfg.checkpoint, cfg.env, cfg.model))
+        self.jobs = JobBoard(max_pending=int(cfg.jobs.max_pending), keep_finished=int(cfg.jobs.keep_finished))
+        self.runner = runner or PolicyRunner(load_served_policy(cfg.checkpoint, cfg.env, cfg.model),
+                                             cache_size=int(cfg.rollout_cache_size))
         self.policy = self.runner.policy
-        self.jobs = JobBoard()
+        self._media_lock = threading.Lock()
         self.demo = DemonstrationDrive(self.runner)
         self.demo_files: list[str] = []
         self.comparison: ComparisonSession | None = None
@@ -78,8 +85,12 @@ class ServeState:
         key = hashlib.sha1(f"{np.round(t.weights, 6).tolist()}|{t.episode_seed}|{len(t.actions)}".encode()).hexdigest()[:16]
         name = f"cache/rollouts/{key}.gif"
         path = self.folder.resolve(name)
-        if not path.exists():
+        if path.exists():
+            os.utime(path)  # recently used: pruned last
+        else:
             save_episode_gif(t.frames, path)
+            with self._media_lock:
+                prune_files(path.parent, int(self.cfg.media.max_files))
         return {"gif": f"/data/{name}", "path": t.path.tolist(), "map": self.house_map(t.house),
                 "weights": t.weights.tolist(), "sub_rewards": dict(zip(self.policy.objectives, t.sub_rewards.tolist())),
                 "steps": int(len(t.actions)), "goal": t.goal, "episode_seed": t.episode_seed,
@@ -151,11 +162,50 @@ def _status_handler(status: int):
     return handler
 
 
-def create_app(cfg, runner: PolicyRunner | None = None) -> FastAPI:
-    """The app for a composed serve config (``pbrl/configs/serve.yaml``)."""
+def check_serve_config(cfg) -> str | None:
+    """Validate what ``pbrl serve`` was asked for, before any policy or env is built; the access token
+    every request must carry (None on loopback without ``token=``)."""
+    from pbrl.serve.security import ServeConfigError
+
+    try:
+        port = int(cfg.port)
+    except (TypeError, ValueError):
+        raise ServeConfigError(f"port must be an integer, got {cfg.port!r}") from None
+    if not 0 <= port <= 65535:
+        raise ServeConfigError(f"port must be in 0..65535, got {port}")
+    for key, low in (("max_body_bytes", 1024), ("rollout_cache_size", 1), ("jobs.max_pending", 1),
+                     ("jobs.keep_finished", 0), ("media.max_files", 16)):
+        node = cfg
+        for part in key.split("."):
+            node = node[part]
+        try:
+            ok = int(node) >= low
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise ServeConfigError(f"{key} must be an integer >= {low}, got {node!r}")
+    data_dir = Path(str(cfg.data_dir)).expanduser()
+    existing = next((p for p in (data_dir, *data_dir.parents) if p.exists()), None)
+    if existing is not None and (not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK)):
+        raise ServeConfigError(f"data_dir={cfg.data_dir} is not writable ({existing} is not a writable folder)")
+    if cfg.checkpoint and not Path(str(cfg.checkpoint)).exists():
+        raise FileNotFoundError(f"checkpoint {cfg.checkpoint} does not exist")
+    return access_token(str(cfg.host), bool(cfg.allow_remote), cfg.token)
+
+
+def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None) -> FastAPI:
+    """The app for a composed serve config (``pbrl/configs/serve.yaml``); ``token``: the access token
+    every request must carry (default: as :func:`check_serve_config` decides from ``cfg``)."""
+    token = check_serve_config(cfg) if token is None else token
     state = ServeState(cfg, runner)
     app = FastAPI(title="pbrl – Promptable Behaviors", docs_url=None, redoc_url=None)
     app.state.pbrl = state
+    app.state.token = token
+    # outermost first: Host header, then the token, then the body size
+    app.add_middleware(BodySizeLimitMiddleware, max_bytes=int(cfg.max_body_bytes))
+    if token is not None:
+        app.add_middleware(TokenMiddleware, token=token)
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=trusted_hosts(str(cfg.host), cfg.trusted_hosts))
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError):
@@ -167,7 +217,8 @@ def create_app(cfg, runner: PolicyRunner | None = None) -> FastAPI:
 
     # errors the flows raise, as the HTTP status the page shows them with (most specific first)
     for exc_type, status in ((UnsafePathError, 400), (AnswerError, 409), (SessionFileError, 400),
-                             (FileNotFoundError, 404), (FileExistsError, 409), (ValueError, 400)):
+                             (FileNotFoundError, 404), (FileExistsError, 409), (ValueError, 400),
+                             (JobQueueFull, 429)):
         app.add_exception_handler(exc_type, _status_handler(status))
 
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
@@ -273,9 +324,15 @@ def create_app(cfg, runner: PolicyRunner | None = None) -> FastAPI:
                 raise ValueError("source 'custom' needs weights")
             w = np.asarray(custom, dtype=np.float64)
             k = len(state.policy.objectives)
-            if w.shape != (k,) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
-                raise ValueError(f"weights must be {k} non-negative finite numbers (not all 0), got {list(custom)}")
-            return w / w.sum()
+            with np.errstate(over="ignore", invalid="ignore"):
+                total = w.sum() if w.ndim == 1 else np.nan
+                ok = (w.shape == (k,) and np.all(np.isfinite(w)) and np.all(w >= 0) and np.isfinite(total)
+                      and total > 0 and np.all(np.isfinite(w / total)))
+            if not ok:
+                shown = ", ".join(f"{x:.3g}" for x in list(custom)[:k + 1]) + (", …" if len(custom) > k + 1 else "")
+                raise ValueError(f"weights must be {k} non-negative finite numbers, not all 0, with a finite sum; "
+                                 f"got {len(custom)} numbers [{shown}]")
+            return w / total
         if source not in state.estimates:
             raise ValueError(f"no weights inferred from '{source}' yet: finish that flow first")
         return state.estimates[source].weights
@@ -323,16 +380,27 @@ def create_app(cfg, runner: PolicyRunner | None = None) -> FastAPI:
     @app.post("/api/save/session")
     def save_session(body: schemas.SaveSession):
         folder = f"sessions/{body.name}"
-        if state.folder.resolve(folder).exists():
-            raise FileExistsError(f"a session named {body.name!r} already exists; choose another name")
-        files = {}
-        trajectories = [] if state.comparison is None else state.comparison.answered_trajectories()
-        if trajectories:
-            files["trajectories"] = f"{folder}/comparisons.mcap"
-            record_trajectories(state.folder.resolve(files["trajectories"]), trajectories, state.runner, "comparison")
-        record = session_record(state, files)
-        files["labels"] = f"{folder}/labels.json"
-        state.folder.write_json(files["labels"], record)
+        try:  # mkdir is atomic: of concurrent saves under one name exactly one gets the folder
+            state.folder.claim_folder(folder)
+        except FileExistsError:
+            raise FileExistsError(f"a session named {body.name!r} already exists; choose another name") from None
+        try:
+            files = {}
+            trajectories = [] if state.comparison is None else state.comparison.answered_trajectories()
+            if trajectories:
+                files["trajectories"] = f"{folder}/comparisons.mcap"
+                tmp = state.folder.temporary_beside(files["trajectories"])
+                try:
+                    record_trajectories(tmp, trajectories, state.runner, "comparison")
+                    os.replace(tmp, state.folder.resolve(files["trajectories"]))
+                finally:
+                    tmp.unlink(missing_ok=True)
+            record = session_record(state, files)
+            files["labels"] = f"{folder}/labels.json"
+            state.folder.write_json(files["labels"], record)
+        except BaseException:
+            state.folder.remove_folder(folder)  # nothing half-saved keeps the name
+            raise
         return {"files": files}
 
     @app.post("/api/load/session")
@@ -357,14 +425,23 @@ def create_app(cfg, runner: PolicyRunner | None = None) -> FastAPI:
 
 
 def serve(cfg) -> dict:
-    """``pbrl serve``: start the app with uvicorn (127.0.0.1 unless ``host=`` is given)."""
+    """``pbrl serve``: start the app with uvicorn (127.0.0.1 unless ``host=`` and ``allow_remote=true``)."""
     import uvicorn
 
-    app = create_app(cfg)
+    token = check_serve_config(cfg)  # before the policy or any env is built
+    app = create_app(cfg, token=token)
     state = app.state.pbrl
     if state.policy.randomly_initialised:
         print(f"pbrl serve: WARNING – {RANDOM_POLICY_WARNING}")
-    print(f"pbrl serve: http://{cfg.host}:{cfg.port}/  (data folder {state.folder.root})")
-    uvicorn.run(app, host=str(cfg.host), port=int(cfg.port), log_level=str(cfg.log_level))
-    state.runner.close()
+    url = f"http://{cfg.host}:{cfg.port}/"
+    if token is not None:
+        print(f"pbrl serve: WARNING – serving on {cfg.host}, reachable from other machines; every request needs "
+              "the access token (plain HTTP: use it on a trusted network or behind a TLS proxy)")
+        url += f"?token={token}"
+    print(f"pbrl serve: {url}  (data folder {state.folder.root})")
+    try:
+        uvicorn.run(app, host=str(cfg.host), port=int(cfg.port), log_level=str(cfg.log_level))
+    finally:
+        state.jobs.close()
+        state.runner.close()
     return {"stopped": True, "data_dir": str(state.folder.root)}

@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
+import tempfile
 from pathlib import Path, PurePosixPath
 
 _PART = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
@@ -49,14 +51,59 @@ class DataFolder:
         return Path(path).resolve().relative_to(self.root).as_posix()
 
     def write_json(self, name: str, obj, *, overwrite: bool = False) -> Path:
+        """Write ``obj`` as JSON to ``name``: a unique temporary file, then a rename. Without ``overwrite``
+        the final step is a hard link, which fails if the name exists – also when another request
+        created it a moment ago (no check-then-write race)."""
         path = self.resolve(name)
         if path.exists() and not overwrite:
             raise FileExistsError(f"{name!r} already exists in the data folder; choose another name")
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(obj, indent=1))
-        tmp.replace(path)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(json.dumps(obj, indent=1))
+            os.chmod(tmp, 0o644)
+            if overwrite:
+                os.replace(tmp, path)
+            else:
+                try:
+                    os.link(tmp, path)
+                except FileExistsError:
+                    raise FileExistsError(f"{name!r} already exists in the data folder; choose another name") from None
+                except OSError:  # a file system without hard links: claim the name, then rename onto it
+                    try:
+                        os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
+                    except FileExistsError:
+                        raise FileExistsError(f"{name!r} already exists in the data folder; choose another name") from None
+                    os.replace(tmp, path)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
         return path
+
+    def claim_folder(self, name: str) -> Path:
+        """Create the folder ``name`` (its parents as needed); FileExistsError if it exists. ``mkdir`` is
+        atomic, so of several requests for the same name exactly one gets it."""
+        path = self.resolve(name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            path.mkdir()
+        except FileExistsError:
+            raise FileExistsError(f"{name!r} already exists in the data folder; choose another name") from None
+        return path
+
+    def remove_folder(self, name: str) -> None:
+        """Delete the folder ``name`` and what is in it (a claim whose writing failed)."""
+        path = self.resolve(name)
+        if path != self.root:
+            shutil.rmtree(path, ignore_errors=True)
+
+    def temporary_beside(self, name: str) -> Path:
+        """A new, unique hidden file name beside ``name`` with its suffix (not reachable through requests)."""
+        path = self.resolve(name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+        os.close(fd)
+        return Path(tmp)
 
     def read_json(self, name: str):
         path = self.resolve(name)

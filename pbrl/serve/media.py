@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import base64
 import io
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +39,8 @@ def save_house_map(house, path: Path, pixels_per_metre: int = 48) -> Path:
     ax.set_axis_off()
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
+    with _atomic(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)
     return path
 
@@ -53,5 +55,50 @@ def png_data_url(frame: np.ndarray) -> str:
 
 
 def save_episode_gif(frames: np.ndarray, path: Path, fps: int = 6) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return write_video(list(frames), path, fps=fps)
+    with _atomic(path) as tmp:
+        write_video(list(frames), tmp, fps=fps)
+    return path
+
+
+class _atomic:
+    """A unique temporary file beside ``path`` (same suffix, hidden name), renamed onto ``path`` on success:
+    a reader never sees half a file and two writers of the same name never mix their bytes."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+
+    def __enter__(self) -> Path:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.stem}.", suffix=self.path.suffix)
+        os.close(fd)
+        self.tmp = Path(tmp)
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            os.chmod(self.tmp, 0o644)
+            os.replace(self.tmp, self.path)
+        else:
+            self.tmp.unlink(missing_ok=True)
+        return False
+
+
+def prune_files(folder: Path, keep: int, pattern: str = "*.gif") -> int:
+    """Delete the least recently used files matching ``pattern`` in ``folder`` beyond ``keep``; how many went."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return 0
+    files = []
+    for f in folder.glob(pattern):
+        if f.name.startswith("."):
+            continue  # a temporary file being written
+        try:
+            files.append((f.stat().st_mtime_ns, f))
+        except FileNotFoundError:
+            continue
+    files.sort()
+    removed = 0
+    for _, f in files[:max(0, len(files) - int(keep))]:
+        f.unlink(missing_ok=True)
+        removed += 1
+    return removed

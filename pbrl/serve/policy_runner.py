@@ -10,6 +10,7 @@ person drives.
 from __future__ import annotations
 
 import threading
+from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -83,13 +84,21 @@ def load_served_policy(checkpoint: str | None, env_cfg, model_cfg=None) -> Serve
 
 
 class PolicyRunner:
-    """Rolls the served policy out at given weights on the simulation thread; caches the rollouts."""
+    """Rolls the served policy out at given weights on the simulation thread; caches the rollouts.
 
-    def __init__(self, policy: ServedPolicy):
+    The cache keeps the ``cache_size`` most recently used rollouts (each holds its frames and episode
+    TensorDict); an evicted rollout is rolled out again when asked for, to the same episode (the env
+    and the policy's sampling are seeded by the episode seed).
+    """
+
+    def __init__(self, policy: ServedPolicy, cache_size: int = 256):
+        if int(cache_size) < 1:
+            raise ValueError(f"rollout_cache_size must be >= 1, got {cache_size}")
         self.policy = policy
+        self.cache_size = int(cache_size)
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pbrl-sim")
         self._envs: dict[str, Any] = {}
-        self._cache: dict[tuple, Trajectory] = {}
+        self._cache: OrderedDict[tuple, Trajectory] = OrderedDict()
         self._cache_lock = threading.Lock()
         self._policy_operator = policy.actor_critic.get_policy_operator()
 
@@ -128,11 +137,20 @@ class PolicyRunner:
         key = self._key(w, episode_seed)
         with self._cache_lock:
             if key in self._cache:
+                self._cache.move_to_end(key)
                 return self._cache[key]
         traj = self.call(self._rollout, w, int(episode_seed))
         with self._cache_lock:
             self._cache[key] = traj
+            self._cache.move_to_end(key)
+            while len(self._cache) > self.cache_size:
+                self._cache.popitem(last=False)
         return traj
+
+    def cached(self) -> int:
+        """How many rollouts the cache holds now."""
+        with self._cache_lock:
+            return len(self._cache)
 
     def _rollout(self, w: np.ndarray, episode_seed: int) -> Trajectory:
         env = self.env("rollout")

@@ -47,7 +47,7 @@ class Instruction(Body):
 
 class Behaviour(Body):
     source: Literal["compare", "instruct", "demonstrate", "custom"]
-    weights: list[float] | None = Field(None, description="only for source='custom'")
+    weights: list[float] | None = Field(None, max_length=16, description="only for source='custom'")
     episodes: int | None = Field(None, ge=1, le=8)
 
 

@@ -25,7 +25,7 @@ def test_checkpoint_policy_is_served(tmp_path):
     assert not served.randomly_initialised and served.task == "fleenav"
     for a, b in zip(served.actor_critic.parameters(), untrained.actor_critic.parameters()):
         assert torch.equal(a, b)
-    status = TestClient(app).get("/api/status").json()
+    status = TestClient(app, base_url="http://127.0.0.1").get("/api/status").json()
     assert status["warning"] is None and status["task"] == "fleenav" and status["step"] == 1234
     assert status["sha256"] == file_sha256(path) and len(status["objectives"]) == 3
     app.state.pbrl.runner.close()
