@@ -152,6 +152,23 @@ def _load_pt_safely(f: Path):
                               "TensorDicts of episodes") from None
 
 
+def _check_pt(f: Path) -> None:
+    """Refuse a ``.pt`` file that references anything but tensors and TensorDicts, without unpickling it."""
+    import tensordict._reductions  # noqa: F401  (allowlists the TensorDict classes)
+    from torch.serialization import get_unsafe_globals_in_checkpoint
+
+    if not f.is_file():
+        return                                      # load_demonstrations reports it
+    try:
+        unsafe = get_unsafe_globals_in_checkpoint(f)
+    except Exception:  # noqa: BLE001 - not a zip checkpoint: the weights_only load decides
+        unsafe = []
+    if unsafe:
+        raise InferInputError(f"{f} holds more than tensors and TensorDicts ({', '.join(unsafe[:3])}), so it is not "
+                              "loaded: a pickle can run code. Record demonstrations to MCAP (pbrl record) or "
+                              "torch.save TensorDicts of episodes")
+
+
 def _scenario(task: str, key: str | None):
     from pbrl.preferences.scenarios import load_scenarios
 
@@ -381,6 +398,10 @@ def _check_inputs(cfg) -> "_LabelledData | None":
             return data
     elif cfg.dataset or cfg.labels:
         raise InferInputError(f"dataset= and labels= are for method=pairwise|group, not method={cfg.method}")
+    if cfg.method == "demonstration" and cfg.demonstrations:
+        p = Path(cfg.demonstrations)
+        for f in (sorted(p.glob("*.pt")) if p.is_dir() else [p] if p.suffix == ".pt" else []):
+            _check_pt(f)
     return None
 
 

@@ -151,7 +151,7 @@ def test_group_m5_n10_adds_constraints_and_recovers_weights():
     """Tolerance: M=5, N=10, constrained MLE: mean cosine ≥ 0.75; w* kept by ≥ 3 of 5 constraint sets."""
     sims, kept, used = [], 0, 0
     for i, sc in enumerate(load_scenarios()):
-        est, res = _session(sc, 5, 10, i)
+        est, res = _session(sc, 5, 10, i, estimator="mle")
         sims.append(cosine_similarity(est.weights, sc.expert_weights))
         cs = est.info["constraints"]
         kept += bool(cs.contains(sc.expert_weights))
@@ -165,8 +165,8 @@ def test_group_m5_n10_adds_constraints_and_recovers_weights():
 def test_bad_inputs_raise_clear_errors():
     with pytest.raises(ValueError, match="empty dataset"):
         GroupComparisonLearner().fit(GroupComparisons.empty(5, 2))
-    with pytest.raises(ValueError, match="skipped"):
-        GroupComparisonLearner().fit(GroupComparisons(np.zeros((1, 2, 3)), np.ones((1, 2, 3)), [SKIP]))
+    with pytest.raises(ValueError, match="skipped"):         # the paper's MLE drops skipped queries
+        GroupComparisonLearner(estimator="mle").fit(GroupComparisons(np.zeros((1, 2, 3)), np.ones((1, 2, 3)), [SKIP]))
     with pytest.raises(ValueError, match="non-finite"):
         GroupComparisons(np.full((1, 2, 3), np.inf), np.ones((1, 2, 3)), [1])
     with pytest.raises(ValueError, match="K=3 objectives but K=5"):
@@ -188,7 +188,7 @@ def test_mle_is_the_maximum_of_the_likelihood(m, kw):
     r2 = model.sample(rng.dirichlet(np.ones(5), size=(12, m)), rng)
     labels = [user.label_groups(a, b) for a, b in zip(r1, r2)]
     data = GroupComparisons(r1, r2, labels)
-    learner = GroupComparisonLearner(**kw)
+    learner = GroupComparisonLearner(estimator="mle", **kw)
     est = learner.fit(data)
     ll = learner.log_likelihood(data)
     w = torch.tensor(est.weights, requires_grad=True)

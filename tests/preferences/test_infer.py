@@ -127,3 +127,43 @@ def test_demonstrations_round_trip_through_mcap(tmp_path):
     torch.testing.assert_close(learner.loss(w, learner.prepare(loaded)), learner.loss(w, learner.prepare(episodes)))
     with pytest.raises(Exception, match="fleenav"):
         load_demonstrations(path, task="fleenav")
+
+
+class _Evil:
+    """A pickle that, when loaded unsafely, creates the file ``marker``."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        import pathlib
+
+        return (pathlib.Path.touch, (pathlib.Path(self.marker),))
+
+
+def test_a_malicious_pt_demonstration_is_refused_and_does_not_run(tmp_path, capsys):
+    marker = tmp_path / "pwned"
+    evil = tmp_path / "evil_demo.pt"
+    torch.save([_Evil(marker)], evil)
+    torch.load(evil, weights_only=False)      # the probe: an unsafe load does run it ...
+    assert marker.exists()
+    marker.unlink()
+    out = tmp_path / "w.json"
+    with pytest.raises(SystemExit) as e:      # ... pbrl infer refuses the file before building anything
+        main(["infer", "method=demonstration", f"demonstrations={evil}", f"out={out}"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"pbrl infer: {evil} holds more than tensors") and "pathlib" in err[0]
+    assert not marker.exists() and not out.exists()
+    # and the loader itself, called directly, loads with weights_only=True: refused, not run
+    from pbrl.preferences.infer import InferInputError
+
+    with pytest.raises(InferInputError, match="a pickle can run code"):
+        load_demonstrations(evil)
+    assert not marker.exists()
+    # a TensorDict episode still loads (tensors and TensorDicts are allowed)
+    from tensordict import TensorDict
+
+    ok = tmp_path / "ok.pt"
+    torch.save([TensorDict({"action": torch.zeros(3, dtype=torch.int64)}, [3])], ok)
+    assert load_demonstrations(ok)[0]["action"].shape == (3,)

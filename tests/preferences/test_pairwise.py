@@ -51,11 +51,11 @@ def test_separable_labels_push_the_mle_to_a_vertex_but_not_the_posterior_mean():
     r1, r2 = rng.normal(size=(8, 5)), rng.normal(size=(8, 5))
     r1[:, 0], r2[:, 0] = 3.0, -3.0
     data = PairwiseComparisons(r1, r2, np.ones(8, dtype=int))
-    mle = PairwiseLearner().fit(data)
+    mle = PairwiseLearner(estimator="mle").fit(data)
     np.testing.assert_allclose(mle.weights, [1, 0, 0, 0, 0], atol=1e-6)
     assert gini_index(mle.weights) == pytest.approx(0.8, abs=1e-6)
-    post = PairwiseLearner(estimator="posterior_mean").fit(data)
-    assert np.argmax(post.weights) == 0
+    post = PairwiseLearner().fit(data)                       # the default: the posterior mean
+    assert post.method == "posterior_mean" and np.argmax(post.weights) == 0
     assert np.all(post.weights > 0.005) and gini_index(post.weights) < 0.75
     assert post.std is not None and post.covariance.shape == (5, 5) and post.samples.shape[1] == 5
 
@@ -105,7 +105,7 @@ def test_query_generator():
 def test_mle_is_the_maximum_of_the_likelihood():
     from pbrl.preferences.bradley_terry import pairwise_log_likelihood, signed_pairwise_differences
     data = make_data(load_scenarios()[1].expert_weights, 60, seed=5)
-    est = PairwiseLearner().fit(data)
+    est = PairwiseLearner(estimator="mle").fit(data)
     others = pairwise_log_likelihood(np.random.default_rng(0).dirichlet(np.ones(5), 2000),
                                      signed_pairwise_differences(data)).numpy()
     assert est.log_likelihood >= others.max() - 1e-6

@@ -42,8 +42,19 @@ def test_informative_skips_use_skipped_queries():
     r1, r2 = rng.normal(size=(4, 2, 3)), rng.normal(size=(4, 2, 3))
     data = GroupComparisons(r1, r2, [SKIP] * 4)
     with pytest.raises(ValueError, match="skipped"):
-        GroupComparisonLearner().fit(data)
+        GroupComparisonLearner(estimator="mle").fit(data)          # the paper's estimator drops skips
+    with pytest.raises(ValueError, match="skipped"):
+        GroupComparisonLearner(informative_skips=False).fit(data)
     est = GroupComparisonLearner(informative_skips=True, estimator="posterior_mean", num_particles=500).fit(data)
     assert est.weights.sum() == pytest.approx(1) and est.num_skipped == 4
+    default = GroupComparisonLearner(num_particles=500)                 # the default uses them
+    assert default.informative_skips and default.estimator == "posterior_mean"
+    np.testing.assert_allclose(default.fit(data).weights, est.weights)
+    # skipped queries move the estimate: a skip says the two groups look alike to the user
+    labelled = GroupComparisons(r1, r2, [1, SKIP, SKIP, SKIP])
+    dropped = GroupComparisonLearner(informative_skips=False, num_particles=500).fit(labelled).weights
+    used = GroupComparisonLearner(num_particles=500).fit(labelled).weights
+    assert np.abs(dropped - used).max() > 0.01
+    assert not GroupComparisonLearner(likelihood="pairs").informative_skips
     with pytest.raises(ValueError, match="alpha_rule"):
         GroupComparisonLearner(informative_skips=True, likelihood="pairs")
