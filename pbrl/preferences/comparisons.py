@@ -6,8 +6,8 @@ A trajectory enters only through its summed sub-reward vector r(τ) = Σ_t r(s_t
 * label 1 (:data:`PREFER_FIRST`): the first trajectory / group is preferred (the paper's y = 1);
 * label 0 (:data:`PREFER_SECOND`): the second one is preferred (y = 0);
 * label −1 (:data:`SKIP`): the user skipped an indistinguishable query (the paper lets users skip
-  instead of declaring ties). Skipped queries are kept for bookkeeping and ignored by the
-  likelihoods.
+  instead of declaring ties). The paper's likelihoods ignore skipped queries; the default group
+  learner counts them (``informative_skips``, :mod:`pbrl.preferences.bradley_terry`).
 
 Construction validates shapes, K and finiteness and raises ``ValueError`` naming the problem.
 """

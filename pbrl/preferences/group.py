@@ -19,9 +19,11 @@ gives one label for the group pair. Algorithm 1 as implemented here:
    {w : β wᵀd̄ ≥ κ} – but only when :func:`guarantee_holds` (M, α, δ). A constraint that would
    empty the feasible set (contradicting earlier labels) is not added and is reported. Pairs
    with unequal differences make the guarantee approximate: the mean is the rank-one fit.
-4. The estimate: the constrained MLE max_{w ∈ Δ_K ∩ C} Σ_n log P(y_n | G¹_n, G²_n; w) with the
-   group likelihood of :mod:`pbrl.preferences.bradley_terry` (α-rule by default), or – beyond the
-   paper – the posterior mean on Δ_K ∩ C.
+4. The estimate: by default – beyond the paper – the posterior mean (and std) on Δ_K ∩ C under
+   the α-rule likelihood of :mod:`pbrl.preferences.bradley_terry` with informative skips (a
+   skipped query says the groups' pairs disagree, so it tells about w too; at M = 2 about half
+   the queries are skipped); ``estimator="mle"`` is the paper's constrained MLE
+   max_{w ∈ Δ_K ∩ C} Σ_n log P(y_n | G¹_n, G²_n; w) over the labelled queries.
 """
 
 from __future__ import annotations
