@@ -31,11 +31,40 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
+from pbrl.envs.houses.categories import CATEGORIES
+from pbrl.envs.houses.house import House
 from pbrl.envs.tasks.house_tensors import HouseTensors
 
 NEAR = 0.02  # the SAPIEN camera's near plane (m)
+
+
+def _part_top(kind: str, dims, pos) -> float:
+    if kind == "box":
+        return pos[2] + dims[2]
+    if kind == "sphere":
+        return pos[2] + dims
+    if kind == "cylinder_z":
+        return pos[2] + dims[1]
+    return pos[2] + dims[0]  # capsules lying along x or y: their radius
+
+
+def object_visual_tops(house: House) -> np.ndarray:
+    """float32 [len(house.objects)]: the height of the top of what the scene builder draws for each
+    object (``scene_builder.object_parts``), which can be well below its box top: a sofa's box reaches
+    0.9 m, its back and arms 0.7 m. Objects of categories the procedural builder does not know (AI2-THOR
+    meshes) keep their box top."""
+    from pbrl.envs.houses.scene_builder import object_parts
+
+    tops = np.empty(len(house.objects), np.float32)
+    for j, ob in enumerate(house.objects):
+        if ob.category in CATEGORIES:
+            tops[j] = ob.position[2] + max(_part_top(kind, dims, pos) for kind, dims, pos, _ in object_parts(ob))
+        else:
+            tops[j] = ob.bbox_max[2]
+    return tops
 
 
 def camera_frame(heading: torch.Tensor, horizon_deg: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -122,14 +151,31 @@ def _occluded(ht: HouseTensors, env: torch.Tensor, cam: torch.Tensor, pts: torch
 def geometric_visibility(ht: HouseTensors, pos: torch.Tensor, heading: torch.Tensor, horizon: torch.Tensor, *,
                          camera_height: float, fov_degrees: float, visibility_distance: float,
                          candidates: torch.Tensor | None = None, visible_fraction: float = 0.001,
-                         patches: int = 8, occlusion_patches: int = 4, ignore_receptacle: bool = False) -> torch.Tensor:
+                         **kwargs) -> torch.Tensor:
     """bool [N, O]: objects that cover at least ``visible_fraction`` of the camera image, unoccluded,
     within ``visibility_distance`` (2-D, agent -> footprint) and valid (see the module docstring).
 
     ``pos`` [N, 2] agent positions (house frame), ``heading`` [N] yaw (rad), ``horizon`` [N] camera
-    pitch (degrees, positive down); ``candidates`` bool [N, O] restricts the pairs tested.
-    ``patches`` x ``patches`` area patches per face; occlusion is tested once per block of them
-    (``occlusion_patches`` x ``occlusion_patches`` blocks per face).
+    pitch (degrees, positive down); ``candidates`` bool [N, O] restricts the pairs tested; other
+    keyword arguments go to :func:`visible_image_fraction`.
+    """
+    frac = visible_image_fraction(ht, pos, heading, horizon, camera_height=camera_height, fov_degrees=fov_degrees,
+                                  visibility_distance=visibility_distance, candidates=candidates, **kwargs)
+    return (frac >= visible_fraction) & (frac > 0)
+
+
+def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.Tensor, horizon: torch.Tensor, *,
+                           camera_height: float, fov_degrees: float, visibility_distance: float,
+                           candidates: torch.Tensor | None = None, visual_top: torch.Tensor | None = None,
+                           patches: int = 8, occlusion_patches: int = 4, ignore_receptacle: bool = False) -> torch.Tensor:
+    """float [N, O]: the fraction of the camera image that each object's unoccluded box covers; 0 for
+    pairs beyond ``visibility_distance``, invalid slots and non-``candidates``.
+
+    ``visual_top`` [N, O] (default: ``ht.obj_visual_top`` when the house tensors carry it, else the box
+    tops) replaces the box top by the top of the drawn shape (:func:`object_visual_tops`).
+
+    ``patches`` x ``patches`` area patches per box face; occlusion is tested once per block of them
+    (``occlusion_patches`` x ``occlusion_patches`` blocks per face), at the block's in-view centroid.
     """
     if patches % occlusion_patches:
         raise ValueError(f"patches ({patches}) must be a multiple of occlusion_patches ({occlusion_patches})")
@@ -139,13 +185,17 @@ def geometric_visibility(ht: HouseTensors, pos: torch.Tensor, heading: torch.Ten
     mask = ht.obj_valid & (ht.box_distance(pos) <= visibility_distance)
     if candidates is not None:
         mask = mask & candidates
-    out = torch.zeros(n, o, dtype=torch.bool, device=dev)
+    out = torch.zeros(n, o, dtype=ht.obj_lo.dtype, device=dev)
     pairs = mask.nonzero()
     if pairs.shape[0] == 0:
         return out
     env, obj = pairs[:, 0], pairs[:, 1]
     m = env.shape[0]
     lo, hi = ht.obj_lo[env, obj], ht.obj_hi[env, obj]  # [M, 3]
+    if visual_top is None:
+        visual_top = getattr(ht, "obj_visual_top", None)
+    if visual_top is not None:
+        hi = torch.cat([hi[:, :2], torch.maximum(visual_top.to(hi.dtype)[env, obj], lo[:, 2])[:, None]], -1)
     cam = torch.cat([pos[env], torch.full_like(pos[env, :1], camera_height)], -1)  # [M, 3]
     fwd, left, up = camera_frame(heading.to(lo.dtype)[env], horizon.to(lo.dtype)[env])  # [M, 3]
     tan = math.tan(math.radians(fov_degrees) / 2)
@@ -188,6 +238,5 @@ def geometric_visibility(ht: HouseTensors, pos: torch.Tensor, heading: torch.Ten
         occ = _occluded(ht, env[m_idx], cam[m_idx], blk_c[m_idx, p_idx], torch.cat(ign_lo, 1), torch.cat(ign_hi, 1))
         blk_w = blk_w.clone()
         blk_w[m_idx[occ], p_idx[occ]] = 0.0
-    vis = blk_w.sum(-1) >= visible_fraction * (2 * tan) ** 2
-    out[env[vis], obj[vis]] = True
+    out[env, obj] = blk_w.sum(-1) / (2 * tan) ** 2
     return out

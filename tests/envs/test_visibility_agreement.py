@@ -1,0 +1,139 @@
+"""Geometric visibility (pbrl/envs/tasks/visibility.py) against the SAPIEN env's segmentation
+visibility (issue 12, item 2): the same rule, one from rendered pixels, one from the house tensors.
+
+Over >= 20 procedural houses and >= 2,000 poses (a uniformly drawn reachable position, a random
+heading index and a horizon in {-30, 0, 30, 60}) the two must agree on >= 95 % of the (pose,
+instance) pairs; the test prints that figure, the agreement over the pairs that either method calls
+visible and their count. A hand-built case checks that a wall hides an object that is visible
+without it, for both methods.
+"""
+
+from __future__ import annotations
+
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from pbrl.envs.houses.house import Wall
+from pbrl.envs.tasks.visibility import geometric_visibility, object_visual_tops
+
+HOUSES = 20
+POSES_PER_HOUSE = 100
+HORIZONS = (-30.0, 0.0, 30.0, 60.0)
+
+
+def sapien_view(env, pose=None, **reset) -> dict:
+    """Everything this test reads or sets inside the SAPIEN env; adapt it here when the env changes.
+
+    ``reset`` kwargs: ``env.reset(**reset)`` first. Always returns the current ``house``, its house
+    tensors ``ht`` and the camera ``params`` that geometric visibility takes. With ``pose`` =
+    (xy, heading_idx, horizon_deg): puts the agent there, renders the agent camera and adds the pose
+    as tensors (``pos`` [1, 2], ``heading`` [1] rad, ``horizon`` [1] deg) and the segmentation
+    visibility ``visible`` bool [1, O].
+    """
+    if reset:
+        env.reset(**reset)
+    out = {"house": env.houses[0], "ht": env.ht,
+           "params": dict(camera_height=env.camera_height, fov_degrees=env.fov_degrees,
+                          visibility_distance=env.visibility_distance, visible_fraction=env.visible_pixel_fraction)}
+    if pose is not None:
+        xy, heading_idx, horizon = pose
+        env.pos[:] = torch.as_tensor(np.asarray(xy, np.float32), device=env.pos.device)
+        env.heading_idx[:] = int(heading_idx)
+        env.horizon[:] = float(horizon)
+        env._update_mount()
+        out["visible"] = env._compute_visibility(env._render()["segmentation"]).cpu()
+        out.update(pos=env.pos.clone().cpu(), heading=env.heading().clone().cpu(), horizon=env.horizon.clone().cpu())
+    return out
+
+
+def geometric(view: dict) -> torch.Tensor:
+    ht = view["ht"]
+    tops = torch.zeros(ht.obj_valid.shape)
+    t = torch.as_tensor(object_visual_tops(view["house"]))
+    tops[0, :len(t)] = t
+    return geometric_visibility(ht, view["pos"].to(ht.obj_lo.device), view["heading"].to(ht.obj_lo.device),
+                                view["horizon"].to(ht.obj_lo.device), visual_top=tops.to(ht.obj_lo.device),
+                                **view["params"]).cpu()
+
+
+def random_reachable_xy(house, rng) -> np.ndarray:
+    """A uniformly drawn position on the house's reachable cells (not only cell centres)."""
+    cells = np.argwhere(house.grid.reachable)
+    while True:
+        r, c = cells[rng.integers(len(cells))]
+        xy = (np.array([c, r]) + rng.random(2)) * house.grid.resolution
+        if house.grid.is_reachable(xy):
+            return xy
+
+
+def test_geometric_and_segmentation_visibility_agree():
+    import pbrl.envs  # noqa: F401
+
+    t0 = time.perf_counter()
+    env = gym.make("PBRL-ObjectNav-v0", obs_mode="rgb+state", house_preset="procthor", house_split="val",
+                   resolution=64).unwrapped
+    rng = np.random.default_rng(12)
+    seeds = list(env.preset.seeds("val"))[:HOUSES]
+    pairs = agree = either = agree_either = 0
+    seg_only: dict[str, int] = {}
+    geo_only: dict[str, int] = {}
+    poses = 0
+    for s in seeds:
+        view = sapien_view(env, seed=0, options={"house_seed": int(s)})
+        house, valid = view["house"], view["ht"].obj_valid[0].cpu()
+        for _ in range(POSES_PER_HOUSE):
+            pose = (random_reachable_xy(house, rng), int(rng.integers(12)), float(rng.choice(HORIZONS)))
+            v = sapien_view(env, pose)
+            seg, geo = v["visible"][0], geometric(v)[0]
+            poses += 1
+            pairs += int(valid.sum())
+            agree += int(((seg == geo) & valid).sum())
+            e = (seg | geo) & valid
+            either += int(e.sum())
+            agree_either += int((e & (seg == geo)).sum())
+            for j in torch.nonzero(e & (seg != geo)).flatten().tolist():
+                d = seg_only if seg[j] else geo_only
+                d[house.objects[j].category] = d.get(house.objects[j].category, 0) + 1
+    env.close()
+    overall, on_either = agree / pairs, agree_either / max(either, 1)
+    print(f"\nvisibility agreement over {len(seeds)} houses, {poses} poses: {overall:.4f} of {pairs} (pose, instance) "
+          f"pairs; {on_either:.4f} of the {either} pairs either method calls visible "
+          f"(segmentation only: {sum(seg_only.values())} {dict(sorted(seg_only.items()))}; "
+          f"geometric only: {sum(geo_only.values())} {dict(sorted(geo_only.items()))}); {time.perf_counter() - t0:.1f} s")
+    assert len(seeds) >= 20 and poses >= 2000
+    assert overall >= 0.95
+    assert either >= 200  # enough informative pairs for the next bound to mean something
+    assert on_either >= 0.85
+
+
+def _tiny(wall: bool):
+    from tests.envs.tiny_house import make_tiny_house
+
+    house = make_tiny_house()
+    if wall:  # a full-height wall segment between the agent and the ball; the room stays connected around it
+        house.walls.append(Wall(0, 3.0, 1.2, 3.05, 1.8, 0.0, 2.5, (0.9, 0.9, 0.9)))
+    return house
+
+
+def test_wall_hides_an_object_from_both_methods():
+    import pbrl.envs  # noqa: F401
+
+    open_house, walled = _tiny(False), _tiny(True)
+    env = gym.make("PBRL-ObjectNav-v0", obs_mode="rgb+state", house_preset="procthor", houses=[open_house, walled],
+                   resolution=64).unwrapped
+    opts = {"goal_category": "BasketBall", "start_position": (1.025, 1.525), "start_heading": 0}
+    pose = ((2.6, 1.5), 0, 30.0)  # 0.88 m west of the ball, facing it, looking down 30 degrees
+    got = {}
+    for name, reset in (("open", dict(seed=0, options=opts)), ("walled", dict(options={**opts, "reconfigure": True}))):
+        view = sapien_view(env, **reset)
+        assert len(view["house"].walls) == (5 if name == "walled" else 4)
+        v = sapien_view(env, pose)
+        ball = [j for j, o in enumerate(view["house"].objects) if o.category == "BasketBall"][0]
+        got[name] = (bool(v["visible"][0, ball]), bool(geometric(v)[0, ball]))
+    env.close()
+    assert got["open"] == (True, True), got
+    assert got["walled"] == (False, False), got
