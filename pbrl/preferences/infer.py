@@ -257,7 +257,8 @@ class _LabelledData:
         except LabelsFileError as e:
             raise InferInputError(str(e)) from None
         if cfg.task and self.dataset.task != cfg.task:
-            raise InferInputError(f"dataset {cfg.dataset} records task {self.dataset.task!r} but task={cfg.task}")
+            raise InferInputError(f"dataset {cfg.dataset} records task {self.dataset.task!r} but task={cfg.task} "
+                                  f"(pass task={self.dataset.task})")
         if self.pooled.num_labelled == 0 and not (cfg.method == "group" and _comparison_learner(cfg).informative_skips):
             raise InferInputError(f"{cfg.labels}: all {len(self.pooled)} queries are skipped: no label to learn from "
                                   "with this estimator")

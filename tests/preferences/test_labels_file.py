@@ -237,3 +237,20 @@ def test_write_labels_file_refuses_what_it_could_not_read(tmp_path):
         write_labels_file(tmp_path / "x.json", task="objectnav", objectives=OBJECTNAV,
                           queries=[{"first": 0, "second": 1, "label": "skip", "time": "yesterday"}])
     assert not (tmp_path / "x.json").exists()
+
+
+def test_a_fleenav_dataset_needs_task_fleenav(tmp_path, capsys):
+    from pbrl.data import EpisodeRecorder
+    from tests.data.episodes import FLEENAV, synthetic_episode
+
+    path = tmp_path / "flee.mcap"
+    with EpisodeRecorder(path, task="fleenav", objectives=FLEENAV) as rec:
+        for i in range(3):
+            rec.write_episode(synthetic_episode(4, k=3, seed=i, resolution=8))
+    labels = _labels(tmp_path / "l.json", [{"first": 0, "second": 2, "label": "second"}], task="fleenav",
+                     objectives=FLEENAV)
+    _refused(tmp_path, capsys, "records task 'fleenav' but task=objectnav (pass task=fleenav)", "method=pairwise",
+             f"dataset={path}", f"labels={labels}")
+    saved = _infer(tmp_path, capsys, "method=pairwise", "task=fleenav", f"dataset={path}", f"labels={labels}",
+                   "comparisons.num_particles=300")
+    assert saved["objectives"] == FLEENAV and len(saved["w"]) == 3
