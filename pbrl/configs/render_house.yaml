@@ -2,8 +2,8 @@
 task: objectnav          # objectnav | fleenav
 house:
   preset: procthor       # procthor | robothor | small
-  split: train
-  seed: 3                # a seed of the split's generator (any int)
+  split: train           # train | val | test (robothor: train | val); house.seed must lie in it; null: any seed
+  seed: 3                # the house's generator seed (procthor train: 0..9999; robothor train: 3000000..3000059)
 agent: scripted          # scripted (greedy on the distance field) | random
 random_prob: 0.1         # scripted agent: chance of a random move/turn
 resolution: 128          # camera image size (square)

@@ -103,13 +103,28 @@ def _check_config(c: dict) -> None:
         raise ValueError("policy=ours needs checkpoint=PATH (or record policy=random|scripted|untrained without one)")
     if c["policy"] != "ours" and c["checkpoint"]:
         raise ValueError(f"policy={c['policy']} runs without a checkpoint; drop checkpoint= or use policy=ours")
-    if int(c["episodes"]) < 1:
-        raise ValueError(f"episodes must be >= 1, got {c['episodes']}")
+    from pbrl.cli import check_number, check_writable
+
+    check_number(c, "episodes", int, 1)
+    check_number(c, "seed", int, 0)
+    check_number(c, "random_prob", float, 0.0, 1.0)
+    check_number(c, "jpeg_quality", int, 1, 100)
+    check_number(c, "chunk_size", int, 1)
+    check_number(c, "step_seconds", float, 0.0)
+    check_number(c, "env.max_steps", int, 1)
+    check_number(c, "env.num_envs", int, 1)
+    if c["image_format"] not in ("jpeg", "png"):
+        raise ValueError(f"image_format must be jpeg or png, got {c['image_format']!r}")
+    if c["compression"] not in ("zstd", "lz4", "none"):
+        raise ValueError(f"compression must be zstd, lz4 or none, got {c['compression']!r}")
     out = Path(c["out"])
     if out.suffix != ".mcap":
         raise ValueError(f"out must be a .mcap file path, got {out}")
     if out.exists() and not c["overwrite"]:
         raise FileExistsError(f"{out} exists; pass overwrite=true or another out=")
+    check_writable(out, "out")  # before the env is built, not after the episodes are rolled out
+    if c["checkpoint"] and not Path(c["checkpoint"]).exists():
+        raise FileNotFoundError(f"checkpoint {c['checkpoint']} does not exist")
     episode_weights(c["reward_weights"], None, 1)
 
 

@@ -26,18 +26,41 @@ def write_video(frames: list[np.ndarray], path: Path, fps: int = 8) -> Path:
     return path
 
 
+def check_tour_config(cfg, task_ids) -> None:
+    """The render-house config's values, with the key named; ``house.seed`` must lie in ``house.split``
+    of the preset (``house.split=null``: any seed)."""
+    from pbrl.cli import check_number, check_writable
+    from pbrl.envs.houses.presets import get_preset
+
+    if cfg.task not in task_ids:
+        raise ValueError(f"unknown task {cfg.task!r}; known tasks: {sorted(task_ids)}")
+    if cfg.agent not in ("scripted", "random"):
+        raise ValueError(f"unknown agent {cfg.agent!r}; choose 'scripted' or 'random'")
+    if cfg.video_format not in ("mp4", "gif"):
+        raise ValueError(f"video_format must be 'mp4' or 'gif', got {cfg.video_format!r}")
+    c = {"house": dict(cfg.house), **{k: cfg[k] for k in ("random_prob", "resolution", "max_steps", "seed")}}
+    check_number(c, "random_prob", float, 0.0, 1.0)
+    check_number(c, "resolution", int, 8, 2048)
+    check_number(c, "max_steps", int, 1)
+    check_number(c, "seed", int, 0)
+    seed = check_number(c, "house.seed", int, 0)
+    preset = get_preset(str(cfg.house.preset))
+    if cfg.house.get("split") is not None:
+        seeds = preset.seeds(str(cfg.house.split))
+        if seed not in seeds:
+            raise ValueError(f"house.seed={seed} is not in the {preset.name} {cfg.house.split!r} split (seeds "
+                             f"{seeds.start}..{seeds.stop - 1}); pick a seed there, another house.split, "
+                             "or house.split=null for any seed")
+    check_writable(cfg.out_dir, "out_dir", directory=True)
+
+
 def render_house_tour(cfg) -> dict:
     import gymnasium as gym
 
     from pbrl.envs import TASK_IDS
     from pbrl.envs.scripted import GreedyGeodesicAgent
 
-    if cfg.task not in TASK_IDS:
-        raise ValueError(f"unknown task {cfg.task!r}; known tasks: {sorted(TASK_IDS)}")
-    if cfg.agent not in ("scripted", "random"):
-        raise ValueError(f"unknown agent {cfg.agent!r}; choose 'scripted' or 'random'")
-    if cfg.video_format not in ("mp4", "gif"):
-        raise ValueError(f"video_format must be 'mp4' or 'gif', got {cfg.video_format!r}")
+    check_tour_config(cfg, TASK_IDS)  # everything, before a folder is made or a house generated
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     house = generate_house(int(cfg.house.seed), cfg.house.preset)
