@@ -18,6 +18,13 @@ backend (not ChatGPT), on the paper's test instructions. Reported: cosine simila
 expert weights and GGI (mean ± std over users), a simulated-judge win rate (Table 4's formula,
 judge = each scenario's expert weights scoring one sampled trajectory per prediction), and wall
 time per fit. The paper's figures are printed beside ours.
+
+Random-w* users (``--users``, default 50 per α; issue 13): w* ~ Dirichlet(α), α ∈ {0.3, 1.0}, the
+same synthetic trajectories and Bradley–Terry users; every estimator and group likelihood
+variant on the same sessions: the paper's MLE (skips dropped), the posterior mean with skips
+dropped, with the ``pairs`` likelihood, and with informative skips (the default of
+``GroupComparisonLearner`` / ``pbrl infer``); random against active (expected-information)
+queries; the uniform guess as the floor.
 """
 
 from __future__ import annotations
@@ -139,9 +146,10 @@ def run(args) -> str:
                         d = prefix_group(sess.data, n)
                         n_cons = len(learner.constraint_report(d).constraints) if d.num_labelled else 0
                         res.counts.setdefault(("group", m, n, q), []).append((d.num_labelled, n_cons))
-                        for est, kw in (("mle", mle), ("posterior", post)):
+                        for est, kw in (("mle", mle), ("posterior", {**post, "informative_skips": False}),
+                                        ("posterior_skips", {**post, "informative_skips": True})):
                             t = time.perf_counter()
-                            if d.num_labelled == 0:          # every query skipped: nothing learnt
+                            if d.num_labelled == 0 and est != "posterior_skips":   # every query skipped
                                 w = np.full(len(objectives), 1 / len(objectives))
                             else:
                                 w = GroupComparisonLearner(**kw, seed=seed).fit(d).weights
@@ -169,15 +177,131 @@ def run(args) -> str:
     for sc in scenarios:
         res.add(("uniform", "-", 0, "-", "-"), 0, sc.key, uniform, 0.0)
 
+    ru = random_users(args) if args.users > 0 else None
+    if ru is not None and args.save_raw:
+        import json
+        args.save_raw.write_text(json.dumps([[list(map(str, k)), list(map(float, v))] for k, v in ru.items()]))
     elapsed = time.perf_counter() - t_start
-    return report(res, scenarios, model, args, elapsed, lang_ok)
+    return report(res, scenarios, model, args, elapsed, lang_ok, ru)
+
+
+GROUP_VARIANTS = {            # name -> GroupComparisonLearner keywords (posterior particles added below)
+    "MLE (paper)": dict(estimator="mle"),
+    "posterior, skips dropped": dict(estimator="posterior_mean", informative_skips=False),
+    "posterior, pairs": dict(estimator="posterior_mean", likelihood="pairs"),
+    "posterior, informative skips (default)": dict(estimator="posterior_mean", informative_skips=True),
+}
+RU_PAIRWISE_N = (10, 25, 50)
+RU_GROUP_N = {2: (5, 10, 15, 25), 5: (4, 10)}
+
+
+def random_users(args) -> dict:
+    """cos(ŵ, w*) for users with w* ~ Dirichlet(α): {(α, method, M, N, queries, variant): [cos per user]}."""
+    model = objectnav_model()
+    objectives, k = model.objectives, model.num_objectives
+    out: dict = {}
+    post = dict(num_particles=args.particles)
+    uniform = np.full(k, 1.0 / k)
+    default = GROUP_VARIANTS["posterior, informative skips (default)"]
+    for ai, conc in enumerate((0.3, 1.0)):
+        w_stars = np.random.default_rng(5000 + ai).dirichlet(np.full(k, conc), size=args.users)
+        for u, w_star in enumerate(w_stars):
+            base = 100_000 * (ai + 1) + 100 * u
+            add = lambda key, w: out.setdefault((conc, *key), []).append(cosine_similarity(w, w_star))  # noqa: E731
+            add(("uniform", "-", 0, "-", "-"), uniform)
+            queries = ("random",) if args.no_active else ("random", "active")
+            for q in queries:
+                # pairwise: MLE and posterior mean
+                rng = np.random.default_rng(base + 1)
+                user = SimulatedUser(w_star, rationality=args.rationality, seed=base + 2)
+                n_max = max(RU_PAIRWISE_N)
+                sess = run_pairwise_session(PairwiseLearner(**post), lambda w: model.sample(w, rng), user, n_max,
+                                            active=q == "active", seed=base + 3, objectives=objectives)
+                for n in RU_PAIRWISE_N:
+                    d = prefix_pairwise(sess.data, n)
+                    for name, kw in (("MLE (paper)", dict(estimator="mle")), ("posterior mean (default)", post)):
+                        w = PairwiseLearner(**kw, seed=u).fit(d).weights if d.num_labelled else uniform
+                        add(("pairwise", 1, n, q, name), w)
+                # group: every variant on the same sessions (active sessions: the default learner picks)
+                for m, ns in RU_GROUP_N.items():
+                    if q == "active" and m != 2:
+                        continue
+                    rng = np.random.default_rng(base + 4 + m)
+                    user = SimulatedUser(w_star, rationality=args.rationality, seed=base + 5 + m)
+                    sess = run_group_session(GroupComparisonLearner(**default, **post), lambda w: model.sample(w, rng),
+                                             user, max(ns), m, active=q == "active", seed=base + 6 + m,
+                                             objectives=objectives)
+                    for n in ns:
+                        d = prefix_group(sess.data, n)
+                        out.setdefault((conc, "labelled", m, n, q, "-"), []).append(d.num_labelled)
+                        variants = GROUP_VARIANTS if q == "random" else {"posterior, informative skips (default)": default}
+                        for name, kw in variants.items():
+                            learner = GroupComparisonLearner(**kw, **({} if kw["estimator"] == "mle" else post), seed=u)
+                            w = learner.fit(d).weights if (d.num_labelled or learner.informative_skips) else uniform
+                            add(("group", m, n, q, name), w)
+        print(f"  random users α={conc} done", flush=True)
+    return out
+
+
+def random_users_report(ru: dict, args) -> list[str]:
+    def cell(conc, *key):
+        v = ru.get((conc, *key))
+        return "–" if v is None else f"{np.mean(v):.3f}"
+
+    lines = ["", f"### Random-w* users: w* ~ Dirichlet(α), {args.users} users per α (issue 13)", "",
+             "Same synthetic trajectories and Bradley–Terry users (β = "
+             f"{args.rationality:g}, α-rule 2/3) as above, but w* drawn at random instead of the five scenarios; "
+             "mean cosine to w* over the users. Every estimator sees the same sessions (queries drawn at random, "
+             "or actively by expected information under the default learner's posterior). *Before* = the paper's "
+             "MLE (our former default), *after* = the posterior mean with informative skips (the default now of "
+             "`GroupComparisonLearner`, `PairwiseLearner` and `pbrl infer`).", "",
+             "| method | M | N | estimator / likelihood | α = 0.3 | α = 1.0 |", "|---|---|---|---|---|---|"]
+    lines.append(f"| uniform guess | – | 0 | – | {cell(0.3, 'uniform', '-', 0, '-', '-')} | "
+                 f"{cell(1.0, 'uniform', '-', 0, '-', '-')} |")
+    for n in RU_PAIRWISE_N:
+        for name in ("MLE (paper)", "posterior mean (default)"):
+            lines.append(f"| pairwise | 1 | {n} | {name} | {cell(0.3, 'pairwise', 1, n, 'random', name)} | "
+                         f"{cell(1.0, 'pairwise', 1, n, 'random', name)} |")
+    for m, ns in RU_GROUP_N.items():
+        for n in ns:
+            for name in GROUP_VARIANTS:
+                lines.append(f"| group | {m} | {n} | {name} | {cell(0.3, 'group', m, n, 'random', name)} | "
+                             f"{cell(1.0, 'group', m, n, 'random', name)} |")
+    lab = "; ".join(f"M={m}, N={n}: {np.mean(ru[(1.0, 'labelled', m, n, 'random', '-')]):.1f}"
+                    for m, ns in RU_GROUP_N.items() for n in ns)
+    lines += ["", f"Group queries labelled (not skipped) per session, α = 1.0 users, random queries: {lab}. The "
+              "skipped ones inform only the *informative skips* row (a skip under the α-rule says the groups' "
+              "pairs disagree, i.e. wᵀΔr is small)."]
+    dflt = "posterior, informative skips (default)"
+    goals = []
+    for conc in (0.3, 1.0):
+        g10, g25 = (np.mean(ru[(conc, "group", 2, n, "random", dflt)]) for n in (10, 25))
+        p10, p25 = (np.mean(ru[(conc, "pairwise", 1, n, "random", "posterior mean (default)")]) for n in (10, 25))
+        goals.append(f"α = {conc}: group M=2 N=10 {g10:.3f} (goal ≥ 0.90: {'met' if g10 >= 0.9 else 'not met'}), "
+                     f"N=25 {g25:.3f} (goal ≥ 0.95: {'met' if g25 >= 0.95 else 'not met'}); group M=2 vs pairwise "
+                     f"at the same number of labels: N=10 {g10:.3f} vs {p10:.3f}, N=25 {g25:.3f} vs {p25:.3f} "
+                     f"({'group ahead' if g10 > p10 and g25 > p25 else 'group not ahead at both'})")
+    lines += ["", "Goals of issue 13 (default estimator, random queries): " + "; ".join(goals) + "."]
+    if not args.no_active:
+        lines += ["", "**Active vs random queries** (default estimator; cosine to w*, α = 0.3 / α = 1.0):", "",
+                  "| method | M | N | random | active |", "|---|---|---|---|---|"]
+        for n in RU_PAIRWISE_N:
+            lines.append(f"| pairwise | 1 | {n} | {cell(0.3, 'pairwise', 1, n, 'random', 'posterior mean (default)')} / "
+                         f"{cell(1.0, 'pairwise', 1, n, 'random', 'posterior mean (default)')} | "
+                         f"{cell(0.3, 'pairwise', 1, n, 'active', 'posterior mean (default)')} / "
+                         f"{cell(1.0, 'pairwise', 1, n, 'active', 'posterior mean (default)')} |")
+        for n in RU_GROUP_N[2]:
+            lines.append(f"| group | 2 | {n} | {cell(0.3, 'group', 2, n, 'random', dflt)} / "
+                         f"{cell(1.0, 'group', 2, n, 'random', dflt)} | {cell(0.3, 'group', 2, n, 'active', dflt)} / "
+                         f"{cell(1.0, 'group', 2, n, 'active', dflt)} |")
+    return lines
 
 
 def fmt(mean, std):
     return f"{mean:.3f} ± {std:.3f}"
 
 
-def report(res: Results, scenarios, model, args, elapsed, lang_ok) -> str:
+def report(res: Results, scenarios, model, args, elapsed, lang_ok, ru=None) -> str:
     lines = [SECTION, "",
              "**Synthetic sub-reward vectors, not policy rollouts**: trajectories' summed sub-rewards come from "
              "the Pareto-support model in `pbrl/preferences/synthetic.py`; the simulated users are the five "
@@ -191,7 +315,7 @@ def report(res: Results, scenarios, model, args, elapsed, lang_ok) -> str:
              "Table S3 (Sim, GGI) and Table 4 (win rate), ProcTHOR ObjectNav with real users and policy.",
              "",
              f"Command: `.venv/bin/python benchmarks/weight_inference.py --seeds {args.seeds} --particles "
-             f"{args.particles}{' --no-active' if args.no_active else ''}`; machine: 2-core x86_64 VM, no GPU, "
+             f"{args.particles} --users {args.users}{' --no-active' if args.no_active else ''}`; machine: 2-core x86_64 VM, no GPU, "
              f"torch {torch.__version__}, 1 torch thread; total wall time {elapsed:.0f} s.", "",
              "### Paper protocol: random queries, maximum-likelihood estimate", "",
              "| method | M | N | Sim (ours) | GGI (ours) | win rate (sim. judge) | fit ms | paper Sim | paper GGI "
@@ -223,12 +347,13 @@ def report(res: Results, scenarios, model, args, elapsed, lang_ok) -> str:
                          f"| {p[0]} | {p[1]} | {p[2]} |")
     lines += ["", "Paper language rows are ChatGPT (plain / ICL / CoT / ICL+CoT); ours are the offline backend.", "",
               "### Beyond the paper: posterior mean and active queries (Sim / GGI)", "",
-              "| method | M | N | MLE, random | posterior mean, random | MLE, active | posterior mean, active "
-              "| fit ms MLE / posterior |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| method | M | N | MLE, random | posterior mean, random | posterior + informative skips, random "
+              "| MLE, active | posterior mean, active | posterior + informative skips, active | fit ms MLE / posterior |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for method, m, n in rows:
         cells = []
-        for q, est in (("random", "mle"), ("random", "posterior"), ("active", "mle"), ("active", "posterior")):
+        for q, est in (("random", "mle"), ("random", "posterior"), ("random", "posterior_skips"), ("active", "mle"),
+                       ("active", "posterior"), ("active", "posterior_skips")):
             key = (method, m, n, q, est)
             if key in res.pred:
                 s = res.summary(key, scenarios, model)
@@ -247,7 +372,11 @@ def report(res: Results, scenarios, model, args, elapsed, lang_ok) -> str:
         lines += ["", f"Active pairwise sessions run to N = {args.active_pairwise_max} (`--active-pairwise-max`); "
                   "each active round rolls out a pool of 16 candidate trajectories (pairwise) or 6 candidate "
                   "group queries (group) and shows the one with the largest expected information I(y; w) "
-                  "under the current posterior."]
+                  "under the current posterior (group: the default learner's, informative skips). Group "
+                  "\"posterior mean\" drops skipped queries; \"+ informative skips\" (the default now) uses them; "
+                  "pairwise users here never skip."]
+    if ru is not None:
+        lines += random_users_report(ru, args)
     return "\n".join(lines) + "\n"
 
 
@@ -271,6 +400,8 @@ def main(argv=None):
                     help="largest N of the active pairwise sessions (default 100; 500 for the full grid)")
     ap.add_argument("--no-active", action="store_true", help="skip the active-query sessions")
     ap.add_argument("--no-language", action="store_true", help="skip the offline language backend")
+    ap.add_argument("--save-raw", type=Path, default=None, help="write the random-user cosines to this JSON file")
+    ap.add_argument("--users", type=int, default=50, help="random-w* users per Dirichlet α (default 50; 0: skip)")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
     ap.add_argument("--no-write", action="store_true", help="print only, do not update RESULTS.md")
     args = ap.parse_args(argv)
