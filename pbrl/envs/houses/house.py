@@ -145,15 +145,37 @@ class House:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "House":
+        """A house from its JSON dict, every field checked: required fields present, types (numbers
+        finite, ints integral, colours/positions/sizes 3 numbers), sizes positive, ``format_version``
+        one this code reads. Errors are ``ValueError`` naming the field (``rooms[2].x1``)."""
+        if not isinstance(d, dict):
+            raise ValueError(f"house JSON: the house must be an object, got {type(d).__name__}")
         d = dict(d)
-        d.pop("format_version", None)
+        version = d.pop("format_version", HOUSE_FORMAT_VERSION)
+        if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= HOUSE_FORMAT_VERSION:
+            raise ValueError(f"house JSON: format_version {version!r} is not one this pbrl reads "
+                             f"(1..{HOUSE_FORMAT_VERSION})")
         _require(d, cls, "house")
-        d["rooms"] = [_build(Room, r, f"rooms[{i}]") for i, r in enumerate(d["rooms"])]
-        d["walls"] = [_build(Wall, w, f"walls[{i}]") for i, w in enumerate(d["walls"])]
-        d["doors"] = [_build(Door, x, f"doors[{i}]") for i, x in enumerate(d["doors"])]
-        d["objects"] = [_build(ObjectInstance, o, f"objects[{i}]") for i, o in enumerate(d["objects"])]
-        known = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in known})
+        for key, klass in (("rooms", Room), ("walls", Wall), ("doors", Door), ("objects", ObjectInstance)):
+            if not isinstance(d[key], list):
+                raise ValueError(f"house JSON: {key} must be a list, got {type(d[key]).__name__}")
+            d[key] = [_build(klass, r, f"{key}[{i}]") for i, r in enumerate(d[key])]
+        kw = _checked_fields(cls, d, "house", skip=("rooms", "walls", "doors", "objects"))
+        kw.update({k: d[k] for k in ("rooms", "walls", "doors", "objects")})
+        house = cls(**kw)
+        for name in ("width", "depth", "wall_height", "grid_resolution", "agent_radius"):
+            if not getattr(house, name) > 0:
+                raise ValueError(f"house JSON: {name} must be > 0, got {getattr(house, name)}")
+        if house.width * house.depth / house.grid_resolution ** 2 > 1e8:
+            raise ValueError(f"house JSON: a {house.width} x {house.depth} m house at grid_resolution "
+                             f"{house.grid_resolution} m would need over 1e8 grid cells")
+        for i, door in enumerate(house.doors):
+            if door.axis not in ("x", "y"):
+                raise ValueError(f"house JSON: doors[{i}].axis must be 'x' or 'y', got {door.axis!r}")
+        for i, o in enumerate(house.objects):
+            if any(v < 0 for v in o.size):
+                raise ValueError(f"house JSON: objects[{i}].size must be non-negative, got {list(o.size)}")
+        return house
 
     @classmethod
     def from_json(cls, text_or_path: str | Path) -> "House":
@@ -182,6 +204,54 @@ def _require(d: dict, klass, where: str) -> None:
 
 def _build(klass, d: dict, where: str):
     _require(d, klass, where)
-    known = {f.name for f in fields(klass)}
-    kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in known}
-    return klass(**kw)
+    return klass(**_checked_fields(klass, d, where))
+
+
+def _number(v, where: str, integer: bool = False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValueError(f"house JSON: {where} must be a number, got {type(v).__name__} {_short(v)}")
+    if not np.isfinite(v):
+        raise ValueError(f"house JSON: {where} must be finite, got {v}")
+    if integer:
+        if isinstance(v, float) and not v.is_integer():
+            raise ValueError(f"house JSON: {where} must be an integer, got {v}")
+        return int(v)
+    return float(v)
+
+
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _check_value(annotation: str, v, where: str):
+    """``v`` as the dataclass field type ``annotation`` (the annotation string) or ValueError."""
+    a = annotation.replace(" ", "")
+    if a == "int":
+        return _number(v, where, integer=True)
+    if a == "float":
+        return _number(v, where)
+    if a == "str":
+        if not isinstance(v, str):
+            raise ValueError(f"house JSON: {where} must be a string, got {type(v).__name__} {_short(v)}")
+        return v
+    if a.startswith("tuple[float"):
+        n = a.count("float")
+        if not isinstance(v, (list, tuple)) or len(v) != n:
+            raise ValueError(f"house JSON: {where} must be a list of {n} numbers, got {_short(v)}")
+        return tuple(_number(x, f"{where}[{i}]") for i, x in enumerate(v))
+    if a == "list[str]":
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise ValueError(f"house JSON: {where} must be a list of strings, got {_short(v)}")
+        return list(v)
+    if a.startswith("list[dict"):
+        if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
+            raise ValueError(f"house JSON: {where} must be a list of objects, got {_short(v)}")
+        return [dict(x) for x in v]
+    return tuple(v) if isinstance(v, list) else v
+
+
+def _checked_fields(klass, d: dict, where: str, skip=()) -> dict:
+    """The known fields of ``d`` checked against ``klass``'s annotations (unknown keys are ignored)."""
+    return {f.name: _check_value(str(f.type), d[f.name], f"{where}.{f.name}" if where != "house" else f.name)
+            for f in fields(klass) if f.name in d and f.name not in skip}
