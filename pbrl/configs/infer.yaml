@@ -34,6 +34,8 @@ user:
 # --- pairwise / group comparisons from a labels file on a recorded dataset (no policy, no env)
 dataset: null             # an MCAP dataset (pbrl record): the episodes' summed sub-rewards
 labels: null              # a labels file (.json / .jsonl, format pbrl-labels v1: docs/mcap_format.md)
+suggest: 0                # with dataset + labels: also output this many next queries on the dataset's episodes,
+                          # the most informative about w under the current posterior (active queries)
 
 # --- pairwise / group comparisons
 comparisons:

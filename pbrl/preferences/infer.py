@@ -291,6 +291,11 @@ def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
                         "num_queries": len(d), "num_labelled": int(d.num_labelled)}
         meta["labellers"] = per
     meta["labelled"] = int(data.pooled.num_labelled)
+    if int(cfg.suggest) > 0:
+        from pbrl.preferences.dataset_queries import suggest_queries
+
+        meta["suggested_queries"] = suggest_queries(ds, lab, cfg.method, num=int(cfg.suggest), learner=learner,
+                                                    seed=int(cfg.seed))
     return learner.fit(data.pooled)
 
 
@@ -389,6 +394,9 @@ def _check_inputs(cfg) -> "_LabelledData | None":
         raise InferInputError(f"out={out} is a directory; give a .json file path")
     if cfg.method in ("pairwise", "group"):
         _check_comparison_options(cfg)
+        if int(cfg.suggest) < 0 or (int(cfg.suggest) > 0 and not cfg.labels):
+            raise InferInputError(f"suggest={cfg.suggest}: suggestions of next queries need dataset= and labels= "
+                                  "and a count ≥ 0")
         if cfg.dataset or cfg.labels:
             data = _LabelledData(cfg)
             if cfg.scenario:
@@ -438,8 +446,9 @@ def run_infer(cfg: DictConfig) -> dict:
                                                      else "posterior std"},
         "metadata": meta,
     }
-    if "labellers" in meta:
-        payload["labellers"] = meta.pop("labellers")
+    for key in ("labellers", "suggested_queries"):
+        if key in meta:
+            payload[key] = meta.pop(key)
     out = Path(cfg.out)
     write_json_atomically(out, payload)
     payload["written_to"] = str(out)

@@ -254,3 +254,35 @@ def test_a_fleenav_dataset_needs_task_fleenav(tmp_path, capsys):
     saved = _infer(tmp_path, capsys, "method=pairwise", "task=fleenav", f"dataset={path}", f"labels={labels}",
                    "comparisons.num_particles=300")
     assert saved["objectives"] == FLEENAV and len(saved["w"]) == 3
+
+
+def test_suggested_next_queries_are_new_and_most_informative(synthetic, tmp_path, capsys):
+    """suggest=N: the next queries on the dataset's episodes by expected information, none asked before."""
+    from pbrl.preferences.active import pairwise_information
+    from pbrl.preferences.dataset_queries import _posterior_samples, suggest_queries
+
+    asked = [{"first": 0, "second": 1, "label": "first"}, {"first": 2, "second": 3, "label": "second"}]
+    labels = _labels(tmp_path / "l.json", asked)
+    saved = _infer(tmp_path, capsys, "method=pairwise", f"dataset={synthetic}", f"labels={labels}", "suggest=3",
+                   "comparisons.num_particles=300")
+    sugg = saved["suggested_queries"]
+    assert len(sugg) == 3 and all(len(q["first"]) == len(q["second"]) == 1 for q in sugg)
+    pairs = [frozenset((q["first"][0], q["second"][0])) for q in sugg]
+    assert len(set(pairs)) == 3 and not {frozenset((0, 1)), frozenset((2, 3))} & set(pairs)
+    info = [q["information"] for q in sugg]
+    assert info == sorted(info, reverse=True) and info[0] > 0
+    # the best suggestion is the arg-max of the information over every pair not asked yet
+    ds, lab = DatasetEpisodes.read(synthetic), read_labels_file(labels)
+    samples = _posterior_samples(ds, lab, "pairwise", PairwiseLearner(), np.random.default_rng(0))
+    r = [ds.sub_rewards[f"syn.mcap:{i}"] for i in range(6)]
+    scores = {frozenset((i, j)): float(pairwise_information(samples, r[i][None], r[j][None])[0])
+              for i in range(6) for j in range(i + 1, 6) if frozenset((i, j)) not in (frozenset((0, 1)), frozenset((2, 3)))}
+    assert pairs[0] == max(scores, key=scores.get)
+    # group queries: M distinct episodes per side, never a query already in the file
+    grp = read_labels_file(_labels(tmp_path / "g.json", [{"first": [0, 1], "second": [2, 3], "label": "skip"}]))
+    out = suggest_queries(ds, grp, "group", num=2)
+    assert len(out) == 2
+    for q in out:
+        ids = q["first"] + q["second"]
+        assert len(q["first"]) == 2 and len(set(ids)) == 4
+        assert {frozenset(q["first"]), frozenset(q["second"])} != {frozenset((0, 1)), frozenset((2, 3))}
