@@ -67,6 +67,56 @@ def object_visual_tops(house: House) -> np.ndarray:
     return tops
 
 
+def _part_box(kind: str, dims, pos) -> tuple[np.ndarray, np.ndarray]:
+    """Local-frame (centre, half extents) of one ``object_parts`` primitive's bounding box."""
+    if kind == "box":
+        half = np.asarray(dims, np.float64)
+    elif kind == "sphere":
+        half = np.full(3, float(dims))
+    elif kind == "cylinder_z":
+        half = np.array([dims[0], dims[0], dims[1]], np.float64)
+    elif kind == "capsule_x":
+        half = np.array([dims[1] + dims[0], dims[0], dims[0]], np.float64)
+    else:  # capsule_y
+        half = np.array([dims[0], dims[1] + dims[0], dims[0]], np.float64)
+    return np.asarray(pos, np.float64), half
+
+
+def object_visual_parts(house: House, max_parts: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World-frame boxes of the primitives the scene builder draws each object with
+    (``scene_builder.object_parts``, turned by the object's yaw, a multiple of 90 degrees).
+
+    Returns lo, hi float32 [O, P, 3] and valid bool [O, P] (P = the most parts of any object, or
+    ``max_parts``). Objects of categories the procedural builder does not know (AI2-THOR meshes)
+    get one part: their box.
+    """
+    from pbrl.envs.houses.scene_builder import object_parts
+
+    boxes = []
+    for ob in house.objects:
+        if ob.category not in CATEGORIES:
+            boxes.append([(ob.bbox_min, ob.bbox_max)])
+            continue
+        c, s = round(math.cos(ob.yaw)), round(math.sin(ob.yaw))
+        base = np.asarray(ob.position, np.float64)
+        mine = []
+        for kind, dims, pos, _ in object_parts(ob):
+            centre, half = _part_box(kind, dims, pos)
+            world = base + np.array([c * centre[0] - s * centre[1], s * centre[0] + c * centre[1], centre[2]])
+            if s != 0:  # a quarter turn swaps the x and y extents
+                half = half[[1, 0, 2]]
+            mine.append((world - half, world + half))
+        boxes.append(mine)
+    p = max_parts or max((len(b) for b in boxes), default=1)
+    lo = np.zeros((len(boxes), p, 3), np.float32)
+    hi = np.zeros((len(boxes), p, 3), np.float32)
+    valid = np.zeros((len(boxes), p), bool)
+    for j, b in enumerate(boxes):
+        for k, (a, z) in enumerate(b[:p]):
+            lo[j, k], hi[j, k], valid[j, k] = a, z, True
+    return lo, hi, valid
+
+
 def camera_frame(heading: torch.Tensor, horizon_deg: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Forward, left and up unit vectors [..., 3] of the camera for yaw ``heading`` (rad) and pitch
     ``horizon_deg`` (degrees, positive = looking down)."""
@@ -79,47 +129,43 @@ def camera_frame(heading: torch.Tensor, horizon_deg: torch.Tensor) -> tuple[torc
     return fwd, left, up
 
 
-def _face_patches(lo: torch.Tensor, hi: torch.Tensor, cam: torch.Tensor, k: int):
-    """Patch corners of the camera-facing box faces of M boxes.
+def _face_grids(lo: torch.Tensor, hi: torch.Tensor, cam: torch.Tensor, k: int):
+    """Patch-corner grids of the camera-facing box faces of M boxes.
 
-    Returns corners [M, 3, k, k, 4, 3] (face a is perpendicular to axis a; the z face is the top
-    only; corners in counter-clockwise order in the face's (b, c) axes), the normal distance
-    |n . (C - face)| [M, 3] and a face mask [M, 3].
+    Returns the grid points [M, 3, k+1, k+1, 3] (face a is perpendicular to axis a; the z face is
+    the top only) and a face mask [M, 3].
     """
     m = lo.shape[0]
-    dev, dt = lo.device, lo.dtype
-    g = torch.arange(k + 1, device=dev, dtype=dt) / k
+    g = torch.arange(k + 1, device=lo.device, dtype=lo.dtype) / k
     ext = hi - lo
-    out, dists, masks = [], [], []
+    grids, masks = [], []
     for a in range(3):
         b, c = (a + 1) % 3, (a + 2) % 3
         if a == 2:
-            face = hi[:, 2]
-            mask = cam[:, 2] > hi[:, 2]
+            face, mask = hi[:, 2], cam[:, 2] > hi[:, 2]
         else:
             below, above = cam[:, a] < lo[:, a], cam[:, a] > hi[:, a]
-            face = torch.where(below, lo[:, a], hi[:, a])
-            mask = below | above
-        grid = torch.empty(m, k + 1, k + 1, 3, device=dev, dtype=dt)
+            face, mask = torch.where(below, lo[:, a], hi[:, a]), below | above
+        grid = torch.empty(m, k + 1, k + 1, 3, device=lo.device, dtype=lo.dtype)
         grid[..., a] = face[:, None, None]
         grid[..., b] = lo[:, b, None, None] + g[None, :, None] * ext[:, b, None, None]
         grid[..., c] = lo[:, c, None, None] + g[None, None, :] * ext[:, c, None, None]
-        corners = torch.stack([grid[:, :-1, :-1], grid[:, 1:, :-1], grid[:, 1:, 1:], grid[:, :-1, 1:]], -2)
-        out.append(corners)
-        dists.append((cam[:, a] - face).abs())
+        grids.append(grid)
         masks.append(mask)
-    return torch.stack(out, 1), torch.stack(dists, 1), torch.stack(masks, 1)
+    return torch.stack(grids, 1), torch.stack(masks, 1)
 
 
-def _in_box_2d(xy: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> torch.Tensor:
-    return (xy[..., 0] >= lo[..., 0]) & (xy[..., 0] <= hi[..., 0]) & (xy[..., 1] >= lo[..., 1]) & (xy[..., 1] <= hi[..., 1])
+def _corners(t: torch.Tensor) -> torch.Tensor:
+    """[..., k+1, k+1] grid values -> [..., k, k, 4] values at each patch's corners (in order)."""
+    return torch.stack([t[..., :-1, :-1], t[..., 1:, :-1], t[..., 1:, 1:], t[..., :-1, 1:]], -1)
 
 
 def _occluded(ht: HouseTensors, env: torch.Tensor, cam: torch.Tensor, pts: torch.Tensor,
               ign_lo: torch.Tensor, ign_hi: torch.Tensor) -> torch.Tensor:
     """bool [R]: the ray cam [R, 3] -> pts [R, 3] of env ``env`` [R] passes below an obstacle top.
 
-    Cells whose square overlaps one of the 2-D boxes ``ign_lo/ign_hi`` [R, B, 2] never block.
+    The ray is sampled every half cell along its 2-D length (the end point excluded); cells whose
+    square overlaps one of the 2-D boxes ``ign_lo/ign_hi`` [R, B, 2] never block.
     """
     r = pts.shape[0]
     if r == 0:
@@ -131,21 +177,19 @@ def _occluded(ht: HouseTensors, env: torch.Tensor, cam: torch.Tensor, pts: torch
     s_max = max(int(math.ceil(float(length.max()) / step)), 1)
     s = torch.arange(1, s_max + 1, device=pts.device, dtype=pts.dtype) * step  # [S]
     t = s[None] / length.clamp(min=1e-6)[:, None]  # [R, S]
-    along = t < 1.0
-    xy = cam[:, None, :2] + t[..., None] * delta[:, None, :2]
+    col = torch.floor((cam[:, None, 0] + t * delta[:, None, 0]) / res).long()
+    row = torch.floor((cam[:, None, 1] + t * delta[:, None, 1]) / res).long()
     z = cam[:, None, 2] + t * delta[:, None, 2]
-    row = torch.floor(xy[..., 1] / res).long()
-    col = torch.floor(xy[..., 0] / res).long()
     h, w = ht.heights.shape[1:]
-    inside = (row >= 0) & (col >= 0) & (row < h) & (col < w)
-    e = env[:, None].expand_as(row)
-    hgt = ht.heights[e, row.clamp(0, h - 1), col.clamp(0, w - 1)]
-    blocked = along & inside & (hgt > z)
-    # cells overlapping an ignored footprint: the cell square [c*res, (c+1)*res) meets the box
-    cell_lo = torch.stack([col * res, row * res], -1).to(pts.dtype)  # [R, S, 2]
-    cell_hi = cell_lo + res
-    ign = ((cell_hi[:, :, None] > ign_lo[:, None]) & (cell_lo[:, :, None] < ign_hi[:, None])).all(-1).any(-1)
-    return (blocked & ~ign).any(-1)
+    ok = (t < 1.0) & (row >= 0) & (col >= 0) & (row < h) & (col < w)
+    # cells overlapping an ignored box: col in [floor(lo.x / res), ceil(hi.x / res) - 1], same for rows
+    c0, c1 = torch.floor(ign_lo[..., 0] / res).long(), torch.ceil(ign_hi[..., 0] / res).long() - 1  # [R, B]
+    r0, r1 = torch.floor(ign_lo[..., 1] / res).long(), torch.ceil(ign_hi[..., 1] / res).long() - 1
+    for k in range(ign_lo.shape[1]):
+        ok &= ~((col >= c0[:, k, None]) & (col <= c1[:, k, None]) & (row >= r0[:, k, None]) & (row <= r1[:, k, None]))
+    flat = (env[:, None] * h + row.clamp(0, h - 1)) * w + col.clamp(0, w - 1)
+    hgt = ht.heights.reshape(-1)[flat]
+    return (ok & (hgt > z)).any(-1)
 
 
 def geometric_visibility(ht: HouseTensors, pos: torch.Tensor, heading: torch.Tensor, horizon: torch.Tensor, *,
@@ -167,12 +211,17 @@ def geometric_visibility(ht: HouseTensors, pos: torch.Tensor, heading: torch.Ten
 def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.Tensor, horizon: torch.Tensor, *,
                            camera_height: float, fov_degrees: float, visibility_distance: float,
                            candidates: torch.Tensor | None = None, visual_top: torch.Tensor | None = None,
-                           patches: int = 8, occlusion_patches: int = 4, ignore_receptacle: bool = False) -> torch.Tensor:
-    """float [N, O]: the fraction of the camera image that each object's unoccluded box covers; 0 for
-    pairs beyond ``visibility_distance``, invalid slots and non-``candidates``.
+                           parts: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+                           patches: int = 4, occlusion_patches: int = 2, ignore_receptacle: bool = False) -> torch.Tensor:
+    """float [N, O]: the fraction of the camera image that each object's unoccluded shape covers; 0
+    for pairs beyond ``visibility_distance``, invalid slots and non-``candidates``.
 
-    ``visual_top`` [N, O] (default: ``ht.obj_visual_top`` when the house tensors carry it, else the box
-    tops) replaces the box top by the top of the drawn shape (:func:`object_visual_tops`).
+    The shape is, by preference: ``parts`` = (lo [N, O, P, 3], hi [N, O, P, 3], valid bool [N, O, P]),
+    the boxes of the primitives the object is drawn with (:func:`object_visual_parts`; default
+    ``ht.obj_part_lo/obj_part_hi/obj_part_valid`` when the house tensors carry them); else its box
+    with the top lowered to ``visual_top`` [N, O] (:func:`object_visual_tops`; default
+    ``ht.obj_visual_top``); else its box. Parts of one object add up (their mutual occlusion is not
+    modelled).
 
     ``patches`` x ``patches`` area patches per box face; occlusion is tested once per block of them
     (``occlusion_patches`` x ``occlusion_patches`` blocks per face), at the block's in-view centroid.
@@ -190,35 +239,57 @@ def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.T
     if pairs.shape[0] == 0:
         return out
     env, obj = pairs[:, 0], pairs[:, 1]
-    m = env.shape[0]
-    lo, hi = ht.obj_lo[env, obj], ht.obj_hi[env, obj]  # [M, 3]
-    if visual_top is None:
-        visual_top = getattr(ht, "obj_visual_top", None)
-    if visual_top is not None:
-        hi = torch.cat([hi[:, :2], torch.maximum(visual_top.to(hi.dtype)[env, obj], lo[:, 2])[:, None]], -1)
-    cam = torch.cat([pos[env], torch.full_like(pos[env, :1], camera_height)], -1)  # [M, 3]
-    fwd, left, up = camera_frame(heading.to(lo.dtype)[env], horizon.to(lo.dtype)[env])  # [M, 3]
+    m_pairs = env.shape[0]
+    olo, ohi = ht.obj_lo[env, obj], ht.obj_hi[env, obj]  # [M, 3]: the footprint never occludes its own object
+    if parts is None and getattr(ht, "obj_part_valid", None) is not None:
+        parts = (ht.obj_part_lo, ht.obj_part_hi, ht.obj_part_valid)
+    if parts is not None:  # one row per (pair, part)
+        plo, phi, pval = parts
+        box_pair, part = pval[env, obj].nonzero().unbind(1)
+        lo, hi = plo[env[box_pair], obj[box_pair], part].to(olo.dtype), phi[env[box_pair], obj[box_pair], part].to(olo.dtype)
+    else:
+        box_pair = torch.arange(m_pairs, device=dev)
+        lo, hi = olo, ohi
+        if visual_top is None:
+            visual_top = getattr(ht, "obj_visual_top", None)
+        if visual_top is not None:
+            hi = torch.cat([hi[:, :2], torch.maximum(visual_top.to(hi.dtype)[env, obj], lo[:, 2])[:, None]], -1)
+    benv = env[box_pair]
+    cam = torch.cat([pos[benv], torch.full_like(pos[benv, :1], camera_height)], -1)  # [M, 3]
+    rot = torch.stack(camera_frame(heading.to(lo.dtype)[benv], horizon.to(lo.dtype)[benv]), 1)  # [M, 3 (f, l, u), 3]
     tan = math.tan(math.radians(fov_degrees) / 2)
     kf, kc = int(patches), int(occlusion_patches)
 
+    # --- cull boxes wholly outside one side of the frustum (most pairs within the distance are)
+    sel = torch.tensor([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)], device=dev, dtype=torch.bool)
+    box_c = torch.where(sel[None], hi[:, None], lo[:, None]) - cam[:, None]  # [M, 8, 3]
+    bc = box_c @ rot.transpose(1, 2)  # camera coords (x forward, y left, z up)
+    x = bc[..., 0]
+    keep = ~((x <= NEAR).all(-1) | (bc[..., 1] > tan * x).all(-1) | (bc[..., 1] < -tan * x).all(-1)
+             | (bc[..., 2] > tan * x).all(-1) | (bc[..., 2] < -tan * x).all(-1))
+    if not keep.all():
+        box_pair, benv, lo, hi, cam, rot = box_pair[keep], benv[keep], lo[keep], hi[keep], cam[keep], rot[keep]
+    m = box_pair.shape[0]
+    if m == 0:
+        return out
+
     # --- image area of each camera-facing patch inside the image square
-    corners, _, fmask = _face_patches(lo, hi, cam, kf)  # [M, 3, kf, kf, 4, 3]
-    d = corners - cam[:, None, None, None, None]
-    view = lambda v: v[:, None, None, None, None]  # noqa: E731
-    xc = (d * view(fwd)).sum(-1)  # depth [M, 3, kf, kf, 4]
-    front = (xc > NEAR).all(-1) & fmask[:, :, None, None]
-    xs = xc.clamp(min=NEAR)
-    iu, iv = (d * view(left)).sum(-1) / xs, (d * view(up)).sum(-1) / xs
+    grid, fmask = _face_grids(lo, hi, cam, kf)  # [M, 3, kf+1, kf+1, 3]
+    pc = ((grid - cam[:, None, None, None]).reshape(m, -1, 3) @ rot.transpose(1, 2)).reshape(grid.shape)
+    xg = pc[..., 0]
+    xs = xg.clamp(min=NEAR)
+    iu, iv = _corners(pc[..., 1] / xs), _corners(pc[..., 2] / xs)  # image-plane coords [M, 3, kf, kf, 4]
+    front = (_corners(xg) > NEAR).all(-1) & fmask[:, :, None, None]
     quad = 0.5 * (iu * iv.roll(-1, -1) - iu.roll(-1, -1) * iv).sum(-1).abs()  # projected area (shoelace)
     u0, u1 = iu.amin(-1), iu.amax(-1)
     v0, v1 = iv.amin(-1), iv.amax(-1)
     clipped = (u1.clamp(max=tan) - u0.clamp(min=-tan)).clamp(min=0) * (v1.clamp(max=tan) - v0.clamp(min=-tan)).clamp(min=0)
     frac = clipped / ((u1 - u0) * (v1 - v0)).clamp(min=1e-12)
     area = torch.where(front, quad * frac.clamp(max=1.0), torch.zeros_like(quad))  # [M, 3, kf, kf]
+    centre = (grid[:, :, :-1, :-1] + grid[:, :, 1:, 1:]) / 2  # [M, 3, kf, kf, 3]
 
     # --- occlusion, once per block of patches with a share of the image, at its in-view centroid
     r = kf // kc
-    centre = corners.mean(-2)  # [M, 3, kf, kf, 3]
     blk_area = area.reshape(m, 3, kc, r, kc, r)
     blk_w = blk_area.sum((3, 5))  # [M, 3, kc, kc]
     blk_c = (centre.reshape(m, 3, kc, r, kc, r, 3) * blk_area[..., None]).sum((3, 5)) / blk_w.clamp(min=1e-12)[..., None]
@@ -227,16 +298,18 @@ def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.T
     live = (blk_w > 0).nonzero()
     if live.shape[0]:
         m_idx, p_idx = live[:, 0], live[:, 1]
-        ign_lo, ign_hi = [lo[m_idx, None, :2]], [hi[m_idx, None, :2]]
+        pr = box_pair[m_idx]
+        ign_lo, ign_hi = [olo[pr, None, :2]], [ohi[pr, None, :2]]
         if ignore_receptacle:
-            pe, par = env[m_idx], ht.obj_parent[env, obj][m_idx]
+            pe, par = env[pr], ht.obj_parent[env[pr], obj[pr]]
             has, pp = par >= 0, par.clamp(min=0)
-            plo, phi = ht.obj_lo[pe, pp, :2], ht.obj_hi[pe, pp, :2]
-            plo = torch.where(has[:, None], plo, torch.full_like(plo, float("inf")))  # no receptacle: an empty box
-            phi = torch.where(has[:, None], phi, torch.full_like(phi, float("-inf")))
-            ign_lo.append(plo[:, None]); ign_hi.append(phi[:, None])
-        occ = _occluded(ht, env[m_idx], cam[m_idx], blk_c[m_idx, p_idx], torch.cat(ign_lo, 1), torch.cat(ign_hi, 1))
+            rlo, rhi = ht.obj_lo[pe, pp, :2], ht.obj_hi[pe, pp, :2]
+            rlo = torch.where(has[:, None], rlo, torch.full_like(rlo, float("inf")))  # no receptacle: an empty box
+            rhi = torch.where(has[:, None], rhi, torch.full_like(rhi, float("-inf")))
+            ign_lo.append(rlo[:, None]); ign_hi.append(rhi[:, None])
+        occ = _occluded(ht, benv[m_idx], cam[m_idx], blk_c[m_idx, p_idx], torch.cat(ign_lo, 1), torch.cat(ign_hi, 1))
         blk_w = blk_w.clone()
         blk_w[m_idx[occ], p_idx[occ]] = 0.0
-    out[env, obj] = blk_w.sum(-1) / (2 * tan) ** 2
+    total = torch.zeros(m_pairs, dtype=blk_w.dtype, device=dev).index_add_(0, box_pair, blk_w.sum(-1))
+    out[env, obj] = total / (2 * tan) ** 2
     return out
