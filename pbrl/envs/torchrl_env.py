@@ -28,6 +28,34 @@ METRIC_KEYS = {
 }
 
 
+def set_navigation_specs(env: EnvBase, *, obs_mode: str, resolution: int, state_dim: int, num_goals: int | None,
+                         num_objectives: int, metric_keys) -> None:
+    """The specs of a navigation env (both backends): observations, action, reward, done (batch [N])."""
+    n, r, dev = env.batch_size[0], resolution, env.device
+    obs: dict[str, Any] = {}
+    if "rgb" in obs_mode:
+        obs["rgb"] = Bounded(0, 255, shape=(n, r, r, 3), dtype=torch.uint8, device=dev)
+    if "rgbd" in obs_mode:
+        obs["depth"] = Unbounded(shape=(n, r, r, 1), dtype=torch.float32, device=dev)
+    if "state" in obs_mode:
+        obs["state"] = Unbounded(shape=(n, state_dim), dtype=torch.float32, device=dev)
+    if num_goals is not None:
+        obs["goal"] = Categorical(num_goals, shape=(n,), dtype=torch.int64, device=dev)
+    obs["pose"] = Unbounded(shape=(n, 4), dtype=torch.float32, device=dev)
+    obs["sub_rewards"] = Unbounded(shape=(n, num_objectives), dtype=torch.float32, device=dev)
+    obs["task_reward"] = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
+    for m in metric_keys:
+        obs[m] = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
+    env.observation_spec = Composite(obs, shape=(n,), device=dev)
+    env.action_spec = Categorical(6, shape=(n,), dtype=torch.int64, device=dev)
+    env.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
+    env.done_spec = Composite(
+        done=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
+        terminated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
+        truncated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
+        shape=(n,), device=dev)
+
+
 class NavigationTorchRLEnv(EnvBase):
     """Wraps a (batched) :class:`HouseNavigationEnv`; partial resets through ``_reset``."""
 
@@ -39,29 +67,9 @@ class NavigationTorchRLEnv(EnvBase):
         super().__init__(batch_size=torch.Size([n]), device=device or env.device)
         self.metric_keys = METRIC_KEYS[env.spec.id if env.spec is not None else _task_id(env)]
         self.objectives = tuple(env.OBJECTIVES)
-        k, r = len(self.objectives), env.resolution
-        obs: dict[str, Any] = {}
-        if "rgb" in env.pbrl_obs_mode:
-            obs["rgb"] = Bounded(0, 255, shape=(n, r, r, 3), dtype=torch.uint8, device=self.device)
-        if "rgbd" in env.pbrl_obs_mode:
-            obs["depth"] = Unbounded(shape=(n, r, r, 1), dtype=torch.float32, device=self.device)
-        if "state" in env.pbrl_obs_mode:
-            obs["state"] = Unbounded(shape=(n, env.state_dim()), dtype=torch.float32, device=self.device)
-        if "goal" in env.single_observation_space.spaces:
-            obs["goal"] = Categorical(len(env.target_categories), shape=(n,), dtype=torch.int64, device=self.device)
-        obs["pose"] = Unbounded(shape=(n, 4), dtype=torch.float32, device=self.device)
-        obs["sub_rewards"] = Unbounded(shape=(n, k), dtype=torch.float32, device=self.device)
-        obs["task_reward"] = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
-        for m in self.metric_keys:
-            obs[m] = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
-        self.observation_spec = Composite(obs, shape=(n,), device=self.device)
-        self.action_spec = Categorical(6, shape=(n,), dtype=torch.int64, device=self.device)
-        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
-        self.done_spec = Composite(
-            done=Categorical(2, shape=(n, 1), dtype=torch.bool, device=self.device),
-            terminated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=self.device),
-            truncated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=self.device),
-            shape=(n,), device=self.device)
+        num_goals = len(env.target_categories) if "goal" in env.single_observation_space.spaces else None
+        set_navigation_specs(self, obs_mode=env.pbrl_obs_mode, resolution=env.resolution, state_dim=env.state_dim(),
+                             num_goals=num_goals, num_objectives=len(self.objectives), metric_keys=self.metric_keys)
 
     def _observation_td(self, obs: dict, info: dict) -> dict:
         n = self.env.num_envs
@@ -129,14 +137,16 @@ def _task_id(env) -> str:
 
 ENV_KEYS = {"task", "num_envs", "obs_mode", "resolution", "max_steps", "house", "objectives", "reward_weights",
             "sim_backend", "mirror_probability", "randomize_materials", "visibility_distance",
-            "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance", "seed", "env_id", "ai2thor_dataset"}
+            "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance", "seed", "env_id", "ai2thor_dataset", "backend"}
+BACKENDS = ("sapien", "grid")
 
 
 def make_env(cfg) -> EnvBase:
     """Build the TorchRL env from a config (dict or OmegaConf)::
 
         task: objectnav | fleenav      num_envs: 1       obs_mode: rgb     resolution: 64
-        house: {preset, split, source, change_every, seeds}
+        backend: sapien | grid         (grid: render-free, obs_mode state, many envs per process)
+        house: {preset, split, source, change_every, seeds, pool}
         reward_weights: {mode: dirichlet | fixed | list | none, weights: ..., seed: ...}
 
     Unknown keys are an error naming them.
@@ -156,9 +166,17 @@ def make_env(cfg) -> EnvBase:
     if task not in TASK_IDS:
         raise ValueError(f"unknown task {task!r}; known tasks: {sorted([*TASK_IDS, 'mo_gym'])}")
     house = dict(c.get("house") or {})
-    bad = set(house) - {"preset", "split", "source", "change_every", "seeds"}
+    bad = set(house) - {"preset", "split", "source", "change_every", "seeds", "pool"}
     if bad:
         raise ValueError(f"unknown house config key(s) {sorted(bad)}")
+    backend = c.get("backend") or "sapien"
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown env backend {backend!r}; choose one of {BACKENDS}")
+    if backend == "grid":
+        base = _make_grid_env(task, c, house)
+        return _with_reward_weights(base, c, len(base.objectives))
+    if house.get("pool") is not None:
+        raise ValueError("house.pool is a grid-backend option (env.backend=grid); the SAPIEN env draws from the whole split")
     kwargs = dict(num_envs=int(c.get("num_envs", 1)), obs_mode=c.get("obs_mode", "rgb"),
                   resolution=int(c.get("resolution", 64)), max_steps=int(c.get("max_steps", 500)),
                   house_preset=house.get("preset", "procthor"), house_split=house.get("split", "train"),
@@ -172,15 +190,43 @@ def make_env(cfg) -> EnvBase:
     env: EnvBase = NavigationTorchRLEnv(base)
     if c.get("seed") is not None:
         env.set_seed(int(c["seed"]))
+    return _with_reward_weights(env, c, len(base.OBJECTIVES))
+
+
+def _with_reward_weights(env: EnvBase, c: dict, k: int) -> EnvBase:
     rw = dict(c.get("reward_weights") or {"mode": "dirichlet"})
-    if rw.get("mode", "dirichlet") != "none":
-        from torchrl.envs import TransformedEnv
+    if rw.get("mode", "dirichlet") == "none":
+        return env
+    from torchrl.envs import TransformedEnv
 
-        from pbrl.envs.reward_weights import RewardWeightTransform
+    from pbrl.envs.reward_weights import RewardWeightTransform
 
-        env = TransformedEnv(env, RewardWeightTransform(mode=rw.get("mode", "dirichlet"), weights=rw.get("weights"),
-                                                        seed=rw.get("seed"), num_objectives=len(base.OBJECTIVES)))
-    return env
+    return TransformedEnv(env, RewardWeightTransform(mode=rw.get("mode", "dirichlet"), weights=rw.get("weights"),
+                                                     seed=rw.get("seed"), num_objectives=k))
+
+
+def _make_grid_env(task: str, c: dict, house: dict) -> EnvBase:
+    from pbrl.envs.grid_env import GridNavigationEnv
+
+    obs_mode = c.get("obs_mode", "state")
+    if obs_mode != "state":
+        raise ValueError(f"env.backend=grid renders nothing: it needs obs_mode=state, got {obs_mode!r} "
+                         "(use env.backend=sapien for camera observations)")
+    if house.get("source", "procedural") != "procedural":
+        raise ValueError("env.backend=grid builds procedural houses only (house.source=procedural)")
+    kw = dict(num_envs=int(c.get("num_envs", 1)), house_preset=house.get("preset", "procthor"),
+              house_split=house.get("split", "train"), house_seeds=house.get("seeds"),
+              house_change_every=int(house.get("change_every", 10)), house_pool=house.get("pool"),
+              max_steps=int(c.get("max_steps", 500)), objectives=c.get("objectives"),
+              seed=None if c.get("seed") is None else int(c["seed"]))
+    for k in ("mirror_probability", "visibility_distance", "visible_pixel_fraction", "success_distance"):
+        if c.get(k) is not None:
+            kw[k] = c[k]
+    if task == "objectnav" and c.get("goal_categories") is not None:
+        kw["goal_categories"] = list(c["goal_categories"])
+    if task == "fleenav" and c.get("weighted_distance") is not None:
+        kw["weighted_distance"] = bool(c["weighted_distance"])
+    return GridNavigationEnv(task, **kw)
 
 
 def _make_mo_gym_env(c: dict) -> EnvBase:

@@ -70,6 +70,7 @@ class NavigationRules:
         self.elapsed = z(n, dtype=torch.long)
         self.path_length, self.collisions = z(n), z(n, dtype=torch.long)
         self.visited = z(n, 1, 1, dtype=torch.bool)
+        self.target_cells = torch.full((n, 1, 1), -1, dtype=torch.long, device=d)  # target slot per 0.25 m cell
         self.visited_extent = z(n, 2, dtype=torch.long)
         self.seen = z(n, 1, dtype=torch.bool)
         self.visible = z(n, 1, dtype=torch.bool)
@@ -92,8 +93,13 @@ class NavigationRules:
         self._pad_task_rasters(h, w)
         res = self.obj_cfg.house_explore_cell
         vh, vw = int(math.ceil(house.depth / res)), int(math.ceil(house.width / res))
-        self.visited = pad_to(self.visited, (n, max(vh, self.visited.shape[1]), max(vw, self.visited.shape[2])), False)
+        shape = (n, max(vh, self.visited.shape[1]), max(vw, self.visited.shape[2]))
+        self.visited = pad_to(self.visited, shape, False)
         self.visited_extent[i] = torch.tensor([vh, vw], device=self.device)
+        self.target_cells = pad_to(self.target_cells, shape, -1)
+        self.target_cells[i] = -1
+        self.target_cells[i, :vh, :vw] = torch.as_tensor(_target_raster(house, self.target_categories, res, vh, vw),
+                                                         device=self.device)
         o = self.ht.obj_valid.shape[1]
         self.seen, self.visible = pad_to(self.seen, (n, o), False), pad_to(self.visible, (n, o), False)
         self.n_total_targets[i] = int((self.ht.is_target[i]).sum())
@@ -233,28 +239,35 @@ class NavigationRules:
         ext = self.visited_extent[:, None, :]
         inside = (r >= 0) & (c >= 0) & (r < ext[..., 0]) & (c < ext[..., 1])
         env = torch.arange(self.num_envs, device=self.device)[:, None].expand_as(r)
-        vis = self.visited[env, r.clamp(0, self.visited.shape[1] - 1), c.clamp(0, self.visited.shape[2] - 1)]
-        vis = (vis & inside).float()
-        unseen, seen = self._target_patches(pts)
+        r, c = r.clamp(0, self.visited.shape[1] - 1), c.clamp(0, self.visited.shape[2] - 1)
+        vis = (self.visited[env, r, c] & inside).float()
+        slot = torch.where(inside, self.target_cells[env, r, c], -1)
+        seen_slot = self.seen.gather(1, slot.clamp(min=0))
+        unseen, seen = ((slot >= 0) & ~seen_slot).float(), ((slot >= 0) & seen_slot).float()
         base = torch.stack([self.pos[:, 0] / 10, self.pos[:, 1] / 10, torch.cos(h), torch.sin(h), self.horizon / 60,
                             self.elapsed.float() / self.max_episode_steps], -1)
         return torch.cat([base, self._state_task_part(), reach, vis, unseen, seen], -1)
-
-    def _target_patches(self, pts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Patch cells covered by the footprint of a target instance not yet seen / already seen."""
-        lo, hi = self.ht.obj_lo[:, None, :, :2], self.ht.obj_hi[:, None, :, :2]
-        half = self.obj_cfg.safety_cell / 2  # a cell counts when the box overlaps it
-        p = pts[:, :, None, :]
-        inside = ((p >= lo - half) & (p <= hi + half)).all(-1)  # [N, P, O]
-        target = self.ht.is_target[:, None, :]
-        seen = self.seen[:, None, :]
-        return (inside & target & ~seen).any(-1).float(), (inside & target & seen).any(-1).float()
 
     def _state_task_part(self) -> torch.Tensor:
         return torch.zeros(self.num_envs, 0, device=self.device)
 
     def state_dim(self) -> int:
         return 6 + self.STATE_TASK_DIM + 4 * self.obj_cfg.safety_window ** 2
+
+
+def _target_raster(house: House, target_categories, res: float, h: int, w: int) -> np.ndarray:
+    """long [h, w]: the object slot of a target instance whose footprint overlaps each ``res`` cell
+    (-1: none; where two overlap, the later one). Built once per house, read every step."""
+    out = -np.ones((h, w), np.int64)
+    cats = set(target_categories)
+    for k, ob in enumerate(house.objects):
+        if ob.category not in cats:
+            continue
+        lo, hi = ob.bbox_min, ob.bbox_max
+        r0, r1 = max(int(np.floor(lo[1] / res)), 0), min(int(np.floor(hi[1] / res)) + 1, h)
+        c0, c1 = max(int(np.floor(lo[0] / res)), 0), min(int(np.floor(hi[0] / res)) + 1, w)
+        out[r0:r1, c0:c1] = k
+    return out
 
 
 def _egocentric_grid(window: int, cell: float, device) -> torch.Tensor:

@@ -1,0 +1,193 @@
+"""The render-free grid backend: N navigation envs in one process, as one TorchRL ``EnvBase``.
+
+Same task rules as the SAPIEN env (``pbrl.envs.tasks.rules`` and the task's ``*Rules`` class), same
+specs and TensorDict keys, ``obs_mode: state`` only. Nothing is rendered: an object is visible when
+the geometric test of ``visibility.py`` (camera frustum, visibility distance, occlusion by walls and
+furniture on the height map) says so. Every env lives in its own house and changes it on its own
+schedule (every ``house_change_every`` of its episodes), so the batch never waits for a scene
+rebuild. All per-step work is batched torch over the N envs; a reset loops over the envs that
+reset (house draw, goal and start sampling), never over all envs per step.
+
+Select it with ``env.backend=grid`` (``pbrl train experiment=cpu_quick`` does).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.envs import EnvBase
+
+from pbrl.envs.houses.generator import generate_house
+from pbrl.envs.houses.house import House
+from pbrl.envs.houses.presets import get_preset
+from pbrl.envs.tasks.fleenav import FleeNavRules
+from pbrl.envs.tasks.objectnav import ObjectNavRules
+from pbrl.envs.tasks.rules import NavigationRules, parse_actions
+from pbrl.envs.tasks.visibility import geometric_visibility
+
+RULES = {"objectnav": ObjectNavRules, "fleenav": FleeNavRules}
+METRIC_KEYS = {
+    "objectnav": ("success", "spl", "distance_to_goal", "episode_length", "collisions"),
+    "fleenav": ("success", "plopl", "distance_to_furthest", "episode_length", "collisions"),
+}
+
+
+class HouseCache:
+    """Generated houses by seed, least recently used dropped first (a house and its grid cost ~50 ms)."""
+
+    def __init__(self, preset, max_items: int = 512):
+        self.preset, self.max_items = preset, max_items
+        self._houses: OrderedDict[int, House] = OrderedDict()
+
+    def get(self, seed: int) -> House:
+        if seed in self._houses:
+            self._houses.move_to_end(seed)
+            return self._houses[seed]
+        house = generate_house(seed, self.preset)
+        house.grid  # noqa: B018  build the navigation grid once, here
+        self._houses[seed] = house
+        if len(self._houses) > self.max_items:
+            self._houses.popitem(last=False)
+        return house
+
+
+class GridNavigationEnv(EnvBase):
+    """ObjectNav / FleeNav over ``num_envs`` envs without a simulator (see the module docstring).
+
+    ``house_pool``: draw training houses from the first ``house_pool`` seeds of the split (a finite
+    house set, as ProcTHOR-10k is; they are generated once and cached), or from the whole split.
+    """
+
+    batch_locked = True
+
+    def __init__(self, task: str = "objectnav", num_envs: int = 1, *, house_preset: str = "procthor",
+                 house_split: str = "train", house_seeds: list[int] | None = None, houses: list | None = None,
+                 house_change_every: int = 10, house_pool: int | None = None, visible_pixel_fraction: float = 0.001,
+                 device="cpu", seed: int | None = None, **rule_kwargs):
+        if task not in RULES:
+            raise ValueError(f"the grid backend runs tasks {sorted(RULES)}, not {task!r}")
+        super().__init__(batch_size=torch.Size([int(num_envs)]), device=device)
+        self.task = task
+        self.preset = get_preset(house_preset)
+        split = list(self.preset.seeds(house_split))
+        self.house_split = house_split
+        if house_seeds is not None:
+            split = [int(s) for s in house_seeds]
+        elif house_pool is not None:
+            if int(house_pool) < 1:
+                raise ValueError(f"house.pool must be >= 1, got {house_pool}")
+            split = split[: int(house_pool)]
+        self._seeds = split
+        self._explicit = [h if isinstance(h, House) else House.from_json(h) for h in (houses or [])]
+        self.house_change_every = max(int(house_change_every), 1)
+        self.visible_pixel_fraction = visible_pixel_fraction
+        self._houses = HouseCache(self.preset, max_items=max(512, 2 * int(num_envs)))
+        n = int(num_envs)
+        self.rules: NavigationRules = RULES[task](n, self.device, target_categories=self.preset.target_categories,
+                                                  grid_resolution=self.preset.grid_resolution, **rule_kwargs)
+        self.rules.field_cache.max_items = max(self.rules.field_cache.max_items, 8 * n)
+        self.objectives = tuple(self.rules.OBJECTIVES)
+        self.metric_keys = METRIC_KEYS[task]
+        self.target_categories = list(self.preset.target_categories)
+        self.max_episode_steps = self.rules.max_episode_steps
+        self._episodes_in_house = np.zeros(n, np.int64)
+        self._house_of = [None] * n
+        self._seed_rngs(0 if seed is None else int(seed))
+        from pbrl.envs.torchrl_env import set_navigation_specs
+
+        set_navigation_specs(self, obs_mode="state", resolution=0, state_dim=self.rules.state_dim(),
+                             num_goals=len(self.target_categories) if task == "objectnav" else None,
+                             num_objectives=len(self.objectives), metric_keys=self.metric_keys)
+
+    # ------------------------------------------------------------------ seeding and houses
+    def _seed_rngs(self, seed: int) -> None:
+        """One numpy stream per env, from (seed, env index): a batch of N is N reproducible envs."""
+        n = self.batch_size[0]
+        self._rngs = [np.random.RandomState(np.random.SeedSequence([seed, i]).generate_state(1)[0]) for i in range(n)]
+        self._episodes_in_house[:] = 0
+        self._house_of = [None] * n
+        self.rules.category_counts.clear()
+
+    def _set_seed(self, seed: int | None):
+        self._seed_rngs(0 if seed is None else int(seed))
+        return seed
+
+    def _next_house(self, i: int) -> House:
+        if self._explicit:
+            return self._explicit[int(self._rngs[i].randint(len(self._explicit)))]
+        return self._houses.get(int(self._seeds[int(self._rngs[i].randint(len(self._seeds)))]))
+
+    def _change_houses(self, idx: list[int], options: dict) -> None:
+        for i in idx:
+            if "house_seed" in options:
+                house = self._houses.get(int(options["house_seed"]))
+            elif self._house_of[i] is None or self._episodes_in_house[i] >= self.house_change_every:
+                house = self._next_house(i)
+            else:
+                continue
+            self._house_of[i] = house
+            self._episodes_in_house[i] = 0
+            self.rules.set_house(i, house)
+
+    # ------------------------------------------------------------------ observation
+    def _visibility(self) -> torch.Tensor:
+        r = self.rules
+        return geometric_visibility(r.ht, r.pos, r.heading(), r.horizon, camera_height=r.camera_height,
+                                    fov_degrees=r.fov_degrees, visibility_distance=r.visibility_distance,
+                                    candidates=r.ht.is_target, visible_fraction=self.visible_pixel_fraction)
+
+    def _observation(self, out: dict | None) -> dict:
+        r, n = self.rules, self.batch_size[0]
+        td = {"state": r.state_obs(), **r.task_obs(),
+              "pose": torch.stack([r.pos[:, 0], r.pos[:, 1], r.heading(), r.horizon], -1)}
+        k = len(self.objectives)
+        td["sub_rewards"] = torch.zeros(n, k, device=self.device) if out is None else out["sub_rewards"].float()
+        td["task_reward"] = (torch.zeros(n, device=self.device) if out is None else out["task_reward"].float())[:, None]
+        for m in self.metric_keys:
+            v = None if out is None else out.get(m)
+            td[m] = torch.zeros(n, 1, device=self.device) if v is None else v.float().reshape(n, 1)
+        return td
+
+    # ------------------------------------------------------------------ TorchRL
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        n = self.batch_size[0]
+        options = dict(kwargs.get("options") or {})
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(n).to(self.device)
+        idx_t = torch.arange(n, device=self.device) if mask is None else mask.nonzero().flatten()
+        idx = idx_t.tolist()
+        self._change_houses(idx, options)
+        self.rules.initialize_episodes(idx, self._rngs, options)
+        self._episodes_in_house[idx] += 1
+        self.rules.observe_reset(idx_t, self._visibility())
+        td = self._observation(None)
+        if mask is not None and not bool(mask.all()):  # envs that were not reset keep their last observation
+            keep = ~mask
+            for k, v in td.items():
+                if k in tensordict.keys():
+                    v[keep] = tensordict.get(k)[keep].to(v.dtype)
+        false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
+        td.update(done=false, terminated=false.clone(), truncated=false.clone())
+        return TensorDict(td, batch_size=self.batch_size, device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action")
+        if action.ndim > 1 and action.shape[-1] == 6:  # one-hot
+            action = action.argmax(-1)
+        n = self.batch_size[0]
+        a = parse_actions(action.reshape(-1), n, self.device)
+        self.rules.apply_action(a)
+        out = self.rules.step_rewards(a, self._visibility())
+        td = self._observation(out)
+        k = len(self.objectives)
+        reward = out["task_reward"] + out["sub_rewards"].sum(-1) / k  # uniform w until RewardWeightTransform
+        term, trunc = out["terminated"].reshape(n, 1), out["truncated"].reshape(n, 1)
+        td.update(reward=reward.float().reshape(n, 1), terminated=term, truncated=trunc, done=term | trunc)
+        return TensorDict(td, batch_size=self.batch_size, device=self.device)
+
+    def state_dim(self) -> int:
+        return self.rules.state_dim()

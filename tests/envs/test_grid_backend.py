@@ -1,0 +1,95 @@
+"""The render-free grid backend against the SAPIEN env: the same rules give the same episode.
+
+Same house, goal, start and action sequence → identical poses, collisions and time / path / house /
+safety sub-rewards at every step; object exploration (the one objective that reads visibility,
+geometric here, segmentation there) agrees within 10 % over the episode. Plus: batched envs change
+houses independently, the same seed gives the same rollout, bad config is refused.
+"""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import pbrl.envs  # noqa: F401  (registers the tasks)
+from pbrl.envs.grid_env import GridNavigationEnv
+from pbrl.envs.houses.generator import generate_house
+from pbrl.envs.torchrl_env import make_env
+
+HOUSES = (3, 17, 42, 101, 250, 777, 1234, 4321)
+
+
+def _episode_start(seed: int, task: str):
+    """A start pose and goal that both backends are told to use."""
+    house = generate_house(seed, "small")
+    rng = np.random.default_rng(seed)
+    cells = np.argwhere(house.grid.reachable)
+    start = house.grid.cell_to_world(cells[rng.integers(len(cells))])
+    opts = {"house_seed": seed, "start_position": start.tolist(), "start_heading": int(rng.integers(12))}
+    if task == "objectnav":
+        opts["goal_category"] = house.present_target_categories()[0]
+    return opts
+
+
+@pytest.mark.parametrize("task,env_id", [("objectnav", "PBRL-ObjectNav-v0"), ("fleenav", "PBRL-FleeNav-v0")])
+def test_same_actions_same_episode_as_sapien(task, env_id):
+    sapien_env = gym.make(env_id, house_preset="small", obs_mode="rgb+state", resolution=64, max_steps=500).unwrapped
+    grid = GridNavigationEnv(task, 1, house_preset="small", max_steps=500, seed=0)
+    names = sapien_env.OBJECTIVES
+    exact = [k for k, name in enumerate(names) if name != "object_exploration"]
+    sums = {"sapien": 0.0, "grid": 0.0}
+    for seed in HOUSES:
+        opts = _episode_start(seed, task)
+        sapien_env.reset(seed=0, options=dict(opts))
+        grid.reset(options=dict(opts))
+        assert torch.allclose(sapien_env.rules.pos, grid.rules.pos)
+        rng = np.random.default_rng(seed)
+        for t, a in enumerate(rng.choice([0, 0, 0, 1, 2, 4, 5], size=150)):  # no Done: a full-length episode
+            _, _, _, _, info = sapien_env.step(np.array([a]))
+            td = grid.step(grid.rand_action().set("action", torch.tensor([int(a)])))["next"]
+            where = f"house {seed} step {t}"
+            assert torch.allclose(sapien_env.rules.pos, grid.rules.pos), f"pose differs at {where}"
+            assert torch.equal(sapien_env.rules.heading_idx, grid.rules.heading_idx), where
+            assert torch.equal(sapien_env.rules.horizon, grid.rules.horizon), where
+            assert int(info["collisions"][0]) == int(td["collisions"][0, 0]), f"collisions differ at {where}"
+            s, g = info["sub_rewards"][0], td["sub_rewards"][0]
+            assert torch.allclose(s[exact], g[exact], atol=1e-6), f"{where}: {dict(zip(names, s.tolist()))} vs {g.tolist()}"
+            if "object_exploration" in names:
+                k = names.index("object_exploration")
+                sums["sapien"] += float(s[k])
+                sums["grid"] += float(g[k])
+    if "object_exploration" in names:  # visibility differs by method: sums over the episodes within 10 %
+        print(f"object exploration, summed over {len(HOUSES)} episodes: {sums}")
+        assert sums["sapien"] > 0
+        assert abs(sums["sapien"] - sums["grid"]) <= 0.1 * sums["sapien"], sums
+    sapien_env.close()
+
+
+def test_batched_envs_change_houses_independently_and_reproducibly():
+    def run():
+        env = make_env({"task": "objectnav", "backend": "grid", "obs_mode": "state", "num_envs": 8, "max_steps": 30,
+                        "house": {"preset": "small", "pool": 20, "change_every": 2}, "seed": 5})
+        td = env.reset()
+        g = torch.Generator().manual_seed(0)
+        houses, states = [], []
+        for _ in range(90):
+            td["action"] = torch.randint(0, 6, (8,), generator=g)
+            out, td = env.step_and_maybe_reset(td)
+            states.append(out["next", "state"].clone())
+            houses.append(tuple(h.seed for h in env.base_env.rules.houses))
+        return houses, torch.stack(states)
+
+    h1, s1 = run()
+    h2, s2 = run()
+    assert h1 == h2 and torch.equal(s1, s2)  # same seed, same rollout
+    changes = [sum(a != b for a, b in zip(x, y)) for x, y in zip(h1, h1[1:])]
+    assert max(changes) < 8 and sum(changes) > 8  # houses change, not all envs at once
+
+
+def test_grid_backend_bad_config():
+    with pytest.raises(ValueError, match="obs_mode=state"):
+        make_env({"task": "objectnav", "backend": "grid", "obs_mode": "rgb"})
+    with pytest.raises(ValueError, match="unknown env backend"):
+        make_env({"task": "objectnav", "backend": "unity", "obs_mode": "state"})
+    with pytest.raises(ValueError, match="house.pool"):
+        make_env({"task": "objectnav", "backend": "sapien", "obs_mode": "state", "house": {"pool": 5}})
