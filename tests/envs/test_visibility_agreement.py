@@ -10,6 +10,7 @@ without it, for both methods.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import gymnasium as gym
@@ -18,7 +19,7 @@ import pytest
 import torch
 
 from pbrl.envs.houses.house import Wall
-from pbrl.envs.tasks.visibility import geometric_visibility, object_visual_tops
+from pbrl.envs.tasks.visibility import geometric_visibility, object_visual_parts
 
 HOUSES = 20
 POSES_PER_HOUSE = 100
@@ -50,14 +51,20 @@ def sapien_view(env, pose=None, **reset) -> dict:
     return out
 
 
-def geometric(view: dict) -> torch.Tensor:
-    ht = view["ht"]
-    tops = torch.zeros(ht.obj_valid.shape)
-    t = torch.as_tensor(object_visual_tops(view["house"]))
-    tops[0, :len(t)] = t
-    return geometric_visibility(ht, view["pos"].to(ht.obj_lo.device), view["heading"].to(ht.obj_lo.device),
-                                view["horizon"].to(ht.obj_lo.device), visual_top=tops.to(ht.obj_lo.device),
-                                **view["params"]).cpu()
+def geometric(house, ht, pos, heading, horizon, params) -> torch.Tensor:
+    """Geometric visibility bool [P, O] of P poses in env 0's house (the house tensors repeated P
+    times: one batched call), with the drawn parts of the house's objects as their shapes."""
+    p = pos.shape[0]
+    dev = ht.obj_lo.device
+    batch = dataclasses.replace(ht, **{f.name: getattr(ht, f.name)[:1].expand(p, *getattr(ht, f.name).shape[1:])
+                                       for f in dataclasses.fields(ht) if isinstance(getattr(ht, f.name), torch.Tensor)})
+    lo, hi, valid = object_visual_parts(house)
+    o = ht.obj_valid.shape[1]
+    parts = [torch.zeros(o, *lo.shape[1:]), torch.zeros(o, *hi.shape[1:]), torch.zeros(o, valid.shape[1], dtype=torch.bool)]
+    for t, v in zip(parts, (lo, hi, valid)):
+        t[:len(v)] = torch.as_tensor(v)
+    parts = tuple(t.to(dev)[None].expand(p, *t.shape) for t in parts)
+    return geometric_visibility(batch, pos.to(dev), heading.to(dev), horizon.to(dev), parts=parts, **params).cpu()
 
 
 def random_reachable_xy(house, rng) -> np.ndarray:
@@ -84,20 +91,20 @@ def test_geometric_and_segmentation_visibility_agree():
     poses = 0
     for s in seeds:
         view = sapien_view(env, seed=0, options={"house_seed": int(s)})
-        house, valid = view["house"], view["ht"].obj_valid[0].cpu()
-        for _ in range(POSES_PER_HOUSE):
-            pose = (random_reachable_xy(house, rng), int(rng.integers(12)), float(rng.choice(HORIZONS)))
-            v = sapien_view(env, pose)
-            seg, geo = v["visible"][0], geometric(v)[0]
-            poses += 1
-            pairs += int(valid.sum())
-            agree += int(((seg == geo) & valid).sum())
-            e = (seg | geo) & valid
-            either += int(e.sum())
-            agree_either += int((e & (seg == geo)).sum())
-            for j in torch.nonzero(e & (seg != geo)).flatten().tolist():
-                d = seg_only if seg[j] else geo_only
-                d[house.objects[j].category] = d.get(house.objects[j].category, 0) + 1
+        house, ht, valid = view["house"], view["ht"], view["ht"].obj_valid[0].cpu()
+        views = [sapien_view(env, (random_reachable_xy(house, rng), int(rng.integers(12)), float(rng.choice(HORIZONS))))
+                 for _ in range(POSES_PER_HOUSE)]
+        seg = torch.cat([v["visible"] for v in views])
+        geo = geometric(house, ht, *(torch.cat([v[k] for v in views]) for k in ("pos", "heading", "horizon")), view["params"])
+        poses += len(views)
+        pairs += int(valid.sum()) * len(views)
+        agree += int(((seg == geo) & valid).sum())
+        e = (seg | geo) & valid
+        either += int(e.sum())
+        agree_either += int((e & (seg == geo)).sum())
+        for i, j in torch.nonzero(e & (seg != geo)).tolist():
+            d = seg_only if seg[i, j] else geo_only
+            d[house.objects[j].category] = d.get(house.objects[j].category, 0) + 1
     env.close()
     overall, on_either = agree / pairs, agree_either / max(either, 1)
     print(f"\nvisibility agreement over {len(seeds)} houses, {poses} poses: {overall:.4f} of {pairs} (pose, instance) "
@@ -107,7 +114,7 @@ def test_geometric_and_segmentation_visibility_agree():
     assert len(seeds) >= 20 and poses >= 2000
     assert overall >= 0.95
     assert either >= 200  # enough informative pairs for the next bound to mean something
-    assert on_either >= 0.85
+    assert on_either >= 0.90
 
 
 def _tiny(wall: bool):
@@ -133,7 +140,8 @@ def test_wall_hides_an_object_from_both_methods():
         assert len(view["house"].walls) == (5 if name == "walled" else 4)
         v = sapien_view(env, pose)
         ball = [j for j, o in enumerate(view["house"].objects) if o.category == "BasketBall"][0]
-        got[name] = (bool(v["visible"][0, ball]), bool(geometric(v)[0, ball]))
+        geo = geometric(view["house"], view["ht"], v["pos"], v["heading"], v["horizon"], view["params"])
+        got[name] = (bool(v["visible"][0, ball]), bool(geo[0, ball]))
     env.close()
     assert got["open"] == (True, True), got
     assert got["walled"] == (False, False), got
