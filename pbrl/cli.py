@@ -31,6 +31,23 @@ HYDRA_APPS = {
     "train": "pbrl.training.app:main",
 }
 
+#: ``pbrl train task=X`` -> the model group task X needs when the command line names no ``model=`` and no
+#: ``experiment=`` (a task config cannot override the model group itself: Hydra applies a config's
+#: defaults overrides only to entries listed before it, and ``task`` is first in train.yaml's defaults).
+TASK_MODELS = {"mo_gym": "state_mlp"}
+
+
+def train_overrides(overrides: list[str]) -> list[str]:
+    """``overrides`` plus ``model=<TASK_MODELS[task]>`` where the task needs a model the defaults do not pick."""
+    def value(key):
+        found = [o.split("=", 1)[1] for o in overrides if o.lstrip("+~").split("=", 1)[0] == key and "=" in o]
+        return found[-1] if found else None
+
+    task = value("task")
+    if task in TASK_MODELS and value("model") is None and value("experiment") is None:
+        return [f"model={TASK_MODELS[task]}", *overrides]
+    return overrides
+
 
 def load_config(name: str, overrides: list[str]):
     """Compose configs/<name>.yaml with overrides; an unknown key is an error naming it."""
@@ -64,6 +81,33 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from omegaconf.errors import OmegaConfBaseException
 
     return (ValueError, OSError, HydraException, OmegaConfBaseException)
+
+
+class _without_hydra_job_banner:
+    """Drop the line "Error executing job with overrides: [...]" that Hydra writes to stderr before it
+    re-raises a failed job's exception (which is then reported as one line); everything else passes."""
+
+    BANNER = "Error executing job with overrides:"
+
+    def __enter__(self):
+        self.stream = sys.stderr
+        outer = self
+
+        class Filter:
+            def write(self, text):
+                if text.startswith(outer.BANNER):
+                    return len(text)
+                return outer.stream.write(text)
+
+            def __getattr__(self, name):
+                return getattr(outer.stream, name)
+
+        sys.stderr = Filter()
+        return self
+
+    def __exit__(self, *exc):
+        sys.stderr = self.stream
+        return False
 
 
 def error_line(cmd: str, exc: BaseException) -> str:
@@ -164,7 +208,8 @@ def command_line(argv: list[str]) -> int:
     # Hydra's own handler prints a traceback and exits 1; with HYDRA_FULL_ERROR it raises, and we report
     os.environ.setdefault("HYDRA_FULL_ERROR", "1")
     try:
-        return main(argv)
+        with _without_hydra_job_banner():
+            return main(argv)
     except SystemExit as e:  # a command that stopped with a message (``raise SystemExit("pbrl x: ...")``)
         if not isinstance(e.code, str):
             raise
@@ -180,6 +225,8 @@ def _run(cmd: str, overrides: list[str]) -> int:
 
     if cmd in HYDRA_APPS:
         module, fn = HYDRA_APPS[cmd].split(":")
+        if cmd == "train":
+            overrides = train_overrides(overrides)
         return getattr(importlib.import_module(module), fn)(overrides) or 0
     os.environ.setdefault("MS_RENDERER_LOG_LEVEL", "error")
     config_name, target = COMMANDS[cmd]
