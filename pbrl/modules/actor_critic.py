@@ -65,6 +65,9 @@ DEFAULT_MODEL_CONFIG: dict = {
     # Used when no action spec is given: number of actions and their encoding (one_hot | categorical).
     "num_actions": None,
     "action_encoding": "one_hot",
+    # Initial actor logits (the head's bias), one per action; null = zeros (a uniform first policy).
+    # A negative entry for Done keeps early random Dones from ending episodes before anything is learnt.
+    "initial_action_logits": None,
     "keys": {
         "rgb": "rgb",
         "depth": "depth",
@@ -299,6 +302,12 @@ def make_actor_critic(
     actor_linear = nn.Linear(rec["hidden_size"], num_actions)
     nn.init.orthogonal_(actor_linear.weight, gain=0.01)
     nn.init.zeros_(actor_linear.bias)
+    if config["initial_action_logits"] is not None:
+        logits = [float(x) for x in config["initial_action_logits"]]
+        if len(logits) != num_actions:
+            raise ValueError(f"model.initial_action_logits needs {num_actions} numbers (one per action), got {logits}")
+        with torch.no_grad():
+            actor_linear.bias.copy_(torch.tensor(logits))
     critic_linear = nn.Linear(rec["hidden_size"], 1)
     nn.init.orthogonal_(critic_linear.weight, gain=1.0)
     nn.init.zeros_(critic_linear.bias)

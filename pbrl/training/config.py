@@ -5,7 +5,8 @@ from __future__ import annotations
 import copy
 
 ALGO_KEYS = {"lr", "lr_schedule", "clip_epsilon", "value_coef", "clip_value", "entropy_coef", "epochs", "minibatches",
-             "max_grad_norm", "gamma", "lmbda", "normalize_advantage", "rollout_length", "rollout_schedule"}
+             "max_grad_norm", "gamma", "lmbda", "normalize_advantage", "rollout_length", "rollout_schedule",
+             "value_loss", "reward_scale", "objective_scales", "entropy_coef_final"}
 BASELINES = ("promptable", "embclip", "prioritized")
 
 
@@ -30,6 +31,12 @@ def check_train_config(c: dict) -> None:
     for k in ("epochs", "minibatches", "rollout_length"):
         if int(a[k]) < 1:
             raise ValueError(f"algo.{k} must be >= 1, got {a[k]}")
+    if a["value_loss"] not in ("l2", "smooth_l1", "l1"):
+        raise ValueError(f"algo.value_loss must be l2, smooth_l1 or l1, got {a['value_loss']!r}")
+    if a["clip_value"] not in (True, False) and not float(a["clip_value"]) > 0:
+        raise ValueError(f"algo.clip_value must be true (clip at clip_epsilon), false, or a positive number, got {a['clip_value']}")
+    if not float(a["reward_scale"]) > 0:
+        raise ValueError(f"algo.reward_scale must be > 0, got {a['reward_scale']}")
     if a["lr_schedule"] not in ("constant", "linear"):
         raise ValueError(f"algo.lr_schedule must be 'constant' or 'linear', got {a['lr_schedule']!r}")
     for frames, length in a["rollout_schedule"]:

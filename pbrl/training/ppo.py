@@ -7,8 +7,10 @@ trained on the scalar reward ``w·sub_rewards + task_reward``, so that at test t
 1. config → run dir, seeds, (resume) checkpoint;
 2. the actor-critic (from the env's specs) and TorchRL's ``ClipPPOLoss`` + ``GAE``;
 3. a TorchRL ``Collector`` over a ``ParallelEnv`` of env processes (or one batched GPU env);
-4. per update: collect ``[envs, T]`` sequences → GAE → epochs × minibatches of the clipped PPO loss
-   with the GRU in recurrent mode → all-reduce gradients across ranks (DD-PPO) → clip → Adam step;
+4. per update: collect ``[envs, T]`` sequences → the training reward (task reward + w·(scales ⊙
+   sub_rewards), times ``reward_scale``) → GAE → advantages normalised over the whole batch →
+   epochs × minibatches of the clipped PPO loss with the GRU in recurrent mode → all-reduce
+   gradients across ranks (DD-PPO) → clip → Adam step;
 5. log per-objective returns and metrics, checkpoint every N frames and at exit.
 """
 
@@ -81,9 +83,12 @@ def train(cfg) -> dict:
     model.to(device)
     ctx.broadcast_parameters(model)
     policy, value = model.get_policy_operator(), model.get_value_operator()
+    adv_norm = advantage_normalization(a["normalize_advantage"])
     loss_module = ClipPPOLoss(policy, value, clip_epsilon=a["clip_epsilon"], entropy_coeff=a["entropy_coef"],
-                              critic_coeff=a["value_coef"], loss_critic_type="l2", clip_value=bool(a["clip_value"]),
-                              normalize_advantage=bool(a["normalize_advantage"]))
+                              critic_coeff=a["value_coef"], loss_critic_type=a["value_loss"],
+                              clip_value=a["clip_value"] if a["clip_value"] not in (True, False) else bool(a["clip_value"]),
+                              normalize_advantage=adv_norm == "minibatch")
+    scales = objective_scales(a["objective_scales"], len(objectives), device)
     gae = GAE(gamma=a["gamma"], lmbda=a["lmbda"], value_network=value, shifted=True)
     params = [p for p in model.parameters() if p.requires_grad]
     optim = torch.optim.Adam(params, lr=a["lr"])
@@ -130,14 +135,22 @@ def train(cfg) -> dict:
             data.refine_names(None, "time")  # GAE and the recurrent loss read time from the last dim
             t_collect = time.perf_counter() - t0
             window.add(data)
+            data.set(("next", "reward"), training_reward(data, scales, float(a["reward_scale"])))
 
+            progress = counters["frames"] / total
             if a["lr_schedule"] == "linear":
                 for group in optim.param_groups:
-                    group["lr"] = a["lr"] * max(0.0, 1.0 - counters["frames"] / total)
+                    group["lr"] = a["lr"] * max(0.0, 1.0 - progress)
+            if a["entropy_coef_final"] is not None:  # linear from entropy_coef to entropy_coef_final
+                coef = a["entropy_coef"] + (a["entropy_coef_final"] - a["entropy_coef"]) * min(progress, 1.0)
+                loss_module.entropy_coeff.fill_(coef)
             losses = []
             with set_recurrent_mode(True):
                 with torch.no_grad():
                     gae(data)
+                if adv_norm == "batch":
+                    adv = data["advantage"]
+                    data["advantage"] = (adv - adv.mean()) / adv.std().clamp(min=1e-8)
                 for _ in range(int(a["epochs"])):
                     for idx in torch.randperm(n_envs, device=data.device).chunk(int(a["minibatches"])):
                         out = loss_module(data[idx])
@@ -184,6 +197,36 @@ def train(cfg) -> dict:
     if interrupted:
         raise KeyboardInterrupt(f"training interrupted; checkpoint saved at {saved}")
     return summary
+
+
+def advantage_normalization(value) -> str:
+    """``normalize_advantage``: ``batch`` (true) over all envs and steps of an update, ``minibatch``
+    (TorchRL's ClipPPOLoss, per minibatch), or ``none`` (false)."""
+    value = {True: "batch", False: "none"}.get(value, value)
+    if value not in ("batch", "minibatch", "none"):
+        raise ValueError(f"algo.normalize_advantage must be true/batch, minibatch or false/none, got {value!r}")
+    return value
+
+
+def objective_scales(value, k: int, device) -> torch.Tensor:
+    """Per-objective multipliers of the sub-rewards in the training reward (``algo.objective_scales``):
+    null = ones (the paper's w·r), or a list of K positive numbers."""
+    if value is None:
+        return torch.ones(k, device=device)
+    if len(value) != k or not all(float(x) > 0 for x in value):
+        raise ValueError(f"algo.objective_scales must be {k} positive numbers (one per objective), got {value}")
+    return torch.as_tensor([float(x) for x in value], dtype=torch.float32, device=device)
+
+
+def training_reward(data, scales: torch.Tensor, reward_scale: float) -> torch.Tensor:
+    """``reward_scale * (task_reward + Σ_k w_k s_k r_k)`` for every step of ``data`` [envs, T]: the
+    paper's scalarisation w·r with each objective's sub-reward scaled by s_k (ones by default), where
+    w is the prompt the action was taken under (``reward_weights`` at the step, not at ``next``)."""
+    nxt = data["next"]
+    w = data["reward_weights"].float()
+    sub = nxt["sub_rewards"].float()
+    task = nxt["task_reward"].float() if "task_reward" in nxt.keys() else torch.zeros_like(sub[..., :1])
+    return reward_scale * (task + (w * scales * sub).sum(-1, keepdim=True))
 
 
 def _write_summary(run_dir: Path, summary: dict, ctx: DistributedContext) -> None:

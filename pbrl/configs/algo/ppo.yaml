@@ -1,16 +1,20 @@
 # @package algo
-# PPO as in the authors' release (DESIGN.md): Adam 3e-4, clip 0.1, 4 epochs, 1 minibatch.
+# PPO as in the authors' release (docs/training.md): Adam 3e-4, clip 0.1, 4 epochs, 1 minibatch.
 lr: 3.0e-4
 lr_schedule: constant    # constant | linear (to 0 at collector.total_frames)
 clip_epsilon: 0.1
 value_coef: 0.5
-clip_value: true         # clipped value loss
+value_loss: l2           # l2 | smooth_l1 | l1 (TorchRL ClipPPOLoss loss_critic_type)
+clip_value: true         # clipped value loss: true = at clip_epsilon (the release), a number, or false
 entropy_coef: 0.01
+entropy_coef_final: null # a number: linear schedule entropy_coef -> entropy_coef_final over total_frames
 epochs: 4
 minibatches: 1           # split along envs (whole sequences stay together for the GRU)
 max_grad_norm: 0.5
 gamma: 0.99
 lmbda: 0.95
-normalize_advantage: true
+normalize_advantage: minibatch  # batch (= true: over the whole update) | minibatch (the release) | false
+reward_scale: 1.0        # the training reward is reward_scale * (task reward + w·(objective_scales ⊙ r))
+objective_scales: null   # null = the paper's w·r; or K positive multipliers, one per objective
 rollout_length: 32       # steps per env per update
 rollout_schedule: []     # [[frames, length], ...]: longer rollouts later (paper: [[1e7, 64], [2e7, 128]])
