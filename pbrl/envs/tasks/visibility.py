@@ -174,22 +174,29 @@ def _occluded(ht: HouseTensors, env: torch.Tensor, cam: torch.Tensor, pts: torch
     step = res * 0.5
     delta = pts - cam
     length = torch.linalg.norm(delta[:, :2], dim=-1)  # [R]
-    s_max = max(int(math.ceil(float(length.max()) / step)), 1)
-    s = torch.arange(1, s_max + 1, device=pts.device, dtype=pts.dtype) * step  # [S]
-    t = s[None] / length.clamp(min=1e-6)[:, None]  # [R, S]
-    col = torch.floor((cam[:, None, 0] + t * delta[:, None, 0]) / res).long()
-    row = torch.floor((cam[:, None, 1] + t * delta[:, None, 1]) / res).long()
-    z = cam[:, None, 2] + t * delta[:, None, 2]
+    # samples at step, 2*step, ... < length, flattened over the rays (no padding to the longest ray)
+    count = torch.ceil(length / step).long().clamp(min=1) - 1
+    ray = torch.repeat_interleave(torch.arange(r, device=pts.device), count)  # [S]
+    if ray.numel() == 0:
+        return torch.zeros(r, dtype=torch.bool, device=pts.device)
+    start = torch.cumsum(count, 0) - count
+    k = torch.arange(ray.numel(), device=pts.device) - start[ray] + 1
+    t = k.to(pts.dtype) * step / length[ray].clamp(min=1e-6)
+    c, d = cam[ray], delta[ray]
+    col = torch.floor((c[:, 0] + t * d[:, 0]) / res).long()
+    row = torch.floor((c[:, 1] + t * d[:, 1]) / res).long()
+    z = c[:, 2] + t * d[:, 2]
     h, w = ht.heights.shape[1:]
-    ok = (t < 1.0) & (row >= 0) & (col >= 0) & (row < h) & (col < w)
+    ok = (row >= 0) & (col >= 0) & (row < h) & (col < w)
     # cells overlapping an ignored box: col in [floor(lo.x / res), ceil(hi.x / res) - 1], same for rows
-    c0, c1 = torch.floor(ign_lo[..., 0] / res).long(), torch.ceil(ign_hi[..., 0] / res).long() - 1  # [R, B]
-    r0, r1 = torch.floor(ign_lo[..., 1] / res).long(), torch.ceil(ign_hi[..., 1] / res).long() - 1
-    for k in range(ign_lo.shape[1]):
-        ok &= ~((col >= c0[:, k, None]) & (col <= c1[:, k, None]) & (row >= r0[:, k, None]) & (row <= r1[:, k, None]))
-    flat = (env[:, None] * h + row.clamp(0, h - 1)) * w + col.clamp(0, w - 1)
-    hgt = ht.heights.reshape(-1)[flat]
-    return (ok & (hgt > z)).any(-1)
+    c0, c1 = torch.floor(ign_lo[..., 0] / res).long()[ray], torch.ceil(ign_hi[..., 0] / res).long()[ray] - 1  # [S, B]
+    r0, r1 = torch.floor(ign_lo[..., 1] / res).long()[ray], torch.ceil(ign_hi[..., 1] / res).long()[ray] - 1
+    for b in range(ign_lo.shape[1]):
+        ok &= ~((col >= c0[:, b]) & (col <= c1[:, b]) & (row >= r0[:, b]) & (row <= r1[:, b]))
+    flat = (env[ray] * h + row.clamp(0, h - 1)) * w + col.clamp(0, w - 1)
+    blocked = ok & (ht.heights.reshape(-1)[flat] > z)
+    hits = torch.zeros(r, dtype=torch.int32, device=pts.device).index_add_(0, ray, blocked.int())
+    return hits > 0
 
 
 def geometric_visibility(ht: HouseTensors, pos: torch.Tensor, heading: torch.Tensor, horizon: torch.Tensor, *,
@@ -212,7 +219,7 @@ def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.T
                            camera_height: float, fov_degrees: float, visibility_distance: float,
                            candidates: torch.Tensor | None = None, visual_top: torch.Tensor | None = None,
                            parts: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
-                           patches: int = 4, occlusion_patches: int = 2, ignore_receptacle: bool = False) -> torch.Tensor:
+                           patches: int = 4, occlusion_patches: int = 1, ignore_receptacle: bool = False) -> torch.Tensor:
     """float [N, O]: the fraction of the camera image that each object's unoccluded shape covers; 0
     for pairs beyond ``visibility_distance``, invalid slots and non-``candidates``.
 
