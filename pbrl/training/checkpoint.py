@@ -212,6 +212,10 @@ def load_policy(path: str | Path, map_location: str | torch.device = "cpu") -> P
 
     state = load_checkpoint(path, map_location)
     cfg = state["config"]
+    ve = (cfg.get("model") or {}).get("visual_encoder") or {}
+    if ve.get("name") == "clip_rn50" and ve.get("weights") is not None:
+        # the checkpoint holds the trunk's tensors: no need for the RN50 file it was trained from
+        cfg = {**cfg, "model": {**cfg["model"], "visual_encoder": {**ve, "weights": None}}}
     actor_critic, objectives = build_actor_critic(cfg)
     check_compatible(state, actor_critic)
     actor_critic.load_state_dict(state["model"])

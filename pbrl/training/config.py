@@ -53,6 +53,29 @@ def check_train_config(c: dict) -> None:
         raise ValueError(f"unknown baseline {c['baseline']['name']!r}; known: {BASELINES}")
     if c["device"] not in ("auto", "cpu", "cuda") and not str(c["device"]).startswith("cuda:"):
         raise ValueError(f"device must be auto, cpu or cuda[:i], got {c['device']!r}")
+    check_clip_weights(c)
+
+
+def check_clip_weights(c: dict) -> None:
+    """CLIP RN50 trains only on weights that were asked for: a file / ``open_clip:<tag>``, or
+    ``weights=random`` said explicitly (then normalised to None, the encoder's random init, with a
+    warning). A missing value (``???`` in model/clip_rn50.yaml, or null) is an error naming the key."""
+    import warnings
+
+    ve = (c.get("model") or {}).get("visual_encoder") or {}
+    if ve.get("name") != "clip_rn50":
+        return
+    w = ve.get("weights")
+    if w is None or str(w).strip() in ("", "???"):
+        raise ValueError("model.visual_encoder.weights is required for clip_rn50: give a local RN50 file "
+                         "(model.visual_encoder.weights=/path/to/RN50.pt, OpenAI's or open_clip's), open_clip:<tag>, "
+                         "or model.visual_encoder.weights=random to train on a randomly initialised CLIP trunk "
+                         "(not the paper's setting)")
+    if str(w) == "random":
+        warnings.warn("model.visual_encoder.weights=random: the CLIP RN50 trunk is randomly initialised "
+                      "(and frozen unless model.visual_encoder.frozen=false), not the paper's pretrained CLIP",
+                      stacklevel=2)
+        ve["weights"] = None
 
 
 def spiked_weights(k: int, objective: int, nu: float) -> list[float]:

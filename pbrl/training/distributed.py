@@ -2,7 +2,11 @@
 are averaged with one all-reduce per update, so parameters stay identical on all ranks.
 
 Ranks come from ``torchrun`` (``RANK``/``WORLD_SIZE``/``LOCAL_RANK``) or from SLURM (``SLURM_PROCID``/
-``SLURM_NTASKS``/``SLURM_LOCALID``, e.g. Hydra's submitit launcher). Backend: NCCL on CUDA, gloo on CPU.
+``SLURM_NTASKS``/``SLURM_LOCALID``, e.g. Hydra's submitit launcher).
+
+Backend (:func:`process_group_backend`): on CUDA ``cpu:gloo,cuda:nccl`` – gradients and parameters
+(CUDA tensors) go through NCCL, the float64 step counts and checksums (CPU tensors) through gloo;
+NCCL alone cannot reduce CPU tensors. On CPU: gloo.
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ class DistributedContext:
         else:
             return cls()
         if ctx.enabled and not dist.is_initialized():
-            dist.init_process_group("nccl" if device.type == "cuda" else "gloo", rank=ctx.rank, world_size=ctx.world_size)
+            dist.init_process_group(process_group_backend(device), rank=ctx.rank, world_size=ctx.world_size)
         return ctx
 
     def broadcast_parameters(self, module: torch.nn.Module) -> None:
@@ -83,6 +87,15 @@ class DistributedContext:
     def close(self) -> None:
         if self.enabled and dist.is_initialized():
             dist.destroy_process_group()
+
+
+def process_group_backend(device: torch.device) -> str:
+    """``cpu:gloo,cuda:nccl`` for CUDA training (each tensor's device picks its backend), ``gloo`` on CPU."""
+    if torch.device(device).type == "cuda":
+        if not dist.is_nccl_available():
+            raise RuntimeError("CUDA training across processes needs a torch build with NCCL")
+        return "cpu:gloo,cuda:nccl"
+    return "gloo"
 
 
 def _slurm_master() -> str:

@@ -2,6 +2,7 @@
 # The paper's robothor objectnav setting (Sec. 4.1): CLIP RN50 at 224, Adam 3e-4, 100M steps.
 # Paper: 8 GPUs, 80 samplers. Here: ManiSkill's GPU backend with many envs per process, one process
 # per GPU under torchrun (DD-PPO style):  torchrun --nproc_per_node=8 -m pbrl.cli train experiment=paper_robothor_objectnav
+# Needs the CLIP RN50 weights: model.visual_encoder.weights=/path/to/RN50.pt (or =random, explicitly).
 defaults:
   - override /task: objectnav
   - override /house: robothor

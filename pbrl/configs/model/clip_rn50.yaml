@@ -1,10 +1,12 @@
 # @package _global_
-# The paper's model: frozen CLIP ResNet-50 on 224x224 RGB (GPU). Pretrained weights from a local file:
-#   model.visual_encoder.weights=/path/to/RN50.pt   (OpenAI TorchScript or open_clip state dict)
+# The paper's model: frozen CLIP ResNet-50 on 224x224 RGB (GPU). The pretrained weights are required:
+#   model.visual_encoder.weights=/path/to/RN50.pt   (OpenAI TorchScript or open_clip state dict; or open_clip:<tag>)
+#   model.visual_encoder.weights=random             (explicitly: a randomly initialised trunk, with a warning;
+#                                                    smoke tests and throughput checks, not the paper's setting)
 model:
   visual_encoder:
     name: clip_rn50
-    weights: null
+    weights: ???
   weight_encoder:
     name: codebook
 env:
