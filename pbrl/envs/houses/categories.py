@@ -69,15 +69,15 @@ CATEGORIES: dict[str, CategorySpec] = {
 # Furniture per room type: (category, probability, count range). Large targets (Bed, Sofa, Chair,
 # Toilet) are furniture too and come first so that they get wall space.
 ROOM_FURNITURE: dict[str, tuple[tuple[str, float, tuple[int, int]], ...]] = {
-    "kitchen": (("Counter", 1.0, (1, 2)), ("Fridge", 0.9, (1, 1)), ("DiningTable", 0.7, (1, 1)),
-                ("Chair", 0.7, (1, 3)), ("GarbageCan", 0.7, (1, 1)), ("Shelf", 0.2, (1, 1))),
-    "living_room": (("Sofa", 0.95, (1, 1)), ("TVStand", 0.85, (1, 1)), ("CoffeeTable", 0.7, (1, 1)),
-                    ("Shelf", 0.6, (1, 2)), ("HousePlant", 0.6, (1, 2)), ("Chair", 0.3, (1, 2)),
+    "kitchen": (("Counter", 1.0, (1, 2)), ("Fridge", 0.9, (1, 1)), ("DiningTable", 0.5, (1, 1)),
+                ("Chair", 0.7, (1, 2)), ("GarbageCan", 0.6, (1, 1)), ("Shelf", 0.15, (1, 1))),
+    "living_room": (("Sofa", 0.95, (1, 1)), ("TVStand", 0.85, (1, 1)), ("CoffeeTable", 0.6, (1, 1)),
+                    ("Shelf", 0.5, (1, 1)), ("HousePlant", 0.6, (1, 2)), ("Chair", 0.3, (1, 1)),
                     ("GarbageCan", 0.15, (1, 1))),
-    "bedroom": (("Bed", 1.0, (1, 1)), ("Desk", 0.7, (1, 1)), ("Chair", 0.6, (1, 1)),
-                ("Dresser", 0.7, (1, 1)), ("HousePlant", 0.25, (1, 1)), ("GarbageCan", 0.2, (1, 1)),
-                ("Shelf", 0.2, (1, 1))),
-    "bathroom": (("Toilet", 1.0, (1, 1)), ("SinkCounter", 0.95, (1, 1)), ("GarbageCan", 0.6, (1, 1)),
+    "bedroom": (("Bed", 1.0, (1, 1)), ("Desk", 0.5, (1, 1)), ("Chair", 0.6, (1, 1)),
+                ("Dresser", 0.6, (1, 1)), ("HousePlant", 0.25, (1, 1)), ("GarbageCan", 0.2, (1, 1)),
+                ("Shelf", 0.15, (1, 1))),
+    "bathroom": (("Toilet", 1.0, (1, 1)), ("SinkCounter", 0.95, (1, 1)), ("GarbageCan", 0.5, (1, 1)),
                  ("HousePlant", 0.1, (1, 1))),
 }
 

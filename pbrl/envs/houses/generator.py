@@ -32,9 +32,22 @@ SNAP = 0.25
 DOOR_HEIGHT = 2.1
 DOOR_MARGIN = 0.25
 SUCCESS_DISTANCE = 1.0
-ROOM_AREA = {"living_room": (14.0, 28.0), "kitchen": (9.0, 18.0), "bedroom": (9.0, 18.0), "bathroom": (4.5, 8.0)}
-MIN_SIDE = {"living_room": 2.5, "kitchen": 2.5, "bedroom": 2.5, "bathroom": 2.0}
-MAX_SIDE = 7.5
+# Room areas (m^2) and sides (m), ProcTHOR-like: living rooms large, bathrooms small. A house of one
+# room is an open-plan studio (a living room of STUDIO_AREA).
+ROOM_AREA = {"living_room": (30.0, 50.0), "kitchen": (18.0, 30.0), "bedroom": (18.0, 30.0), "bathroom": (6.0, 10.0)}
+STUDIO_AREA = (50.0, 64.0)
+MIN_SIDE = {"living_room": 5.0, "kitchen": 3.5, "bedroom": 4.0, "bathroom": 2.0}
+MAX_SIDE = {"living_room": 8.5, "kitchen": 6.5, "bedroom": 6.5, "bathroom": 4.0}
+ASPECT = (0.6, 1.67)  # footprint width / depth (the outer wall per m^2 grows only 3 % from 1 to 1.6)
+# Living room - kitchen: as ProcTHOR's open room connections, no wall with OPEN_P, a wide opening
+# (the shared wall less OPEN_PADDING at each end) with FRAME_P, else an ordinary door.
+OPEN_P, FRAME_P, OPEN_PADDING = 0.375, 0.375, 0.35
+WALKWAY = 0.9  # clear floor kept in front of every piece against a wall and around free-standing ones
+ANCHOR_P = 0.9  # a piece against a wall goes into a corner or flush beside another piece this often
+PARTITION_TRIES = 3  # groupings of the rooms tried at each split before the whole plan is drawn again
+FLOOR_SHARE = 0.14  # furniture covers at most this share of a room's floor (its first piece always fits)
+SINGLE_BED_P = 0.5  # beds: single (2/3 the double's width) or double
+OUTER_WALL_WEIGHT = 3.0  # a piece goes against an outer wall this many times as often as against an inner one
 
 
 class _Retry(Exception):
@@ -57,7 +70,7 @@ def generate_house(seed: int, preset: str | HousePreset = "procthor", max_attemp
 # ---------------------------------------------------------------------------------------- plan
 def _room_types(rng, n: int) -> list[str]:
     if n == 1:
-        return [str(rng.choice(["living_room", "kitchen", "bedroom"], p=[0.5, 0.25, 0.25]))]
+        return ["living_room"]
     if n == 2:
         return ["living_room", str(rng.choice(["kitchen", "bedroom"]))]
     rest = n - 2
@@ -76,29 +89,39 @@ def _partition(rng, rect, rooms, out):
     if len(rooms) == 1:
         t = rooms[0][0]
         w, h = x1 - x0, y1 - y0
-        if min(w, h) < MIN_SIDE[t] - 1e-6 or max(w, h) > MAX_SIDE + 1e-6:
+        if min(w, h) < MIN_SIDE[t] - 1e-6 or max(w, h) > MAX_SIDE[t] + 1e-6:
             raise _Retry
         out.append((t, rect))
         return len(out) - 1
-    order = [rooms[i] for i in rng.permutation(len(rooms))]
-    areas = np.cumsum([a for _, a in order])
-    k = int(np.argmin(np.abs(areas[:-1] - areas[-1] / 2))) + 1
-    frac = areas[k - 1] / areas[-1]
-    if (x1 - x0) >= (y1 - y0):
-        cut = _snap(x0 + frac * (x1 - x0))
-        if not (x0 < cut < x1):
-            raise _Retry
-        a, b = (x0, y0, cut, y1), (cut, y0, x1, y1)
-        axis, line = "y", cut
-    else:
-        cut = _snap(y0 + frac * (y1 - y0))
-        if not (y0 < cut < y1):
-            raise _Retry
-        a, b = (x0, y0, x1, cut), (x0, cut, x1, y1)
-        axis, line = "x", cut
-    left = _partition(rng, a, order[:k], out)
-    right = _partition(rng, b, order[k:], out)
-    return (left, right, axis, line)
+    start = len(out)
+    for _ in range(PARTITION_TRIES):  # another grouping of the rooms when neither cut works
+        order = [rooms[i] for i in rng.permutation(len(rooms))]
+        areas = np.cumsum([a for _, a in order])
+        k = int(np.argmin(np.abs(areas[:-1] - areas[-1] / 2))) + 1
+        frac = areas[k - 1] / areas[-1]
+        # across the longer side first; when a room would come out too narrow or too long, the other way
+        for vertical in ((True, False) if (x1 - x0) >= (y1 - y0) else (False, True)):
+            del out[start:]
+            lo, hi = (x0, x1) if vertical else (y0, y1)
+            cut = _snap(lo + frac * (hi - lo))
+            if k == 1:  # a single room on one side: at least as wide as that room type's minimum
+                cut = max(cut, lo + math.ceil(MIN_SIDE[order[0][0]] / SNAP) * SNAP)
+            if len(order) - k == 1:
+                cut = min(cut, hi - math.ceil(MIN_SIDE[order[-1][0]] / SNAP) * SNAP)
+            if vertical:
+                a, b, axis, ok = (x0, y0, cut, y1), (cut, y0, x1, y1), "y", x0 < cut < x1
+            else:
+                a, b, axis, ok = (x0, y0, x1, cut), (x0, cut, x1, y1), "x", y0 < cut < y1
+            if not ok:
+                continue
+            try:
+                left = _partition(rng, a, order[:k], out)
+                right = _partition(rng, b, order[k:], out)
+            except _Retry:
+                continue
+            return (left, right, axis, cut)
+    del out[start:]
+    raise _Retry
 
 
 def _leaves(tree):
@@ -122,10 +145,20 @@ def _shared_interval(ra: Room, rb: Room):
 
 
 def _make_door(rng, ra: Room, rb: Room, width: float) -> Door | None:
+    """A door between two rooms that share a wall; between the living room and the kitchen often an
+    open connection instead (no wall, or a wide opening)."""
     shared = _shared_interval(ra, rb)
     if shared is None:
         return None
     axis, line, lo, hi = shared
+    if {ra.room_type, rb.room_type} == {"living_room", "kitchen"}:
+        u = rng.random()
+        if u < OPEN_P + FRAME_P:
+            pad = 0.0 if u < OPEN_P else OPEN_PADDING
+            if hi - lo - 2 * pad >= 1.5:
+                c = round((lo + hi) / 2, 3)
+                x, y = (c, line) if axis == "x" else (line, c)
+                return Door(ra.id, rb.id, x, y, round(hi - lo - 2 * pad, 3), axis)
     lo, hi = lo + DOOR_MARGIN + width / 2, hi - DOOR_MARGIN - width / 2
     if hi < lo:
         return None
@@ -167,7 +200,13 @@ def _doors(rng, tree, rooms: list[Room], width: float) -> list[Door]:
     return doors
 
 
-def _walls(room: Room, doors: list[Door], height: float) -> list[Wall]:
+def _open_wall(rooms: list[Room], d: Door) -> bool:
+    """The opening spans the whole wall the two rooms share (no wall between them, no lintel)."""
+    shared = _shared_interval(rooms[d.room_a], rooms[d.room_b])
+    return shared is not None and d.width >= shared[3] - shared[2] - 1e-6
+
+
+def _walls(room: Room, rooms: list[Room], doors: list[Door], height: float) -> list[Wall]:
     t = WALL_THICKNESS
     walls = []
     edges = [  # (axis the wall runs along, line, lo, hi, strip box builder)
@@ -183,12 +222,13 @@ def _walls(room: Room, doors: list[Door], height: float) -> list[Wall]:
                 continue
             dl, dc = (d.y, d.x) if axis == "x" else (d.x, d.y)
             if abs(dl - line) < 1e-6 and lo < dc < hi:
-                cuts.append((dc - d.width / 2, dc + d.width / 2))
+                cuts.append((dc - d.width / 2, dc + d.width / 2, _open_wall(rooms, d)))
         pos = lo
-        for a, b in sorted(cuts):
+        for a, b, open_wall in sorted(cuts):
             if a > pos:
                 walls.append(Wall(room.id, *box(pos, a), 0.0, height, room.wall_color))
-            walls.append(Wall(room.id, *box(a, b), DOOR_HEIGHT, height, room.wall_color))  # lintel
+            if not open_wall:
+                walls.append(Wall(room.id, *box(a, b), DOOR_HEIGHT, height, room.wall_color))  # lintel
             pos = b
         if hi > pos:
             walls.append(Wall(room.id, *box(pos, hi), 0.0, height, room.wall_color))
@@ -201,23 +241,42 @@ def _footprint(size, yaw):
     return (sy, sx, sz) if abs(math.sin(yaw)) > 0.5 else (sx, sy, sz)
 
 
-class _Placer:
-    """Keeps the footprints placed so far and the door clearance zones."""
+def _overlap(a, b, margin=0.0) -> bool:
+    return a[0] < b[2] + margin and b[0] - margin < a[2] and a[1] < b[3] + margin and b[1] - margin < a[3]
 
-    def __init__(self, doors: list[Door]):
+
+class _Placer:
+    """Keeps the footprints placed so far, the walkways in front of them and the door clearances.
+
+    A walkway is the WALKWAY-deep strip in front of a piece against a wall (or the ring around a
+    free-standing one): no other footprint may enter it, except the piece's own companions (a chair
+    at its desk or table, the coffee table before its sofa). Walkways may overlap each other.
+    """
+
+    def __init__(self, doors: list[Door], width: float, depth: float):
+        self.width, self.depth = width, depth  # of the house: which room sides are outer walls
         self.boxes: list[tuple[float, float, float, float]] = []
+        self.walkways: list[tuple[int, tuple[float, float, float, float]]] = []  # (owner box index, zone)
         self.keepout = []
         for d in doors:
             r = d.width / 2 + 0.1
             self.keepout.append((d.x - r - (0.55 if d.axis == "y" else 0), d.y - r - (0.55 if d.axis == "x" else 0),
                                  d.x + r + (0.55 if d.axis == "y" else 0), d.y + r + (0.55 if d.axis == "x" else 0)))
 
-    def free(self, box, margin=0.05) -> bool:
-        x0, y0, x1, y1 = box
-        for b in self.boxes + self.keepout:
-            if x0 < b[2] + margin and b[0] - margin < x1 and y0 < b[3] + margin and b[1] - margin < y1:
-                return False
-        return True
+    def free(self, box, walkway=None, companion_of: int | None = None, margin=0.05) -> bool:
+        """``box`` touches no footprint, door clearance or other piece's walkway; its own
+        ``walkway`` (if any) holds no footprint."""
+        if any(_overlap(box, b, margin) for b in self.boxes + self.keepout):
+            return False
+        if any(_overlap(box, z) for owner, z in self.walkways if owner != companion_of):
+            return False
+        return walkway is None or not any(_overlap(z, b) for z in walkway for b in self.boxes)
+
+    def add(self, box, walkway=()) -> int:
+        self.boxes.append(box)
+        i = len(self.boxes) - 1
+        self.walkways += [(i, z) for z in walkway]
+        return i
 
 
 def _color(rng, category) -> tuple[float, float, float]:
@@ -230,48 +289,131 @@ def _scaled_size(rng, category):
     s = np.asarray(CATEGORIES[category].size) * rng.uniform(0.9, 1.1)
     if category == "Counter":
         s[0] = CATEGORIES[category].size[0] * rng.uniform(0.7, 1.5)
+    if category == "Bed" and rng.random() < SINGLE_BED_P:  # a single bed: the double's length, 2/3 its width
+        s[0] *= 2 / 3
     return tuple(float(v) for v in s.round(3))
 
 
+def _area(size) -> float:
+    return float(size[0] * size[1])
+
+
+def _inner(room: Room, pad: float = 0.0):
+    """The room's floor inside its wall faces, shrunk by ``pad``."""
+    t = WALL_THICKNESS + 0.02
+    return room.x0 + t + pad, room.y0 + t + pad, room.x1 - t - pad, room.y1 - t - pad
+
+
+def _inside(box, bounds) -> bool:
+    return box[0] >= bounds[0] - 1e-6 and box[1] >= bounds[1] - 1e-6 and box[2] <= bounds[2] + 1e-6 and box[3] <= bounds[3] + 1e-6
+
+
+def _along_wall(rng, lo: float, hi: float, length: float, taken: list[tuple[float, float]]) -> float:
+    """Centre of a piece of ``length`` on a wall running from ``lo`` to ``hi``: into a corner or flush
+    beside a piece already on that wall with probability ANCHOR_P, else anywhere."""
+    if rng.random() < ANCHOR_P:
+        spots = [lo + length / 2, hi - length / 2]
+        for a, b in taken:
+            spots += [a - 0.02 - length / 2, b + 0.02 + length / 2]
+        return float(spots[rng.integers(len(spots))])
+    return float(rng.uniform(lo + length / 2, max(hi - length / 2, lo + length / 2)))
+
+
+def _wall_piece(rng, room: Room, size, placer: _Placer, walkway: float):
+    """(box, yaw, zones) of a piece with its back to a wall and ``walkway`` m of clear floor before it."""
+    x0, y0, x1, y1 = _inner(room)
+    # 0: south wall, 1: north, 2: west, 3: east; the back (+y local) to the wall. Outer walls first:
+    # beyond them nothing is reachable anyway, while a piece on an inner wall narrows both rooms.
+    outer = np.array([room.y0 < 1e-6, room.y1 > placer.depth - 1e-6, room.x0 < 1e-6, room.x1 > placer.width - 1e-6])
+    weight = np.where(outer, OUTER_WALL_WEIGHT, 1.0)
+    side = int(rng.choice(4, p=weight / weight.sum()))
+    yaw = [math.pi, 0.0, math.pi / 2, -math.pi / 2][side]
+    fx, fy, _ = _footprint(size, yaw)
+    if side < 2:
+        cy = y0 + fy / 2 if side == 0 else y1 - fy / 2
+        taken = [(b[0], b[2]) for b in placer.boxes if abs((b[1] if side == 0 else b[3]) - (y0 if side == 0 else y1)) < 0.03]
+        cx = _along_wall(rng, x0, x1, fx, taken)
+    else:
+        cx = x0 + fx / 2 if side == 2 else x1 - fx / 2
+        taken = [(b[1], b[3]) for b in placer.boxes if abs((b[0] if side == 2 else b[2]) - (x0 if side == 2 else x1)) < 0.03]
+        cy = _along_wall(rng, y0, y1, fy, taken)
+    box = (cx - fx / 2, cy - fy / 2, cx + fx / 2, cy + fy / 2)
+    zone = [(box[0], box[3], box[2], box[3] + walkway), (box[0], box[1] - walkway, box[2], box[1]),
+            (box[2], box[1], box[2] + walkway, box[3]), (box[0] - walkway, box[1], box[0], box[3])][side]
+    if walkway and not _inside(zone, (x0, y0, x1, y1)):
+        return None  # less than a walkway to the opposite wall
+    return box, yaw, ([zone] if walkway else [])
+
+
+def _ring(box, width: float, bounds=None):
+    """The four strips of ``width`` around ``box`` (clipped to ``bounds``)."""
+    x0, y0, x1, y1 = box
+    zones = [(x0 - width, y0 - width, x1 + width, y0), (x0 - width, y1, x1 + width, y1 + width),
+             (x0 - width, y0, x0, y1), (x1, y0, x1 + width, y1)]
+    return zones
+
+
 def _place_furniture(rng, room: Room, category: str, placer: _Placer, objects, near=None) -> ObjectInstance | None:
+    """One piece of furniture: against a wall with a walkway before it, or free-standing with a
+    walkway all round (tables), or beside ``near`` (a chair at its table or desk, a coffee table
+    before the sofa)."""
     spec = CATEGORIES[category]
     size = _scaled_size(rng, category)
-    t = WALL_THICKNESS + 0.02
+    bounds = _inner(room)
     for _ in range(30):
-        if near is not None:  # a chair beside its table or desk
-            lo, hi = near.bbox_min, near.bbox_max
-            side = rng.integers(4)
-            yaw = [math.pi / 2, -math.pi / 2, math.pi, 0.0][side]  # back away from the table
-            fx, fy, _ = _footprint(size, yaw)
-            cx = [lo[0] - fx / 2 - 0.05, hi[0] + fx / 2 + 0.05, rng.uniform(lo[0], hi[0]), rng.uniform(lo[0], hi[0])][side]
-            cy = [rng.uniform(lo[1], hi[1]), rng.uniform(lo[1], hi[1]), lo[1] - fy / 2 - 0.05, hi[1] + fy / 2 + 0.05][side]
-        elif spec.against_wall:
-            side = rng.integers(4)  # 0: south wall, 1: north, 2: west, 3: east; the back (+y local) to the wall
-            yaw = [math.pi, 0.0, math.pi / 2, -math.pi / 2][side]
-            fx, fy, _ = _footprint(size, yaw)
-            if side < 2:
-                cx = rng.uniform(room.x0 + t + fx / 2, max(room.x1 - t - fx / 2, room.x0 + t + fx / 2))
-                cy = room.y0 + t + fy / 2 if side == 0 else room.y1 - t - fy / 2
+        companion_of = None
+        if near is not None:
+            obj, idx = near
+            lo, hi = obj.bbox_min, obj.bbox_max
+            if CATEGORIES[obj.category].against_wall:  # the open side of a wall piece: its front
+                side = _front_side(obj.yaw)
             else:
-                cy = rng.uniform(room.y0 + t + fy / 2, max(room.y1 - t - fy / 2, room.y0 + t + fy / 2))
-                cx = room.x0 + t + fx / 2 if side == 2 else room.x1 - t - fx / 2
+                side = int(rng.integers(4))
+            yaw = [math.pi / 2, -math.pi / 2, math.pi, 0.0][side]  # facing the piece it belongs to
+            fx, fy, _ = _footprint(size, yaw)
+            gap = 0.45 if category == "CoffeeTable" else 0.05
+            cx = [lo[0] - fx / 2 - gap, hi[0] + fx / 2 + gap, rng.uniform(lo[0], hi[0]), rng.uniform(lo[0], hi[0])][side]
+            cy = [rng.uniform(lo[1], hi[1]), rng.uniform(lo[1], hi[1]), lo[1] - fy / 2 - gap, hi[1] + fy / 2 + gap][side]
+            if category == "CoffeeTable":
+                cx, cy = (cx, (lo[1] + hi[1]) / 2) if side < 2 else ((lo[0] + hi[0]) / 2, cy)
+            box = (cx - fx / 2, cy - fy / 2, cx + fx / 2, cy + fy / 2)
+            zones = [z for k, z in enumerate(_ring(box, WALKWAY)) if k != {0: 3, 1: 2, 2: 1, 3: 0}[side]] \
+                if category == "CoffeeTable" else []
+            companion_of = idx
+        elif spec.against_wall or category == "Chair":  # a lone chair: an armchair against a wall
+            placed = _wall_piece(rng, room, size, placer, WALKWAY + (0.5 if category == "Desk" else 0.0))
+            if placed is None:
+                continue
+            box, yaw, zones = placed
         else:
             yaw = float(rng.choice([0.0, math.pi / 2, math.pi, -math.pi / 2]))
             fx, fy, _ = _footprint(size, yaw)
-            m = 0.6
-            if room.x1 - room.x0 < fx + 2 * m or room.y1 - room.y0 < fy + 2 * m:
+            m = WALKWAY + (0.5 if category == "DiningTable" else 0.0)  # chairs go round a dining table
+            x0, y0, x1, y1 = _inner(room, m)
+            if x1 - x0 < fx or y1 - y0 < fy:
                 return None
-            cx = rng.uniform(room.x0 + m + fx / 2, room.x1 - m - fx / 2)
-            cy = rng.uniform(room.y0 + m + fy / 2, room.y1 - m - fy / 2)
-        box = (cx - fx / 2, cy - fy / 2, cx + fx / 2, cy + fy / 2)
-        inside = box[0] >= room.x0 + t - 1e-6 and box[2] <= room.x1 - t + 1e-6 and box[1] >= room.y0 + t - 1e-6 and box[3] <= room.y1 - t + 1e-6
-        if inside and placer.free(box):
-            placer.boxes.append(box)
+            cx, cy = rng.uniform(x0 + fx / 2, x1 - fx / 2), rng.uniform(y0 + fy / 2, y1 - fy / 2)
+            box = (cx - fx / 2, cy - fy / 2, cx + fx / 2, cy + fy / 2)
+            zones = _ring(box, m)
+        if not _inside(box, bounds) or any(not _inside(z, bounds) for z in zones):
+            continue
+        if placer.free(box, zones, companion_of):
+            idx = placer.add(box, zones)
+            cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
             obj = ObjectInstance(len(objects), category, room.id, (round(cx, 3), round(cy, 3), 0.0), yaw,
                                  _footprint(size, yaw), _color(rng, category))
             objects.append(obj)
-            return obj
+            return obj, idx
     return None
+
+
+def _front_side(yaw: float) -> int:
+    """Side of a wall piece (yaw as in _wall_piece) where its front is, in the companion indexing
+    (0: west of it, 1: east, 2: south, 3: north)."""
+    s, c = round(math.sin(yaw)), round(math.cos(yaw))
+    # yaw pi: back to the south wall, front north (3); 0: back north, front south (2);
+    # pi/2: back to the west wall, front east (1); -pi/2: back east, front west (0)
+    return {(0, -1): 3, (0, 1): 2, (1, 0): 1, (-1, 0): 0}[(s, c)]
 
 
 def _place_small(rng, room: Room, category: str, placer: _Placer, objects, surfaces) -> ObjectInstance | None:
@@ -307,30 +449,24 @@ def _place_small(rng, room: Room, category: str, placer: _Placer, objects, surfa
         return None
     if spec.placement == "on_stand":
         return None
-    return _place_furniture(rng, room, category, placer, objects) if spec.against_wall or category == "GarbageCan" \
-        else _place_free_floor(rng, room, category, size, placer, objects)
+    if category == "GarbageCan" or spec.against_wall:
+        placed = _place_furniture(rng, room, category, placer, objects)
+        return None if placed is None else placed[0]
+    return _place_free_floor(rng, room, category, size, placer, objects)
 
 
 def _place_free_floor(rng, room, category, size, placer, objects):
-    t = WALL_THICKNESS + 0.03
+    """A small object on the floor: against a wall (corners first), out of walkways and doorways."""
     for _ in range(30):
-        yaw = float(rng.choice([0.0, math.pi / 2]))
-        fx, fy, _ = _footprint(size, yaw)
-        if room.x1 - room.x0 < fx + 2 * t or room.y1 - room.y0 < fy + 2 * t:
-            return None
-        # small floor objects lie near the walls, where they do not cut the room in two
-        side = rng.integers(4)
-        cx = rng.uniform(room.x0 + t + fx / 2, room.x1 - t - fx / 2)
-        cy = rng.uniform(room.y0 + t + fy / 2, room.y1 - t - fy / 2)
-        if side == 0: cy = room.y0 + t + fy / 2
-        elif side == 1: cy = room.y1 - t - fy / 2
-        elif side == 2: cx = room.x0 + t + fx / 2
-        else: cx = room.x1 - t - fx / 2
-        box = (cx - fx / 2, cy - fy / 2, cx + fx / 2, cy + fy / 2)
+        placed = _wall_piece(rng, room, size, placer, 0.0)
+        if placed is None:
+            continue
+        box, yaw, _ = placed
         if placer.free(box):
-            placer.boxes.append(box)
-            obj = ObjectInstance(len(objects), category, room.id, (round(cx, 3), round(cy, 3), 0.0), yaw, (fx, fy, size[2]),
-                                 _color(rng, category))
+            placer.add(box)
+            cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+            obj = ObjectInstance(len(objects), category, room.id, (round(cx, 3), round(cy, 3), 0.0), yaw,
+                                 _footprint(size, yaw), _color(rng, category))
             objects.append(obj)
             return obj
     return None
@@ -339,9 +475,13 @@ def _place_free_floor(rng, room, category, size, placer, objects):
 # ---------------------------------------------------------------------------------------- main
 def _generate(rng, seed: int, p: HousePreset, n: int) -> House:
     types = _room_types(rng, n)
-    specs = [(t, float(rng.uniform(*ROOM_AREA[t]))) for t in types]
+    specs = [(t, float(rng.uniform(*(STUDIO_AREA if n == 1 else ROOM_AREA[t])))) for t in types]
     total = sum(a for _, a in specs)
-    aspect = float(rng.uniform(0.7, 1.45))
+    if p.area is not None and not p.area[0] <= total <= p.area[1]:
+        scaled = min(max(total, p.area[0]), p.area[1])
+        specs = [(t, a * scaled / total) for t, a in specs]
+        total = scaled
+    aspect = float(rng.uniform(*ASPECT))
     width = max(_snap(math.sqrt(total * aspect)), 2.5)
     depth = max(_snap(total / width), 2.5)
     leaves: list = []
@@ -352,23 +492,30 @@ def _generate(rng, seed: int, p: HousePreset, n: int) -> House:
         wall = WALL_COLORS[rng.integers(len(WALL_COLORS))]
         rooms.append(Room(i, t, x0, y0, x1, y1, tuple(floor), tuple(wall)))
     doors = _doors(rng, tree, rooms, p.door_width)
-    walls = [w for r in rooms for w in _walls(r, doors, p.wall_height)]
+    walls = [w for r in rooms for w in _walls(r, rooms, doors, p.wall_height)]
 
-    placer = _Placer(doors)
+    placer = _Placer(doors, width, depth)
     objects: list[ObjectInstance] = []
     targets = set(p.target_categories)
     for room in rooms:
-        tables = {}
+        anchors = {}  # pieces that others go beside: (object, placer index)
+        covered = 0.0
         for cat, prob, (lo, hi) in ROOM_FURNITURE[room.room_type]:
             if rng.random() >= prob:
                 continue
             for _ in range(int(rng.integers(lo, hi + 1))):
+                if covered > 0 and covered + _area(CATEGORIES[cat].size) > FLOOR_SHARE * room.area:
+                    continue
                 near = None
                 if cat == "Chair":
-                    near = tables.get("DiningTable") or tables.get("Desk")
-                o = _place_furniture(rng, room, cat, placer, objects, near=near)
-                if o is not None and cat in ("DiningTable", "Desk"):
-                    tables[cat] = o
+                    near = anchors.get("DiningTable") or anchors.get("Desk")
+                elif cat == "CoffeeTable":
+                    near = anchors.get("Sofa")
+                placed = _place_furniture(rng, room, cat, placer, objects, near=near)
+                if placed is not None:
+                    covered += _area(placed[0].size)
+                    if cat in ("DiningTable", "Desk", "Sofa"):
+                        anchors[cat] = placed
     surfaces = [o for o in objects if CATEGORIES[o.category].receptacle]
     small_cats = [c for c, s in CATEGORIES.items() if s.placement in ("surface", "on_stand") and c in targets]
     for room in rooms:

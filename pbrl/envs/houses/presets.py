@@ -23,6 +23,7 @@ class HousePreset:
     door_width: float = 0.9
     grid_resolution: float = 0.05
     agent_radius: float = 0.18
+    area: tuple[float, float] | None = None  # m^2 (lo, hi): rooms of a draw outside it scale together into it
 
     def seeds(self, split: str) -> range:
         if split not in self.splits:
@@ -39,10 +40,11 @@ PRESETS: dict[str, HousePreset] = {
         "robothor", ROBOTHOR_TARGETS, (3, 5),
         {"train": range(3_000_000, 3_000_060), "val": range(3_100_000, 3_100_015)},
     ),
-    # Small houses for fast CPU experiments and CI: 1-3 rooms, the ProcTHOR categories.
+    # Small houses for fast CPU experiments and CI: 1-3 rooms, the ProcTHOR categories, 62-72 m^2 (smaller fire the safety term too often).
     "small": HousePreset(
         "small", PROCTHOR_TARGETS, (1, 3),
         {"train": range(0, 10_000), "val": range(1_000_000, 1_001_000), "test": range(2_000_000, 2_001_000)},
+        area=(62.0, 72.0),
     ),
 }
 
