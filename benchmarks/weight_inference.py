@@ -209,7 +209,7 @@ def random_users(args) -> dict:
             base = 100_000 * (ai + 1) + 100 * u
             add = lambda key, w: out.setdefault((conc, *key), []).append(cosine_similarity(w, w_star))  # noqa: E731
             add(("uniform", "-", 0, "-", "-"), uniform)
-            queries = ("random",) if args.no_active else ("random", "active")
+            queries = ("random",) if args.no_active or u >= args.active_users else ("random", "active")
             for q in queries:
                 # pairwise: MLE and posterior mean
                 rng = np.random.default_rng(base + 1)
@@ -222,6 +222,8 @@ def random_users(args) -> dict:
                     for name, kw in (("MLE (paper)", dict(estimator="mle")), ("posterior mean (default)", post)):
                         w = PairwiseLearner(**kw, seed=u).fit(d).weights if d.num_labelled else uniform
                         add(("pairwise", 1, n, q, name), w)
+                        if q == "random" and u < args.active_users and not args.no_active:
+                            add(("pairwise", 1, n, "random-of-active-users", name), w)
                 # group: every variant on the same sessions (active sessions: the default learner picks)
                 for m, ns in RU_GROUP_N.items():
                     if q == "active" and m != 2:
@@ -239,6 +241,8 @@ def random_users(args) -> dict:
                             learner = GroupComparisonLearner(**kw, **({} if kw["estimator"] == "mle" else post), seed=u)
                             w = learner.fit(d).weights if (d.num_labelled or learner.informative_skips) else uniform
                             add(("group", m, n, q, name), w)
+                            if q == "random" and u < args.active_users and not args.no_active:
+                                add(("group", m, n, "random-of-active-users", name), w)
         print(f"  random users α={conc} done", flush=True)
     return out
 
@@ -283,16 +287,18 @@ def random_users_report(ru: dict, args) -> list[str]:
                      f"({'group ahead' if g10 > p10 and g25 > p25 else 'group not ahead at both'})")
     lines += ["", "Goals of issue 13 (default estimator, random queries): " + "; ".join(goals) + "."]
     if not args.no_active:
-        lines += ["", "**Active vs random queries** (default estimator; cosine to w*, α = 0.3 / α = 1.0):", "",
+        lines += ["", f"**Active vs random queries** (default estimator; cosine to w*, α = 0.3 / α = 1.0; the first "
+                  f"{min(args.active_users, args.users)} users per α, random queries on the same users):", "",
                   "| method | M | N | random | active |", "|---|---|---|---|---|"]
+        ra = "random-of-active-users"
         for n in RU_PAIRWISE_N:
-            lines.append(f"| pairwise | 1 | {n} | {cell(0.3, 'pairwise', 1, n, 'random', 'posterior mean (default)')} / "
-                         f"{cell(1.0, 'pairwise', 1, n, 'random', 'posterior mean (default)')} | "
+            lines.append(f"| pairwise | 1 | {n} | {cell(0.3, 'pairwise', 1, n, ra, 'posterior mean (default)')} / "
+                         f"{cell(1.0, 'pairwise', 1, n, ra, 'posterior mean (default)')} | "
                          f"{cell(0.3, 'pairwise', 1, n, 'active', 'posterior mean (default)')} / "
                          f"{cell(1.0, 'pairwise', 1, n, 'active', 'posterior mean (default)')} |")
         for n in RU_GROUP_N[2]:
-            lines.append(f"| group | 2 | {n} | {cell(0.3, 'group', 2, n, 'random', dflt)} / "
-                         f"{cell(1.0, 'group', 2, n, 'random', dflt)} | {cell(0.3, 'group', 2, n, 'active', dflt)} / "
+            lines.append(f"| group | 2 | {n} | {cell(0.3, 'group', 2, n, ra, dflt)} / "
+                         f"{cell(1.0, 'group', 2, n, ra, dflt)} | {cell(0.3, 'group', 2, n, 'active', dflt)} / "
                          f"{cell(1.0, 'group', 2, n, 'active', dflt)} |")
     return lines
 
@@ -315,7 +321,8 @@ def report(res: Results, scenarios, model, args, elapsed, lang_ok, ru=None) -> s
              "Table S3 (Sim, GGI) and Table 4 (win rate), ProcTHOR ObjectNav with real users and policy.",
              "",
              f"Command: `.venv/bin/python benchmarks/weight_inference.py --seeds {args.seeds} --particles "
-             f"{args.particles} --users {args.users}{' --no-active' if args.no_active else ''}`; machine: 2-core x86_64 VM, no GPU, "
+             f"{args.particles} --users {args.users} --active-users {args.active_users}"
+             f"{' --no-active' if args.no_active else ''}`; machine: 2-core x86_64 VM, no GPU, "
              f"torch {torch.__version__}, 1 torch thread; total wall time {elapsed:.0f} s.", "",
              "### Paper protocol: random queries, maximum-likelihood estimate", "",
              "| method | M | N | Sim (ours) | GGI (ours) | win rate (sim. judge) | fit ms | paper Sim | paper GGI "
@@ -400,6 +407,8 @@ def main(argv=None):
                     help="largest N of the active pairwise sessions (default 100; 500 for the full grid)")
     ap.add_argument("--no-active", action="store_true", help="skip the active-query sessions")
     ap.add_argument("--no-language", action="store_true", help="skip the offline language backend")
+    ap.add_argument("--active-users", type=int, default=8,
+                    help="random-w* users per α that also get active-query sessions (default 8; they are slow)")
     ap.add_argument("--save-raw", type=Path, default=None, help="write the random-user cosines to this JSON file")
     ap.add_argument("--users", type=int, default=50, help="random-w* users per Dirichlet α (default 50; 0: skip)")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
