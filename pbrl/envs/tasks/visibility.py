@@ -6,22 +6,30 @@ agent to its footprint) and is a valid slot. :func:`geometric_visibility` comput
 without rendering, for every (env, object) pair at once:
 
 1. **Distance and validity** (cheap, all N x O pairs): ``box_distance <= visibility_distance`` and
-   ``obj_valid`` (and ``candidates``). Only the surviving pairs are gathered for the rest.
-2. **Projected area in the frustum.** Each object is its axis-aligned box. Its faces that face the
-   camera (the top when the camera is above it, one side per horizontal axis when the camera is
-   outside the box's extent on that axis; never the bottom, which rests on the floor or on a
-   receptacle) are cut into ``k x k`` patches. A patch contributes its image-plane area
-   (``area * |n . (P - C)| / depth^3``, focal length 1) times the fraction of its projected bounding
-   rectangle that lies inside the image square ``[-tan(fov/2), tan(fov/2)]^2``, so a thin sliver at
-   the image border counts with roughly its true area, as pixels do.
-3. **Occlusion on the height map.** Each patch with a share of the image is tested at its centre: the
-   camera -> patch-centre ray is marched over the grid (half-cell steps, like
-   ``NavigationGrid.line_of_sight``) and is blocked where a cell's height (wall or furniture top)
-   rises above the ray. The object's own cells never block; neither do its receptacle's cells when
-   ``ignore_receptacle`` (off by default: the ray descends onto an object on a receptacle, so the
-   receptacle top cannot rise above it, and it rightly blocks when the camera is below the top, as
-   for a 0.9 m counter or a 1 m shelf seen from 0.87 m).
-4. Visible when the unoccluded in-view area is at least ``visible_fraction`` of the image area.
+   ``obj_valid`` (and ``candidates``). Only the surviving pairs are gathered (``nonzero``) for the rest.
+2. **Shape.** An object is the set of boxes of the primitives it is drawn with (``parts``, from
+   :func:`object_visual_parts`: a chair is its seat, back and legs, not its bounding box); without
+   parts, its box with the top lowered to ``visual_top`` (:func:`object_visual_tops`); else its box.
+   Boxes wholly outside one side of the frustum are dropped.
+3. **Projected area in the frustum.** The faces of each box that face the camera (the top when the
+   camera is above it, one side per horizontal axis when the camera is outside the box's extent on
+   that axis; never the bottom) are cut into ``patches x patches`` patches. A patch whose corners all
+   lie beyond the near plane contributes its exact projected area (the shoelace area of its projected
+   corners, focal length 1) times the fraction of its projected bounding rectangle inside the image
+   square ``[-tan(fov/2), tan(fov/2)]^2``, so a thin sliver at the image border counts with roughly
+   its true area, as pixels do.
+4. **Occlusion on the height map.** Patches are grouped into ``occlusion_patches^2`` blocks per face;
+   each block with a share of the image is tested once, at its in-view centroid: the camera -> point
+   ray is marched over the grid (half-cell steps, like ``NavigationGrid.line_of_sight``) and is
+   blocked where a cell's height (wall or furniture top) rises above the ray. The object's own
+   footprint cells never block. Its receptacle's cells do, by default (``ignore_receptacle=False``):
+   a ray that descends onto an object on a receptacle never passes below the receptacle's top, and
+   one that climbs to it (a 0.9 m counter or a 1 m shelf seen from 0.87 m) is rightly blocked by
+   the receptacle's edge; ignoring the receptacle, as ``line_of_sight`` does, measured 71 % instead
+   of 92 % agreement on the either-visible pairs.
+5. Visible when the unoccluded in-view area of all its boxes adds up to at least ``visible_fraction``
+   of the image area (the segmentation rule's pixel fraction; mutual occlusion of an object's own
+   parts is not modelled).
 
 The camera is at ``camera_height`` above ``pos``, yaw = ``heading``, pitched down by ``horizon``
 degrees (the SAPIEN env's mount quaternion ``Rz(yaw) * Ry(pitch)``; camera x forward, y left, z up).
