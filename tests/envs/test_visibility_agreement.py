@@ -145,3 +145,51 @@ def test_wall_hides_an_object_from_both_methods():
     env.close()
     assert got["open"] == (True, True), got
     assert got["walled"] == (False, False), got
+
+
+def test_batched_call_equals_one_call_per_env_and_candidates_restrict():
+    """No SAPIEN: envs in different houses in one call give what each gives alone; ``candidates``
+    only removes pairs."""
+    from pbrl.envs.houses.generator import generate_house
+    from pbrl.envs.houses.presets import get_preset
+    from pbrl.envs.tasks.house_tensors import HouseTensors
+
+    preset = get_preset("small")
+    houses = [generate_house(s, preset) for s in (1_000_000, 1_000_001, 1_000_002)]
+    rng = np.random.default_rng(3)
+    params = dict(camera_height=0.87, fov_degrees=63.453, visibility_distance=1.0)
+
+    def parts_of(hs, o):
+        out = [torch.zeros(len(hs), o, 6, 3), torch.zeros(len(hs), o, 6, 3), torch.zeros(len(hs), o, 6, dtype=torch.bool)]
+        for i, h in enumerate(hs):
+            for t, v in zip(out, object_visual_parts(h, max_parts=6)):
+                t[i, :len(v)] = torch.as_tensor(v)
+        return tuple(out)
+
+    seen = 0
+    for _ in range(30):
+        # a pose next to an object so that something is usually in view
+        pos, heading, horizon = [], [], []
+        for h in houses:
+            ob = h.objects[rng.integers(len(h.objects))]
+            near = np.argwhere(h.grid.cells_near_box(ob.bbox_min, ob.bbox_max, 0.6))
+            cell = near[rng.integers(len(near))] if len(near) else np.argwhere(h.grid.reachable)[0]
+            pos.append(h.grid.cell_to_world(cell))
+            heading.append(rng.integers(12) * np.pi / 6)
+            horizon.append(rng.choice(HORIZONS))
+        pos, heading, horizon = (torch.tensor(np.array(x), dtype=torch.float32) for x in (pos, heading, horizon))
+        ht = HouseTensors.build(houses, None, list(preset.target_categories), "cpu")
+        o = ht.obj_valid.shape[1]
+        both = geometric_visibility(ht, pos, heading, horizon, parts=parts_of(houses, o), **params)
+        for i, h in enumerate(houses):
+            one = HouseTensors.build([h], None, list(preset.target_categories), "cpu")
+            alone = geometric_visibility(one, pos[i:i + 1], heading[i:i + 1], horizon[i:i + 1],
+                                         parts=parts_of([h], one.obj_valid.shape[1]), **params)
+            k = len(h.objects)
+            assert torch.equal(both[i, :k], alone[0, :k])
+            assert not both[i, k:].any()
+        cand = torch.rand(both.shape, generator=torch.Generator().manual_seed(seen)) < 0.5
+        restricted = geometric_visibility(ht, pos, heading, horizon, parts=parts_of(houses, o), candidates=cand, **params)
+        assert torch.equal(restricted, both & cand)
+        seen += int(both.sum())
+    assert seen > 0

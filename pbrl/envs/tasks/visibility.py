@@ -59,16 +59,25 @@ def _part_top(kind: str, dims, pos) -> float:
     return pos[2] + dims[0]  # capsules lying along x or y: their radius
 
 
+def _drawn_by_builder(house: House) -> bool:
+    """True for procedural houses, whose objects the scene builder draws from ``object_parts``
+    (AI2-THOR houses are meshes, even where their category names match)."""
+    from pbrl.envs.houses.ai2thor_extraction import AI2THORHouse
+
+    return not isinstance(house, AI2THORHouse)
+
+
 def object_visual_tops(house: House) -> np.ndarray:
     """float32 [len(house.objects)]: the height of the top of what the scene builder draws for each
     object (``scene_builder.object_parts``), which can be well below its box top: a sofa's box reaches
     0.9 m, its back and arms 0.7 m. Objects of categories the procedural builder does not know (AI2-THOR
-    meshes) keep their box top."""
+    meshes, unknown categories) keep their box top."""
     from pbrl.envs.houses.scene_builder import object_parts
 
+    drawn = _drawn_by_builder(house)
     tops = np.empty(len(house.objects), np.float32)
     for j, ob in enumerate(house.objects):
-        if ob.category in CATEGORIES:
+        if drawn and ob.category in CATEGORIES:
             tops[j] = ob.position[2] + max(_part_top(kind, dims, pos) for kind, dims, pos, _ in object_parts(ob))
         else:
             tops[j] = ob.bbox_max[2]
@@ -95,14 +104,15 @@ def object_visual_parts(house: House, max_parts: int | None = None) -> tuple[np.
     (``scene_builder.object_parts``, turned by the object's yaw, a multiple of 90 degrees).
 
     Returns lo, hi float32 [O, P, 3] and valid bool [O, P] (P = the most parts of any object, or
-    ``max_parts``). Objects of categories the procedural builder does not know (AI2-THOR meshes)
-    get one part: their box.
+    ``max_parts``). Objects the procedural builder does not draw (AI2-THOR meshes, unknown
+    categories) get one part: their box.
     """
     from pbrl.envs.houses.scene_builder import object_parts
 
+    drawn = _drawn_by_builder(house)
     boxes = []
     for ob in house.objects:
-        if ob.category not in CATEGORIES:
+        if not drawn or ob.category not in CATEGORIES:
             boxes.append([(ob.bbox_min, ob.bbox_max)])
             continue
         c, s = round(math.cos(ob.yaw)), round(math.sin(ob.yaw))
