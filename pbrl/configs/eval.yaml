@@ -21,7 +21,8 @@ env:                     # evaluation episodes; a checkpoint keeps its own resol
   resolution: 64
   obs_mode: rgb
   max_steps: 500
-  num_envs: 1            # >1 needs ManiSkill's GPU backend
+  backend: null          # null = the checkpoint's; sapien runs a grid-trained policy in the rendered env (rgb+state)
+  num_envs: null         # null = auto: every episode in one batch on the grid backend, 1 on SAPIEN's CPU backend
   house:
     preset: null         # null = the checkpoint's (procthor without one); procthor | robothor | small
     split: val

@@ -59,7 +59,7 @@ class EnvPool:
         self.envs: dict[str, Any] = {}
 
     def for_checkpoint(self, bundle):
-        env_cfg = bundle.env_config(**self.overrides)
+        env_cfg = eval_env_config(bundle.env_config(**self.overrides), self.overrides.get("num_envs"))
         key = json.dumps([env_cfg, bundle.actor_critic.config["recurrent"]], sort_keys=True, default=str)
         if key not in self.envs:
             if self.workers > 1:
@@ -67,7 +67,9 @@ class EnvPool:
 
                 self.envs[key] = TransformedEnv(self.plain(env_cfg), Compose(InitTracker(), bundle.actor_critic.recurrent_state_primer()))
             else:
-                self.envs[key] = bundle.make_env(**self.overrides)
+                from pbrl.training.env_factory import make_policy_env
+
+                self.envs[key] = make_policy_env(env_cfg, bundle.actor_critic.recurrent_state_primer())
         return self.envs[key]
 
     def plain(self, env_cfg: dict):
@@ -115,10 +117,40 @@ def load_checkpoint_policy(path: str, task: str | None):
 
 
 def _env_overrides(c: dict) -> dict:
-    """What evaluation changes in a checkpoint's env config: the houses, episode length, batch; no w."""
+    """What evaluation changes in a checkpoint's env config: the houses, episode length, batch, the
+    backend; no w. ``num_envs: null`` (auto) is settled per env by :func:`eval_env_config`."""
     e = c["env"]
-    return {"house": {k: v for k, v in e["house"].items() if v is not None}, "max_steps": int(e["max_steps"]),
-            "num_envs": int(e["num_envs"]), "reward_weights": {"mode": "none"}, "seed": None}
+    out = {"house": {k: v for k, v in e["house"].items() if v is not None}, "max_steps": int(e["max_steps"]),
+           "num_envs": None if e.get("num_envs") is None else int(e["num_envs"]), "reward_weights": {"mode": "none"},
+           "seed": None}
+    if e.get("backend") is not None:
+        out["backend"] = e["backend"]
+    if out["num_envs"] is None:
+        out["num_envs"] = {"auto": int(c["episodes"])}
+    return out
+
+
+def eval_env_config(env_cfg: dict, num_envs) -> dict:
+    """A checkpoint's env config made runnable on the requested backend.
+
+    A policy trained on the grid backend (``obs_mode: state``) runs in the SAPIEN env as
+    ``rgb+state``: the same state observation, with visibility from the segmentation image and a
+    camera image for videos (the policy reads only ``state``). ``num_envs`` ``{"auto": E}``: all E
+    episodes in one batch on the grid backend (at most 256), one env on SAPIEN's CPU backend.
+    """
+    cfg = dict(env_cfg)
+    backend = cfg.get("backend") or "sapien"
+    house = dict(cfg.get("house") or {})
+    if backend == "sapien":
+        house.pop("pool", None)
+        if cfg.get("obs_mode", "rgb") == "state":
+            cfg["obs_mode"] = "rgb+state"
+    cfg["house"] = house
+    if isinstance(num_envs, dict):
+        cfg["num_envs"] = min(int(num_envs["auto"]), 256) if backend == "grid" else 1
+    elif num_envs is not None:
+        cfg["num_envs"] = int(num_envs)
+    return cfg
 
 
 def _own_weights(bundle, k: int) -> list[float]:
@@ -228,6 +260,7 @@ def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck
     else:
         env_cfg = {k: v for k, v in c["env"].items() if v is not None}  # no checkpoint: the eval env as configured
         env_cfg.update(task=task, reward_weights={"mode": "none"}, house=_env_overrides(c)["house"])
+        env_cfg = eval_env_config(env_cfg, _env_overrides(c)["num_envs"])
         env = pool.plain(env_cfg)
         policy: Any
         if c["policy"] == "random":

@@ -46,6 +46,8 @@ def train(cfg) -> dict:
     """Train from a composed config (see ``pbrl/configs/train.yaml``); returns a summary dict."""
     c = to_plain(cfg)
     check_train_config(c)
+    if c.get("torch_threads"):
+        torch.set_num_threads(int(c["torch_threads"]))
     a, col = c["algo"], c["collector"]
     device = torch.device("cuda" if (c["device"] == "auto" and torch.cuda.is_available()) else
                           ("cpu" if c["device"] == "auto" else c["device"]))
@@ -84,7 +86,10 @@ def train(cfg) -> dict:
     ctx.broadcast_parameters(model)
     policy, value = model.get_policy_operator(), model.get_value_operator()
     adv_norm = advantage_normalization(a["normalize_advantage"])
-    loss_module = ClipPPOLoss(policy, value, clip_epsilon=a["clip_epsilon"], entropy_coeff=a["entropy_coef"],
+    # The loss sees the heads only: each minibatch runs the shared trunk (encoders + GRU) once and both
+    # heads read its output, instead of the actor and the critic each running the whole trunk.
+    trunk = model.trunk
+    loss_module = ClipPPOLoss(model.get_policy_head(), model.get_value_head(), clip_epsilon=a["clip_epsilon"], entropy_coeff=a["entropy_coef"],
                               critic_coeff=a["value_coef"], loss_critic_type=a["value_loss"],
                               clip_value=a["clip_value"] if a["clip_value"] not in (True, False) else bool(a["clip_value"]),
                               normalize_advantage=adv_norm == "minibatch")
@@ -153,7 +158,8 @@ def train(cfg) -> dict:
                     data["advantage"] = (adv - adv.mean()) / adv.std().clamp(min=1e-8)
                 for _ in range(int(a["epochs"])):
                     for idx in torch.randperm(n_envs, device=data.device).chunk(int(a["minibatches"])):
-                        out = loss_module(data[idx])
+                        mb = trunk(data[idx].clone(False))
+                        out = loss_module(mb)
                         loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
                         optim.zero_grad(set_to_none=True)
                         loss.backward()

@@ -15,7 +15,11 @@ env:
   house:
     change_every: 4
     pool: 500
+torch_threads: 1         # the envs and the learner share one process: one thread each step is faster here
 model:
+  visual_encoder:
+    hidden: [256]
+    out_features: 128
   recurrent:
     hidden_size: 128
   initial_action_logits: [0.0, 0.0, 0.0, -3.0, 0.0, 0.0]   # Done rarely at first (the "Done trap")
