@@ -45,9 +45,10 @@ OPEN_P, FRAME_P, OPEN_PADDING = 0.375, 0.375, 0.35
 WALKWAY = 0.9  # clear floor kept in front of every piece against a wall and around free-standing ones
 ANCHOR_P = 0.9  # a piece against a wall goes into a corner or flush beside another piece this often
 PARTITION_TRIES = 3  # groupings of the rooms tried at each split before the whole plan is drawn again
-FLOOR_SHARE = 0.14  # furniture covers at most this share of a room's floor (its first piece always fits)
-SINGLE_BED_P = 0.5  # beds: single (2/3 the double's width) or double
-OUTER_WALL_WEIGHT = 3.0  # a piece goes against an outer wall this many times as often as against an inner one
+FLOOR_SHARE = 0.12  # furniture covers at most this share of a room's floor (its first piece always fits)
+SINGLE_BED_P = 0.7  # beds: single (2/3 the double's width) or double
+OUTER_WALL_WEIGHT = 6.0  # a piece goes against an outer wall this many times as often as against an inner one
+EXTRA_DOOR_P = 0.5  # a door between two more neighbours (no bathroom) beyond the connecting ones
 
 
 class _Retry(Exception):
@@ -193,7 +194,7 @@ def _doors(rng, tree, rooms: list[Room], width: float) -> list[Door]:
         for j in range(i + 1, len(rooms)):
             if frozenset((i, j)) in linked or "bathroom" in (rooms[i].room_type, rooms[j].room_type):
                 continue
-            if rng.random() < 0.25:
+            if rng.random() < EXTRA_DOOR_P:
                 d = _make_door(rng, rooms[i], rooms[j], width)
                 if d is not None:
                     doors.append(d)
