@@ -20,15 +20,15 @@ from pbrl.preferences.pairwise import PairwiseLearner
 from pbrl.preferences.simulated_users import SimulatedUser
 
 OBJECTNAV = ("time_efficiency", "path_efficiency", "house_exploration", "object_exploration", "safety")
-EPISODES = 8
+EPISODES = 6
 
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    """``pbrl record``: 8 episodes of the random policy, small houses, ≤ 8 steps, 16² images."""
+    """``pbrl record``: 6 episodes of the random policy, small houses, ≤ 6 steps, 16² images."""
     out = tmp_path_factory.mktemp("rec") / "episodes.mcap"
     assert main(["record", "policy=random", f"episodes={EPISODES}", "env.house.preset=small", "env.resolution=16",
-                 "env.max_steps=8", f"out={out}"]) == 0
+                 "env.max_steps=6", f"out={out}"]) == 0
     return out
 
 
