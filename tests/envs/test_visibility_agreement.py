@@ -15,7 +15,6 @@ import time
 
 import gymnasium as gym
 import numpy as np
-import pytest
 import torch
 
 from pbrl.envs.houses.house import Wall

@@ -329,8 +329,8 @@ def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.T
             pe, par = env[pr], ht.obj_parent[env[pr], obj[pr]]
             has, pp = par >= 0, par.clamp(min=0)
             rlo, rhi = ht.obj_lo[pe, pp, :2], ht.obj_hi[pe, pp, :2]
-            rlo = torch.where(has[:, None], rlo, torch.full_like(rlo, float("inf")))  # no receptacle: an empty box
-            rhi = torch.where(has[:, None], rhi, torch.full_like(rhi, float("-inf")))
+            rlo = torch.where(has[:, None], rlo, torch.full_like(rlo, 1e6))  # no receptacle: an empty (finite) box
+            rhi = torch.where(has[:, None], rhi, torch.full_like(rhi, -1e6))
             ign_lo.append(rlo[:, None]); ign_hi.append(rhi[:, None])
         occ = _occluded(ht, benv[m_idx], cam[m_idx], blk_c[m_idx, p_idx], torch.cat(ign_lo, 1), torch.cat(ign_hi, 1))
         blk_w = blk_w.clone()
