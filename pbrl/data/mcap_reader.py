@@ -52,6 +52,40 @@ class DatasetMismatchError(ValueError):
     """The file records another task / number of objectives / objectives than requested."""
 
 
+#: a chunk claiming more than this uncompressed is damaged or hostile (the writer's chunks are ~1 MiB)
+MAX_CHUNK_BYTES = 1 << 30
+
+
+class _malformed:
+    """Turn what a crafted or damaged record raises while being parsed (missing keys, wrong types, bad
+    JSON or protobuf) into one :class:`DatasetFormatError` naming the file and the record."""
+
+    def __init__(self, where: str):
+        self.where = where
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None or issubclass(exc_type, (DatasetFormatError, DatasetMismatchError)):
+            return False
+        if issubclass(exc_type, (KeyError, IndexError, TypeError, ValueError, AttributeError, OverflowError,
+                                 RuntimeError, RecursionError)) or exc_type.__name__ == "DecodeError":
+            detail = f"missing field {exc}" if issubclass(exc_type, KeyError) else f"{exc_type.__name__}: {exc}"
+            raise DatasetFormatError(f"{self.where} is malformed ({detail[:300]}); the file is damaged or "
+                                     "not written by pbrl") from None
+        return False
+
+
+def _check_types(where: str, **values) -> None:
+    for name, (value, kind) in values.items():
+        ok = isinstance(value, kind) if kind is not list else (isinstance(value, list)
+                                                                and all(isinstance(x, str) for x in value))
+        if not ok:
+            what = "a list of strings" if kind is list else kind.__name__
+            raise DatasetFormatError(f"{where}: {name} must be {what}, got {type(value).__name__}")
+
+
 class TruncatedFileWarning(UserWarning):
     """A file ended mid-record (its writer was killed): read up to its last complete chunk."""
 
@@ -76,13 +110,18 @@ class DatasetInfo:
         if data.get("format") != L.FORMAT:
             raise DatasetFormatError(f"{path}: its '{L.DATASET_RECORD}' record has format {data.get('format')!r}, "
                                      f"expected {L.FORMAT!r}")
-        version = int(data.get("format_version", "0"))
-        if version > L.FORMAT_VERSION:
-            raise DatasetFormatError(f"{path}: format version {version} is newer than this reader "
-                                     f"(reads up to {L.FORMAT_VERSION}); update pbrl")
-        known = {"format", "format_version", "task", "objectives", "actions", "num_objectives"}
-        return cls(path, data["task"], json.loads(data["objectives"]), json.loads(data["actions"]), version,
-                   {k: v for k, v in data.items() if k not in known})
+        where = f"{path}: the '{L.DATASET_RECORD}' record"
+        with _malformed(where):
+            version = int(data.get("format_version", "0"))
+            if version > L.FORMAT_VERSION:
+                raise DatasetFormatError(f"{path}: format version {version} is newer than this reader "
+                                         f"(reads up to {L.FORMAT_VERSION}); update pbrl")
+            known = {"format", "format_version", "task", "objectives", "actions", "num_objectives"}
+            task, objectives, actions = data["task"], json.loads(data["objectives"]), json.loads(data["actions"])
+        _check_types(where, task=(task, str), objectives=(objectives, list), actions=(actions, list))
+        if not objectives:
+            raise DatasetFormatError(f"{where}: no objectives")
+        return cls(path, task, objectives, actions, version, {k: v for k, v in data.items() if k not in known})
 
 
 def read_dataset_info(path: str | Path) -> DatasetInfo:
@@ -141,6 +180,10 @@ class _Records:
                     if not info_seen:
                         raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
                                                  f"(no '{L.DATASET_RECORD}' metadata record before its data)")
+                    if not 0 <= record.uncompressed_size <= MAX_CHUNK_BYTES:
+                        self.truncated_at, self.error = good, (f"damaged chunk: it claims {record.uncompressed_size} "
+                                                               f"bytes uncompressed (at most {MAX_CHUNK_BYTES})")
+                        return
                     try:
                         inner = breakup_chunk(record, validate_crc=True)
                     except Exception as e:  # noqa: BLE001 - a damaged chunk ends the readable part
@@ -160,8 +203,12 @@ class _Records:
         if record.name == L.DATASET_RECORD:
             yield "info", DatasetInfo.from_record(self.path, record.metadata)
         elif record.name == L.EPISODE_RECORD:
-            yield "episode", {"summary": json.loads(record.metadata["summary"]),
-                              "metadata": json.loads(record.metadata.get("metadata", "{}"))}
+            with _malformed(f"{self.path}: an '{L.EPISODE_RECORD}' record"):
+                summary = json.loads(record.metadata["summary"])
+                metadata = json.loads(record.metadata.get("metadata", "{}"))
+            if not isinstance(summary, dict):
+                raise DatasetFormatError(f"{self.path}: an '{L.EPISODE_RECORD}' record's summary is not an object")
+            yield "episode", {"summary": summary, "metadata": metadata}
 
 
 def _indexed_metadata(f) -> list[Metadata] | None:
@@ -377,19 +424,27 @@ class EpisodeDataset(IterableDataset):
                 elif kind == "message":
                     topic, data = value
                     if topic == L.EPISODE_START_TOPIC:
-                        current = _EpisodeBuilder(json.loads(data), info, self.decode_images)
+                        if info is None:
+                            raise DatasetFormatError(f"{path}: an episode before the '{L.DATASET_RECORD}' record")
+                        with _malformed(f"{path}: an episode start message"):
+                            start = json.loads(data)
+                        if not isinstance(start, dict):
+                            raise DatasetFormatError(f"{path}: an episode start message is not a JSON object")
+                        current = _EpisodeBuilder(start, info, self.decode_images)
                     elif topic == L.EPISODE_END_TOPIC:
                         if current is None:
                             raise DatasetFormatError(f"{path}: an episode end without its start; the file is damaged")
-                        episode = current.build(json.loads(data), file_index)
+                        with _malformed(f"{path}: episode {current.start.get('episode')!r}"):
+                            episode = current.build(json.loads(data), file_index)
                         current, complete = None, complete + 1
                         yield episode
                     elif current is not None:
-                        current.add(topic, data)
+                        with _malformed(f"{path}: a {topic} message of episode {current.start.get('episode')!r}"):
+                            current.add(topic, data)
             if info is None and records.truncated_at is None:
                 raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
                                          f"(no '{L.DATASET_RECORD}' metadata record)")
-            partial = (f"; dropped the incomplete episode {current.start['episode']} ({current.steps} step(s) "
+            partial = (f"; dropped the incomplete episode {current.start.get('episode')} ({current.steps} step(s) "
                        "recorded)") if current is not None else ""
             self._warn_truncated(records, complete, partial)
 
@@ -409,12 +464,13 @@ class EpisodeDataset(IterableDataset):
                 elif kind == "episode":
                     if names is None:
                         raise DatasetFormatError(f"{path}: episode record before the '{L.DATASET_RECORD}' record")
-                    td = _summary_td(value["summary"], names, file_index)
-                    if with_info:
-                        s = value["summary"]
-                        td.set_non_tensor("episode_info", {"file": str(path), "episode": s["episode"], "task": s["task"],
-                                                           "target": s.get("target"), "house": s.get("house"),
-                                                           "metadata": value["metadata"]})
+                    with _malformed(f"{path}: an '{L.EPISODE_RECORD}' record"):
+                        td = _summary_td(value["summary"], names, file_index)
+                        if with_info:
+                            s = value["summary"]
+                            td.set_non_tensor("episode_info", {"file": str(path), "episode": s["episode"],
+                                                               "task": s["task"], "target": s.get("target"),
+                                                               "house": s.get("house"), "metadata": value["metadata"]})
                     complete += 1
                     yield td
             if names is None and records.truncated_at is None:

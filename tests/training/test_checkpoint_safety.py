@@ -3,8 +3,6 @@ round-trip through ``weights_only=True`` loading, and format-1 checkpoints (nump
 
 import os
 import random
-import subprocess
-import sys
 import threading
 from pathlib import Path
 
@@ -14,8 +12,6 @@ import torch
 
 from pbrl.training import checkpoint as ck
 from pbrl.training.checkpoint import CheckpointError, load_checkpoint, load_policy, rng_state, save_checkpoint, set_rng_state
-
-REPO = Path(__file__).resolve().parents[2]
 
 
 class _Payload:
@@ -48,17 +44,19 @@ def test_malicious_pickle_is_refused_and_does_not_run(tmp_path):
         assert not marker.exists()
 
 
-@pytest.mark.parametrize("cmd", [["eval", "episodes=1"], ["record", "episodes=1"]])
-def test_commands_refuse_a_malicious_checkpoint_in_one_line(tmp_path, cmd):
+@pytest.mark.parametrize("cmd", [["eval", "episodes=1"], ["record", "episodes=1"], ["serve"]])
+def test_commands_refuse_a_malicious_checkpoint_in_one_line(tmp_path, cmd, monkeypatch, capsys):
+    from pbrl.cli import command_line
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("PBRL_DEBUG", raising=False)
     marker = tmp_path / "pwned.txt"
     evil = _evil_checkpoint(tmp_path / "evil.pt", marker)
-    extra = [f"out={tmp_path / 'x.mcap'}"] if cmd[0] == "record" else [f"out_dir={tmp_path / 'eval'}"]
-    r = subprocess.run([sys.executable, "-m", "pbrl.cli", *cmd, f"checkpoint={evil}", *extra],
-                       capture_output=True, text=True, cwd=tmp_path, timeout=300,
-                       env={**os.environ, "PBRL_DEBUG": ""})
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"pbrl {cmd[0]}: ") and "could run code" in lines[0], r.stderr
+    extra = {"record": [f"out={tmp_path / 'x.mcap'}"], "eval": [f"out_dir={tmp_path / 'eval'}"],
+             "serve": [f"data_dir={tmp_path / 'serve'}"]}[cmd[0]]
+    assert command_line([*cmd, f"checkpoint={evil}", *extra]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"pbrl {cmd[0]}: ") and "could run code" in lines[0], lines
     assert not marker.exists()
 
 
