@@ -1,13 +1,19 @@
-"""Seeded procedural house generator, in the spirit of ProcTHOR.
+"""Seeded procedural house generator, in the spirit of ProcTHOR and at its proportions.
 
-1. Floor plan: room types and target areas are drawn, then the footprint rectangle is split
-   recursively (area-balanced binary space partition) into one rectangle per room.
-2. Doors: one per split, between two rooms facing each other across the split line (so every room
-   is connected), plus a few extra doors between other neighbours.
+1. Floor plan: room types and target areas are drawn (ProcTHOR-sized: living rooms 30-50 m^2,
+   kitchens and bedrooms 18-30, bathrooms 6-10; one room alone is a 50-64 m^2 studio), then the
+   footprint rectangle is split recursively (area-balanced binary space partition, the other axis
+   or another grouping where a room would come out too narrow or too long) into one rectangle
+   per room.
+2. Doors (0.9 m): one per split, between two rooms facing each other across the split line (so
+   every room is connected), plus extra doors between other neighbours. Living room - kitchen
+   follow ProcTHOR's open room connections: no wall (37.5 %), a wide opening (37.5 %) or a door.
 3. Walls: each room gets its own wall strips (so walls take the room's colour on its side), with
-   the door openings cut out and a lintel above each door.
-4. Furniture by room type, against walls or free-standing, away from doors; small objects on
-   receptacle tops or, less often, on the floor.
+   the door openings cut out and a lintel above each door (none over a removed wall).
+4. Furniture by room type, against walls (outer walls and corners first, flush beside each other)
+   with a 0.9 m walkway kept clear in front, or free-standing with a walkway all round, away
+   from doors, covering at most FLOOR_SHARE of the room; small objects on receptacle tops or,
+   less often, on the floor against a wall.
 5. Validation: every door must stay passable; target instances that are not reachable and visible
    from some reachable cell are removed (as the release counts only such instances).
 
@@ -346,18 +352,17 @@ def _wall_piece(rng, room: Room, size, placer: _Placer, walkway: float):
     return box, yaw, ([zone] if walkway else [])
 
 
-def _ring(box, width: float, bounds=None):
-    """The four strips of ``width`` around ``box`` (clipped to ``bounds``)."""
+def _ring(box, width: float):
+    """The four strips of ``width`` around ``box``: south, north, west, east."""
     x0, y0, x1, y1 = box
-    zones = [(x0 - width, y0 - width, x1 + width, y0), (x0 - width, y1, x1 + width, y1 + width),
-             (x0 - width, y0, x0, y1), (x1, y0, x1 + width, y1)]
-    return zones
+    return [(x0 - width, y0 - width, x1 + width, y0), (x0 - width, y1, x1 + width, y1 + width),
+            (x0 - width, y0, x0, y1), (x1, y0, x1 + width, y1)]
 
 
-def _place_furniture(rng, room: Room, category: str, placer: _Placer, objects, near=None) -> ObjectInstance | None:
+def _place_furniture(rng, room: Room, category: str, placer: _Placer, objects, near=None):
     """One piece of furniture: against a wall with a walkway before it, or free-standing with a
     walkway all round (tables), or beside ``near`` (a chair at its table or desk, a coffee table
-    before the sofa)."""
+    before the sofa). Returns (object, placer index), or None when it does not fit."""
     spec = CATEGORIES[category]
     size = _scaled_size(rng, category)
     bounds = _inner(room)
