@@ -12,27 +12,34 @@ import math
 
 import torch
 
-from pbrl.envs.tasks.fleenav import FleeNavEnv
-from pbrl.envs.tasks.navigation import DONE, MOVE_AHEAD, ROTATE_LEFT, ROTATE_RIGHT, HouseNavigationEnv
-from pbrl.envs.tasks.objectnav import ObjectNavEnv
+from pbrl.envs.tasks.fleenav import FleeNavRules
+from pbrl.envs.tasks.objectnav import ObjectNavRules
+from pbrl.envs.tasks.rules import DONE, MOVE_AHEAD, ROTATE_LEFT, ROTATE_RIGHT, NavigationRules
 
 
 class GreedyGeodesicAgent:
-    def __init__(self, env: HouseNavigationEnv, random_prob: float = 0.0, seed: int = 0):
+    """Acts on a task's rules: pass the rules, or an env that holds them (``env.rules``, either backend)."""
+
+    def __init__(self, env, random_prob: float = 0.0, seed: int = 0):
         self.env = env
         self.random_prob = random_prob
         self.gen = torch.Generator().manual_seed(seed)
 
+    @property
+    def rules(self) -> NavigationRules:
+        return self.env if isinstance(self.env, NavigationRules) else self.env.rules
+
     def _field(self) -> tuple[torch.Tensor, float]:
         """The field to descend, and its sign (+1 descend, -1 ascend)."""
-        if isinstance(self.env, ObjectNavEnv):
-            return self.env.goal_field, 1.0
-        if isinstance(self.env, FleeNavEnv):
-            return self.env.start_field, -1.0
-        raise TypeError(f"no scripted agent for {type(self.env).__name__}")
+        rules = self.rules
+        if isinstance(rules, ObjectNavRules):
+            return rules.goal_field, 1.0
+        if isinstance(rules, FleeNavRules):
+            return rules.start_field, -1.0
+        raise TypeError(f"no scripted agent for {type(rules).__name__}")
 
     def act(self) -> torch.Tensor:
-        env = self.env
+        env = self.rules
         n = env.num_envs
         field, sign = self._field()
         steps = int(round(360 / env.rotate_deg))
@@ -47,7 +54,7 @@ class GreedyGeodesicAgent:
         turn = torch.where(diff <= steps // 2, torch.full_like(diff, ROTATE_LEFT), torch.full_like(diff, ROTATE_RIGHT))
         turn = torch.where(env.mirrored, ROTATE_LEFT + ROTATE_RIGHT - turn, turn)
         action = torch.where(diff == 0, torch.full_like(diff, MOVE_AHEAD), turn)
-        if isinstance(env, ObjectNavEnv):
+        if isinstance(env, ObjectNavRules):
             action = torch.where(env.goal_visible(), torch.full_like(action, DONE), action)
         else:
             action = torch.where(improves, action, torch.full_like(action, DONE))

@@ -4,7 +4,8 @@ One slot per env. A slot is (re)written when that env changes house (``set_house
 houses independently; the padded size grows when a larger house arrives (``grown`` tells the owner
 to re-pad its own rasters). Holds the reachable raster, the obstacle height map (for geometric line
 of sight), the object table (boxes, categories, receptacles) and, for the SAPIEN backend, the
-segmentation-id -> object-slot lookup. Distance fields are per episode (they depend on the target),
+segmentation-id -> object-slot lookup, and each object's drawn parts (a chair is its seat, back and
+legs) for geometric visibility. Distance fields are per episode (they depend on the target),
 from a cache keyed by house and goal.
 """
 
@@ -40,6 +41,9 @@ class HouseTensors:
     obj_parent: torch.Tensor  # long [N, O]: slot of the receptacle an object stands on, -1 on the floor
     obj_valid: torch.Tensor  # bool [N, O]
     seg_to_slot: torch.Tensor  # long [N, L]: segmentation id -> object slot, -1 for everything else
+    obj_part_lo: torch.Tensor  # float [N, O, P, 3]: boxes of the primitives each object is drawn with
+    obj_part_hi: torch.Tensor  # float [N, O, P, 3]
+    obj_part_valid: torch.Tensor  # bool [N, O, P]
     target_categories: tuple[str, ...] = ()
 
     @classmethod
@@ -47,7 +51,8 @@ class HouseTensors:
         z = lambda *s, dtype=torch.float32, fill=0: torch.full(s, fill, dtype=dtype, device=device)  # noqa: E731
         return cls(resolution, z(n, 1, 1, dtype=torch.bool), z(n, 1, 1), z(n, 2, dtype=torch.long), z(n, 1, 3),
                    z(n, 1, 3), z(n, 1, dtype=torch.long, fill=-1), z(n, 1, dtype=torch.long, fill=-1),
-                   z(n, 1, dtype=torch.bool), z(n, 1, dtype=torch.long, fill=-1), tuple(target_categories))
+                   z(n, 1, dtype=torch.bool), z(n, 1, dtype=torch.long, fill=-1), z(n, 1, 1, 3), z(n, 1, 1, 3),
+                   z(n, 1, 1, dtype=torch.bool), tuple(target_categories))
 
     @classmethod
     def build(cls, houses: list[House], object_actors: list[list] | None, target_categories: list[str],
@@ -99,6 +104,18 @@ class HouseTensors:
         self.obj_category[i], self.obj_parent[i] = torch.as_tensor(cat, device=dev), torch.as_tensor(parent, device=dev)
         self.obj_valid[i] = False
         self.obj_valid[i, :k] = True
+        from pbrl.envs.tasks.visibility import object_visual_parts
+
+        plo, phi, pvalid = object_visual_parts(house)
+        P = max(plo.shape[1], self.obj_part_valid.shape[2])
+        self.obj_part_lo = pad_to(self.obj_part_lo, (n, O, P, 3), 0.0)
+        self.obj_part_hi = pad_to(self.obj_part_hi, (n, O, P, 3), 0.0)
+        self.obj_part_valid = pad_to(self.obj_part_valid, (n, O, P), False)
+        self.obj_part_valid[i] = False
+        p = plo.shape[1]
+        self.obj_part_lo[i, :k, :p] = torch.as_tensor(plo, device=dev)
+        self.obj_part_hi[i, :k, :p] = torch.as_tensor(phi, device=dev)
+        self.obj_part_valid[i, :k, :p] = torch.as_tensor(pvalid, device=dev)
         if seg_ids is not None:
             L = max(max(seg_ids, default=0) + 1, self.seg_to_slot.shape[1])
             self.seg_to_slot = pad_to(self.seg_to_slot, (n, L), -1)
