@@ -125,6 +125,7 @@ def test_weights_are_validated_without_echoing_them(client):
 
 # ----------------------------------------------------------------------------- jobs, caches, media
 def test_job_board_is_bounded_and_forgets_old_jobs():
+    threads_before = {t.ident for t in threading.enumerate()}
     board = JobBoard(max_pending=2, keep_finished=3)
     gate = threading.Event()
     running = [board.start("slow", 1, lambda job: gate.wait(30)) for _ in range(2)]
@@ -146,8 +147,8 @@ def test_job_board_is_bounded_and_forgets_old_jobs():
     assert board.get(ids[-1]).view()["result"] == 7
     with pytest.raises(KeyError, match="forgotten"):
         board.get(running[0].id)
-    threads = [t for t in threading.enumerate() if t.name.startswith("pbrl-job")]
-    assert len(threads) <= 1  # one worker thread, not one per job
+    threads = [t for t in threading.enumerate() if t.name.startswith("pbrl-job") and t.ident not in threads_before]
+    assert len(threads) == 1  # one worker thread for 11 jobs, not one per job
     board.close()
 
 

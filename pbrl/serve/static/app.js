@@ -142,8 +142,9 @@ async function pollJob(job, bar, text) {
   bar.hidden = false;
   while (true) {
     bar.max = Math.max(job.total, 1); bar.value = job.done;
-    if (text) text.textContent = `${job.done} / ${job.total} ${job.message || ""}`;
-    if (job.status !== "running") break;
+    if (text) text.textContent = job.status === "queued" ? "queued behind other work…"
+                                                         : `${job.done} / ${job.total} ${job.message || ""}`;
+    if (job.status !== "running" && job.status !== "queued") break;
     await sleep(400);
     job = await api("GET", "/api/jobs/" + job.id);
   }
