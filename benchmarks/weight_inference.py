@@ -30,6 +30,7 @@ queries; the uniform guess as the floor.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 import time
@@ -323,7 +324,8 @@ def report(res: Results, scenarios, model, args, elapsed, lang_ok, ru=None) -> s
              f"Command: `.venv/bin/python benchmarks/weight_inference.py --seeds {args.seeds} --particles "
              f"{args.particles} --users {args.users} --active-users {args.active_users}"
              f"{' --no-active' if args.no_active else ''}`; machine: 2-core x86_64 VM, no GPU, "
-             f"torch {torch.__version__}, 1 torch thread; total wall time {elapsed:.0f} s.", "",
+             f"torch {torch.__version__}, 1 torch thread; total wall time {elapsed:.0f} s; load average "
+             f"{os.getloadavg()[0]:.1f} at the end (other jobs on the machine inflate the fit times).", "",
              "### Paper protocol: random queries, maximum-likelihood estimate", "",
              "| method | M | N | Sim (ours) | GGI (ours) | win rate (sim. judge) | fit ms | paper Sim | paper GGI "
              "| paper win rate |",
