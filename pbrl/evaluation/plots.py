@@ -171,10 +171,28 @@ def run_sweep(method, objectives, c: dict, out_dir: Path) -> dict:
         for o in chosen:
             rows = [_means(method.runner.run(w, n, seed=int(c["seed"]), progress=bar)) for w in sweep_weights(objectives, o, values)]
             sweeps[o] = torch.tensor(rows, dtype=torch.float64)
+    rho = sweep_spearman(values, objectives, sweeps)
     data = {"method": method.name, "values": values, "objectives": list(objectives),
-            "sub_rewards": {o: v.tolist() for o, v in sweeps.items()}}
+            "sub_rewards": {o: v.tolist() for o, v in sweeps.items()}, "spearman": rho}
     (out_dir / "sweep.json").write_text(json.dumps(data, indent=1))
+    print(f"sweep ({method.name}): Spearman rho between w_k and the mean episode return of objective k over "
+          f"{len(values)} weights x {n} episodes:")
+    for o, r in rho.items():
+        print(f"  {o:<20} {r:+.3f}")
     return {"sweep": plot_sweep(values, objectives, sweeps, out_dir / "sweep.png"), "sweep_data": out_dir / "sweep.json"}
+
+
+def sweep_spearman(values: Sequence[float], objectives: Sequence[str], sweeps: dict[str, torch.Tensor]) -> dict:
+    """Per swept objective k: Spearman's rho between w_k and objective k's mean episode return at each
+    sweep point (1 = the objective's return rises with every increase of its weight)."""
+    from scipy.stats import spearmanr
+
+    out = {}
+    for o, rows in sweeps.items():
+        y = rows[:, list(objectives).index(o)].numpy()
+        r = spearmanr(values, y).statistic if np.ptp(y) > 0 else float("nan")
+        out[o] = float(r)
+    return out
 
 
 def run_pareto(method, objectives, c: dict, out_dir: Path) -> dict:
