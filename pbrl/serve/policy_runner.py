@@ -62,14 +62,32 @@ def env_overrides(env_cfg) -> dict:
     return {k: v for k, v in c.items() if v is not None}
 
 
+def display_overrides(env_cfg: dict) -> dict:
+    """What the page needs from an env beyond what the policy observes: camera frames (``rgb`` added
+    to a ``state`` observation: ``rgb+state``), from the SAPIEN backend (a checkpoint trained on the
+    render-free grid backend is shown in SAPIEN, which runs the same rules), one env on this machine
+    (a GPU-trained checkpoint's ``num_envs``/``sim_backend`` are not reused). The policy reads its own
+    keys only, so the extra ones change nothing it does."""
+    out: dict = {"num_envs": 1, "sim_backend": None}
+    obs = str(env_cfg.get("obs_mode") or "rgb")
+    if "rgb" not in obs:
+        out["obs_mode"] = "rgb+state" if obs == "state" else f"rgb+{obs}"
+    if env_cfg.get("backend") not in (None, "sapien"):
+        out["backend"] = "sapien"
+        out["house"] = {"pool": None}  # a grid-backend option
+    return out
+
+
 def load_served_policy(checkpoint: str | None, env_cfg, model_cfg=None) -> ServedPolicy:
-    """The checkpoint's policy (``load_policy``), or without one a randomly initialised policy on ``env_cfg``."""
+    """The checkpoint's policy (``load_policy``), or without one a randomly initialised policy on ``env_cfg``.
+    Either way its env renders the camera for the page (:func:`display_overrides`)."""
     overrides = env_overrides(env_cfg)
     if checkpoint:
-        from pbrl.training.checkpoint import load_policy
+        from pbrl.training.checkpoint import _merged, load_policy
 
         bundle = load_policy(checkpoint)
         overrides.pop("task", None)  # the checkpoint decides the task
+        overrides = _merged(display_overrides(bundle.config["env"]), overrides)
         return ServedPolicy(bundle.actor_critic, bundle.task, tuple(bundle.objectives),
                             lambda: bundle.make_env(**overrides), checkpoint=str(checkpoint),
                             sha256=bundle.sha256, step=bundle.step)
@@ -77,6 +95,9 @@ def load_served_policy(checkpoint: str | None, env_cfg, model_cfg=None) -> Serve
 
     # the same construction as load_policy, without loading weights
     torch.manual_seed(int(overrides.get("seed") or 0))
+    from pbrl.training.checkpoint import _merged
+
+    overrides = _merged(overrides, display_overrides(overrides))
     ac, objectives = build_actor_critic({"env": overrides, "model": env_overrides(model_cfg or {})})
     ac.eval().requires_grad_(False)
     return ServedPolicy(ac, overrides.get("task", "objectnav"), tuple(objectives),
