@@ -438,6 +438,8 @@ def serve(cfg) -> dict:
         print(f"pbrl serve: WARNING – serving on {cfg.host}, reachable from other machines; every request needs "
               "the access token (plain HTTP: use it on a trusted network or behind a TLS proxy)")
         url += f"?token={token}"
+        print("pbrl serve: accepted Host names: " + ", ".join(trusted_hosts(str(cfg.host), cfg.trusted_hosts))
+              + " (add others with trusted_hosts=[...])")
     print(f"pbrl serve: {url}  (data folder {state.folder.root})")
     try:
         uvicorn.run(app, host=str(cfg.host), port=int(cfg.port), log_level=str(cfg.log_level))

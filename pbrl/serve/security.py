@@ -74,20 +74,36 @@ def trusted_hosts(host: str, extra=()) -> list[str]:
 
     h = str(host).strip()
     if h in ("0.0.0.0", "::", ""):
-        import socket
-
-        for name in (socket.gethostname(), socket.getfqdn()):
+        for name in local_names():
             add(name)
-            try:
-                for info in socket.getaddrinfo(name, None):
-                    add(info[4][0])
-            except OSError:
-                pass
     else:
         add(h)
     for e in extra or ():
         add(e)
     return names
+
+
+def local_names() -> list[str]:
+    """This machine's host name, FQDN and addresses: what a wildcard bind is reached by. The outgoing
+    addresses come from connecting a UDP socket (no packet is sent) towards documentation-range
+    addresses, so they are found even when the host name does not resolve to them."""
+    import socket
+
+    names: list[str] = []
+    for name in (socket.gethostname(), socket.getfqdn()):
+        names.append(name)
+        try:
+            names += [info[4][0] for info in socket.getaddrinfo(name, None)]
+        except OSError:
+            pass
+    for family, probe in ((socket.AF_INET, "192.0.2.1"), (socket.AF_INET6, "2001:db8::1")):
+        try:
+            with socket.socket(family, socket.SOCK_DGRAM) as s:
+                s.connect((probe, 9))
+                names.append(s.getsockname()[0])
+        except OSError:
+            pass
+    return list(dict.fromkeys(n for n in names if n))
 
 
 async def _send_json(send, status: int, detail: str, headers: list | None = None) -> None:

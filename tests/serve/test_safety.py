@@ -267,3 +267,46 @@ def test_serve_config_is_checked_before_anything_is_built(tmp_path):
         cfg = load_config("serve", [f"data_dir={tmp_path / 'd'}", override])
         with pytest.raises((ValueError, OSError), match=message):
             check_serve_config(cfg)
+
+
+def test_remote_bind_answers_other_addresses_only_with_the_token(server, tmp_path):
+    """A real uvicorn on 0.0.0.0, reached through this machine's own non-loopback address."""
+    import ipaddress
+
+    import uvicorn
+
+    from pbrl.serve.security import local_names
+    from tests.serve.conftest import _free_port
+
+    addresses = [n for n in local_names() if _is_ipv4(n) and not ipaddress.ip_address(n).is_loopback]
+    if not addresses:
+        pytest.skip("this machine has no non-loopback IPv4 address")
+    port = _free_port()
+    cfg = load_config("serve", [f"data_dir={tmp_path / 'data'}", "host=0.0.0.0", "allow_remote=true",
+                                f"token={TOKEN}", f"port={port}", *SERVE_OVERRIDES])
+    app = create_app(cfg, runner=server[2].state.pbrl.runner)
+    srv = uvicorn.Server(uvicorn.Config(app, host="0.0.0.0", port=port, log_level="warning"))
+    thread = threading.Thread(target=srv.run, daemon=True)
+    thread.start()
+    try:
+        deadline = time.time() + 30
+        while not srv.started and time.time() < deadline:
+            time.sleep(0.05)
+        url = f"http://{addresses[0]}:{port}/api/status"
+        assert httpx.get(url, timeout=30).status_code == 401
+        assert httpx.get(url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=30).status_code == 200
+        assert httpx.get(url, headers={"Authorization": f"Bearer {TOKEN}", "Host": "evil.example"},
+                         timeout=30).status_code == 400
+    finally:
+        srv.should_exit = True
+        thread.join(10)
+        app.state.pbrl.jobs.close()
+
+
+def _is_ipv4(name: str) -> bool:
+    import ipaddress
+
+    try:
+        return ipaddress.ip_address(name).version == 4
+    except ValueError:
+        return False
