@@ -24,19 +24,19 @@ def _cosines(method: str, concentration: float, n: int = 10):
     for u, w_star in enumerate(w_stars):
         rng = np.random.default_rng(1000 + u)
         user = SimulatedUser(w_star, seed=2000 + u)
-        if method == "pairwise":
-            data = run_pairwise_session(PairwiseLearner(estimator="mle"), lambda w: model.sample(w, rng), user, n,
-                                        seed=3000 + u, objectives=model.objectives).data
-            fit = lambda **kw: PairwiseLearner(**kw).fit(data).weights  # noqa: E731
+        if method == "pairwise":     # the session's own fit at N is the paper's MLE
+            sess = run_pairwise_session(PairwiseLearner(estimator="mle"), lambda w: model.sample(w, rng), user, n,
+                                        seed=3000 + u, objectives=model.objectives)
+            fit = lambda **kw: PairwiseLearner(**kw).fit(sess.data).weights  # noqa: E731
         else:
-            data = run_group_session(GroupComparisonLearner(estimator="mle"), lambda w: model.sample(w, rng), user,
-                                     n, 2, seed=3000 + u, objectives=model.objectives).data
-            fit = lambda **kw: GroupComparisonLearner(**kw).fit(data).weights  # noqa: E731
+            sess = run_group_session(GroupComparisonLearner(estimator="mle"), lambda w: model.sample(w, rng), user,
+                                     n, 2, seed=3000 + u, objectives=model.objectives)
+            fit = lambda **kw: GroupComparisonLearner(**kw).fit(sess.data).weights  # noqa: E731
         post.append(cosine_similarity(fit(num_particles=500), w_star))
-        if data.num_labelled:
-            mle.append(cosine_similarity(fit(estimator="mle"), w_star))
-        else:                          # the paper's estimator has nothing to learn from: it keeps the uniform w
-            mle.append(cosine_similarity(np.full(k, 1 / k), w_star))
+        # every query skipped: the paper's estimator has nothing to learn from and keeps the uniform w
+        w_mle = sess.estimates[n].weights if n in sess.estimates else np.full(k, 1 / k)
+        assert sess.estimates.get(n) is None or sess.estimates[n].method == "mle"
+        mle.append(cosine_similarity(w_mle, w_star))
         uni.append(cosine_similarity(np.full(k, 1 / k), w_star))
     return np.mean(post), np.mean(mle), np.mean(uni)
 
