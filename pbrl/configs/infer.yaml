@@ -46,6 +46,8 @@ comparisons:
   likelihood: alpha_rule  # group: alpha_rule (the user's rule, Supp. A) | pairs (the label holds for each pair)
   informative_skips: null # group: skipped queries enter the likelihood; null = on for posterior_mean + alpha_rule
   num_particles: 2000     # posterior_mean: SMC particles
+  prior_concentration: 1.0   # posterior_mean: Dirichlet prior on w (1 = uniform on the simplex; < 1 expects
+                             # sparse weights: with Dirichlet(0.3) users, 0.3 gave +0.01 at N=10, +0.04 at N=25)
   active: false           # active query selection (expected information) instead of random queries
   rollouts: env           # env: episodes of the policy | synthetic: pbrl/preferences/synthetic.py vectors
   episode_steps: 100      # env: episode length cap

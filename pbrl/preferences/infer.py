@@ -218,7 +218,7 @@ def _comparison_learner(cfg):
 
     c = cfg.comparisons
     kw = dict(estimator=c.estimator, rationality=cfg.user.rationality, num_particles=int(c.num_particles),
-              seed=int(cfg.seed))
+              prior_concentration=float(c.prior_concentration), seed=int(cfg.seed))
     if cfg.method == "pairwise":
         return PairwiseLearner(**kw)
     return GroupComparisonLearner(alpha=cfg.user.alpha, delta=c.delta, likelihood=c.likelihood,
