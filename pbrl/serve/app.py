@@ -265,7 +265,16 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
                 i += 1
             name = f"demonstrations/demo-{i:03d}.mcap"
             state.demo_files.append(name)
-        record_trajectories(state.folder.resolve(name), [trajectory], state.runner, "demonstration")
+        tmp = state.folder.temporary_beside(name)
+        try:  # a unique hidden temporary file, renamed when complete
+            record_trajectories(tmp, [trajectory], state.runner, "demonstration")
+            os.replace(tmp, state.folder.resolve(name))
+        except BaseException:
+            with state.lock:
+                state.demo_files.remove(name)
+            raise
+        finally:
+            tmp.unlink(missing_ok=True)
 
         def infer(job):
             from pbrl.preferences.demonstration import DemonstrationLearner
