@@ -295,6 +295,8 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
     @app.post("/api/compare/start")
     def compare_start(body: schemas.CompareStart):
         with state.lock:  # a query still being prepared for the previous session is discarded
+            if state.comparison is not None:
+                state.comparison.cancel()
             state.comparison = state.new_comparison(body.group_size, body.num_queries, body.active)
             state.comparison.start()
         return state.comparison_view()
@@ -417,6 +419,8 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
         record = read_session(state.folder, body.path, state.policy)   # validated before anything changes
         with state.lock:
             data = record["comparisons"]
+            if state.comparison is not None:
+                state.comparison.cancel()
             state.comparison = state.new_comparison(group_size=data.group_size if len(data) else None,
                                                     num_queries=record.get("num_queries"))
             state.comparison.load(data)

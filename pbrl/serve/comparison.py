@@ -79,6 +79,12 @@ class ComparisonSession:
         self.generator = GroupQueryGenerator(k, self.group_size, gap=self.gap, seed=self.seed)
         self._lock = threading.RLock()
         self._thread: threading.Thread | None = None
+        self._cancelled = threading.Event()
+
+    def cancel(self) -> None:
+        """Stop preparing queries (a new session replaced this one): the background thread ends after
+        the rollout it is in, instead of finishing a query nobody will see."""
+        self._cancelled.set()
 
     # ------------------------------------------------------------------ rounds
     def start(self) -> None:
@@ -134,6 +140,8 @@ class ComparisonSession:
                     for weights in (q.weights_first, q.weights_second):
                         trajs = []
                         for w in weights:
+                            if self._cancelled.is_set():
+                                return
                             trajs.append(self.runner.rollout(w, episode_seed))
                             bar.update(1)
                             with self._lock:

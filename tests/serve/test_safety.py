@@ -310,3 +310,30 @@ def _is_ipv4(name: str) -> bool:
         return ipaddress.ip_address(name).version == 4
     except ValueError:
         return False
+
+
+def test_a_replaced_comparison_stops_rolling_out(server):
+    from pbrl.serve.comparison import ComparisonSession
+
+    gate, calls = threading.Event(), []
+
+    class SlowRunner:
+        objectives = ("a", "b", "c")
+        num_objectives = 3
+
+        def rollout(self, w, seed):
+            calls.append(seed)
+            gate.wait(30)
+            return SimpleNamespace(sub_rewards=np.zeros(3))
+
+    session = ComparisonSession(SlowRunner(), server[2].state.pbrl.group_learner(), group_size=4, num_queries=2,
+                                active=False)
+    session.start()
+    deadline = time.time() + 10
+    while not calls and time.time() < deadline:
+        time.sleep(0.01)
+    session.cancel()     # what /api/compare/start does to the session it replaces
+    gate.set()
+    session.wait(10)
+    assert not session._thread.is_alive()
+    assert len(calls) == 1  # not the 2 x M = 8 rollouts of a query nobody will see
