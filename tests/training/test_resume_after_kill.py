@@ -16,7 +16,8 @@ import pytest
 
 from pbrl.training.run_logger import truncate_metrics
 
-SMOKE = ["experiment=smoke", "logging.progress=false", "checkpoint.every_frames=64"]
+# checkpoints several updates apart (an update is 32 frames per env), so rows past the last one exist a while
+SMOKE = ["experiment=smoke", "logging.progress=false", "checkpoint.every_frames=512"]
 
 
 def _frames(run: Path) -> list[int]:
@@ -103,18 +104,19 @@ def test_resume_after_sigkill_repeats_no_rows(tmp_path):
     assert max(before) > saved  # rows past the checkpoint exist: the case that used to repeat
     killed_id = (run / "wandb_id.txt").read_text().strip()
 
-    total = saved + 96
+    step = before[0]  # frames per update (32 x envs of the preset)
+    total = saved + 2 * step
     r = subprocess.run([sys.executable, "-m", "pbrl.cli", "train", *SMOKE, f"hydra.run.dir={run}", "resume=true",
                         f"collector.total_frames={total}"], cwd=tmp_path, env=env, capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     frames = _frames(run)
     assert frames == sorted(set(frames)), frames                  # no row twice, in order
-    assert frames == [32 * i for i in range(1, total // 32 + 1)]  # and none missing
+    assert frames == list(range(step, total + 1, step))          # and none missing
     steps = _wandb_steps(run)
     resumed_id = (run / "wandb_id.txt").read_text().strip()
     # the killed run had logged past the checkpoint: those steps stay in its own wandb run
     assert resumed_id != killed_id and set(steps) <= {killed_id, resumed_id}
     for run_id, s in steps.items():
         assert s == sorted(set(s)), (run_id, s)
-    assert steps[resumed_id] == list(range(saved + 32, total + 1, 32))
+    assert steps[resumed_id] == list(range(saved + step, total + 1, step))
