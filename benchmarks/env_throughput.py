@@ -1,7 +1,11 @@
-"""Env steps/s for both tasks at 64x64 and 224x224, beside raw SAPIEN camera render + readback of
-the same scene in the same run (the baseline). Goal: the env costs at most 1.3x the raw render.
+"""Env steps/s, two parts, each against a baseline measured in the same run:
 
-    .venv/bin/python benchmarks/env_throughput.py [--steps 300] [--house-seed 3]
+1. the SAPIEN env for both tasks at 64x64 and 224x224, beside raw SAPIEN camera render + readback of
+   the same scene (goal: the env costs at most 1.3x the raw render);
+2. the render-free grid backend at N = 1, 64, 256 envs in one process, beside the SAPIEN env with the
+   state observation (``obs_mode=state``, small houses; goal: >= 30x its steps/s at N = 256).
+
+    .venv/bin/python benchmarks/env_throughput.py [--steps 300] [--house-seed 3] [--grid-seconds 10]
 """
 
 from __future__ import annotations
@@ -48,16 +52,68 @@ def env_rate(env, steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def sapien_state_rate(task: str, steps: int) -> float:
+    """The SAPIEN env as training used it before the grid backend: state observation, small houses."""
+    from pbrl.envs.torchrl_env import make_env
+
+    env = make_env({"task": task, "obs_mode": "state", "resolution": 32, "max_steps": 150,
+                    "house": {"preset": "small", "change_every": 20}, "reward_weights": {"mode": "none"}, "seed": 0})
+    return _torchrl_rate(env, 1, steps)
+
+
+def grid_rate(task: str, n: int, seconds: float) -> float:
+    from pbrl.envs.torchrl_env import make_env
+
+    env = make_env({"task": task, "backend": "grid", "obs_mode": "state", "num_envs": n, "max_steps": 150,
+                    "house": {"preset": "small", "change_every": 4, "pool": 500}, "reward_weights": {"mode": "none"},
+                    "seed": 0})
+    return _torchrl_rate(env, n, None, seconds)
+
+
+def _torchrl_rate(env, n: int, steps: int | None, seconds: float | None = None) -> float:
+    """Random moves/turns/looks through TorchRL's step_and_maybe_reset; warm-up (houses, fields) excluded."""
+    g = torch.Generator().manual_seed(0)
+    actions = torch.tensor([0, 0, 0, 1, 2, 4, 5])
+    td = env.reset()
+    for _ in range(20):
+        td["action"] = actions[torch.randint(0, 7, (n,), generator=g)].reshape(env.batch_size)
+        _, td = env.step_and_maybe_reset(td)
+    t0, k = time.perf_counter(), 0
+    while (steps is not None and k < steps) or (seconds is not None and time.perf_counter() - t0 < seconds):
+        td["action"] = actions[torch.randint(0, 7, (n,), generator=g)].reshape(env.batch_size)
+        _, td = env.step_and_maybe_reset(td)
+        k += 1
+    rate = k * n / (time.perf_counter() - t0)
+    env.close()
+    return rate
+
+
+def grid_section(steps: int, seconds: float) -> None:
+    print(f"\n{'task':10} {'backend':>8} {'N':>4} {'steps/s':>9} {'x SAPIEN state':>15}")
+    for task in ("objectnav", "fleenav"):
+        base = sapien_state_rate(task, steps)
+        print(f"{task:10} {'sapien':>8} {1:>4} {base:>9.0f} {1.0:>14.2f}x")
+        for n in (1, 64, 256):
+            rate = grid_rate(task, n, seconds)
+            print(f"{task:10} {'grid':>8} {n:>4} {rate:>9.0f} {rate / base:>14.1f}x")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--house-seed", type=int, default=3)
+    ap.add_argument("--grid-seconds", type=float, default=10.0)
+    ap.add_argument("--only", choices=("sapien", "grid"), default=None)
     args = ap.parse_args()
     torch.set_num_threads(1)
     house = generate_house(args.house_seed, "procthor")
     print(f"machine: {platform.node()} · {os.cpu_count()} CPUs · {platform.processor() or platform.machine()} · "
           f"torch {torch.__version__} · house procthor/{args.house_seed} ({len(house.rooms)} rooms, {len(house.objects)} objects)")
-    print(f"{'task':10} {'res':>4} {'raw render/s':>13} {'env steps/s':>12} {'env cost / raw':>15}")
+    if args.only != "sapien":
+        grid_section(args.steps, args.grid_seconds)
+    if args.only == "grid":
+        return
+    print(f"\n{'task':10} {'res':>4} {'raw render/s':>13} {'env steps/s':>12} {'env cost / raw':>15}")
     for task in ("PBRL-ObjectNav-v0", "PBRL-FleeNav-v0"):
         for res in (64, 224):
             env = gym.make(task, houses=[house], obs_mode="rgb", resolution=res, max_steps=10_000).unwrapped

@@ -40,7 +40,7 @@ def bare_fps(cfg, frames: int) -> float:
     workers = int(c["collector"]["num_workers"])
     fn = functools.partial(make_policy_env, c["env"])
     env = ParallelEnv(workers, fn, mp_start_method="spawn") if workers > 1 else fn()
-    per_batch = workers * int(c["algo"]["rollout_length"])
+    per_batch = workers * int(c["env"].get("num_envs", 1)) * int(c["algo"]["rollout_length"])
     collector = Collector(env, None, frames_per_batch=per_batch, total_frames=frames + per_batch)
     it = iter(collector)
     next(it)  # start-up (worker spawn, first reset) is not measured

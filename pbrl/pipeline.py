@@ -1,7 +1,10 @@
 """``pbrl demo``: the whole idea on one machine, stage by stage (each is also its own command).
 
 1. train   ``pbrl train experiment=cpu_quick`` — reused when its checkpoint is complete, resumed when not;
-2. eval    ``pbrl eval`` — the paper's K+1 table (uniform w and each objective prioritised ν×) + pictures;
+2. eval    ``pbrl eval`` — the paper's K+1 table (uniform w and each objective prioritised ν×) and the
+           weight sweep (Spearman ρ per objective), in the backend the policy trained in;
+   transfer the same table in the SAPIEN env (rendered camera, segmentation visibility) for a policy
+           trained on the grid backend, with Fig. 4b's paths and agent-view videos;
 3. record  ``pbrl record`` — episodes under Dirichlet-drawn w written to MCAP;
 4. infer   ``pbrl infer method=group`` — a simulated user (one of the paper's scenarios) labels group
            comparisons of the trained policy's trajectories; Algorithm 1 recovers its w;
@@ -17,7 +20,7 @@ from pathlib import Path
 
 from pbrl.training.checkpoint import LAST
 
-STAGES = ("train", "eval", "record", "infer group", "infer language")
+STAGES = ("train", "eval", "transfer", "record", "infer group", "infer language")
 
 
 def _stage(i: int, name: str, what: str) -> None:
@@ -61,15 +64,28 @@ def run_pipeline(cfg) -> dict:
     # 2. the K+1 prioritisation table (+ Fig. 4b pictures)
     from pbrl.evaluation.evaluate import run_eval
 
-    _stage(2, "eval", f"{cfg.eval.episodes} episodes × (K+1) weight configurations on validation houses")
+    backend = env_cfg.get("backend") or "sapien"
+    _stage(2, "eval", f"{cfg.eval.episodes} episodes × (K+1) weight configurations on validation houses ({backend})")
     plots = "[" + ",".join(cfg.eval.plots) + "]"
     ev = run_eval(_compose("eval", [*common, f"episodes={cfg.eval.episodes}", f"out_dir={out / 'eval'}",
                                     f"plots={plots}", *cfg.eval.overrides]))
 
+    # 2b. the grid-trained policy in the rendered env
+    transfer = None
+    if backend == "grid":
+        _stage(3, "transfer", f"{cfg.transfer.episodes} episodes × (K+1) in the SAPIEN env (rgb+state, "
+               "segmentation visibility) + Fig. 4b paths")
+        tplots = "[" + ",".join(cfg.transfer.plots) + "]"
+        transfer = run_eval(_compose("eval", [*common, "env.backend=sapien", f"episodes={cfg.transfer.episodes}",
+                                              f"out_dir={out / 'eval_sapien'}", f"plots={tplots}",
+                                              *cfg.transfer.overrides]))
+    else:
+        _stage(3, "transfer", "skipped: the policy trained in the SAPIEN env (stage 2 is already rendered)")
+
     # 3. MCAP dataset
     from pbrl.data.record import run_record
 
-    _stage(3, "record", f"{cfg.record.episodes} episodes under Dirichlet-drawn w → MCAP")
+    _stage(4, "record", f"{cfg.record.episodes} episodes under Dirichlet-drawn w → MCAP")
     rec = run_record(_compose("record", [*common, f"episodes={cfg.record.episodes}",
                                          f"out={out / 'record' / 'episodes.mcap'}", "overwrite=true",
                                          *cfg.record.overrides]))
@@ -77,21 +93,27 @@ def run_pipeline(cfg) -> dict:
     # 4-5. weight inference for the scenario's simulated user
     from pbrl.preferences.infer import infer
 
-    _stage(4, "infer group", f"scenario {key!r}: {cfg.infer.queries} group comparisons (M={cfg.infer.group_size})")
+    _stage(5, "infer group", f"scenario {key!r}: {cfg.infer.queries} group comparisons (M={cfg.infer.group_size})")
     group = infer(_compose("infer", [
         "method=group", f"task={task}", f"checkpoint={ckpt}", f"scenario={key}", f"seed={seed}",
         f"comparisons.num_queries={cfg.infer.queries}", f"comparisons.group_size={cfg.infer.group_size}",
         f"comparisons.episode_steps={max_steps}", f"comparisons.pool_size={cfg.infer.pool_size}",
-        f"out={out / 'infer' / 'group.json'}", *cfg.infer.overrides]))
-    _stage(5, "infer language", f"offline backend on the scenario's instruction: {scenario.instruction!r}")
+        f"out={out / 'infer' / 'group.json'}", "overwrite=true", *cfg.infer.overrides]))
+    _stage(6, "infer language", f"offline backend on the scenario's instruction: {scenario.instruction!r}")
     lang_cfg = _compose("infer", ["method=language", f"task={task}", f"scenario={key}", f"seed={seed}",
-                                  "language.backend=offline", f"out={out / 'infer' / 'language.json'}"])
+                                  "language.backend=offline", f"out={out / 'infer' / 'language.json'}",
+                                  "overwrite=true"])
     lang_cfg.instruction = scenario.instruction  # set after composing: free text needs no override quoting
     language = infer(lang_cfg)
 
     summary = {
         "table": ev.get("files", {}).get("table_md") if isinstance(ev, dict) else None,
         "promptability": ev.get("promptability") if isinstance(ev, dict) else None,
+        "success": _successes(ev),
+        "spearman": ev.get("spearman") if isinstance(ev, dict) else None,
+        "transfer": None if transfer is None else {"table": transfer["files"].get("table_md"),
+                                                   "promptability": transfer["promptability"],
+                                                   "success": _successes(transfer)},
         "scenario": key,
         "expert_weights": scenario.expert_weights.tolist(),
         "inferred": {
@@ -99,6 +121,7 @@ def run_pipeline(cfg) -> dict:
             "language": {"w": language["w"], "cosine": language["metadata"]["scenario"]["cosine_similarity"]},
         },
         "outputs": {"train": str(run_dir), "checkpoint": str(ckpt), "eval": str(out / "eval"),
+                    **({"eval_sapien": str(out / "eval_sapien")} if transfer is not None else {}),
                     "mcap": rec.get("out"), "weights": str(out / "infer")},
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
@@ -106,11 +129,27 @@ def run_pipeline(cfg) -> dict:
     return summary
 
 
+def _successes(ev) -> dict | None:
+    """Success per row of a table: ``{"uniform": s, "<objective>": s, ...}``."""
+    if not isinstance(ev, dict) or not ev.get("rows"):
+        return None
+    return {r["prioritized"] or "uniform": round(float(r["metrics"].get("success", float("nan"))), 3) for r in ev["rows"]}
+
+
 def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
     table = Path(summary["table"]) if summary["table"] else None
     print("\n=== pbrl demo: done ===")
     if table is not None and table.exists():
         print(table.read_text())
+    if summary.get("spearman"):
+        print("weight sweep, Spearman rho (w_k vs objective k's return): "
+              + ", ".join(f"{k} {v:+.2f}" for k, v in summary["spearman"].items()))
+    t = summary.get("transfer")
+    if t:
+        tt = Path(t["table"]) if t.get("table") else None
+        print("\nthe same policy in the SAPIEN env (rendered, segmentation visibility):")
+        if tt is not None and tt.exists():
+            print(tt.read_text())
     names = ", ".join(scenario.objectives)
     fmt = lambda w: "[" + ", ".join(f"{x:.2f}" for x in w) + "]"  # noqa: E731
     print(f"scenario {summary['scenario']!r} — weights over ({names}):")

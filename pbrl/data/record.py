@@ -131,8 +131,11 @@ def _check_config(c: dict) -> None:
 def _env_overrides(c: dict) -> dict:
     """What recording sets in any env config: houses, episode length, batch; w comes from the runner."""
     e = c["env"]
-    return {"house": {k: v for k, v in e["house"].items() if v is not None}, "max_steps": int(e["max_steps"]),
-            "num_envs": int(e["num_envs"]), "reward_weights": {"mode": "none"}, "seed": None}
+    out = {"house": {k: v for k, v in e["house"].items() if v is not None}, "max_steps": int(e["max_steps"]),
+           "num_envs": int(e["num_envs"]), "reward_weights": {"mode": "none"}, "seed": None}
+    if e.get("backend") is not None:
+        out["backend"] = e["backend"]
+    return out
 
 
 def untrained_policy(env, model_cfg: dict):
@@ -154,8 +157,13 @@ def _build_policy(c: dict):
 
     task = c["env"].get("task")
     if c["policy"] == "ours":
+        from pbrl.evaluation.evaluate import eval_env_config
+        from pbrl.training.env_factory import make_policy_env
+
         bundle = load_checkpoint_policy(c["checkpoint"], task)
-        env = bundle.make_env(**_env_overrides(c))
+        overrides = _env_overrides(c)
+        env = make_policy_env(eval_env_config(bundle.env_config(**overrides), overrides["num_envs"]),
+                              bundle.actor_critic.recurrent_state_primer())
         ckpt = {"path": bundle.path, "sha256": bundle.sha256, "step": bundle.step, "config": bundle.config}
         return env, bundle.actor_critic.get_policy_operator(), tuple(bundle.objectives), bundle.task, ckpt
     task = task or "objectnav"

@@ -88,7 +88,9 @@ class GridNavigationEnv(EnvBase):
         n = int(num_envs)
         self.rules: NavigationRules = RULES[task](n, self.device, target_categories=self.preset.target_categories,
                                                   grid_resolution=self.preset.grid_resolution, **rule_kwargs)
-        self.rules.field_cache.max_items = max(self.rules.field_cache.max_items, 8 * n)
+        # every (house, goal) field of the pool stays cached (a field costs ~20 ms, a reset needs one)
+        pool = len(self._explicit) or len(self._seeds)
+        self.rules.field_cache.max_items = max(self.rules.field_cache.max_items, 8 * n, 17 * min(pool, 1000))
         self.objectives = tuple(self.rules.OBJECTIVES)
         self.metric_keys = METRIC_KEYS[task]
         self.target_categories = list(self.preset.target_categories)
@@ -180,12 +182,21 @@ class GridNavigationEnv(EnvBase):
             action = action.argmax(-1)
         n = self.batch_size[0]
         a = parse_actions(action.reshape(-1), n, self.device)
+        # TorchRL's rollout(break_when_all_done=True) steps only the envs in "_step" and keeps the last
+        # step of the others: those finished their episode; they stay done and their output is unused
+        active = tensordict.get("_step", None)
+        if active is not None:
+            active = active.reshape(n).to(self.device)
+            self.rules.episode_done &= active
         self.rules.apply_action(a)
         out = self.rules.step_rewards(a, self._visibility())
         td = self._observation(out)
         k = len(self.objectives)
         reward = out["task_reward"] + out["sub_rewards"].sum(-1) / k  # uniform w until RewardWeightTransform
         term, trunc = out["terminated"].reshape(n, 1), out["truncated"].reshape(n, 1)
+        if active is not None:
+            self.rules.episode_done |= ~active
+            term = term | ~active.reshape(n, 1)
         td.update(reward=reward.float().reshape(n, 1), terminated=term, truncated=trunc, done=term | trunc)
         return TensorDict(td, batch_size=self.batch_size, device=self.device)
 

@@ -110,15 +110,16 @@ class EpisodeRunner:
         self.policy = policy
         self.objectives = tuple(objectives)
         self.nav = navigation_env(env)
+        base = _base(env)  # the SAPIEN wrapper or the grid env (both know their metrics and T)
         if metric_keys is None:
-            if self.nav is None:
+            if not hasattr(base, "metric_keys"):
                 raise ValueError("pass metric_keys: they cannot be read from this env")
-            metric_keys = _base(env).metric_keys
+            metric_keys = base.metric_keys
         self.metric_keys = tuple(metric_keys)
         self.deterministic = deterministic
         self.keep_trajectory = keep_trajectory or on_episode is not None
         self.on_episode = on_episode
-        self.max_steps = max_steps or (self.nav.max_episode_steps if self.nav is not None else None)
+        self.max_steps = max_steps or getattr(self.nav if self.nav is not None else base, "max_episode_steps", None)
 
     @property
     def batch_size(self) -> int:

@@ -66,7 +66,9 @@ class Policy:
             if cfg.task and bundle.task != cfg.task:
                 raise ValueError(f"checkpoint {cfg.checkpoint} is a {bundle.task!r} policy, but task={cfg.task!r}")
             self.actor_critic, self.task, self.objectives = bundle.actor_critic, bundle.task, tuple(bundle.objectives)
-            self._make_env = lambda **over: bundle.make_env(**over)
+            # one env per rollout (the runner's episodes are one per call): a grid-trained checkpoint's
+            # training batch of envs would roll out all of them for each episode
+            self._make_env = lambda **over: bundle.make_env(**{"num_envs": 1, **over})
             self.metadata = {"policy": "checkpoint", "checkpoint": str(bundle.path), "sha256": bundle.sha256,
                              "step": bundle.step}
         else:

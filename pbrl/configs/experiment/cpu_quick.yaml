@@ -10,11 +10,11 @@ name: cpu_quick_${env.task}
 device: cpu
 env:
   backend: grid
-  num_envs: 64
+  num_envs: 128
   max_steps: 150
   house:
     change_every: 4
-    pool: 500
+    pool: 200
 torch_threads: 1         # the envs and the learner share one process: one thread each step is faster here
 model:
   visual_encoder:
@@ -22,13 +22,13 @@ model:
     out_features: 128
   recurrent:
     hidden_size: 128
-  initial_action_logits: [0.0, 0.0, 0.0, -3.0, 0.0, 0.0]   # Done rarely at first (the "Done trap")
+  initial_action_logits: [0.0, 0.0, 0.0, -1.0, 0.0, 0.0]   # Done rarely at first (the "Done trap")
 collector:
   num_workers: 1
   total_frames: 2000000
 algo:
   lr: 5.0e-4
-  rollout_length: 64
+  rollout_length: 32
   epochs: 4
   minibatches: 4
   clip_epsilon: 0.2

@@ -1,17 +1,21 @@
 # @package _global_
-# The default pipeline: about 30 minutes on a 2-core CPU machine with no GPU.
+# The default pipeline: about 15 minutes on a 2-core CPU machine with no GPU (README).
 train:
   experiment: cpu_quick
   overrides: []          # extra `pbrl train` overrides, e.g. ["collector.total_frames=100000"]
-eval:
-  episodes: 8            # per weight configuration (K+1 rows), same seeds for every row
+eval:                    # in the training backend (grid for cpu_quick): fast, many episodes
+  episodes: 50           # per weight configuration (K+1 rows), same seeds for every row
+  plots: [sweep]         # Fig. 4a: each objective's weight swept; Spearman rho per objective
+  overrides: [sweep.points=6, sweep.episodes=32]
+transfer:                # the same policy in the SAPIEN env (only for a grid-trained policy)
+  episodes: 12
   plots: [paths]         # Fig. 4b: one episode under uniform and each prioritised w, map + videos
   overrides: []
 record:
-  episodes: 8            # Dirichlet-drawn w, to MCAP
+  episodes: 8            # Dirichlet-drawn w, to MCAP (SAPIEN: camera frames in the file)
   overrides: []
 infer:
-  queries: 10            # group comparisons answered by the simulated user
+  queries: 25            # group comparisons answered by the simulated user
   group_size: 2          # M
-  pool_size: 24          # episodes rolled out once; each query is answered from the nearest prompts
+  pool_size: 48          # episodes rolled out once; each query is answered from the nearest prompts
   overrides: []

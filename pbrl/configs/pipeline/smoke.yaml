@@ -7,6 +7,10 @@ eval:
   episodes: 1
   plots: []
   overrides: []
+transfer:
+  episodes: 1
+  plots: []
+  overrides: []
 record:
   episodes: 2
   overrides: []

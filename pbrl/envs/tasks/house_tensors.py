@@ -167,12 +167,22 @@ class DistanceFieldCache:
         return value
 
     def to_category(self, house: House, category: str, success_distance: float) -> np.ndarray:
+        return self.to_category_with_starts(house, category, success_distance)[0]
+
+    def to_category_with_starts(self, house: House, category: str, success_distance: float):
+        """The field to the cells that see a ``category`` instance within ``success_distance``, and the
+        ObjectNav start cells it allows (reachable, not already at the goal; in a room so small that
+        every cell sees the goal, every reachable cell)."""
         key = (house.preset, house.seed, id(house), "cat", category, success_distance)
         if key not in self._cache:
             src = np.zeros(house.grid.shape, bool)
             for ob in house.targets(category):
                 src |= visible_goal_cells(house, ob, success_distance)
-            self._put(key, house.grid.distance_field(src))
+            field = house.grid.distance_field(src)
+            starts = np.argwhere(np.isfinite(field) & (field > 0))
+            if len(starts) == 0:
+                starts = np.argwhere(np.isfinite(field))
+            self._put(key, (field, starts))
         return self._cache[key]
 
     def to_point(self, house: House, xy) -> np.ndarray:

@@ -76,10 +76,7 @@ class ObjectNavRules(NavigationRules):
         else:
             category = present[int(rng.randint(len(present)))]
         self.category_counts[category] = self.category_counts.get(category, 0) + 1
-        field = self.field_cache.to_category(house, category, self.success_distance)
-        ok = np.argwhere(np.isfinite(field) & (field > 0))
-        if len(ok) == 0:  # every reachable cell already sees a goal within the success distance (a tiny room)
-            ok = np.argwhere(np.isfinite(field))
+        field, ok = self.field_cache.to_category_with_starts(house, category, self.success_distance)
         if len(ok) == 0:
             raise RuntimeError(f"house {house.preset}/{house.seed}: no reachable start cell for {category}")
         if "start_position" in options:
