@@ -93,7 +93,7 @@ def train(cfg) -> dict:
                               critic_coeff=a["value_coef"], loss_critic_type=a["value_loss"],
                               clip_value=a["clip_value"] if a["clip_value"] not in (True, False) else bool(a["clip_value"]),
                               normalize_advantage=adv_norm == "minibatch")
-    scales = objective_scales(a["objective_scales"], len(objectives), device)
+    scales = objective_scales(a["objective_scales"], objectives, device)
     gae = GAE(gamma=a["gamma"], lmbda=a["lmbda"], value_network=value, shifted=True)
     params = [p for p in model.parameters() if p.requires_grad]
     optim = torch.optim.Adam(params, lr=a["lr"])
@@ -214,11 +214,21 @@ def advantage_normalization(value) -> str:
     return value
 
 
-def objective_scales(value, k: int, device) -> torch.Tensor:
+def objective_scales(value, objectives, device) -> torch.Tensor:
     """Per-objective multipliers of the sub-rewards in the training reward (``algo.objective_scales``):
-    null = ones (the paper's w·r), or a list of K positive numbers."""
+    null = ones (the paper's w·r); a list of K positive numbers; or ``{objective name: scale}`` (names
+    of other tasks' objectives are skipped, so one preset serves ObjectNav and FleeNav; unnamed = 1)."""
+    k = len(objectives)
     if value is None:
         return torch.ones(k, device=device)
+    if isinstance(value, dict):
+        from pbrl.envs.tasks.objectives import FLEENAV_OBJECTIVES, OBJECTNAV_OBJECTIVES
+
+        known = set(OBJECTNAV_OBJECTIVES) | set(FLEENAV_OBJECTIVES) | {"far_from_initial"} | set(objectives)
+        unknown = sorted(set(value) - known)
+        if unknown:
+            raise ValueError(f"algo.objective_scales names unknown objective(s) {unknown}; known: {sorted(known)}")
+        value = [value.get(name, 1.0) for name in objectives]
     if len(value) != k or not all(float(x) > 0 for x in value):
         raise ValueError(f"algo.objective_scales must be {k} positive numbers (one per objective), got {value}")
     return torch.as_tensor([float(x) for x in value], dtype=torch.float32, device=device)
