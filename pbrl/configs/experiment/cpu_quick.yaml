@@ -15,6 +15,8 @@ env:
   house:
     change_every: 4
     pool: 200
+  objectives:
+    path_distance: euclidean   # the release's path efficiency (3-D distance to the nearest goal box centre)
 torch_threads: 1         # the envs and the learner share one process: one thread each step is faster here
 model:
   visual_encoder:
@@ -25,7 +27,7 @@ model:
   initial_action_logits: [0.0, 0.0, 0.0, -1.0, 0.0, 0.0]   # Done rarely at first (the "Done trap")
 collector:
   num_workers: 1
-  total_frames: 2000000
+  total_frames: 1500000
 algo:
   lr: 5.0e-4
   rollout_length: 32
@@ -38,5 +40,11 @@ algo:
   max_grad_norm: 1.0
   entropy_coef: 0.02
   entropy_coef_final: 0.002
+  objective_scales:      # sub-reward multipliers in the training reward (docs/training.md); eval tables stay raw
+    time_efficiency: 4.5
+    path_efficiency: 2.0
+    house_exploration: 2.0
+    object_exploration: 2.6
+    safety: 0.5
 checkpoint:
   every_frames: 200000
