@@ -6,12 +6,8 @@ defaults:
 name: smoke_${env.task}
 device: cpu
 env:
-  backend: grid          # the render-free backend (the pipeline's transfer stage then runs SAPIEN too)
-  num_envs: 4
   max_steps: 40
   resolution: 32
-  house:
-    pool: 8
 model:
   recurrent:
     hidden_size: 32

@@ -1,7 +1,7 @@
 # @package _global_
 # Seconds: every stage on the smoke settings (CI runs this end to end).
 train:
-  experiment: smoke
+  experiment: smoke_grid
   overrides: []
 eval:
   episodes: 1
