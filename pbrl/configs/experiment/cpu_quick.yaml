@@ -17,6 +17,7 @@ env:
     pool: 200
   objectives:
     path_distance: euclidean   # the release's path efficiency (3-D distance to the nearest goal box centre)
+    stop_when_target_seen: true  # the paper's rule: no house-exploration reward once a goal was seen
 torch_threads: 1         # the envs and the learner share one process: one thread each step is faster here
 model:
   visual_encoder:
@@ -27,7 +28,7 @@ model:
   initial_action_logits: [0.0, 0.0, 0.0, -1.0, 0.0, 0.0]   # Done rarely at first (the "Done trap")
 collector:
   num_workers: 1
-  total_frames: 1500000
+  total_frames: 1200000
 algo:
   lr: 5.0e-4
   rollout_length: 32
