@@ -31,7 +31,22 @@ METRIC_KEYS = {
 def set_navigation_specs(env: EnvBase, *, obs_mode: str, resolution: int, state_dim: int, num_goals: int | None,
                          num_objectives: int, metric_keys) -> None:
     """The specs of a navigation env (both backends): observations, action, reward, done (batch [N])."""
-    n, r, dev = env.batch_size[0], resolution, env.device
+    n, dev = env.batch_size[0], env.device
+    env.observation_spec = observation_specs(n, dev, obs_mode=obs_mode, resolution=resolution, state_dim=state_dim,
+                                             num_goals=num_goals, num_objectives=num_objectives,
+                                             metric_keys=metric_keys)
+    env.action_spec = Categorical(6, shape=(n,), dtype=torch.int64, device=dev)
+    env.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
+    env.done_spec = Composite(
+        done=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
+        terminated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
+        truncated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
+        shape=(n,), device=dev)
+
+
+def observation_specs(n: int, dev, *, obs_mode: str, resolution: int, state_dim: int, num_goals: int | None,
+                      num_objectives: int, metric_keys) -> Composite:
+    r = resolution
     obs: dict[str, Any] = {}
     if "rgb" in obs_mode:
         obs["rgb"] = Bounded(0, 255, shape=(n, r, r, 3), dtype=torch.uint8, device=dev)
@@ -46,14 +61,32 @@ def set_navigation_specs(env: EnvBase, *, obs_mode: str, resolution: int, state_
     obs["task_reward"] = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
     for m in metric_keys:
         obs[m] = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
-    env.observation_spec = Composite(obs, shape=(n,), device=dev)
-    env.action_spec = Categorical(6, shape=(n,), dtype=torch.int64, device=dev)
-    env.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
-    env.done_spec = Composite(
-        done=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
-        terminated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
-        truncated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
-        shape=(n,), device=dev)
+    return Composite(obs, shape=(n,), device=dev)
+
+
+def navigation_specs(cfg: dict) -> tuple[Composite, Categorical, tuple[str, ...]]:
+    """What ``make_env(cfg)`` would expose to a policy (one env, with ``reward_weights``), from the
+    config alone: no env, no SAPIEN scene is built. Returns (observation spec, action spec, objectives)."""
+    from pbrl.envs.houses.presets import get_preset
+    from pbrl.envs.tasks.fleenav import FleeNavRules, fleenav_objectives
+    from pbrl.envs.tasks.objectives import OBJECTNAV_OBJECTIVES, ObjectiveConfig
+    from pbrl.envs.tasks.objectnav import ObjectNavRules
+
+    task = cfg.get("task", "objectnav")
+    if task not in ("objectnav", "fleenav"):
+        raise ValueError(f"navigation_specs: task {task!r} is not a navigation task")
+    backend = cfg.get("backend") or "sapien"
+    obs_mode = cfg.get("obs_mode", "state" if backend == "grid" else "rgb")
+    window = ObjectiveConfig(**(cfg.get("objectives") or {})).safety_window
+    rules = ObjectNavRules if task == "objectnav" else FleeNavRules
+    objectives = OBJECTNAV_OBJECTIVES if task == "objectnav" else fleenav_objectives(bool(cfg.get("weighted_distance")))
+    preset = get_preset((cfg.get("house") or {}).get("preset", "procthor"))
+    state_dim = 6 + rules.STATE_TASK_DIM + 4 * window ** 2
+    obs = observation_specs(1, torch.device("cpu"), obs_mode=obs_mode, resolution=int(cfg.get("resolution", 64)),
+                            state_dim=state_dim, num_goals=len(preset.target_categories) if task == "objectnav" else None,
+                            num_objectives=len(objectives), metric_keys=METRIC_KEYS[f"PBRL-{'ObjectNav' if task == 'objectnav' else 'FleeNav'}-v0"])
+    obs["reward_weights"] = Unbounded(shape=(1, len(objectives)), dtype=torch.float32)
+    return obs, Categorical(6, shape=(1,), dtype=torch.int64), tuple(objectives)
 
 
 class NavigationTorchRLEnv(EnvBase):

@@ -39,6 +39,11 @@ def build_actor_critic(cfg: dict) -> tuple[PromptableActorCritic, list[str]]:
     """The actor-critic of a resolved training config (``cfg['env']``, ``cfg['model']``) and its objectives."""
     env_cfg = dict(cfg["env"])
     env_cfg["num_envs"] = 1
+    if env_cfg.get("task", "objectnav") in ("objectnav", "fleenav"):  # sizes from the config: no env is built
+        from pbrl.envs.torchrl_env import navigation_specs
+
+        obs_spec, action_spec, objectives = navigation_specs(env_cfg)
+        return make_actor_critic(cfg["model"], obs_spec, action_spec), list(objectives)
     env = make_env(env_cfg)
     try:
         model = make_actor_critic(cfg["model"], env.observation_spec, env.action_spec)

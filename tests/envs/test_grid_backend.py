@@ -93,3 +93,37 @@ def test_grid_backend_bad_config():
         make_env({"task": "objectnav", "backend": "unity", "obs_mode": "state"})
     with pytest.raises(ValueError, match="house.pool"):
         make_env({"task": "objectnav", "backend": "sapien", "obs_mode": "state", "house": {"pool": 5}})
+
+
+@pytest.mark.parametrize("cfg", [
+    {"task": "objectnav", "backend": "grid", "obs_mode": "state", "house": {"preset": "small"}},
+    {"task": "fleenav", "backend": "grid", "obs_mode": "state", "house": {"preset": "small"}},
+    {"task": "objectnav", "obs_mode": "rgb+state", "resolution": 32, "house": {"preset": "small"}},
+])
+def test_specs_from_the_config_match_the_env(cfg):
+    from pbrl.envs.torchrl_env import navigation_specs
+
+    obs, action, objectives = navigation_specs(cfg)
+    env = make_env({**cfg, "num_envs": 1})
+    assert objectives == tuple(env.base_env.objectives)
+    real = env.observation_spec
+    assert set(obs.keys()) == set(real.keys())
+    for k in obs.keys():
+        assert obs[k].shape == real[k].shape and obs[k].dtype == real[k].dtype, k
+    assert action.shape == env.action_spec.shape
+    env.close()
+
+
+def test_load_policy_builds_no_env(tmp_path, monkeypatch):
+    """Rebuilding a policy from its config reads sizes from the config: no SAPIEN scene, no grid env."""
+    from pbrl.envs.tasks.navigation import HouseNavigationEnv
+    from pbrl.training.env_factory import build_actor_critic
+
+    def refuse(*a, **k):
+        raise AssertionError("an env was built to read specs")
+
+    monkeypatch.setattr(HouseNavigationEnv, "__init__", refuse)
+    monkeypatch.setattr(GridNavigationEnv, "__init__", refuse)
+    model, objectives = build_actor_critic({"env": {"task": "objectnav", "obs_mode": "rgb", "resolution": 64},
+                                            "model": {"visual_encoder": {"name": "small_cnn"}}})
+    assert len(objectives) == 5 and model.config["resolved"]["num_goals"] == 16
