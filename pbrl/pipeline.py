@@ -37,7 +37,7 @@ def run_pipeline(cfg) -> dict:
     from pbrl.preferences.scenarios import load_scenarios
 
     out = Path(cfg.out_dir)
-    task, seed = str(cfg.task), int(cfg.seed)
+    task, seed = str(cfg.env.task), int(cfg.seed)
     scenarios = {s.key: s for s in load_scenarios(task)}
     key = cfg.scenario or next(iter(scenarios))
     if key not in scenarios:

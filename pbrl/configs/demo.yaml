@@ -1,13 +1,13 @@
 # pbrl demo: the whole pipeline on this machine (README's main command).
 #   train cpu_quick (or reuse/resume the checkpoint it made before) → the K+1 prioritisation table
 #   → episodes to MCAP → a simulated user's weights inferred by group comparison and from language.
-#   pbrl demo                      ~30 min on 2 CPU cores
+#   pbrl demo                      ~20 min on 2 CPU cores
 #   pbrl demo pipeline=smoke       seconds (CI)
 #   pbrl demo task=fleenav scenario=...
 defaults:
   - pipeline: full
+  - task: objectnav        # objectnav | fleenav (the train config group: sets env.task)
   - _self_
-task: objectnav          # objectnav | fleenav
 scenario: null           # a key of pbrl/configs/scenarios/<task>.yaml; null = the first one
 out_dir: outputs/demo
 seed: 0
