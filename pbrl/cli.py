@@ -205,7 +205,9 @@ def command_line(argv: list[str]) -> int:
     cmd = argv[0] if argv else ""
     if os.environ.get("PBRL_DEBUG", "") not in ("", "0"):
         return main(argv)
-    # Hydra's own handler prints a traceback and exits 1; with HYDRA_FULL_ERROR it raises, and we report
+    # Hydra's own handler prints a traceback and exits 1; with HYDRA_FULL_ERROR it raises, and we report.
+    # Set for this call only: a process that goes on (tests, a notebook) keeps Hydra's own behaviour.
+    previous = os.environ.get("HYDRA_FULL_ERROR")
     os.environ.setdefault("HYDRA_FULL_ERROR", "1")
     try:
         with _without_hydra_job_banner():
@@ -218,6 +220,11 @@ def command_line(argv: list[str]) -> int:
     except user_errors() as e:
         print(error_line(cmd, e), file=sys.stderr)
         return 2
+    finally:
+        if previous is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+        else:
+            os.environ["HYDRA_FULL_ERROR"] = previous
 
 
 def _run(cmd: str, overrides: list[str]) -> int:
