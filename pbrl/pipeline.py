@@ -99,12 +99,16 @@ def run_pipeline(cfg) -> dict:
         f"comparisons.num_queries={cfg.infer.queries}", f"comparisons.group_size={cfg.infer.group_size}",
         f"comparisons.episode_steps={max_steps}", f"comparisons.pool_size={cfg.infer.pool_size}",
         f"out={out / 'infer' / 'group.json'}", "overwrite=true", *cfg.infer.overrides]))
-    _stage(6, "infer language", f"offline backend on the scenario's instruction: {scenario.instruction!r}")
-    lang_cfg = _compose("infer", ["method=language", f"task={task}", f"scenario={key}", f"seed={seed}",
-                                  "language.backend=offline", f"out={out / 'infer' / 'language.json'}",
-                                  "overwrite=true"])
-    lang_cfg.instruction = scenario.instruction  # set after composing: free text needs no override quoting
-    language = infer(lang_cfg)
+    language = None
+    if scenario.instruction:
+        _stage(6, "infer language", f"offline backend on the scenario's instruction: {scenario.instruction!r}")
+        lang_cfg = _compose("infer", ["method=language", f"task={task}", f"scenario={key}", f"seed={seed}",
+                                      "language.backend=offline", f"out={out / 'infer' / 'language.json'}",
+                                      "overwrite=true"])
+        lang_cfg.instruction = scenario.instruction  # set after composing: free text needs no override quoting
+        language = infer(lang_cfg)
+    else:  # the paper gives FleeNav scenarios weights, not instructions
+        _stage(6, "infer language", f"skipped: scenario {key!r} of {task} has no instruction")
 
     summary = {
         "table": ev.get("files", {}).get("table_md") if isinstance(ev, dict) else None,
@@ -118,7 +122,8 @@ def run_pipeline(cfg) -> dict:
         "expert_weights": scenario.expert_weights.tolist(),
         "inferred": {
             "group": {"w": group["w"], "cosine": group["metadata"]["scenario"]["cosine_similarity"]},
-            "language": {"w": language["w"], "cosine": language["metadata"]["scenario"]["cosine_similarity"]},
+            **({"language": {"w": language["w"], "cosine": language["metadata"]["scenario"]["cosine_similarity"]}}
+               if language is not None else {}),
         },
         "outputs": {"train": str(run_dir), "checkpoint": str(ckpt), "eval": str(out / "eval"),
                     **({"eval_sapien": str(out / "eval_sapien")} if transfer is not None else {}),

@@ -28,3 +28,15 @@ def test_pipeline_smoke_end_to_end(tmp_path, capsys):
     lang = summary["inferred"]["language"]["w"]
     assert max(range(5), key=lambda i: lang[i]) == 0
     assert "=== pbrl demo: done ===" in printed and "cosine similarity" in printed and str(out / "summary.json") in printed
+
+
+def test_pipeline_smoke_fleenav(tmp_path):
+    """``pbrl demo task=fleenav`` as the README writes it: the task group, K = 3, no instruction to infer from."""
+    import json
+
+    out = tmp_path / "demo"
+    assert pbrl(["demo", "task=fleenav", "pipeline=smoke", f"out_dir={out}"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary["expert_weights"]) == 3 and len(summary["inferred"]["group"]["w"]) == 3
+    assert "language" not in summary["inferred"]  # FleeNav scenarios have weights, not instructions
+    assert summary["transfer"]["promptability"]  # the grid-trained policy was also evaluated in SAPIEN
