@@ -1,5 +1,5 @@
 """The per-step sub-rewards of the paper's objectives (Supplementary B.1, resolved against the
-authors' release; see DESIGN.md), batched over envs. Each function returns a float tensor [N].
+authors' release; see docs/objectives_and_metrics.md), batched over envs. Each function returns a float tensor [N].
 """
 
 from __future__ import annotations
