@@ -79,7 +79,14 @@ class RewardWeightTransform(Transform):
         weights_key: NestedKey = "reward_weights",
         vector_reward_key: NestedKey | None = None,
         reset_key: NestedKey | None = None,
+        spiked_fraction: float = 0.0,
+        spiked_nu: float = 4.0,
     ):
+        if not 0.0 <= float(spiked_fraction) <= 1.0:
+            raise ValueError(f"spiked_fraction must be in [0, 1], got {spiked_fraction}")
+        if not float(spiked_nu) > 0:
+            raise ValueError(f"spiked_nu must be > 0, got {spiked_nu}")
+        self.spiked_fraction, self.spiked_nu = float(spiked_fraction), float(spiked_nu)
         if mode not in self.MODES:
             raise ValueError(f"unknown reward-weight mode {mode!r}; valid modes: {', '.join(self.MODES)}")
         if list_order not in self.LIST_ORDERS:
@@ -160,7 +167,13 @@ class RewardWeightTransform(Transform):
         if self.mode == "dirichlet":
             # Dirichlet(1, ..., 1): i.i.d. Exp(1) draws normalised by their sum are uniform on Δ_K.
             gaps = torch.empty(n, k, dtype=torch.float64).exponential_(generator=self._generator)
-            return (gaps / gaps.sum(-1, keepdim=True)).to(torch.float32)
+            w = (gaps / gaps.sum(-1, keepdim=True)).to(torch.float32)
+            if self.spiked_fraction > 0:  # a share of episodes under one objective prioritised nu x (the eval table's w)
+                spiked = torch.rand(n, generator=self._generator) < self.spiked_fraction
+                which = torch.randint(k, (n,), generator=self._generator)
+                raw = torch.ones(n, k).scatter_(1, which[:, None], self.spiked_nu)
+                w = torch.where(spiked[:, None], raw / raw.sum(-1, keepdim=True), w)
+            return w
         table = self._weight_table
         if self.mode == "fixed":
             return table.expand(n, k).clone()

@@ -238,3 +238,18 @@ def test_mo_gym_wrapper_with_fixed_weights():
             MOGymWrapper(mo_gym.make("deep-sea-treasure-v0")),
             RewardWeightTransform.for_mo_gymnasium("fixed", [0.5, 0.25, 0.25]),
         ).reset()
+
+
+def test_spiked_fraction_mixes_prioritised_weights_into_dirichlet_draws():
+    from pbrl.envs.reward_weights import RewardWeightTransform
+
+    plain = RewardWeightTransform("dirichlet", num_objectives=5, seed=3).draw(400)
+    none = RewardWeightTransform("dirichlet", num_objectives=5, seed=3, spiked_fraction=0.0).draw(400)
+    assert torch.equal(plain, none)  # off: exactly the Dirichlet(1) stream
+    mixed = RewardWeightTransform("dirichlet", num_objectives=5, seed=3, spiked_fraction=0.5, spiked_nu=4).draw(400)
+    assert torch.allclose(mixed.sum(-1), torch.ones(400))
+    spiked = torch.isclose(mixed.max(-1).values, torch.tensor(0.5)) & torch.isclose(mixed.min(-1).values, torch.tensor(0.125))
+    assert 150 < int(spiked.sum()) < 250  # about half are (4, 1, 1, 1, 1) / 8, on every objective
+    assert set(mixed[spiked].argmax(-1).tolist()) == set(range(5))
+    with pytest.raises(ValueError, match="spiked_fraction"):
+        RewardWeightTransform("dirichlet", num_objectives=5, spiked_fraction=1.5)
