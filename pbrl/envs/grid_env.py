@@ -27,6 +27,7 @@ from pbrl.envs.tasks.fleenav import FleeNavRules
 from pbrl.envs.tasks.objectnav import ObjectNavRules
 from pbrl.envs.tasks.rules import NavigationRules, parse_actions
 from pbrl.envs.tasks.visibility import geometric_visibility
+from pbrl.envs.torchrl_env import action_indices, reset_output, set_navigation_specs
 
 RULES = {"objectnav": ObjectNavRules, "fleenav": FleeNavRules}
 METRIC_KEYS = {
@@ -98,8 +99,6 @@ class GridNavigationEnv(EnvBase):
         self._episodes_in_house = np.zeros(n, np.int64)
         self._house_of = [None] * n
         self._seed_rngs(0 if seed is None else int(seed))
-        from pbrl.envs.torchrl_env import set_navigation_specs
-
         set_navigation_specs(self, obs_mode="state", resolution=0, state_dim=self.rules.state_dim(),
                              num_goals=len(self.target_categories) if task == "objectnav" else None,
                              num_objectives=len(self.objectives), metric_keys=self.metric_keys)
@@ -166,22 +165,12 @@ class GridNavigationEnv(EnvBase):
         self.rules.initialize_episodes(idx, self._rngs, options)
         self._episodes_in_house[idx] += 1
         self.rules.observe_reset(idx_t, self._visibility())
-        td = self._observation(None)
-        if mask is not None and not bool(mask.all()):  # envs that were not reset keep their last observation
-            keep = ~mask
-            for k, v in td.items():
-                if k in tensordict.keys():
-                    v[keep] = tensordict.get(k)[keep].to(v.dtype)
-        false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
-        td.update(done=false, terminated=false.clone(), truncated=false.clone())
-        return TensorDict(td, batch_size=self.batch_size, device=self.device)
+        return reset_output(self._observation(None), tensordict, None if mask is None else ~mask, self.batch_size,
+                            self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get("action")
-        if action.ndim > 1 and action.shape[-1] == 6:  # one-hot
-            action = action.argmax(-1)
         n = self.batch_size[0]
-        a = parse_actions(action.reshape(-1), n, self.device)
+        a = parse_actions(action_indices(tensordict).reshape(-1), n, self.device)
         # TorchRL's rollout(break_when_all_done=True) steps only the envs in "_step" and keeps the last
         # step of the others: those finished their episode; they stay done and their output is unused
         active = tensordict.get("_step", None)

@@ -89,6 +89,25 @@ def navigation_specs(cfg: dict) -> tuple[Composite, Categorical, tuple[str, ...]
     return obs, Categorical(6, shape=(1,), dtype=torch.int64), tuple(objectives)
 
 
+def reset_output(td: dict, previous: TensorDictBase | None, keep: torch.Tensor | None, batch_size,
+                 device) -> TensorDictBase:
+    """A (partial) reset's output for both backends: envs in the bool mask ``keep`` keep their last
+    observation from ``previous``; no env is done."""
+    if keep is not None and bool(keep.any()):
+        for k, v in td.items():
+            if k in previous.keys():
+                v[keep] = previous.get(k)[keep].to(v.dtype)
+    false = torch.zeros(batch_size[0], 1, dtype=torch.bool, device=device)
+    td.update(done=false, terminated=false.clone(), truncated=false.clone())
+    return TensorDict(td, batch_size=batch_size, device=device)
+
+
+def action_indices(tensordict: TensorDictBase) -> torch.Tensor:
+    """The ``action`` entry as integer indices (one-hot actions are argmax-ed)."""
+    action = tensordict.get("action")
+    return action.argmax(-1) if action.ndim > 1 and action.shape[-1] == 6 else action
+
+
 class NavigationTorchRLEnv(EnvBase):
     """Wraps a (batched) :class:`HouseNavigationEnv`; partial resets through ``_reset``."""
 
@@ -127,22 +146,13 @@ class NavigationTorchRLEnv(EnvBase):
         obs, info = self.env.reset(seed=self._pending_seed, options=options)
         self._pending_seed = None
         td = self._observation_td(obs, info)
-        n = self.env.num_envs
-        false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
-        if tensordict is not None and "_reset" in tensordict.keys() and "env_idx" in options:
-            # envs that were not reset keep their last observation
-            keep = ~tensordict.get("_reset").reshape(n).to(self.device)
-            for k, v in td.items():
-                if k in tensordict.keys():
-                    v[keep] = tensordict.get(k)[keep].to(v.dtype)
-        td.update(done=false, terminated=false.clone(), truncated=false.clone())
-        return TensorDict(td, batch_size=self.batch_size, device=self.device)
+        keep = None
+        if "env_idx" in options:
+            keep = ~tensordict.get("_reset").reshape(self.env.num_envs).to(self.device)
+        return reset_output(td, tensordict, keep, self.batch_size, self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get("action")
-        if action.ndim > 1 and action.shape[-1] == 6:  # one-hot
-            action = action.argmax(-1)
-        obs, reward, terminated, truncated, info = self.env.step(action.reshape(-1))
+        obs, reward, terminated, truncated, info = self.env.step(action_indices(tensordict).reshape(-1))
         n = self.env.num_envs
         td = self._observation_td(obs, info)
         term = terminated.to(self.device).reshape(n, 1)

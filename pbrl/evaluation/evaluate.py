@@ -53,13 +53,14 @@ class EnvPool:
     one env per process), with ``InitTracker`` and the recurrent primer in the parent.
     """
 
-    def __init__(self, overrides: dict, workers: int = 1):
+    def __init__(self, overrides: dict, workers: int = 1, num_envs: int | None = None, episodes: int = 1):
         self.overrides = overrides
         self.workers = workers
+        self.num_envs, self.episodes = num_envs, episodes
         self.envs: dict[str, Any] = {}
 
     def for_checkpoint(self, bundle):
-        env_cfg = eval_env_config(bundle.env_config(**self.overrides), self.overrides.get("num_envs"))
+        env_cfg = eval_env_config(bundle.env_config(**self.overrides), self.num_envs, self.episodes)
         key = json.dumps([env_cfg, bundle.actor_critic.config["recurrent"]], sort_keys=True, default=str)
         if key not in self.envs:
             if self.workers > 1:
@@ -117,26 +118,23 @@ def load_checkpoint_policy(path: str, task: str | None):
 
 
 def _env_overrides(c: dict) -> dict:
-    """What evaluation changes in a checkpoint's env config: the houses, episode length, batch, the
-    backend; no w. ``num_envs: null`` (auto) is settled per env by :func:`eval_env_config`."""
+    """What evaluation changes in a checkpoint's env config: the houses, episode length, the backend;
+    no w. The batch size is settled per env by :func:`eval_env_config`."""
     e = c["env"]
     out = {"house": {k: v for k, v in e["house"].items() if v is not None}, "max_steps": int(e["max_steps"]),
-           "num_envs": None if e.get("num_envs") is None else int(e["num_envs"]), "reward_weights": {"mode": "none"},
-           "seed": None}
+           "reward_weights": {"mode": "none"}, "seed": None}
     if e.get("backend") is not None:
         out["backend"] = e["backend"]
-    if out["num_envs"] is None:
-        out["num_envs"] = {"auto": int(c["episodes"])}
     return out
 
 
-def eval_env_config(env_cfg: dict, num_envs) -> dict:
+def eval_env_config(env_cfg: dict, num_envs: int | None, episodes: int = 1) -> dict:
     """A checkpoint's env config made runnable on the requested backend.
 
     A policy trained on the grid backend (``obs_mode: state``) runs in the SAPIEN env as
     ``rgb+state``: the same state observation, with visibility from the segmentation image and a
-    camera image for videos (the policy reads only ``state``). ``num_envs`` ``{"auto": E}``: all E
-    episodes in one batch on the grid backend (at most 256), one env on SAPIEN's CPU backend.
+    camera image for videos (the policy reads only ``state``). ``num_envs`` None (auto): all
+    ``episodes`` in one batch on the grid backend (at most 256), one env on SAPIEN's CPU backend.
     """
     cfg = dict(env_cfg)
     backend = cfg.get("backend") or "sapien"
@@ -146,9 +144,9 @@ def eval_env_config(env_cfg: dict, num_envs) -> dict:
         if cfg.get("obs_mode", "rgb") == "state":
             cfg["obs_mode"] = "rgb+state"
     cfg["house"] = house
-    if isinstance(num_envs, dict):
-        cfg["num_envs"] = min(int(num_envs["auto"]), 256) if backend == "grid" else 1
-    elif num_envs is not None:
+    if num_envs is None:
+        cfg["num_envs"] = min(int(episodes), 256) if backend == "grid" else 1
+    else:
         cfg["num_envs"] = int(num_envs)
     return cfg
 
@@ -260,7 +258,7 @@ def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck
     else:
         env_cfg = {k: v for k, v in c["env"].items() if v is not None}  # no checkpoint: the eval env as configured
         env_cfg.update(task=task, reward_weights={"mode": "none"}, house=_env_overrides(c)["house"])
-        env_cfg = eval_env_config(env_cfg, _env_overrides(c)["num_envs"])
+        env_cfg = eval_env_config(env_cfg, c["env"].get("num_envs"), int(c["episodes"]))
         env = pool.plain(env_cfg)
         policy: Any
         if c["policy"] == "random":
@@ -351,7 +349,7 @@ def run_eval(cfg) -> dict:
 
     c = _plain(cfg)
     check_eval_config(c)
-    pool = EnvPool(_env_overrides(c), int(c["workers"]))
+    pool = EnvPool(_env_overrides(c), int(c["workers"]), c["env"].get("num_envs"), int(c["episodes"]))
     try:
         task, objectives, ck = load_checkpoints(c, pool)
         P.check_plot_config(c, objectives)

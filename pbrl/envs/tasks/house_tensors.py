@@ -166,9 +166,6 @@ class DistanceFieldCache:
         self._cache[key] = value
         return value
 
-    def to_category(self, house: House, category: str, success_distance: float) -> np.ndarray:
-        return self.to_category_with_starts(house, category, success_distance)[0]
-
     def to_category_with_starts(self, house: House, category: str, success_distance: float):
         """The field to the cells that see a ``category`` instance within ``success_distance``, and the
         ObjectNav start cells it allows (reachable, not already at the goal; in a room so small that
