@@ -58,6 +58,10 @@ DEFAULT_MODEL_CONFIG: dict = {
     "fusion": {"hidden_channels": 128, "out_channels": 32},
     # name: codebook | lookup | raw; other entries go to that encoder's constructor.
     "weight_encoder": {"name": "codebook"},
+    # How w meets the observation before the GRU: "concat" (the paper's Fig. 2: [visual, weight]
+    # embeddings side by side) or "film" (also scale and shift the visual embedding by a linear map
+    # of the weight embedding, zero at init, so that w can gate which features the policy acts on).
+    "weight_conditioning": "concat",
     "recurrent": {"hidden_size": 512, "num_layers": 1, "recurrent_backend": "pad"},
     # Write the intermediate features (visual_features, visual_embedding, ...) into the tensordict.
     # Off by default: a rollout would store 2048×7×7 floats per frame for CLIP.
@@ -122,6 +126,22 @@ class Concatenate(nn.Module):
 
     def forward(self, *tensors: torch.Tensor) -> torch.Tensor:
         return torch.cat(tensors, dim=-1)
+
+
+class FiLMConcatenate(nn.Module):
+    """``[v · (1 + γ(e)) + β(e), e]``: feature-wise linear modulation of the visual embedding ``v`` by
+    the weight embedding ``e`` (Perez et al., 2018), then the concatenation of Fig. 2. γ and β start
+    at zero, so the initial network is the paper's."""
+
+    def __init__(self, visual_features: int, weight_features: int):
+        super().__init__()
+        self.film = nn.Linear(weight_features, 2 * visual_features)
+        nn.init.zeros_(self.film.weight)
+        nn.init.zeros_(self.film.bias)
+
+    def forward(self, visual: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+        gamma, beta = self.film(weight).chunk(2, dim=-1)
+        return torch.cat([visual * (1.0 + gamma) + beta, weight], dim=-1)
 
 
 class PromptableActorCritic(ActorValueOperator):
@@ -283,7 +303,16 @@ def make_actor_critic(
     weight_encoder = make_weight_encoder(w_cfg.pop("name"), num_objectives, **w_cfg)
     weights = TensorDictModule(weight_encoder, in_keys=[keys["reward_weights"]], out_keys=["weight_embedding"])
 
-    concat = TensorDictModule(Concatenate(), in_keys=["visual_embedding", "weight_embedding"], out_keys=["policy_input"])
+    conditioning = config["weight_conditioning"]
+    if conditioning == "concat":
+        joiner = Concatenate()
+    elif conditioning == "film":
+        if weight_encoder.out_features == 0:
+            raise ValueError("model.weight_conditioning 'film' needs a weight encoder (not 'none'); use 'concat'")
+        joiner = FiLMConcatenate(fusion.out_features, weight_encoder.out_features)
+    else:
+        raise ValueError(f"model.weight_conditioning must be 'concat' or 'film', got {conditioning!r}")
+    concat = TensorDictModule(joiner, in_keys=["visual_embedding", "weight_embedding"], out_keys=["policy_input"])
 
     # -- recurrent core
     rec = config["recurrent"]

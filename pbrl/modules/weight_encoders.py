@@ -7,6 +7,12 @@
   level 0–10, embedded by one table per objective; the K embeddings are concatenated.
 * ``raw`` (ablation): w itself.
 
+``standardize: true`` (codebook, raw) feeds ``(w − 1/K) / σ_K`` instead of ``w``, with σ_K the
+per-component std of Dirichlet(1) on Δ_K: each input then varies by about 1 across training prompts.
+Fed raw, a component of w varies by σ_5 ≈ 0.16, the codebook's 30 scores barely move, and its
+softmax stays at uniform mixing, so the embedding hardly depends on w (measured on a 1.2M-frame
+`cpu_quick` policy: mixing entropy 3.38 of ln 30 = 3.40 nats for every prioritised w).
+
 Every encoder checks its input is on Δ_K (:func:`~pbrl.modules.simplex.check_reward_weights`) and
 is differentiable in w, which demonstration-based weight inference needs (Sec. 3.3).
 """
@@ -45,6 +51,15 @@ class _WeightEncoder(nn.Module):
             check_reward_weights(weights, self.num_objectives)
         return weights
 
+    def _input(self, weights: torch.Tensor) -> torch.Tensor:
+        """The checked weights, standardised when ``self.standardize`` (see the module docstring)."""
+        weights = self._checked(weights)
+        if not getattr(self, "standardize", False):
+            return weights
+        k = self.num_objectives
+        std = ((k - 1) / (k * k * (k + 1))) ** 0.5 if k > 1 else 1.0
+        return (weights - 1.0 / k) / std
+
 
 class CodebookWeightEncoder(_WeightEncoder):
     """``w [..., K]`` → ``[..., K·code_dim_per_objective]``: a softmax-weighted mixture of learnable codes."""
@@ -55,16 +70,18 @@ class CodebookWeightEncoder(_WeightEncoder):
         hidden: int = 20,
         num_codes: int = 30,
         code_dim_per_objective: int = 12,
+        standardize: bool = False,
         validate: bool = True,
     ):
         super().__init__(num_objectives, validate)
+        self.standardize = bool(standardize)
         self.scorer = nn.Sequential(nn.Linear(self.num_objectives, hidden), nn.ReLU(), nn.Linear(hidden, num_codes))
         self.codebook = nn.Parameter(torch.randn(num_codes, self.num_objectives * code_dim_per_objective))
         self.out_features = self.num_objectives * code_dim_per_objective
 
     def code_probabilities(self, weights: torch.Tensor) -> torch.Tensor:
         """Mixing coefficients over the codes, ``[..., num_codes]`` (non-negative, summing to 1)."""
-        return self.scorer(self._checked(weights)).softmax(dim=-1)
+        return self.scorer(self._input(weights)).softmax(dim=-1)
 
     def forward(self, weights: torch.Tensor) -> torch.Tensor:
         return self.code_probabilities(weights) @ self.codebook
@@ -106,14 +123,15 @@ class LookupWeightEncoder(_WeightEncoder):
 
 
 class RawWeightEncoder(_WeightEncoder):
-    """``w [..., K]`` → ``w``: no encoding (ablation)."""
+    """``w [..., K]`` → ``w`` (or its standardised form): no learnt encoding (ablation)."""
 
-    def __init__(self, num_objectives: int, validate: bool = True):
+    def __init__(self, num_objectives: int, standardize: bool = False, validate: bool = True):
         super().__init__(num_objectives, validate)
+        self.standardize = bool(standardize)
         self.out_features = self.num_objectives
 
     def forward(self, weights: torch.Tensor) -> torch.Tensor:
-        return self._checked(weights)
+        return self._input(weights)
 
 
 class NoWeightEncoder(_WeightEncoder):

@@ -9,6 +9,8 @@ model:
     weights: ???
   weight_encoder:
     name: codebook
+    standardize: false   # true: feed (w - 1/K)/sigma_K (docs/training.md)
+  weight_conditioning: concat   # concat (the paper) | film
 env:
   obs_mode: rgb
   resolution: 224

@@ -5,6 +5,8 @@ model:
     name: small_cnn
   weight_encoder:
     name: codebook       # codebook | lookup | raw
+    standardize: false   # true: feed (w - 1/K)/sigma_K (docs/training.md)
+  weight_conditioning: concat   # concat (the paper) | film
 env:
   obs_mode: rgb
   resolution: 64

@@ -5,5 +5,7 @@ model:
     name: state_mlp
   weight_encoder:
     name: codebook
+    standardize: false   # true: feed (w - 1/K)/sigma_K (docs/training.md)
+  weight_conditioning: concat   # concat (the paper) | film
 env:
   obs_mode: state
