@@ -6,7 +6,7 @@ import copy
 
 ALGO_KEYS = {"lr", "lr_schedule", "clip_epsilon", "value_coef", "clip_value", "entropy_coef", "epochs", "minibatches",
              "max_grad_norm", "gamma", "lmbda", "normalize_advantage", "rollout_length", "rollout_schedule",
-             "value_loss", "reward_scale", "objective_scales", "entropy_coef_final"}
+             "value_loss", "reward_scale", "objective_scales", "entropy_coef_final", "relabel_fraction"}
 BASELINES = ("promptable", "embclip", "prioritized")
 
 
@@ -51,6 +51,11 @@ def check_train_config(c: dict) -> None:
                          "minibatches split whole sequences along the env dimension")
     if c["baseline"]["name"] not in BASELINES:
         raise ValueError(f"unknown baseline {c['baseline']['name']!r}; known: {BASELINES}")
+    if not 0.0 <= float(a["relabel_fraction"]) <= 1.0:
+        raise ValueError(f"algo.relabel_fraction must lie in [0, 1], got {a['relabel_fraction']}")
+    if float(a["relabel_fraction"]) > 0 and c["baseline"]["name"] != "promptable":
+        raise ValueError(f"algo.relabel_fraction needs a prompt-conditioned policy; baseline={c['baseline']['name']} "
+                         "trains on one fixed w: set algo.relabel_fraction=0")
     if c["device"] not in ("auto", "cpu", "cuda") and not str(c["device"]).startswith("cuda:"):
         raise ValueError(f"device must be auto, cpu or cuda[:i], got {c['device']!r}")
     check_clip_weights(c)

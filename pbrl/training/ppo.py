@@ -140,6 +140,8 @@ def train(cfg) -> dict:
             data.refine_names(None, "time")  # GAE and the recurrent loss read time from the last dim
             t_collect = time.perf_counter() - t0
             window.add(data)
+            if float(a["relabel_fraction"]) > 0:
+                relabel_prompts(data, float(a["relabel_fraction"]))
             data.set(("next", "reward"), training_reward(data, scales, float(a["reward_scale"])))
 
             progress = counters["frames"] / total
@@ -243,6 +245,33 @@ def training_reward(data, scales: torch.Tensor, reward_scale: float) -> torch.Te
     sub = nxt["sub_rewards"].float()
     task = nxt["task_reward"].float() if "task_reward" in nxt.keys() else torch.zeros_like(sub[..., :1])
     return reward_scale * (task + (w * scales * sub).sum(-1, keepdim=True))
+
+
+def relabel_prompts(data, fraction: float) -> None:
+    """Give a share of the batch's env sequences a fresh prompt ``w' ~ Dirichlet(1)`` for the update.
+
+    The env's dynamics do not depend on w and every step logs all K sub-rewards, so a sequence
+    collected under w is also a sample for w': its training reward is recomputed under w', the critic
+    and GAE see w', and the loss's ratio ``π_θ(a | s, w') / π_old(a | s, w)`` keeps the behaviour
+    log-probability, an importance weight that PPO's clip bounds. While the policy barely reads w the
+    ratio is near 1 and the same steps give contrasting advantages under two prompts, which is the
+    signal a prompt-following policy needs; as the policy comes to depend on w, the clip drops the
+    relabelled steps whose actions w' would not take. Draws use torch's global generator (seeded).
+    """
+    if not 0.0 <= fraction <= 1.0:
+        raise ValueError(f"algo.relabel_fraction must lie in [0, 1], got {fraction}")
+    n_envs, k = data.shape[0], data["reward_weights"].shape[-1]
+    n = int(round(fraction * n_envs))
+    if n == 0 or k < 2:
+        return
+    idx = torch.randperm(n_envs, device=data.device)[:n]
+    e = -torch.log(torch.rand(n, k, device=data.device).clamp(min=1e-12))  # Dirichlet(1) = normalised Exp(1)
+    w = (e / e.sum(-1, keepdim=True))[:, None, :].expand(n, data.shape[1], k)
+    for key in ("reward_weights", ("next", "reward_weights")):
+        if key in data.keys(True):
+            values = data.get(key).clone()
+            values[idx] = w.to(values.dtype)
+            data.set(key, values)
 
 
 def _write_summary(run_dir: Path, summary: dict, ctx: DistributedContext) -> None:

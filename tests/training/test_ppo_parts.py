@@ -5,7 +5,7 @@ import torch
 from tensordict import TensorDict
 
 from pbrl.training.config import spiked_weights
-from pbrl.training.ppo import EpisodeWindow, rollout_length
+from pbrl.training.ppo import EpisodeWindow, relabel_prompts, rollout_length, training_reward
 
 
 def test_spiked_weights_match_the_paper_prioritisation():
@@ -48,3 +48,34 @@ def test_episode_window_sums_sub_rewards_across_batches():
     s = win.summary()
     assert s["train/success"] == pytest.approx(0.5)
     assert s["sub_return/a"] == pytest.approx((2.0 + 3.0) / 2)
+
+
+def test_relabelled_prompts_recompute_the_training_reward_under_the_new_w():
+    n, t, k = 6, 4, 3
+    w = torch.full((n, t, k), 1.0 / k)
+    sub = torch.arange(n * t * k, dtype=torch.float32).reshape(n, t, k) / 10
+    task = torch.ones(n, t, 1)
+    data = TensorDict({"reward_weights": w.clone(),
+                       "next": TensorDict({"reward_weights": w.clone(), "sub_rewards": sub, "task_reward": task}, [n, t])},
+                      [n, t])
+    torch.manual_seed(3)
+    relabel_prompts(data, 0.5)
+    new_w = data["reward_weights"]
+    changed = (new_w != w).any(-1).any(-1)
+    assert int(changed.sum()) == 3  # round(0.5 * 6) sequences
+    assert torch.equal(new_w, data["next", "reward_weights"])
+    assert torch.allclose(new_w.sum(-1), torch.ones(n, t)) and (new_w >= 0).all()
+    assert torch.equal(new_w, new_w[:, :1].expand(n, t, k))  # one w' per sequence
+    scales = torch.tensor([1.0, 2.0, 0.5])
+    # by hand: 0.1 * (1 + sum_k w_k s_k r_k), with each sequence's own (new or kept) w
+    expected = 0.1 * (1.0 + (new_w * scales * sub).sum(-1, keepdim=True))
+    assert torch.allclose(training_reward(data, scales, 0.1), expected)
+    # the same seed draws the same w'
+    again = data.clone()
+    again["reward_weights"] = w.clone()
+    again["next", "reward_weights"] = w.clone()
+    torch.manual_seed(3)
+    relabel_prompts(again, 0.5)
+    assert torch.equal(again["reward_weights"], new_w)
+    with pytest.raises(ValueError, match="relabel_fraction"):
+        relabel_prompts(data, 1.5)
