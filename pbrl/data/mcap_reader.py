@@ -224,6 +224,41 @@ def _indexed_metadata(f) -> list[Metadata] | None:
         return None
 
 
+def _indexed_episode(ds: "EpisodeDataset", path: Path, episode: int, file_index: int) -> TensorDict | None:
+    """Episode ``episode`` of a complete file through its chunk and metadata indexes; None without them."""
+    with open(path, "rb") as f:
+        records = _indexed_metadata(f)
+        if records is None:
+            return None
+        info, summary = None, None
+        for record in records:
+            if record.name == L.DATASET_RECORD:
+                info = DatasetInfo.from_record(path, record.metadata)
+            elif record.name == L.EPISODE_RECORD and record.metadata.get("episode") == str(episode):
+                with _malformed(f"{path}: the '{L.EPISODE_RECORD}' record of episode {episode}"):
+                    summary = json.loads(record.metadata["summary"])
+                    t0, t1 = int(summary["start_time_ns"]), int(summary["end_time_ns"])
+        if info is None:
+            raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
+                                     f"(no '{L.DATASET_RECORD}' metadata record)")
+        ds._check(info)
+        if summary is None:
+            raise KeyError(f"{path} holds no complete episode {episode}")
+        f.seek(0)
+        builder = None
+        # file order (chunks never span two episodes): ties in log time keep the order they were written in
+        for _, channel, message in SeekingReader(f).iter_messages(start_time=t0, end_time=t1 + 1, log_time_order=False):
+            topic = channel.topic
+            with _malformed(f"{path}: a {topic} message of episode {episode}"):
+                if topic == L.EPISODE_START_TOPIC:
+                    builder = _EpisodeBuilder(json.loads(message.data), info, ds.decode_images)
+                elif topic == L.EPISODE_END_TOPIC and builder is not None:
+                    return builder.build(json.loads(message.data), file_index)
+                elif builder is not None:
+                    builder.add(topic, message.data)
+        raise DatasetFormatError(f"{path}: episode {episode} has a summary but no complete messages; the file is damaged")
+
+
 def _describe(e: Exception) -> str:
     if isinstance(e, (EndOfFile, struct.error)):
         return "the file ends inside a record"
@@ -415,38 +450,66 @@ class EpisodeDataset(IterableDataset):
 
     def __iter__(self) -> Iterator[TensorDict]:
         for file_index, path in self._my_files():
-            records = _Records(path, decode_chunks=True)
-            info, current, complete = None, None, 0
-            for kind, value in records:
-                if kind == "info":
-                    info = value
-                    self._check(info)
-                elif kind == "message":
-                    topic, data = value
-                    if topic == L.EPISODE_START_TOPIC:
-                        if info is None:
-                            raise DatasetFormatError(f"{path}: an episode before the '{L.DATASET_RECORD}' record")
-                        with _malformed(f"{path}: an episode start message"):
-                            start = json.loads(data)
-                        if not isinstance(start, dict):
-                            raise DatasetFormatError(f"{path}: an episode start message is not a JSON object")
-                        current = _EpisodeBuilder(start, info, self.decode_images)
-                    elif topic == L.EPISODE_END_TOPIC:
-                        if current is None:
-                            raise DatasetFormatError(f"{path}: an episode end without its start; the file is damaged")
-                        with _malformed(f"{path}: episode {current.start.get('episode')!r}"):
-                            episode = current.build(json.loads(data), file_index)
-                        current, complete = None, complete + 1
-                        yield episode
-                    elif current is not None:
-                        with _malformed(f"{path}: a {topic} message of episode {current.start.get('episode')!r}"):
-                            current.add(topic, data)
-            if info is None and records.truncated_at is None:
-                raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
-                                         f"(no '{L.DATASET_RECORD}' metadata record)")
-            partial = (f"; dropped the incomplete episode {current.start.get('episode')} ({current.steps} step(s) "
-                       "recorded)") if current is not None else ""
-            self._warn_truncated(records, complete, partial)
+            yield from self._episodes_of(file_index, path)
+
+    def _episodes_of(self, file_index: int, path: Path, only: int | None = None) -> Iterator[TensorDict]:
+        """The complete episodes of one file in file order (``only``: just the episode of that index,
+        the others' messages are skipped without decoding)."""
+        records = _Records(path, decode_chunks=True)
+        info, current, complete, skipping = None, None, 0, False
+        for kind, value in records:
+            if kind == "info":
+                info = value
+                self._check(info)
+            elif kind == "message":
+                topic, data = value
+                if topic == L.EPISODE_START_TOPIC:
+                    if info is None:
+                        raise DatasetFormatError(f"{path}: an episode before the '{L.DATASET_RECORD}' record")
+                    with _malformed(f"{path}: an episode start message"):
+                        start = json.loads(data)
+                    if not isinstance(start, dict):
+                        raise DatasetFormatError(f"{path}: an episode start message is not a JSON object")
+                    skipping = only is not None and start.get("episode") != only
+                    current = None if skipping else _EpisodeBuilder(start, info, self.decode_images)
+                elif topic == L.EPISODE_END_TOPIC:
+                    if skipping:
+                        skipping, complete = False, complete + 1
+                        continue
+                    if current is None:
+                        raise DatasetFormatError(f"{path}: an episode end without its start; the file is damaged")
+                    with _malformed(f"{path}: episode {current.start.get('episode')!r}"):
+                        episode = current.build(json.loads(data), file_index)
+                    current, complete = None, complete + 1
+                    yield episode
+                    if only is not None:
+                        return
+                elif current is not None:
+                    with _malformed(f"{path}: a {topic} message of episode {current.start.get('episode')!r}"):
+                        current.add(topic, data)
+        if info is None and records.truncated_at is None:
+            raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
+                                     f"(no '{L.DATASET_RECORD}' metadata record)")
+        partial = (f"; dropped the incomplete episode {current.start.get('episode')} ({current.steps} step(s) "
+                   "recorded)") if current is not None else ""
+        self._warn_truncated(records, complete, partial)
+
+    # ------------------------------------------------------------------ one episode
+    def episode(self, episode: int, file_index: int = 0) -> TensorDict:
+        """The episode of index ``episode`` in file ``file_index``, as one item of iteration would give it.
+
+        A complete file is read through its indexes: only the chunks of that episode (found by its
+        summary record's time range) are decompressed. A cut-off file is streamed up to the episode.
+        ``KeyError`` if the file holds no complete episode of that index."""
+        path = self.files[file_index]
+        found = _indexed_episode(self, path, int(episode), file_index)
+        if found is None:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", TruncatedFileWarning)   # DatasetEpisodes.read warned already
+                found = next(self._episodes_of(file_index, path, only=int(episode)), None)
+        if found is None:
+            raise KeyError(f"{path} holds no complete episode {episode}")
+        return found
 
     # ------------------------------------------------------------------ summaries only
     def summaries(self, with_info: bool = False) -> Iterator[TensorDict]:
