@@ -13,7 +13,11 @@ jobs:
   keep_finished: 32      # finished jobs kept for polling (older ones are forgotten)
 media:
   max_files: 512         # rollout GIFs kept in data_dir/cache/rollouts (least recently used deleted)
-data_dir: outputs/serve  # every file the app reads or writes lies inside this folder
+data_dir: outputs/serve  # every file the app reads or writes lies inside this folder (but dataset= and labels=)
+dataset: null            # an MCAP dataset (pbrl record): Compare then labels pairs / groups of its episodes (no rollouts)
+labels: null             # the labels file answers go to (pbrl-labels v1; continued if it exists);
+                         # null = data_dir/labels/<dataset stem>.labels.json
+labeller: null           # name written with every answer (null: anonymous)
 log_level: warning
 env:                     # make_env keys; with a checkpoint they override its env config (task: the checkpoint's)
   task: objectnav        # objectnav | fleenav (without a checkpoint)
@@ -46,6 +50,12 @@ language:
   base_url: null         # chat: endpoint base URL (default $OPENAI_BASE_URL)
   model: null            # chat: model name (default $OPENAI_MODEL)
   api_key_env: OPENAI_API_KEY
+evaluate:                # the Evaluate tab: blinded choice between methods' behaviours (paper Table 4)
+  questions: 3           # questions per run (question i on episode seed + i)
+  seed: 200              # first episode seed; also seeds the shuffled order
+  dir: evaluations       # answers.csv and win_rates.csv, inside data_dir
+  weights: {}            # extra named methods: {name: [w_1, ..., w_K]} (each on the simplex)
+  weights_file: null     # or a JSON file {name: [w...] | {objective: w}} (read as data)
 behaviour:
   episodes: 2            # episodes shown under the inferred and under uniform weights
   seed: 100              # first episode seed (the same episodes for both weight vectors)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import threading
 from pathlib import Path
 
@@ -31,8 +32,10 @@ from pbrl.preferences.estimate import WeightEstimate
 from pbrl.preferences.group import GroupComparisonLearner
 from pbrl.serve import schemas
 from pbrl.serve.comparison import AnswerError, ComparisonSession
+from pbrl.serve.dataset_labels import DatasetLabelSession, EpisodeViews, default_labels_path, open_labelling_source
 from pbrl.serve.data_folder import DataFolder, UnsafePathError
 from pbrl.serve.demonstration import DemonstrationDrive
+from pbrl.serve.evaluation import AnswersBoard, EvaluationFileError, EvaluationSession
 from pbrl.serve.jobs import JobBoard, JobQueueFull
 from pbrl.serve.media import map_extent, png_data_url, prune_files, save_episode_gif, save_house_map
 from pbrl.serve.policy_runner import PolicyRunner, Trajectory, load_served_policy
@@ -54,12 +57,71 @@ def estimate_view(est: WeightEstimate | None, objectives) -> dict | None:
             "num_queries": est.num_queries}
 
 
+def labelling_source(cfg):
+    """The dataset and labels file of ``pbrl serve dataset=…`` (None without ``dataset=``), checked
+    against each other (nothing is written)."""
+    if not cfg.dataset:
+        if cfg.labels:
+            raise ValueError("labels= is the labels file of dataset=: give dataset=<episodes.mcap> with it")
+        return None
+    labels = cfg.labels or default_labels_path(cfg.data_dir, cfg.dataset)
+    return open_labelling_source(str(cfg.dataset), labels, cfg.labeller)
+
+
+def configured_weights(cfg, objectives) -> dict[str, np.ndarray]:
+    """Named weight vectors for the evaluation from ``evaluate.weights`` and ``evaluate.weights_file``
+    (JSON data: ``{name: [w_1, …, w_K]}`` or ``{name: {objective: w}}``), each checked to lie on Δ_K."""
+    import json
+
+    from omegaconf import OmegaConf
+
+    from pbrl.preferences.simplex import validate_weights
+
+    raw = dict(OmegaConf.to_container(cfg.evaluate.weights, resolve=True) or {})
+    if cfg.evaluate.weights_file:
+        path = Path(str(cfg.evaluate.weights_file)).expanduser()
+        if not path.is_file():
+            raise FileNotFoundError(f"evaluate.weights_file={path} does not exist")
+        try:
+            record = json.loads(path.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise ValueError(f"evaluate.weights_file={path} is not JSON ({e})") from None
+        if not isinstance(record, dict):
+            raise ValueError(f"evaluate.weights_file={path} must hold an object {{name: weights}}")
+        for name, w in record.items():
+            if name in raw:
+                raise ValueError(f"method {name!r} is in both evaluate.weights and evaluate.weights_file")
+            raw[name] = w
+    out = {}
+    for name, w in raw.items():
+        if not isinstance(name, str) or not schemas.re_name(name):
+            raise ValueError(f"evaluate weights name {name!r} must be a plain name (letters, digits, _ and -)")
+        if name in BUILT_IN_METHODS:
+            raise ValueError(f"evaluate weights name {name!r} is a built-in method; choose another name")
+        if isinstance(w, dict):
+            unknown = sorted(set(w) - set(objectives))
+            if unknown:
+                raise ValueError(f"evaluate weights {name!r} name unknown objectives {unknown}; this policy has "
+                                 f"{list(objectives)}")
+            w = [w.get(o, 0.0) for o in objectives]
+        out[name] = validate_weights(w, len(objectives), name=f"evaluate weights {name!r}")
+    return out
+
+
+#: evaluation methods the session provides: name -> where the weights come from
+BUILT_IN_METHODS = {"demonstration": "demonstrate", "comparisons": "compare", "instruction": "instruct",
+                    "scenario_language": "the language learner on the scenario's text", "uniform": "uniform weights"}
+
+
 class ServeState:
-    """Everything one running app holds: the policy, the data folder and the three flows' state."""
+    """Everything one running app holds: the policy, the data folder and the flows' state."""
 
     def __init__(self, cfg, runner: PolicyRunner | None = None):
         self.cfg = cfg
         self.folder = DataFolder(cfg.data_dir)
+        self.source = labelling_source(cfg)         # dataset mode: Compare labels the dataset's episodes
+        if self.source is not None and not cfg.checkpoint:
+            cfg.env.task = self.source.dataset.task  # the random policy's task follows the dataset
         self.jobs = JobBoard(max_pending=int(cfg.jobs.max_pending), keep_finished=int(cfg.jobs.keep_finished))
         self.runner = runner or PolicyRunner(load_served_policy(cfg.checkpoint, cfg.env, cfg.model),
                                              cache_size=int(cfg.rollout_cache_size))
@@ -72,6 +134,19 @@ class ServeState:
         self.estimates: dict[str, WeightEstimate] = {}
         self.lock = threading.RLock()
         self._language = None
+        self._houses: dict = {}
+        self.labelling: DatasetLabelSession | None = None
+        self.episode_views = None
+        if self.source is not None:
+            ds = self.source.dataset
+            if (ds.task, tuple(ds.objectives)) != (self.policy.task, tuple(self.policy.objectives)):
+                raise ValueError(f"dataset {cfg.dataset} records task {ds.task!r} with objectives "
+                                 f"{list(ds.objectives)}, but the checkpoint's policy is {self.policy.task!r} with "
+                                 f"{list(self.policy.objectives)}")
+            self.episode_views = EpisodeViews(ds, self.folder, self.house_map_of)
+        self.eval_weights = configured_weights(cfg, self.policy.objectives)
+        self.eval_board = AnswersBoard(self.folder.resolve(str(cfg.evaluate.dir)))
+        self.evaluation: EvaluationSession | None = None
 
     # ------------------------------------------------------------------ media
     def house_map(self, house) -> dict:
@@ -80,6 +155,29 @@ class ServeState:
         if not path.exists():
             save_house_map(house, path)
         return {"url": f"/data/{name}", "extent": map_extent(house)}
+
+    def house_map_of(self, info: dict | None) -> dict:
+        """The map of a recorded episode's house (``{preset, seed, width, depth}`` of its start message):
+        the procedural house regenerated from preset and seed; a house that cannot be (another
+        source, other dimensions) gets a blank map of its size, on which the path is still drawn."""
+        from pbrl.envs.houses.generator import generate_house
+        from pbrl.serve.media import MAP_MARGIN
+
+        if not info:
+            return {"url": None, "extent": None}
+        key = (info.get("preset"), info.get("seed"))
+        if key not in self._houses:
+            try:
+                house = generate_house(int(info["seed"]), str(info["preset"]))
+                same = abs(house.width - float(info["width"])) < 1e-6 and abs(house.depth - float(info["depth"])) < 1e-6
+                self._houses[key] = house if same else None
+            except Exception:  # noqa: BLE001 - not a procedural preset: no map image, the path is still drawn
+                self._houses[key] = None
+        house = self._houses[key]
+        if house is not None:
+            return self.house_map(house)
+        w, d = float(info.get("width") or 0), float(info.get("depth") or 0)
+        return {"url": None, "extent": [-MAP_MARGIN, w + MAP_MARGIN, -MAP_MARGIN, d + MAP_MARGIN] if w and d else None}
 
     def trajectory_view(self, t: Trajectory) -> dict:
         key = hashlib.sha1(f"{np.round(t.weights, 6).tolist()}|{t.episode_seed}|{len(t.actions)}".encode()).hexdigest()[:16]
@@ -101,6 +199,46 @@ class ServeState:
         c = self.cfg.compare
         return GroupComparisonLearner(alpha=float(c.alpha), delta=float(c.delta), estimator="posterior_mean",
                                       num_particles=int(c.num_particles), seed=int(c.seed))
+
+    def learner_for(self, group_size: int):
+        """What the dataset labelling refits after each answer: pairwise (M = 1) or group comparisons,
+        with the settings of ``compare.*`` (as ``pbrl infer method=pairwise|group`` with the same ones)."""
+        from pbrl.preferences.pairwise import PairwiseLearner
+
+        c = self.cfg.compare
+        if int(group_size) == 1:
+            return PairwiseLearner(estimator="posterior_mean", num_particles=int(c.num_particles), seed=int(c.seed))
+        return self.group_learner()
+
+    def new_labelling(self, group_size=None, num_queries=None, active=None) -> DatasetLabelSession:
+        c = self.cfg.compare
+        source = labelling_source(self.cfg)   # what is on disk now (every answer was autosaved there)
+        queries = source.queries
+        m = int(group_size or (len(queries[0].first) if queries else c.group_size))
+        return DatasetLabelSession(source, self.learner_for, group_size=m,
+                                   num_queries=int(num_queries or c.num_queries),
+                                   active=bool(c.active if active is None else active), stop_std=float(c.stop_std),
+                                   min_information=float(c.min_information), seed=int(c.seed))
+
+    def labelling_view(self) -> dict:
+        s = self.labelling
+        ds = self.source.dataset
+        base = {"source": "dataset", "dataset": ds.name, "labels_file": str(self.source.labels_path),
+                "labeller": self.source.labeller, "episodes": len(ds.sub_rewards)}
+        if s is None:
+            return {**base, "status": "idle"}
+        with s._lock:
+            shown = s.shown
+            view = {**base, "status": s.status, "progress": vars(s.progress).copy(), "num_answers": len(s.mine()),
+                    "num_queries": s.num_queries, "group_size": s.group_size, "active": s.active,
+                    "stop_reason": s.stop_reason, "error": s.error, "answers": s.labels,
+                    "estimate": estimate_view(s.estimate, self.policy.objectives), "history": list(s.estimates),
+                    "labels_in_file": len(s.queries)}
+        view["query"] = None if shown is None else {
+            "index": shown.index, "information": shown.information,
+            "left": [self.episode_views.view(k) for k in shown.first],
+            "right": [self.episode_views.view(k) for k in shown.second]}
+        return view
 
     def new_comparison(self, group_size=None, num_queries=None, active=None) -> ComparisonSession:
         c = self.cfg.compare
@@ -130,6 +268,8 @@ class ServeState:
         return self._language
 
     def comparison_view(self) -> dict:
+        if self.source is not None:
+            return self.labelling_view()
         s = self.comparison
         if s is None:
             return {"status": "idle"}
@@ -144,6 +284,45 @@ class ServeState:
             "index": shown.index, "information": shown.information,
             "left": [self.trajectory_view(t) for t in shown.first],
             "right": [self.trajectory_view(t) for t in shown.second]}
+        return view
+
+    def evaluation_methods(self) -> dict[str, np.ndarray | None]:
+        """The methods an evaluation can compare now (weights; None: inferred when the evaluation starts)."""
+        out: dict[str, np.ndarray | None] = {}
+        for name, source in (("demonstration", "demonstrate"), ("comparisons", "compare"), ("instruction", "instruct")):
+            if source in self.estimates:
+                out[name] = self.estimates[source].weights
+        out["scenario_language"] = None
+        k = len(self.policy.objectives)
+        out["uniform"] = np.full(k, 1.0 / k)
+        out.update(self.eval_weights)
+        return out
+
+    def evaluation_view(self) -> dict:
+        s = self.evaluation
+        table = self.eval_board.table()
+        files = {"answers": str(self.eval_board.answers_path.relative_to(self.folder.root)),
+                 "win_rates": str(self.eval_board.win_rates_path.relative_to(self.folder.root))}
+        if s is None:
+            return {"status": "idle", "win_rates": table, "files": files}
+        with s._lock:
+            shown = s.shown
+            view = {"status": s.status, "progress": vars(s.progress).copy(), "num_answers": len(s.answered),
+                    "num_questions": s.num_questions, "error": s.error, "win_rates": table, "files": files,
+                    "scenario": {"key": s.scenario.key, "name": s.scenario.name, "description": s.scenario.description},
+                    "num_methods": len(s.methods)}
+            if s.status == "done":  # revealed only when every question is answered
+                view["answers"] = [{k: a[k] for k in ("question", "episode_seed", "shown", "chosen", "position",
+                                                      "sub_rewards")} for a in s.answered]
+        if shown is not None:
+            options = []
+            for n, t in enumerate(shown.trajectories):   # blinded: no method name, no weights
+                v = self.trajectory_view(t)
+                options.append({"label": chr(ord("A") + n), "gif": v["gif"], "path": v["path"], "map": v["map"],
+                                "steps": v["steps"], "goal": v["goal"], "sub_rewards": v["sub_rewards"]})
+            view["question"] = {"index": shown.index, "episode_seed": shown.episode_seed, "options": options}
+        else:
+            view["question"] = None
         return view
 
     def demo_view(self, v: dict) -> dict:
@@ -190,7 +369,23 @@ def check_serve_config(cfg) -> str | None:
         raise ServeConfigError(f"data_dir={cfg.data_dir} is not writable ({existing} is not a writable folder)")
     if cfg.checkpoint and not Path(str(cfg.checkpoint)).exists():
         raise FileNotFoundError(f"checkpoint {cfg.checkpoint} does not exist")
-    return access_token(str(cfg.host), bool(cfg.allow_remote), cfg.token)
+    for key in ("evaluate.questions",):
+        try:
+            ok = int(cfg.evaluate.questions) >= 1
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise ServeConfigError(f"{key} must be an integer >= 1, got {cfg.evaluate.questions!r}")
+    token = access_token(str(cfg.host), bool(cfg.allow_remote), cfg.token)
+    source = labelling_source(cfg)          # the dataset and its labels file, checked against each other
+    if source is not None and source.existing is None:
+        from pbrl.cli import check_writable
+
+        check_writable(source.labels_path, "labels")
+    from pbrl.serve.evaluation import read_answers
+
+    read_answers(data_dir / str(cfg.evaluate.dir) / "answers.csv")    # an answers file we can continue
+    return token
 
 
 def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None) -> FastAPI:
@@ -217,6 +412,7 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
 
     # errors the flows raise, as the HTTP status the page shows them with (most specific first)
     for exc_type, status in ((UnsafePathError, 400), (AnswerError, 409), (SessionFileError, 400),
+                             (EvaluationFileError, 409),
                              (FileNotFoundError, 404), (FileExistsError, 409), (ValueError, 400),
                              (JobQueueFull, 429)):
         app.add_exception_handler(exc_type, _status_handler(status))
@@ -243,7 +439,13 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
                 "checkpoint": p.checkpoint, "sha256": p.sha256, "step": p.step,
                 "compare": {"group_size": int(cfg.compare.group_size), "num_queries": int(cfg.compare.num_queries),
                             "active": bool(cfg.compare.active)},
-                "language_backend": str(cfg.language.backend), "data_dir": str(state.folder.root)}
+                "language_backend": str(cfg.language.backend), "data_dir": str(state.folder.root),
+                "dataset": None if state.source is None else {
+                    "name": state.source.dataset.name, "episodes": len(state.source.dataset.sub_rewards),
+                    "labels_file": str(state.source.labels_path), "labeller": state.source.labeller,
+                    "labels_in_file": len(state.source.queries),
+                    "group_size": len(state.source.queries[0].first) if state.source.queries else None,
+                    "warnings": list(state.source.dataset.warnings)}}
 
     # ---------------------------------------------------------------- demonstrate
     @app.post("/api/demo/reset")
@@ -294,6 +496,13 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
     # ---------------------------------------------------------------- compare
     @app.post("/api/compare/start")
     def compare_start(body: schemas.CompareStart):
+        if state.source is not None:   # dataset mode: pairs / groups of the dataset's episodes
+            with state.lock:
+                if state.labelling is not None:
+                    state.labelling.cancel()
+                state.labelling = state.new_labelling(body.group_size, body.num_queries, body.active)
+                state.labelling.start()
+            return state.comparison_view()
         with state.lock:  # a query still being prepared for the previous session is discarded
             if state.comparison is not None:
                 state.comparison.cancel()
@@ -307,6 +516,11 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
 
     @app.post("/api/compare/answer")
     def compare_answer(body: schemas.CompareAnswer):
+        if state.source is not None:   # the answer is in the labels file before this returns
+            if state.labelling is None:
+                raise AnswerError("no labelling session: press Start first")
+            state.labelling.answer(body.query, body.choice)
+            return state.comparison_view()
         s = state.comparison
         if s is None:
             raise AnswerError("no comparison session: press Start first")
@@ -417,15 +631,21 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
     @app.post("/api/load/session")
     def load_session(body: schemas.LoadSession):
         record = read_session(state.folder, body.path, state.policy)   # validated before anything changes
+        if state.source is not None and len(record["comparisons"]):
+            raise SessionFileError(f"{body.path!r} holds comparisons of live rollouts, but this server labels the "
+                                   f"episodes of {state.source.dataset.name} (its labels are in "
+                                   f"{state.source.labels_path}); serve without dataset= to continue it. "
+                                   "Nothing was loaded.")
         with state.lock:
             data = record["comparisons"]
             if state.comparison is not None:
                 state.comparison.cancel()
-            state.comparison = state.new_comparison(group_size=data.group_size if len(data) else None,
-                                                    num_queries=record.get("num_queries"))
-            state.comparison.load(data)
-            if state.comparison.estimate is not None:
-                state.estimates["compare"] = state.comparison.estimate
+            if state.source is None:
+                state.comparison = state.new_comparison(group_size=data.group_size if len(data) else None,
+                                                        num_queries=record.get("num_queries"))
+                state.comparison.load(data)
+                if state.comparison.estimate is not None:
+                    state.estimates["compare"] = state.comparison.estimate
             for source, e in record["estimates"].items():   # instruction / demonstration weights come back too
                 if source != "compare":
                     state.estimates[source] = e
@@ -433,6 +653,60 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
             state.demo_files = list(record["demonstrations"])
         return {"loaded": body.path, "compare": state.comparison_view(), "instructions": state.instructions,
                 "demonstrations": state.demo_files}
+
+    # ---------------------------------------------------------------- evaluate (Table 4)
+    @app.get("/api/evaluate/setup")
+    def evaluate_setup():
+        from pbrl.preferences.scenarios import load_scenarios
+
+        scenarios = [{"key": s.key, "name": s.name, "description": s.description}
+                     for s in load_scenarios(state.policy.task)]
+        methods = [{"name": name, "ready": True} for name in state.evaluation_methods()]
+        return {"scenarios": scenarios, "methods": methods, "questions": int(cfg.evaluate.questions)}
+
+    @app.post("/api/evaluate/start")
+    def evaluate_start(body: schemas.EvaluateStart):
+        from pbrl.preferences.scenarios import load_scenarios
+
+        scenarios = {s.key: s for s in load_scenarios(state.policy.task)}
+        if body.scenario not in scenarios:
+            raise ValueError(f"unknown scenario {body.scenario!r}; choose one of {sorted(scenarios)}")
+        sc = scenarios[body.scenario]
+        if tuple(sc.objectives) != tuple(state.policy.objectives):
+            raise ValueError(f"scenario objectives {list(sc.objectives)} differ from the policy's "
+                             f"{list(state.policy.objectives)}")
+        available = state.evaluation_methods()
+        names = list(dict.fromkeys(body.methods or available))
+        missing = [m for m in names if m not in available]
+        if missing:
+            raise ValueError(f"method(s) {missing} have no weights yet; available now: {list(available)}")
+        methods = {}
+        for m in names:
+            w = available[m]
+            if w is None:  # the language learner reads the scenario's own text (the paper's language method)
+                w = state.language_learner().fit(sc.instruction or sc.description).weights
+            methods[m] = np.asarray(w, dtype=np.float64)
+        with state.lock:
+            if state.evaluation is not None:
+                state.evaluation.cancel()
+            runs = len({(r["scenario"], r["time"]) for r in state.eval_board.rows()})
+            state.evaluation = EvaluationSession(
+                state.runner, state.eval_board, sc, methods, num_questions=int(body.questions or cfg.evaluate.questions),
+                seed=int(cfg.evaluate.seed), shuffle_seed=int(cfg.evaluate.seed) * 1000 + runs,
+                evaluator=body.evaluator, checkpoint_sha256=state.policy.sha256)
+            state.evaluation.start()
+        return state.evaluation_view()
+
+    @app.get("/api/evaluate/state")
+    def evaluate_state():
+        return state.evaluation_view()
+
+    @app.post("/api/evaluate/answer")
+    def evaluate_answer(body: schemas.EvaluateAnswer):
+        if state.evaluation is None:
+            raise AnswerError("no evaluation: press Start first")
+        state.evaluation.answer(body.question, body.option)
+        return state.evaluation_view()
 
     return app
 
@@ -446,6 +720,11 @@ def serve(cfg) -> dict:
     state = app.state.pbrl
     if state.policy.randomly_initialised:
         print(f"pbrl serve: WARNING – {RANDOM_POLICY_WARNING}")
+    if state.source is not None:
+        for w in state.source.dataset.warnings:
+            print(f"pbrl serve: warning: {w}", file=sys.stderr)
+        print(f"pbrl serve: labelling {len(state.source.dataset.sub_rewards)} episodes of {state.source.dataset.name}; "
+              f"answers go to {state.source.labels_path}")
     url = f"http://{cfg.host}:{cfg.port}/"
     if token is not None:
         print(f"pbrl serve: WARNING – serving on {cfg.host}, reachable from other machines; every request needs "

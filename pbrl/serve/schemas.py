@@ -62,3 +62,29 @@ class SaveSession(Body):
 
 class LoadSession(Body):
     path: str = Field(min_length=1, max_length=512, description="relative to the data folder")
+
+
+def re_name(name: str) -> bool:
+    """A plain name (what file names and method names in requests and configs must be)."""
+    import re
+
+    return re.match(NAME_PATTERN, name) is not None
+
+
+class EvaluateStart(Body):
+    scenario: str = Field(pattern=NAME_PATTERN, description="a key of pbrl/configs/scenarios/<task>.yaml")
+    methods: list[str] | None = Field(None, min_length=2, max_length=12, description="default: all available now")
+    questions: int | None = Field(None, ge=1, le=50)
+    evaluator: str | None = Field(None, pattern=NAME_PATTERN)
+
+    @field_validator("methods")
+    @classmethod
+    def plain_names(cls, v):
+        if v is not None and not all(re_name(m) for m in v):
+            raise ValueError("method names are plain names (letters, digits, _ and -)")
+        return v
+
+
+class EvaluateAnswer(Body):
+    question: int = Field(ge=0, description="index of the question on the page (0-based)")
+    option: int = Field(ge=0, le=11, description="position of the chosen behaviour (0 = A)")

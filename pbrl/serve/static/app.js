@@ -40,14 +40,22 @@ async function api(method, url, body) {
 const sleep = (ms) => new Promise((res) => setTimeout(res, ms));
 
 // ------------------------------------------------------------------ drawing
-function mapView(map, paths) {
+function mapView(map, paths, colourOf) {
   // The map image spans map.extent = [x0, x1, y0, y1] metres; paths are drawn over it in an SVG.
+  // Without an image (a recorded house that cannot be regenerated) the paths go on a blank box of its size.
   const holder = el("div", null, "map");
-  const img = el("img");
-  img.src = map.url;
-  img.alt = "top-down map";
-  holder.appendChild(img);
+  const colour = (i) => COLOURS[(colourOf ? colourOf(i) : i) % COLOURS.length];
+  if (!map.extent) return holder;
   const [x0, x1, y0, y1] = map.extent;
+  if (map.url) {
+    const img = el("img");
+    img.src = map.url;
+    img.alt = "top-down map";
+    holder.appendChild(img);
+  } else {
+    holder.classList.add("blank");
+    holder.style.aspectRatio = `${x1 - x0} / ${y1 - y0}`;
+  }
   const svg = document.createElementNS(SVG, "svg");
   svg.setAttribute("viewBox", `${x0} ${-y1} ${x1 - x0} ${y1 - y0}`);
   svg.setAttribute("preserveAspectRatio", "none");
@@ -56,14 +64,14 @@ function mapView(map, paths) {
     const line = document.createElementNS(SVG, "polyline");
     line.setAttribute("points", p.map(([x, y]) => `${x},${-y}`).join(" "));
     line.setAttribute("fill", "none");
-    line.setAttribute("stroke", COLOURS[i % COLOURS.length]);
+    line.setAttribute("stroke", colour(i));
     line.setAttribute("stroke-width", "0.08");
     line.setAttribute("class", "path");
     svg.appendChild(line);
     const [ex, ey] = p[p.length - 1];
     const dot = document.createElementNS(SVG, "circle");
     dot.setAttribute("cx", ex); dot.setAttribute("cy", -ey); dot.setAttribute("r", "0.15");
-    dot.setAttribute("fill", COLOURS[i % COLOURS.length]);
+    dot.setAttribute("fill", colour(i));
     svg.appendChild(dot);
   });
   holder.appendChild(svg);
@@ -91,18 +99,34 @@ function weightsView(target, est, objectives) {
 }
 
 function trajectoriesView(target, trajs) {
+  // One map per house: live rollouts of a query share one episode; a dataset's episodes may not.
   target.replaceChildren();
   if (!trajs.length) return;
-  target.appendChild(mapView(trajs[0].map, trajs.map((t) => t.path)));
+  const byMap = new Map();
+  trajs.forEach((t, i) => {
+    const key = JSON.stringify(t.map);
+    if (!byMap.has(key)) byMap.set(key, []);
+    byMap.get(key).push(i);
+  });
+  byMap.forEach((idx) => {
+    target.appendChild(mapView(trajs[idx[0]].map, idx.map((i) => trajs[i].path), (j) => idx[j]));
+  });
   const strip = el("div", null, "videos");
   trajs.forEach((t, i) => {
     const fig = el("figure");
-    const img = el("img", null, "frame video");
-    img.src = t.gif;
-    img.alt = "trajectory " + (i + 1);
-    img.style.borderColor = COLOURS[i % COLOURS.length];
-    fig.appendChild(img);
-    fig.appendChild(el("figcaption", `${t.steps} steps` + (t.goal ? ` · goal ${t.goal}` : "")));
+    if (t.gif) {
+      const img = el("img", null, "frame video");
+      img.src = t.gif;
+      img.alt = "trajectory " + (i + 1);
+      img.style.borderColor = COLOURS[i % COLOURS.length];
+      fig.appendChild(img);
+    } else {
+      const none = el("div", "no camera frames in the file: see the path on the map", "frame video none");
+      none.style.borderColor = COLOURS[i % COLOURS.length];
+      fig.appendChild(none);
+    }
+    fig.appendChild(el("figcaption", `${t.steps} steps` + (t.goal ? ` · goal ${t.goal}` : "") +
+                                     (t.episode ? ` · episode ${t.episode}` : "")));
     strip.appendChild(fig);
   });
   target.appendChild(strip);
@@ -172,6 +196,7 @@ function showCompare(v) {
   if (v.status === "done") s += " · finished: " + v.stop_reason;
   if (v.status === "error") s += " · error: " + v.error;
   if (v.status === "waiting") s += ` · query ${v.query.index + 1}: which group do you prefer?`;
+  if (v.source === "dataset") s += ` · labels file ${v.labels_file}` + (v.labels_in_file ? ` (${v.labels_in_file} queries)` : "");
   $("cmp-status").textContent = s;
   $("cmp-status").dataset.status = v.status;
   $("cmp-status").dataset.answers = v.num_answers || 0;
@@ -264,6 +289,115 @@ async function loadSession() {
   } catch (e) { say(e.message, true); }
 }
 
+// ------------------------------------------------------------------ evaluate
+let shownQuestion = null;
+
+async function evalSetup() {
+  const r = await api("GET", "/api/evaluate/setup");
+  const sel = $("eval-scenario");
+  const keep = sel.value;
+  sel.replaceChildren();
+  r.scenarios.forEach((sc) => {
+    const o = el("option", sc.name); o.value = sc.key; o.dataset.description = sc.description; sel.appendChild(o);
+  });
+  if (keep) sel.value = keep;
+  const box = $("eval-methods");
+  box.replaceChildren();
+  r.methods.forEach((m) => {
+    const lab = el("label");
+    const cb = el("input"); cb.type = "checkbox"; cb.value = m.name; cb.checked = true; cb.className = "eval-method";
+    lab.appendChild(cb); lab.appendChild(document.createTextNode(" " + m.name));
+    box.appendChild(lab);
+  });
+  if (!$("eval-n").value) $("eval-n").value = r.questions;
+  showScenarioText();
+}
+
+function showScenarioText() {
+  const o = $("eval-scenario").selectedOptions[0];
+  $("eval-text").textContent = o ? o.dataset.description : "";
+}
+
+function winRatesView(rows) {
+  const t = $("eval-table");
+  t.replaceChildren();
+  const head = el("tr");
+  ["scenario", "method", "wins", "questions", "win rate"].forEach((h) => head.appendChild(el("th", h)));
+  t.appendChild(head);
+  rows.forEach((r) => {
+    const tr = el("tr");
+    tr.dataset.scenario = r.scenario; tr.dataset.method = r.method;
+    [r.scenario, r.method, r.wins, r.questions, (100 * r.win_rate).toFixed(1) + " %"].forEach((x) => tr.appendChild(el("td", x)));
+    t.appendChild(tr);
+  });
+}
+
+function showEvaluation(v) {
+  const p = v.progress || {done: 0, total: 0, message: ""};
+  $("eval-progress").max = Math.max(p.total, 1); $("eval-progress").value = p.done;
+  let s = v.status === "idle" ? "not started" : `${v.num_answers} of ${v.num_questions} questions answered`;
+  if (v.status === "generating") s += ` · ${p.done} / ${p.total} rollouts`;
+  if (v.status === "done") s += " · finished, answers saved to " + v.files.answers;
+  if (v.status === "error") s += " · error: " + v.error;
+  $("eval-status").textContent = s;
+  $("eval-status").dataset.status = v.status;
+  $("eval-status").dataset.answers = v.num_answers || 0;
+  if (v.scenario) $("eval-question-text").textContent = `${v.scenario.name}: ${v.scenario.description}`;
+  const ready = v.status === "waiting" && v.question;
+  if (ready && shownQuestion !== v.question.index) {
+    shownQuestion = v.question.index;
+    const holder = $("eval-options");
+    holder.replaceChildren();
+    v.question.options.forEach((o, i) => {
+      const box = el("div", null, "group option");
+      box.appendChild(el("h3", "Behaviour " + o.label));
+      const view = el("div");
+      trajectoriesView(view, [o]);
+      box.appendChild(view);
+      const b = el("button", "This one fits best: " + o.label, "pick");
+      b.dataset.option = i;
+      b.addEventListener("click", () => evalAnswer(i));
+      box.appendChild(b);
+      holder.appendChild(box);
+    });
+  }
+  if (!ready) { shownQuestion = null; $("eval-options").replaceChildren(); }
+  winRatesView(v.win_rates || []);
+  $("eval-files").textContent = v.files ? `answers: ${v.files.answers} · win rates: ${v.files.win_rates}` : "";
+}
+
+async function pollEvaluation() {
+  while (true) {
+    const v = await api("GET", "/api/evaluate/state");
+    showEvaluation(v);
+    if (v.status !== "generating") return v;
+    await sleep(400);
+  }
+}
+
+async function evalStart() {
+  try {
+    const methods = Array.from(document.querySelectorAll(".eval-method:checked")).map((c) => c.value);
+    const body = {scenario: $("eval-scenario").value, methods, questions: Number($("eval-n").value)};
+    if ($("eval-evaluator").value.trim()) body.evaluator = $("eval-evaluator").value.trim();
+    say("Rolling out the behaviours…");
+    showEvaluation(await api("POST", "/api/evaluate/start", body));
+    await pollEvaluation();
+    say("");
+  } catch (e) { say(e.message, true); }
+}
+
+async function evalAnswer(option) {
+  if (shownQuestion === null) return;
+  const q = shownQuestion;
+  document.querySelectorAll("#eval-options button.pick").forEach((b) => { b.disabled = true; });
+  try {
+    showEvaluation(await api("POST", "/api/evaluate/answer", {question: q, option}));
+    say("");
+    await pollEvaluation();
+  } catch (e) { say(e.message, true); await pollEvaluation(); }
+}
+
 // ------------------------------------------------------------------ start
 async function init() {
   document.querySelectorAll(".tab").forEach((b) => b.addEventListener("click", () => showTab(b.dataset.tab)));
@@ -271,7 +405,15 @@ async function init() {
   $("task-line").textContent = `task ${STATUS.task} · objectives: ${STATUS.objectives.join(", ")}` +
     (STATUS.checkpoint ? ` · checkpoint ${STATUS.checkpoint} (step ${STATUS.step})` : "");
   if (STATUS.warning) { $("warning").textContent = STATUS.warning; $("warning").hidden = false; }
-  $("cmp-m").value = STATUS.compare.group_size;
+  $("cmp-m").value = (STATUS.dataset && STATUS.dataset.group_size) || STATUS.compare.group_size;
+  if (STATUS.dataset) {
+    const d = STATUS.dataset;
+    $("cmp-title").textContent = `Which group of recorded episodes do you prefer? (${d.name}, ${d.episodes} episodes)`;
+    $("cmp-source").textContent = `Labelling the episodes of ${d.name}; every answer is saved at once to ${d.labels_file}` +
+      (d.labeller ? ` as labeller ${d.labeller}` : "") + (d.labels_in_file ? ` (it holds ${d.labels_in_file} queries)` : "") +
+      ". M = 1 gives pairwise labels.";
+    (d.warnings || []).forEach((w) => { $("warning").textContent = ($("warning").textContent + " " + w).trim(); $("warning").hidden = false; });
+  }
   $("cmp-n").value = STATUS.compare.num_queries;
   $("cmp-active").checked = STATUS.compare.active;
   STATUS.actions.forEach((a) => {
@@ -291,6 +433,9 @@ async function init() {
   $("save-weights").addEventListener("click", saveWeights);
   $("save-session").addEventListener("click", saveSession);
   $("load-session").addEventListener("click", loadSession);
+  $("eval-start").addEventListener("click", evalStart);
+  $("eval-scenario").addEventListener("change", showScenarioText);
+  $("tab-evaluate").addEventListener("click", () => { evalSetup().then(pollEvaluation).catch((e) => say(e.message, true)); });
   document.addEventListener("keydown", (ev) => {
     if ($("demonstrate").hidden || ["INPUT", "TEXTAREA", "SELECT"].includes(document.activeElement.tagName)) return;
     const action = KEYS[ev.key];
