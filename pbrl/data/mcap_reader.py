@@ -247,7 +247,7 @@ def _indexed_episode(ds: "EpisodeDataset", path: Path, episode: int, file_index:
         f.seek(0)
         builder = None
         # file order (chunks never span two episodes): ties in log time keep the order they were written in
-        for _, channel, message in SeekingReader(f).iter_messages(start_time=t0, end_time=t1 + 1, log_time_order=False):
+        for _, channel, message in SeekingReader(f).iter_messages(starting_at=t0, ending_at=t1, log_time_order=False):
             topic = channel.topic
             with _malformed(f"{path}: a {topic} message of episode {episode}"):
                 if topic == L.EPISODE_START_TOPIC:

@@ -67,3 +67,16 @@ def wait_compare(client, until=lambda v: v["status"] != "generating", timeout=12
 
 def chromium_path() -> str | None:
     return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+RECORD_OVERRIDES = ["policy=scripted", "env.house.preset=small", "env.resolution=32", "env.max_steps=8"]
+
+
+@pytest.fixture(scope="session")
+def recorded_dataset(tmp_path_factory):
+    """An MCAP dataset of 6 episodes from ``pbrl record`` (scripted policy, camera frames, small houses)."""
+    from pbrl.cli import main
+
+    out = tmp_path_factory.mktemp("recorded") / "episodes.mcap"
+    assert main(["record", "episodes=6", f"out={out}", *RECORD_OVERRIDES]) == 0
+    return out
