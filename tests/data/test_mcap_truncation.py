@@ -83,3 +83,30 @@ def test_writer_killed_before_close_leaves_every_finished_episode(tmp_path):
     rec.close()
     got, warned = _read(snapshot)
     assert len(got) == 3 and len(warned) == 1 and "3 complete episode" in str(warned[0].message)
+
+
+def _same(a, b):
+    assert set(a.keys(True, True)) == set(b.keys(True, True))
+    for k in a.keys(True, True):
+        assert torch.equal(a[k], b[k]), k
+    info = lambda td: {k: v for k, v in td.get_non_tensor("episode_info").items() if k != "file"}  # noqa: E731
+    assert info(a) == info(b)
+
+
+def test_one_episode_by_index(recorded, tmp_path):
+    """``EpisodeDataset.episode(i)`` gives what iteration gives, through the index of a complete file
+    (several chunks per episode) and by streaming a cut-off one; an episode it lacks is a KeyError."""
+    path, eps, chunks, records, last_chunk_end = recorded
+    whole, _ = _read(path)
+    ds = EpisodeDataset(path)
+    for i in (3, 0, 2, 1):
+        _same(ds.episode(i), whole[i])
+    with pytest.raises(KeyError, match="no complete episode 4"):
+        ds.episode(4)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[:last_chunk_end[2] + 10])
+    ds = EpisodeDataset(cut)
+    for i in (1, 0):
+        _same(ds.episode(i), whole[i])
+    with pytest.raises(KeyError, match="no complete episode 2"):
+        ds.episode(2)
