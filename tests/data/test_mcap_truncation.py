@@ -105,8 +105,10 @@ def test_one_episode_by_index(recorded, tmp_path):
         ds.episode(4)
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(path.read_bytes()[:last_chunk_end[2] + 10])
+    streamed, warned = _read(cut)
+    assert warned and len(streamed) == 3          # episode 2's last chunk is whole: it is complete
     ds = EpisodeDataset(cut)
-    for i in (1, 0):
+    for i in (2, 0, 1):
         _same(ds.episode(i), whole[i])
-    with pytest.raises(KeyError, match="no complete episode 2"):
-        ds.episode(2)
+    with pytest.raises(KeyError, match="no complete episode 3"):
+        ds.episode(3)
