@@ -149,12 +149,12 @@ def run(args) -> str:
                                      seed=base).fit(demo).weights
             res.setdefault(("demonstration", "-", 1), []).append((w, sc.expert_weights, time.perf_counter() - t))
             t = time.perf_counter()
-            sess = run_pairwise_session(PairwiseLearner(seed=seed), pool, user, 500, seed=base + 2,
+            sess = run_pairwise_session(PairwiseLearner(estimator="mle", seed=seed), pool, user, 500, seed=base + 2,
                                         objectives=source.objectives)
             res.setdefault(("pairwise", 1, 500), []).append((sess.estimates[500].weights, sc.expert_weights,
                                                              sess.fit_seconds[500]))
             for m, n in ((2, 25), (5, 10)):
-                learner = GroupComparisonLearner(seed=seed)
+                learner = GroupComparisonLearner(estimator="mle", seed=seed)   # the paper's estimator (the default is the posterior mean)
                 sess = run_group_session(learner, pool, user, n, m, seed=base + 3 + m, objectives=source.objectives)
                 w = sess.estimates[n].weights if n in sess.estimates else np.full(len(source.objectives), 0.2)
                 res.setdefault(("group", m, n), []).append((w, sc.expert_weights, sess.fit_seconds.get(n, 0.0)))

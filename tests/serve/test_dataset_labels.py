@@ -159,6 +159,11 @@ def test_truncated_dataset_uses_its_complete_episodes(tmp_path, recorded_dataset
         v, shown = _label(c, ["left"], group_size=1, num_queries=1, active=False)
         complete = {f"cut.mcap:{i}" for i in range(st["episodes"])}
         assert set(shown[0][0] + shown[0][1]) <= complete
+    # a recorded house that cannot be regenerated (not a procedural preset): no image, the path on a blank map
+    state = app.state.pbrl
+    assert state.house_map_of({"preset": "robothor-ai2thor", "seed": 2, "width": 4.0, "depth": 3.0}) == {
+        "url": None, "extent": [-0.2, 4.2, -0.2, 3.2]}
+    assert state.house_map_of(None) == {"url": None, "extent": None}
     app.state.pbrl.runner.close()
 
 
