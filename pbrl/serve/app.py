@@ -137,6 +137,14 @@ class ServeState:
         self._houses: dict = {}
         self.labelling: DatasetLabelSession | None = None
         self.episode_views = None
+        try:
+            self._check_against_policy(cfg)
+        except BaseException:
+            self.runner.close()    # refused after the policy was built: its simulation thread ends too
+            raise
+
+    def _check_against_policy(self, cfg) -> None:
+        """What needs the policy's task and objectives: the dataset's must match; the evaluation's weights."""
         if self.source is not None:
             ds = self.source.dataset
             if (ds.task, tuple(ds.objectives)) != (self.policy.task, tuple(self.policy.objectives)):
@@ -519,7 +527,9 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
         if state.source is not None:   # the answer is in the labels file before this returns
             if state.labelling is None:
                 raise AnswerError("no labelling session: press Start first")
-            state.labelling.answer(body.query, body.choice)
+            est = state.labelling.answer(body.query, body.choice)
+            if est is not None:   # "comparisons" for Behaviour, Save weights and Evaluate
+                state.estimates["compare"] = est
             return state.comparison_view()
         s = state.comparison
         if s is None:

@@ -144,6 +144,16 @@ def test_bad_dataset_input_is_one_line_before_any_work(tmp_path, recorded_datase
     fleenav = tmp_path / "fleenav.json"
     fleenav.write_text(json.dumps({**rec, "task": "fleenav"}))
     assert "task 'fleenav'" in _serve_error(capsys, data, f"dataset={recorded_dataset}", f"labels={fleenav}")
+    # a checkpoint of another task than the dataset's
+    from pbrl.training.checkpoint import save_checkpoint
+    from pbrl.training.env_factory import build_actor_critic
+
+    flee = {"env": {"task": "fleenav", "obs_mode": "state", "resolution": 32, "house": {"preset": "small"}},
+            "model": {"visual_encoder": {"name": "state_mlp"}, "recurrent": {"hidden_size": 16}}}
+    ckpt = save_checkpoint(tmp_path / "flee.pt", model=build_actor_critic(flee)[0], optimizer=None,
+                           counters={"frames": 1}, config=flee)
+    err = _serve_error(capsys, data, f"dataset={recorded_dataset}", f"checkpoint={ckpt}")
+    assert "records task 'objectnav'" in err and "'fleenav'" in err
     assert not (tmp_path / "data" / "labels").exists()                   # nothing written by any of them
 
 
