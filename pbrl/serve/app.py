@@ -32,8 +32,8 @@ from pbrl.preferences.estimate import WeightEstimate
 from pbrl.preferences.group import GroupComparisonLearner
 from pbrl.serve import schemas
 from pbrl.serve.comparison import AnswerError, ComparisonSession
-from pbrl.serve.dataset_labels import DatasetLabelSession, EpisodeViews, default_labels_path, open_labelling_source
 from pbrl.serve.data_folder import DataFolder, UnsafePathError
+from pbrl.serve.dataset_labels import DatasetLabelSession, EpisodeViews, default_labels_path, open_labelling_source
 from pbrl.serve.demonstration import DemonstrationDrive
 from pbrl.serve.evaluation import AnswersBoard, EvaluationFileError, EvaluationSession
 from pbrl.serve.jobs import JobBoard, JobQueueFull
@@ -179,7 +179,7 @@ class ServeState:
                 house = generate_house(int(info["seed"]), str(info["preset"]))
                 same = abs(house.width - float(info["width"])) < 1e-6 and abs(house.depth - float(info["depth"])) < 1e-6
                 self._houses[key] = house if same else None
-            except Exception:  # noqa: BLE001 - not a procedural preset: no map image, the path is still drawn
+            except Exception:  # not a procedural preset: no map image, the path is still drawn
                 self._houses[key] = None
         house = self._houses[key]
         if house is not None:

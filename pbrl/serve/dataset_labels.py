@@ -111,7 +111,7 @@ class EpisodeViews:
         info = ep.get_non_tensor("episode_info")
         pose = np.concatenate([ep["pose"].numpy(), ep["next", "pose"][-1:].numpy()])
         gif = None
-        if "rgb" in ep.keys():
+        if "rgb" in ep.keys():  # noqa: SIM118 (a TensorDict: keys() is its key view)
             gif = f"cache/dataset/{self._tag}-{file_index}-{int(idx)}.gif"
             path = self.folder.resolve(gif)
             if not path.exists():
@@ -120,7 +120,7 @@ class EpisodeViews:
             gif = f"/data/{gif}"
         return {"gif": gif, "path": pose[:, :2].astype(float).tolist(), "map": self.house_map(info.get("house")),
                 "sub_rewards": dict(zip(self.dataset.objectives, self.dataset.sub_rewards[key].tolist())),
-                "steps": int(len(ep)), "goal": info.get("target"), "episode": key,
+                "steps": len(ep), "goal": info.get("target"), "episode": key,
                 "weights": self.dataset.reward_weights[key].tolist(),
                 "metrics": {k: float(v) for k, v in info["summary"].get("metrics", {}).items()}}
 

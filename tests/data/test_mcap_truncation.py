@@ -89,14 +89,14 @@ def _same(a, b):
     assert set(a.keys(True, True)) == set(b.keys(True, True))
     for k in a.keys(True, True):
         assert torch.equal(a[k], b[k]), k
-    info = lambda td: {k: v for k, v in td.get_non_tensor("episode_info").items() if k != "file"}  # noqa: E731
+    info = lambda td: {k: v for k, v in td.get_non_tensor("episode_info").items() if k != "file"}
     assert info(a) == info(b)
 
 
 def test_one_episode_by_index(recorded, tmp_path):
     """``EpisodeDataset.episode(i)`` gives what iteration gives, through the index of a complete file
     (several chunks per episode) and by streaming a cut-off one; an episode it lacks is a KeyError."""
-    path, eps, chunks, records, last_chunk_end = recorded
+    path, *_, last_chunk_end = recorded
     whole, _ = _read(path)
     ds = EpisodeDataset(path)
     for i in (3, 0, 2, 1):

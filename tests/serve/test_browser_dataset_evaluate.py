@@ -62,7 +62,7 @@ def page(dataset_server):
 
 
 def test_label_dataset_episodes_in_the_browser(page, dataset_server, tmp_path):
-    url, data, dataset = dataset_server
+    _, data, dataset = dataset_server
     page.click("#tab-compare")
     assert "episodes.mcap" in page.locator("#cmp-source").text_content()
     page.click("#cmp-start")

@@ -5,7 +5,6 @@ import json
 import time
 
 import numpy as np
-import pytest
 from fastapi.testclient import TestClient
 
 from pbrl.cli import command_line, load_config
@@ -78,7 +77,7 @@ def test_pairwise_labels_continue_an_existing_file(tmp_path, recorded_dataset):
     """M = 1 gives pairwise labels; a second server on the same file keeps its queries and asks new ones."""
     app = _app(tmp_path, recorded_dataset)
     with TestClient(app, base_url="http://127.0.0.1") as c:
-        _, first = _label(c, ["left", "right"], group_size=1, num_queries=2, active=False)
+        _label(c, ["left", "right"], group_size=1, num_queries=2, active=False)
     app.state.pbrl.runner.close()
     labels = tmp_path / "data" / "labels" / "episodes.labels.json"
     before = read_labels_file(labels).queries
@@ -166,7 +165,7 @@ def test_truncated_dataset_uses_its_complete_episodes(tmp_path, recorded_dataset
         st = c.get("/api/status").json()["dataset"]
         assert 2 <= st["episodes"] < 6
         assert len(st["warnings"]) == 1 and str(cut) in st["warnings"][0] and "truncated" in st["warnings"][0]
-        v, shown = _label(c, ["left"], group_size=1, num_queries=1, active=False)
+        _, shown = _label(c, ["left"], group_size=1, num_queries=1, active=False)
         complete = {f"cut.mcap:{i}" for i in range(st["episodes"])}
         assert set(shown[0][0] + shown[0][1]) <= complete
     # a recorded house that cannot be regenerated (not a procedural preset): no image, the path on a blank map
