@@ -96,21 +96,25 @@ def test_evaluate_tab_with_the_simulated_judge(page, dataset_server):
     page.select_option("#eval-scenario", "urgent")
     assert "important meeting" in page.locator("#eval-text").text_content()
     page.uncheck("#eval-methods input[value='scenario_language']")
+    # after the labelling test the dataset labels' estimate is offered as "comparisons" too
+    methods = page.eval_on_selector_all(".eval-method:checked", "els => els.map(e => e.value)")
+    assert {"quick", "uniform"} <= set(methods)
     page.fill("#eval-n", "2")
     page.click("#eval-start")
     with httpx.Client(base_url=url, timeout=60) as c:
         for i in range(2):
             page.wait_for_selector(f"#eval-status[data-answers='{i}'][data-status='waiting']")
-            assert page.locator("#eval-options .option").count() == 2
-            assert page.locator("#eval-options img.video").count() == 2
+            assert page.locator("#eval-options .option").count() == len(methods)
+            assert page.locator("#eval-options img.video").count() == len(methods)
             text = page.locator("#eval-options").text_content()
-            assert "quick" not in text and "uniform" not in text            # method names hidden
+            assert not any(m in text for m in methods)                     # method names hidden
             pick = judge.choose(c.get("/api/evaluate/state").json()["question"])
             page.click(f"#eval-options button.pick[data-option='{pick}']")
         page.wait_for_selector("#eval-status[data-status='done']")
         answers = c.get("/api/evaluate/state").json()["answers"]
-    wins = {m: sum(a["chosen"] == m for a in answers) for m in ("quick", "uniform")}
-    for m in ("quick", "uniform"):
+    wins = {m: sum(a["chosen"] == m for a in answers) for m in methods}
+    assert sum(wins.values()) == 2
+    for m in methods:
         row = page.locator(f"#eval-table tr[data-scenario='urgent'][data-method='{m}'] td")
         assert [row.nth(k).text_content() for k in (2, 3)] == [str(wins[m]), "2"]
     assert (data / "evaluations" / "answers.csv").read_text().count("\n") == 3
