@@ -83,3 +83,32 @@ def test_writer_killed_before_close_leaves_every_finished_episode(tmp_path):
     rec.close()
     got, warned = _read(snapshot)
     assert len(got) == 3 and len(warned) == 1 and "3 complete episode" in str(warned[0].message)
+
+
+def _same(a, b):
+    assert set(a.keys(True, True)) == set(b.keys(True, True))
+    for k in a.keys(True, True):
+        assert torch.equal(a[k], b[k]), k
+    info = lambda td: {k: v for k, v in td.get_non_tensor("episode_info").items() if k != "file"}
+    assert info(a) == info(b)
+
+
+def test_one_episode_by_index(recorded, tmp_path):
+    """``EpisodeDataset.episode(i)`` gives what iteration gives, through the index of a complete file
+    (several chunks per episode) and by streaming a cut-off one; an episode it lacks is a KeyError."""
+    path, *_, last_chunk_end = recorded
+    whole, _ = _read(path)
+    ds = EpisodeDataset(path)
+    for i in (3, 0, 2, 1):
+        _same(ds.episode(i), whole[i])
+    with pytest.raises(KeyError, match="no complete episode 4"):
+        ds.episode(4)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[:last_chunk_end[2] + 10])
+    streamed, warned = _read(cut)
+    assert warned and len(streamed) == 3          # episode 2's last chunk is whole: it is complete
+    ds = EpisodeDataset(cut)
+    for i in (2, 0, 1):
+        _same(ds.episode(i), whole[i])
+    with pytest.raises(KeyError, match="no complete episode 3"):
+        ds.episode(3)
