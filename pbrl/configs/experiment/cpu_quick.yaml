@@ -20,6 +20,8 @@ env:
     stop_when_target_seen: true  # the paper's rule: no house-exploration reward once a goal was seen
 torch_threads: 1         # the envs and the learner share one process: one thread each step is faster here
 model:
+  weight_encoder:
+    standardize: true    # feed (w - 1/K)/sigma_K: fed raw, the codebook's mixing stayed uniform (docs/training.md)
   visual_encoder:
     hidden: [256]
     out_features: 128
@@ -42,10 +44,10 @@ algo:
   entropy_coef: 0.02
   entropy_coef_final: 0.002
   objective_scales:      # sub-reward multipliers in the training reward (docs/training.md); eval tables stay raw
-    time_efficiency: 4.5
-    path_efficiency: 2.0
-    house_exploration: 2.0
-    object_exploration: 2.6
-    safety: 0.5
+    time_efficiency: 6.75  # 1.5x the per-episode-spread scales (4.5, 2, 2, 2.6, 0.5): 3/5 against 1/5 at 1.2M frames
+    path_efficiency: 3.0
+    house_exploration: 3.0
+    object_exploration: 3.9
+    safety: 0.75
 checkpoint:
   every_frames: 200000
