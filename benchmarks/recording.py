@@ -37,9 +37,10 @@ def build(args):
                     "house": {"preset": args.preset, "split": "val"}, "reward_weights": {"mode": "none"}})
     if args.policy == "scripted":
         return env, ScriptedLogits(env, random_prob=0.1)
-    from pbrl.data.record import untrained_policy
+    from pbrl.training.env_factory import untrained_policy
 
-    return untrained_policy(env, {})
+    env, ac = untrained_policy(env, {}, len(env.objectives))
+    return env, ac.get_policy_operator()
 
 
 def main():

@@ -69,21 +69,19 @@ class RandomPolicySource:
         self.seed, self.actor_critic = seed, None
 
     def make_env(self, max_steps):
-        from torchrl.envs import Compose, InitTracker, TransformedEnv
-
         from pbrl.envs.torchrl_env import make_env
-        from pbrl.modules import make_actor_critic
+        from pbrl.training.env_factory import untrained_policy, with_recurrent_state
 
         env = make_env({**self.env_cfg, "max_steps": max_steps, "reward_weights": {"mode": "none"}})
-        if self.actor_critic is None:
-            torch.manual_seed(self.seed)
-            ac = make_actor_critic(self.model_cfg, env.observation_spec, env.action_spec, num_objectives=len(env.objectives))
-            with torch.no_grad():
-                torch.nn.init.orthogonal_(ac.module[1].module[0].module.weight, gain=3.0)
-                ac.recurrent_core.gru.weight_ih_l0[:, -len(env.objectives):] *= 10.0
-            self.actor_critic = ac.eval().requires_grad_(False)
-            self.objectives = tuple(env.objectives)
-        return TransformedEnv(env, Compose(InitTracker(), self.actor_critic.recurrent_state_primer()))
+        if self.actor_critic is not None:
+            return with_recurrent_state(env, self.actor_critic.recurrent_state_primer())
+        self.objectives = tuple(env.objectives)
+        env, ac = untrained_policy(env, self.model_cfg, len(self.objectives), seed=self.seed)
+        with torch.no_grad():
+            torch.nn.init.orthogonal_(ac.module[1].module[0].module.weight, gain=3.0)
+            ac.recurrent_core.gru.weight_ih_l0[:, -len(self.objectives):] *= 10.0
+        self.actor_critic = ac
+        return env
 
 
 class CheckpointSource:

@@ -316,10 +316,9 @@ def _grid_message(house, ts: int) -> Grid:
 
 
 def _metric_keys(nxt: TensorDictBase) -> list[str]:
-    from pbrl.envs.torchrl_env import METRIC_KEYS
+    from pbrl.envs.tasks import ALL_EPISODE_METRICS
 
-    known = {k for keys in METRIC_KEYS.values() for k in keys}
-    return sorted(k for k in nxt.keys() if k in known)
+    return sorted(k for k in nxt.keys() if k in ALL_EPISODE_METRICS)
 
 
 def _as_episode(td: TensorDictBase) -> TensorDictBase:

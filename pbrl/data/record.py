@@ -24,13 +24,14 @@ import torch
 from tensordict import TensorDictBase
 from tqdm import tqdm
 
+from pbrl.configs import to_plain
 from pbrl.data.mcap_writer import EpisodeRecorder
 from pbrl.envs.scripted import GreedyGeodesicAgent
 from pbrl.envs.tasks.navigation import ACTIONS, MOVE_AHEAD, ROTATE_LEFT, ROTATE_RIGHT
 from pbrl.evaluation.rollout import EpisodeResult, EpisodeRunner, RandomPolicy, ScriptedPolicy, navigation_env
 from pbrl.preferences.simplex import sample_dirichlet, validate_weights
 
-__all__ = ["run_record", "UniformLogits", "ScriptedLogits", "episode_weights", "untrained_policy"]
+__all__ = ["run_record", "UniformLogits", "ScriptedLogits", "episode_weights"]
 
 POLICIES = ("ours", "random", "scripted", "untrained")
 WEIGHT_MODES = ("dirichlet", "fixed", "list")
@@ -128,63 +129,35 @@ def _check_config(c: dict) -> None:
     episode_weights(c["reward_weights"], None, 1)
 
 
-def _env_overrides(c: dict) -> dict:
-    """What recording sets in any env config: houses, episode length, batch; w comes from the runner."""
-    e = c["env"]
-    out = {"house": {k: v for k, v in e["house"].items() if v is not None}, "max_steps": int(e["max_steps"]),
-           "num_envs": int(e["num_envs"]), "reward_weights": {"mode": "none"}, "seed": None}
-    if e.get("backend") is not None:
-        out["backend"] = e["backend"]
-    return out
-
-
-def untrained_policy(env, model_cfg: dict):
-    """A randomly initialised actor-critic and its env (InitTracker + recurrent primer): the whole
-    pipeline before any checkpoint exists."""
-    from torchrl.envs import Compose, InitTracker, TransformedEnv
-
-    from pbrl.modules.actor_critic import make_actor_critic
-
-    k = len(navigation_env(env).OBJECTIVES)
-    ac = make_actor_critic(model_cfg, env.observation_spec, env.action_spec, num_objectives=k).eval()
-    return TransformedEnv(env, Compose(InitTracker(), ac.recurrent_state_primer())), ac.get_policy_operator()
-
-
 def _build_policy(c: dict):
     """(env without w, policy, objectives, task, checkpoint info or None)."""
     from pbrl.envs.torchrl_env import make_env
-    from pbrl.evaluation.evaluate import load_checkpoint_policy
+    from pbrl.evaluation.evaluate import configured_env, env_overrides, eval_env_config, load_checkpoint_policy
+    from pbrl.training.env_factory import make_policy_env, untrained_policy
 
     task = c["env"].get("task")
     if c["policy"] == "ours":
-        from pbrl.evaluation.evaluate import eval_env_config
-        from pbrl.training.env_factory import make_policy_env
-
         bundle = load_checkpoint_policy(c["checkpoint"], task)
-        overrides = _env_overrides(c)
-        env = make_policy_env(eval_env_config(bundle.env_config(**overrides), overrides["num_envs"]),
+        env = make_policy_env(eval_env_config(bundle.env_config(**env_overrides(c["env"])), int(c["env"]["num_envs"])),
                               bundle.actor_critic.recurrent_state_primer())
         ckpt = {"path": bundle.path, "sha256": bundle.sha256, "step": bundle.step, "config": bundle.config}
         return env, bundle.actor_critic.get_policy_operator(), tuple(bundle.objectives), bundle.task, ckpt
     task = task or "objectnav"
-    env_cfg = {k: v for k, v in c["env"].items() if v is not None}
-    env_cfg.update(task=task, reward_weights={"mode": "none"}, house=_env_overrides(c)["house"])
-    env = make_env(env_cfg)
+    env = make_env(configured_env(c["env"], task))
     objectives = tuple(navigation_env(env).OBJECTIVES)
     if c["policy"] == "random":
         policy = UniformLogits(env.action_spec)
     elif c["policy"] == "scripted":
         policy = ScriptedLogits(env, float(c["random_prob"]))
     else:
-        env, policy = untrained_policy(env, c.get("model") or {})
+        env, ac = untrained_policy(env, c.get("model"), len(objectives))
+        policy = ac.get_policy_operator()
     return env, policy, objectives, task, None
 
 
 def run_record(cfg) -> dict:
     """``pbrl record``: validate, build the policy, record ``episodes`` episodes, print the output path."""
-    from omegaconf import DictConfig, OmegaConf
-
-    c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    c = to_plain(cfg)
     _check_config(c)
     env, policy, objectives, task, ckpt = _build_policy(c)
     nav = navigation_env(env)

@@ -23,17 +23,11 @@ from torchrl.envs import EnvBase
 from pbrl.envs.houses.generator import generate_house
 from pbrl.envs.houses.house import House
 from pbrl.envs.houses.presets import get_preset
-from pbrl.envs.tasks.fleenav import FleeNavRules
-from pbrl.envs.tasks.objectnav import ObjectNavRules
+from pbrl.envs.tasks import RULES
 from pbrl.envs.tasks.rules import NavigationRules, parse_actions
 from pbrl.envs.tasks.visibility import geometric_visibility
 from pbrl.envs.torchrl_env import action_indices, reset_output, set_navigation_specs
 
-RULES = {"objectnav": ObjectNavRules, "fleenav": FleeNavRules}
-METRIC_KEYS = {
-    "objectnav": ("success", "spl", "distance_to_goal", "episode_length", "collisions"),
-    "fleenav": ("success", "plopl", "distance_to_furthest", "episode_length", "collisions"),
-}
 
 
 class HouseCache:
@@ -93,7 +87,7 @@ class GridNavigationEnv(EnvBase):
         pool = len(self._explicit) or len(self._seeds)
         self.rules.field_cache.max_items = max(self.rules.field_cache.max_items, 8 * n, 17 * min(pool, 1000))
         self.objectives = tuple(self.rules.OBJECTIVES)
-        self.metric_keys = METRIC_KEYS[task]
+        self.metric_keys = RULES[task].METRICS
         self.target_categories = list(self.preset.target_categories)
         self.max_episode_steps = self.rules.max_episode_steps
         self._episodes_in_house = np.zeros(n, np.int64)

@@ -22,12 +22,6 @@ from torchrl.envs import EnvBase
 
 from pbrl.envs.tasks.navigation import HouseNavigationEnv
 
-METRIC_KEYS = {
-    "PBRL-ObjectNav-v0": ("success", "spl", "distance_to_goal", "episode_length", "collisions"),
-    "PBRL-FleeNav-v0": ("success", "plopl", "distance_to_furthest", "episode_length", "collisions"),
-}
-
-
 def set_navigation_specs(env: EnvBase, *, obs_mode: str, resolution: int, state_dim: int, num_goals: int | None,
                          num_objectives: int, metric_keys) -> None:
     """The specs of a navigation env (both backends): observations, action, reward, done (batch [N])."""
@@ -84,7 +78,7 @@ def navigation_specs(cfg: dict) -> tuple[Composite, Categorical, tuple[str, ...]
     state_dim = 6 + rules.STATE_TASK_DIM + 4 * window ** 2
     obs = observation_specs(1, torch.device("cpu"), obs_mode=obs_mode, resolution=int(cfg.get("resolution", 64)),
                             state_dim=state_dim, num_goals=len(preset.target_categories) if task == "objectnav" else None,
-                            num_objectives=len(objectives), metric_keys=METRIC_KEYS[f"PBRL-{'ObjectNav' if task == 'objectnav' else 'FleeNav'}-v0"])
+                            num_objectives=len(objectives), metric_keys=rules.METRICS)
     obs["reward_weights"] = Unbounded(shape=(1, len(objectives)), dtype=torch.float32)
     return obs, Categorical(6, shape=(1,), dtype=torch.int64), tuple(objectives)
 
@@ -117,7 +111,7 @@ class NavigationTorchRLEnv(EnvBase):
         self.env = env
         n = env.num_envs
         super().__init__(batch_size=torch.Size([n]), device=device or env.device)
-        self.metric_keys = METRIC_KEYS[env.spec.id if env.spec is not None else _task_id(env)]
+        self.metric_keys = env.RULES.METRICS
         self.objectives = tuple(env.OBJECTIVES)
         num_goals = len(env.target_categories) if "goal" in env.single_observation_space.spaces else None
         set_navigation_specs(self, obs_mode=env.pbrl_obs_mode, resolution=env.resolution, state_dim=env.state_dim(),
@@ -172,12 +166,6 @@ class NavigationTorchRLEnv(EnvBase):
         super().close(raise_if_closed=raise_if_closed)
 
 
-def _task_id(env) -> str:
-    from pbrl.envs.tasks.fleenav import FleeNavEnv
-
-    return "PBRL-FleeNav-v0" if isinstance(env, FleeNavEnv) else "PBRL-ObjectNav-v0"
-
-
 ENV_KEYS = {"task", "num_envs", "obs_mode", "resolution", "max_steps", "house", "objectives", "reward_weights",
             "sim_backend", "mirror_probability", "randomize_materials", "visibility_distance",
             "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance", "seed", "env_id", "ai2thor_dataset", "backend"}
@@ -194,12 +182,11 @@ def make_env(cfg) -> EnvBase:
 
     Unknown keys are an error naming them.
     """
-    from omegaconf import OmegaConf
-
     import pbrl.envs  # noqa: F401  registers the tasks
+    from pbrl.configs import to_plain
     from pbrl.envs import TASK_IDS
 
-    c = OmegaConf.to_container(cfg, resolve=True) if not isinstance(cfg, dict) else dict(cfg)
+    c = to_plain(cfg)
     unknown = set(c) - ENV_KEYS
     if unknown:
         raise ValueError(f"unknown env config key(s) {sorted(unknown)}; known: {sorted(ENV_KEYS)}")

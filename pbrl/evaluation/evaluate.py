@@ -24,6 +24,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from pbrl.configs import to_plain
 from pbrl.evaluation.rollout import EpisodeRunner, RandomPolicy, ScriptedPolicy
 from pbrl.evaluation.table import EvalTable, TableRow, build_table, default_nu, prioritized_weights, row_from_episodes
 
@@ -63,14 +64,9 @@ class EnvPool:
         env_cfg = eval_env_config(bundle.env_config(**self.overrides), self.num_envs, self.episodes)
         key = json.dumps([env_cfg, bundle.actor_critic.config["recurrent"]], sort_keys=True, default=str)
         if key not in self.envs:
-            if self.workers > 1:
-                from torchrl.envs import Compose, InitTracker, TransformedEnv
+            from pbrl.training.env_factory import with_recurrent_state
 
-                self.envs[key] = TransformedEnv(self.plain(env_cfg), Compose(InitTracker(), bundle.actor_critic.recurrent_state_primer()))
-            else:
-                from pbrl.training.env_factory import make_policy_env
-
-                self.envs[key] = make_policy_env(env_cfg, bundle.actor_critic.recurrent_state_primer())
+            self.envs[key] = with_recurrent_state(self.plain(env_cfg), bundle.actor_critic.recurrent_state_primer())
         return self.envs[key]
 
     def plain(self, env_cfg: dict):
@@ -92,12 +88,6 @@ class EnvPool:
 
 
 # ----------------------------------------------------------------------------- config
-def _plain(cfg) -> dict:
-    from omegaconf import DictConfig, OmegaConf
-
-    return OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
-
-
 def _as_list(x) -> list:
     if x is None:
         return []
@@ -117,15 +107,23 @@ def load_checkpoint_policy(path: str, task: str | None):
     return bundle
 
 
-def _env_overrides(c: dict) -> dict:
-    """What evaluation changes in a checkpoint's env config: the houses, episode length, the backend;
-    no w. The batch size is settled per env by :func:`eval_env_config`."""
-    e = c["env"]
+def env_overrides(e: dict) -> dict:
+    """What ``pbrl eval`` and ``pbrl record`` change in a checkpoint's env config (``e``: the command's
+    ``env`` section): the houses, episode length, the backend; no w (the runner fixes it per episode).
+    The batch size is the caller's (:func:`eval_env_config`)."""
     out = {"house": {k: v for k, v in e["house"].items() if v is not None}, "max_steps": int(e["max_steps"]),
            "reward_weights": {"mode": "none"}, "seed": None}
     if e.get("backend") is not None:
         out["backend"] = e["backend"]
     return out
+
+
+def configured_env(e: dict, task: str) -> dict:
+    """The env of a command's ``env`` section as it stands (no checkpoint to take one from): null entries
+    dropped, ``task`` set, no w."""
+    env_cfg = {k: v for k, v in e.items() if v is not None}
+    env_cfg.update(task=task, reward_weights={"mode": "none"}, house=env_overrides(e)["house"])
+    return env_cfg
 
 
 def eval_env_config(env_cfg: dict, num_envs: int | None, episodes: int = 1) -> dict:
@@ -242,10 +240,9 @@ def table_nu(c: dict, task: str, ck: Checkpoints) -> float:
 def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck: Checkpoints,
                   pool: EnvPool) -> list[Method]:
     """Envs (in ``pool``, which the caller closes) and runners for every method of the table."""
-    from pbrl.envs import TASK_IDS
-    from pbrl.envs.torchrl_env import METRIC_KEYS
+    from pbrl.envs.tasks import EPISODE_METRICS
 
-    run_kw = {"deterministic": bool(c["deterministic"]), "metric_keys": METRIC_KEYS[TASK_IDS[task]],
+    run_kw = {"deterministic": bool(c["deterministic"]), "metric_keys": EPISODE_METRICS[task],
               "max_steps": int(c["env"]["max_steps"])}
     methods: list[Method] = []
     if ck.ours:
@@ -256,9 +253,7 @@ def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck
             methods.append(Method(name, runner, prioritized_weights(objectives, nu),
                                   {"path": b.path, "sha256": b.sha256, "step": b.step}))
     else:
-        env_cfg = {k: v for k, v in c["env"].items() if v is not None}  # no checkpoint: the eval env as configured
-        env_cfg.update(task=task, reward_weights={"mode": "none"}, house=_env_overrides(c)["house"])
-        env_cfg = eval_env_config(env_cfg, c["env"].get("num_envs"), int(c["episodes"]))
+        env_cfg = eval_env_config(configured_env(c["env"], task), c["env"].get("num_envs"), int(c["episodes"]))
         env = pool.plain(env_cfg)
         policy: Any
         if c["policy"] == "random":
@@ -266,7 +261,10 @@ def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck
         elif c["policy"] == "scripted":
             policy = ScriptedPolicy(env, float(c["random_prob"]))
         else:
-            env, policy = _untrained_policy(env, c.get("model") or {}, len(objectives))
+            from pbrl.training.env_factory import untrained_policy
+
+            env, ac = untrained_policy(env, c.get("model"), len(objectives))
+            policy = ac.get_policy_operator()
         runner = EpisodeRunner(env, policy, objectives, **run_kw)
         methods.append(Method(c["policy"], runner, prioritized_weights(objectives, nu)))
     if ck.embclip is not None:
@@ -278,19 +276,6 @@ def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck
     if ck.prioritized:
         methods.append(_prioritized_method(ck.prioritized, objectives, nu, pool, run_kw))
     return methods
-
-
-def _untrained_policy(env, model_cfg: dict, k: int):
-    """A randomly initialised actor-critic: a check of the whole pipeline before any training."""
-    from torchrl.envs import Compose, InitTracker, TransformedEnv
-
-    from pbrl.evaluation.rollout import with_fixed_weights
-    from pbrl.modules.actor_critic import make_actor_critic
-
-    spec = with_fixed_weights(env, [1.0 / k] * k)
-    ac = make_actor_critic(model_cfg, spec.observation_spec, env.action_spec).eval()
-    env = TransformedEnv(env, Compose(InitTracker(), ac.recurrent_state_primer()))
-    return env, ac.get_policy_operator()
 
 
 def _prioritized_method(bundles, objectives, nu, pool: EnvPool, run_kw: dict) -> Method:
@@ -347,9 +332,9 @@ def run_eval(cfg) -> dict:
     """``pbrl eval``: check everything, build, run; write table.md / table.csv / episodes.jsonl (+ plots)."""
     from pbrl.evaluation import plots as P
 
-    c = _plain(cfg)
+    c = to_plain(cfg)
     check_eval_config(c)
-    pool = EnvPool(_env_overrides(c), int(c["workers"]), c["env"].get("num_envs"), int(c["episodes"]))
+    pool = EnvPool(env_overrides(c["env"]), int(c["workers"]), c["env"].get("num_envs"), int(c["episodes"]))
     try:
         task, objectives, ck = load_checkpoints(c, pool)
         P.check_plot_config(c, objectives)

@@ -58,6 +58,7 @@ def render_house_tour(cfg) -> dict:
     import gymnasium as gym
 
     from pbrl.envs import TASK_IDS
+    from pbrl.envs.tasks import EPISODE_METRICS
     from pbrl.envs.scripted import GreedyGeodesicAgent
 
     check_tour_config(cfg, TASK_IDS)  # everything, before a folder is made or a house generated
@@ -85,8 +86,7 @@ def render_house_tour(cfg) -> dict:
             if bool(term[0] or trunc[0]):
                 break
     goal = env.target_categories[int(obs["goal"][0])] if "goal" in obs else None
-    metrics = {k: float(info[k][0]) for k in ("success", "spl", "distance_to_goal", "plopl", "distance_to_furthest",
-                                              "episode_length", "collisions") if k in info}
+    metrics = {k: float(info[k][0]) for k in EPISODE_METRICS[cfg.task] if k in info}
     summary = {"task": cfg.task, "house": {"preset": house.preset, "seed": house.seed, "rooms": len(house.rooms),
                                            "objects": len(house.objects)},
                "goal": goal, "metrics": metrics, "task_return": task_return,

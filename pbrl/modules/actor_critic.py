@@ -89,13 +89,10 @@ def resolve_model_config(cfg: Mapping | None = None) -> dict:
     """Merge ``cfg`` (dict or OmegaConf) over :data:`DEFAULT_MODEL_CONFIG`; unknown keys raise ``ValueError``."""
     if cfg is None:
         cfg = {}
-    try:
-        from omegaconf import DictConfig, OmegaConf
+    if isinstance(cfg, Mapping):  # a DictConfig too
+        from pbrl.configs import to_plain
 
-        if isinstance(cfg, DictConfig):
-            cfg = OmegaConf.to_container(cfg, resolve=True)
-    except ImportError:  # pragma: no cover - omegaconf is a project dependency
-        pass
+        cfg = to_plain(cfg)
     if not isinstance(cfg, Mapping):
         raise ValueError(f"model config must be a mapping, got {type(cfg).__name__}")
     merged = copy.deepcopy(DEFAULT_MODEL_CONFIG)

@@ -38,7 +38,7 @@ class WeightEstimate:
 
     def __post_init__(self):
         k = len(self.objectives) if self.objectives is not None else None
-        object.__setattr__(self, "weights", validate_weights(self.weights, k, atol=1e-6, name="estimated weights"))
+        object.__setattr__(self, "weights", validate_weights(self.weights, k, name="estimated weights"))
 
     @property
     def num_objectives(self) -> int:

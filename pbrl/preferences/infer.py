@@ -40,8 +40,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
+from pbrl.configs import to_plain
 from pbrl.preferences.estimate import WeightEstimate
 
 METHODS = ("demonstration", "pairwise", "group", "language")
@@ -73,8 +74,8 @@ class Policy:
                              "step": bundle.step}
         else:
             self.task = cfg.task
-            self._env_cfg = {**OmegaConf.to_container(cfg.random_policy.env, resolve=True), "task": cfg.task}
-            self._model_cfg = OmegaConf.to_container(cfg.random_policy.model, resolve=True)
+            self._env_cfg = {**to_plain(cfg.random_policy.env), "task": cfg.task}
+            self._model_cfg = to_plain(cfg.random_policy.model)
             self._seed = int(cfg.seed)
             self.actor_critic = None      # built on the first env (its specs give the sizes)
             self._make_env = self._random_policy_env
@@ -84,18 +85,15 @@ class Policy:
                 self._random_policy_env().close()
 
     def _random_policy_env(self, **over):
-        from torchrl.envs import Compose, InitTracker, TransformedEnv
-
         from pbrl.envs.torchrl_env import make_env
-        from pbrl.modules import make_actor_critic
+        from pbrl.training.env_factory import untrained_policy, with_recurrent_state
 
         env = make_env({**self._env_cfg, **over, "reward_weights": {"mode": "none"}})
         if self.actor_critic is None:
-            torch.manual_seed(self._seed)
-            self.actor_critic = make_actor_critic(self._model_cfg, env.observation_spec, env.action_spec,
-                                                  num_objectives=len(env.objectives)).eval().requires_grad_(False)
             self.objectives = tuple(env.objectives)
-        return TransformedEnv(env, Compose(InitTracker(), self.actor_critic.recurrent_state_primer()))
+            env, self.actor_critic = untrained_policy(env, self._model_cfg, len(self.objectives), seed=self._seed)
+            return env
+        return with_recurrent_state(env, self.actor_critic.recurrent_state_primer())
 
     def runner(self, max_steps: int, policy=None):
         """An EpisodeRunner with sampled actions and trajectories, w fixed per episode."""
@@ -442,7 +440,7 @@ def run_infer(cfg: DictConfig) -> dict:
         "method": cfg.method,
         "objectives": objectives,
         "w": est.weights.tolist(),
-        "weights": dict(zip(objectives, est.weights.tolist())) if objectives else None,
+        "weights": est.as_dict() if objectives else None,
         "uncertainty": None if est.std is None else {"std": est.std.tolist(),
                                                      "kind": "std over Adam starts" if cfg.method == "demonstration"
                                                      else "posterior std"},

@@ -71,8 +71,5 @@ class LanguageLearner:
         raise AnswerParseError(f"no reply of {self.max_attempts} attempt(s) had a list of K={k} weights; "
                                f"last problem: {last_error}")
 
-    def fit_many(self, instructions: list[str]) -> list[WeightEstimate]:
-        return [self.fit(s) for s in instructions]
-
 
 __all__ = ["LanguageLearner", "AnswerParseError", "TextBackend"]

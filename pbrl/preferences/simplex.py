@@ -3,7 +3,9 @@
 A reward-weight vector is w ∈ Δ_K = {w ∈ R^K_+ : ||w||_1 = 1} (paper Sec. 3.2). Every learner in
 this package returns a point of Δ_K; this module holds the three operations they share:
 
-* :func:`validate_weights` – reject a vector that is not a valid weight vector, naming the problem;
+* :func:`validate_weights` – reject a vector that is not a valid weight vector, naming the problem
+  (the policy's own check, :func:`pbrl.modules.simplex.check_reward_weights`, with its tolerance
+  ``SIMPLEX_ATOL``);
 * :func:`project_to_simplex` – Euclidean projection of any real vector onto Δ_K;
 * :func:`sample_dirichlet` – draws from Dirichlet(α) (α = 1 is the uniform law on Δ_K that the
   policy is trained with, and the prior of the Bayesian learners).
@@ -12,34 +14,20 @@ this package returns a point of Δ_K; this module holds the three operations the
 from __future__ import annotations
 
 import numpy as np
+import torch
 
-#: Tolerance on |sum(w) − 1| accepted by :func:`validate_weights`.
-SUM_TOLERANCE = 1e-6
+from pbrl.modules.simplex import check_reward_weights
 
 
-def validate_weights(weights, num_objectives: int | None = None, *, atol: float = SUM_TOLERANCE,
-                     name: str = "weights") -> np.ndarray:
-    """Return ``weights`` as a float64 array after checking that it lies on Δ_K.
-
-    Raises ``ValueError`` with a message naming the problem when the vector is not 1-D, has the
-    wrong number of objectives, contains NaN/inf, has a negative entry, or does not sum to 1
-    within ``atol``.
-    """
+def validate_weights(weights, num_objectives: int | None = None, *, name: str = "weights") -> np.ndarray:
+    """``weights`` (one vector) as a float64 array, once :func:`~pbrl.modules.simplex.check_reward_weights`
+    found it on Δ_K (finite, non-negative, the expected K, summing to 1 within ``SIMPLEX_ATOL``).
+    Raises ``ValueError`` naming the problem, also for anything but a 1-D vector."""
     w = np.asarray(weights, dtype=np.float64)
     if w.ndim != 1:
         raise ValueError(f"{name} must be a 1-D vector of K weights, got an array of shape {w.shape}")
-    if num_objectives is not None and w.shape[0] != num_objectives:
-        raise ValueError(f"{name} has {w.shape[0]} entries but K={num_objectives} objectives were expected")
-    if w.shape[0] == 0:
-        raise ValueError(f"{name} is empty")
-    if not np.all(np.isfinite(w)):
-        raise ValueError(f"{name} contains non-finite values (NaN or inf): {w.tolist()}")
-    if np.any(w < -atol):
-        raise ValueError(f"{name} has negative entries: {w.tolist()}")
-    total = float(w.sum())
-    if abs(total - 1.0) > atol:
-        raise ValueError(f"{name} must sum to 1 (within {atol:g}), but sums to {total:.6g}")
-    return np.clip(w, 0.0, None)
+    check_reward_weights(torch.from_numpy(w), num_objectives, name=name)
+    return w
 
 
 def project_to_simplex(v) -> np.ndarray:

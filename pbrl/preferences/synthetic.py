@@ -101,11 +101,6 @@ class SyntheticSubRewardModel:
         rho = self.shared_correlation
         return mu + self.noise_scale * (np.sqrt(1 - rho**2) * z + rho * self.shared_loading * f)
 
-    def with_noise(self, factor: float) -> "SyntheticSubRewardModel":
-        """The same model with the execution noise multiplied by ``factor``."""
-        return SyntheticSubRewardModel(self.objectives, self.uniform_return, self.spread, self.correlation,
-                                       self.noise_scale * factor, self.shared_loading, self.shared_correlation)
-
 
 def objectnav_model() -> SyntheticSubRewardModel:
     """ObjectNav preset (K = 5: time, path, house exploration, object exploration, safety)."""

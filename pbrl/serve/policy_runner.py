@@ -20,6 +20,8 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from pbrl.configs import merged, to_plain
+
 
 @dataclass
 class Trajectory:
@@ -56,10 +58,7 @@ class ServedPolicy:
 
 def env_overrides(env_cfg) -> dict:
     """A config section as a plain dict with null entries dropped (the env section: ``make_env`` keys)."""
-    from omegaconf import OmegaConf
-
-    c = OmegaConf.to_container(env_cfg, resolve=True) if not isinstance(env_cfg, dict) else dict(env_cfg)
-    return {k: v for k, v in c.items() if v is not None}
+    return {k: v for k, v in to_plain(env_cfg).items() if v is not None}
 
 
 def display_overrides(env_cfg: dict) -> dict:
@@ -83,11 +82,11 @@ def load_served_policy(checkpoint: str | None, env_cfg, model_cfg=None) -> Serve
     Either way its env renders the camera for the page (:func:`display_overrides`)."""
     overrides = env_overrides(env_cfg)
     if checkpoint:
-        from pbrl.training.checkpoint import _merged, load_policy
+        from pbrl.training.checkpoint import load_policy
 
         bundle = load_policy(checkpoint)
         overrides.pop("task", None)  # the checkpoint decides the task
-        overrides = _merged(display_overrides(bundle.config["env"]), overrides)
+        overrides = merged(display_overrides(bundle.config["env"]), overrides)
         return ServedPolicy(bundle.actor_critic, bundle.task, tuple(bundle.objectives),
                             lambda: bundle.make_env(**overrides), checkpoint=str(checkpoint),
                             sha256=bundle.sha256, step=bundle.step)
@@ -95,9 +94,7 @@ def load_served_policy(checkpoint: str | None, env_cfg, model_cfg=None) -> Serve
 
     # the same construction as load_policy, without loading weights
     torch.manual_seed(int(overrides.get("seed") or 0))
-    from pbrl.training.checkpoint import _merged
-
-    overrides = _merged(overrides, display_overrides(overrides))
+    overrides = merged(overrides, display_overrides(overrides))
     ac, objectives = build_actor_critic({"env": overrides, "model": env_overrides(model_cfg or {})})
     ac.eval().requires_grad_(False)
     return ServedPolicy(ac, overrides.get("task", "objectnav"), tuple(objectives),

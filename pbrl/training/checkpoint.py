@@ -20,12 +20,14 @@ import os
 import pickle
 import random
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+
+from pbrl.configs import merged
 
 FORMAT = "pbrl-checkpoint"
 VERSION = 2            # 2: RNG states as tensors/ints (loads with weights_only=True)
@@ -184,11 +186,10 @@ class PolicyBundle:
     step: int
     sha256: str
     path: str
-    _primer: Any = field(default=None, repr=False)
 
     def env_config(self, **overrides) -> dict:
         """The checkpoint's env config with ``overrides`` (nested dicts merge), for evaluation rollouts."""
-        cfg = _merged(self.config["env"], overrides)
+        cfg = merged(self.config["env"], overrides)
         cfg.setdefault("reward_weights", {"mode": "dirichlet"})
         return cfg
 
@@ -197,13 +198,6 @@ class PolicyBundle:
         from pbrl.training.env_factory import make_policy_env
 
         return make_policy_env(self.env_config(**env_overrides), self.actor_critic.recurrent_state_primer())
-
-
-def _merged(base: dict, overrides: dict) -> dict:
-    out = dict(base)
-    for k, v in overrides.items():
-        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
 
 
 def load_policy(path: str | Path, map_location: str | torch.device = "cpu") -> PolicyBundle:

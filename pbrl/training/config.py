@@ -2,21 +2,14 @@
 
 from __future__ import annotations
 
-import copy
+from pbrl.configs import to_plain
+
+__all__ = ["ALGO_KEYS", "BASELINES", "to_plain", "check_train_config", "check_clip_weights", "spiked_weights", "apply_baseline"]
 
 ALGO_KEYS = {"lr", "lr_schedule", "clip_epsilon", "value_coef", "clip_value", "entropy_coef", "epochs", "minibatches",
              "max_grad_norm", "gamma", "lmbda", "normalize_advantage", "rollout_length", "rollout_schedule",
              "value_loss", "reward_scale", "objective_scales", "entropy_coef_final"}
 BASELINES = ("promptable", "embclip", "prioritized")
-
-
-def to_plain(cfg) -> dict:
-    """A DictConfig (or dict) as plain nested dicts with interpolations resolved, without Hydra's node."""
-    from omegaconf import DictConfig, OmegaConf
-
-    c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else copy.deepcopy(dict(cfg))
-    c.pop("hydra", None)
-    return c
 
 
 def check_train_config(c: dict) -> None:

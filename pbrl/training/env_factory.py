@@ -1,8 +1,9 @@
 """Envs and models as training builds them, shared by training, evaluation and inference.
 
 ``make_policy_env`` is the task env (``pbrl.envs.torchrl_env.make_env``) plus what the recurrent
-policy needs (``is_init`` from ``InitTracker`` and the GRU state primer); ``build_actor_critic``
-rebuilds the promptable actor-critic of a training config from the env's specs.
+policy needs (:func:`with_recurrent_state`: ``is_init`` from ``InitTracker`` and the GRU state primer);
+``build_actor_critic`` rebuilds the promptable actor-critic of a training config from the env's specs;
+``untrained_policy`` is a randomly initialised one on a given env (a pipeline check before training).
 """
 
 from __future__ import annotations
@@ -13,16 +14,35 @@ from pbrl.envs.torchrl_env import make_env
 from pbrl.modules.actor_critic import PromptableActorCritic, make_actor_critic
 
 
-def make_policy_env(env_cfg: dict, primer=None) -> EnvBase:
-    """The env for a recurrent policy: ``make_env(env_cfg)`` + ``InitTracker`` (+ the recurrent primer)."""
-    env = make_env(env_cfg)
-    # a copy: appending sets the transform's parent, and the factory must stay picklable for workers
+def with_recurrent_state(env: EnvBase, primer=None) -> EnvBase:
+    """``env`` + ``InitTracker`` (+ a copy of the recurrent primer): what a recurrent policy reads besides
+    the observations. A ``TransformedEnv`` gets them appended; any other env (a ``ParallelEnv`` too) is wrapped."""
+    # a copy: appending sets the transform's parent, and the primer of a factory must stay picklable for workers
     transforms = [InitTracker()] + ([primer.clone()] if primer is not None else [])
     if isinstance(env, TransformedEnv):
         for t in transforms:
             env.append_transform(t)
         return env
     return TransformedEnv(env, Compose(*transforms))
+
+
+def make_policy_env(env_cfg: dict, primer=None) -> EnvBase:
+    """The env for a recurrent policy: ``make_env(env_cfg)`` + :func:`with_recurrent_state`."""
+    return with_recurrent_state(make_env(env_cfg), primer)
+
+
+def untrained_policy(env: EnvBase, model_cfg: dict | None, num_objectives: int, *,
+                     seed: int | None = None) -> tuple[EnvBase, PromptableActorCritic]:
+    """A randomly initialised actor-critic (eval mode, no grad) for ``env`` (one without reward weights),
+    and ``env`` with its recurrent state: the whole pipeline before any checkpoint exists.
+    ``seed`` seeds torch's global RNG first, so the same seed gives the same weights."""
+    import torch
+
+    if seed is not None:
+        torch.manual_seed(int(seed))
+    ac = make_actor_critic(model_cfg or {}, env.observation_spec, env.action_spec, num_objectives=int(num_objectives))
+    ac.eval().requires_grad_(False)
+    return with_recurrent_state(env, ac.recurrent_state_primer()), ac
 
 
 def objective_names(env: EnvBase) -> list[str]:

@@ -32,6 +32,7 @@ from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
+from pbrl.envs.tasks import ALL_EPISODE_METRICS
 from pbrl.envs.torchrl_env import make_env
 from pbrl.modules.actor_critic import make_actor_critic
 from pbrl.training.checkpoint import (LAST, CheckpointError, check_compatible, load_checkpoint, save_checkpoint,
@@ -271,7 +272,7 @@ class EpisodeWindow:
     episode's sub-return ``k`` across episodes: positive when the policy responds to its prompt.
     """
 
-    METRICS = ("success", "spl", "distance_to_goal", "plopl", "distance_to_furthest", "episode_length", "collisions")
+    METRICS = ALL_EPISODE_METRICS
 
     def __init__(self, objectives: list[str], size: int, n_envs: int):
         self.objectives = objectives

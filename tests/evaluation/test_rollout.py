@@ -101,14 +101,14 @@ def test_batched_episodes_in_parallel_workers():
 
     from torchrl.envs import EnvCreator, ParallelEnv
 
-    from pbrl.envs.torchrl_env import METRIC_KEYS
+    from pbrl.envs.tasks import EPISODE_METRICS
 
     cfg = {"task": "objectnav", "resolution": 32, "max_steps": 10, "house": {"preset": "small", "split": "val"},
            "reward_weights": {"mode": "none"}}
     penv = ParallelEnv(2, EnvCreator(functools.partial(make_env, cfg)))
     try:
         objectives = ("time_efficiency", "path_efficiency", "house_exploration", "object_exploration", "safety")
-        runner = EpisodeRunner(penv, RandomPolicy(penv.action_spec), objectives, metric_keys=METRIC_KEYS["PBRL-ObjectNav-v0"],
+        runner = EpisodeRunner(penv, RandomPolicy(penv.action_spec), objectives, metric_keys=EPISODE_METRICS["objectnav"],
                                max_steps=10, keep_trajectory=True)
         a, b = runner.run(UNIFORM, 3, seed=4), runner.run(UNIFORM, 3, seed=4)
         assert [(r.seed, r.index) for r in a] == [(4, 0), (4, 1), (5, 0)]
@@ -119,3 +119,25 @@ def test_batched_episodes_in_parallel_workers():
             assert torch.allclose(x.trajectory["next", "sub_rewards"].sum(0), torch.tensor(list(x.sub_rewards.values())), atol=1e-5)
     finally:
         penv.close()
+
+
+def test_untrained_policy_is_seeded_and_runs_in_its_env():
+    """The one builder of a randomly initialised policy (eval, record and infer without a checkpoint):
+    the same seed gives the same weights, and the env it returns carries ``is_init`` and the GRU state."""
+    from pbrl.envs.torchrl_env import make_env
+    from pbrl.training.env_factory import untrained_policy
+
+    cfg = {"task": "objectnav", "backend": "grid", "obs_mode": "state", "num_envs": 2, "max_steps": 8,
+           "house": {"preset": "small", "split": "val"}, "reward_weights": {"mode": "none"}}
+    model = {"visual_encoder": {"name": "state_mlp"}, "weight_encoder": {"name": "raw"}, "recurrent": {"hidden_size": 16}}
+    env_a, ac_a = untrained_policy(make_env(cfg), model, 5, seed=3)
+    env_b, ac_b = untrained_policy(make_env(cfg), model, 5, seed=3)
+    for (k, a), b in zip(ac_a.state_dict().items(), ac_b.state_dict().values()):
+        assert torch.equal(a, b), k
+    assert not any(p.requires_grad for p in ac_a.parameters())
+    runner = EpisodeRunner(env_a, ac_a.get_policy_operator(), env_a.base_env.objectives, deterministic=True)
+    results = runner.run(UNIFORM, 2, seed=0)
+    assert len(results) == 2 and all(1 <= r.steps <= 8 for r in results)
+    assert set(results[0].metrics) == {"success", "spl", "distance_to_goal", "episode_length", "collisions"}
+    env_a.close()
+    env_b.close()

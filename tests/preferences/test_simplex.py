@@ -72,3 +72,30 @@ def test_constraint_set_sampling_and_feasibility():
         empty.sample_uniform(5, rng=0)
     c, r = cs.chebyshev_center()
     assert cs.contains(c) and r > 0
+
+
+@pytest.mark.parametrize("w, ok", [
+    ([0.5, 0.5 + 5e-5], True),          # inside SIMPLEX_ATOL: typed weights, float32 rounding
+    ([0.3333, 0.3333, 0.3334], True),
+    ([0.5, 0.5 + 5e-4], False),         # outside: a real mistake
+    ([0.7, 0.2], False),
+    ([1.0 + 1e-9, -1e-9], False),       # Δ_K is non-negative, with no tolerance on entries
+])
+def test_validate_weights_is_the_policy_check(w, ok):
+    """One notion of "on Δ_K": the weight learners' numpy check and the policy/transform's torch check
+    accept and reject the same vectors, with the same message."""
+    import torch
+
+    from pbrl.modules.simplex import check_reward_weights
+
+    def outcome(fn, x):
+        try:
+            fn(x)
+            return None
+        except ValueError as e:
+            return str(e)
+
+    a = outcome(lambda x: validate_weights(x, name="w"), w)
+    b = outcome(lambda x: check_reward_weights(torch.tensor(x, dtype=torch.float64), name="w"), w)
+    assert a == b
+    assert (a is None) == ok, a

@@ -34,6 +34,7 @@ class FleeNavRules(NavigationRules):
     Metrics: success, PLOPL (min(path, optimal)/optimal), distance to furthest, episode length.
     """
 
+    METRICS = ("success", "plopl", "distance_to_furthest", "episode_length", "collisions")
     STATE_TASK_DIM = 3
 
     def __init__(self, *args, weighted_distance: bool = False, distance: str = "geodesic", **kwargs):

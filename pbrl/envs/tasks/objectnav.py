@@ -38,6 +38,7 @@ class ObjectNavRules(NavigationRules):
     """
 
     OBJECTIVES = O.OBJECTNAV_OBJECTIVES
+    METRICS = ("success", "spl", "distance_to_goal", "episode_length", "collisions")
     STATE_TASK_DIM = 7
 
     def __init__(self, *args, goal_categories: list[str] | None = None, least_sampled_probability: float = 0.8, **kwargs):

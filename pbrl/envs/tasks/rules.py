@@ -33,6 +33,8 @@ class NavigationRules:
     """Agent state and task rules over ``num_envs`` envs (a task subclass adds its own)."""
 
     OBJECTIVES: tuple[str, ...] = ()
+    #: the episode metrics a step reports (valid where the episode ended; docs/objectives_and_metrics.md)
+    METRICS: tuple[str, ...] = ()
     STATE_TASK_DIM = 0
 
     def __init__(self, num_envs: int, device, *, target_categories, max_steps: int = 500, step_size: float = 0.25,
