@@ -1,4 +1,4 @@
-"""Observation encoders (paper Sec. 3.2, "Visual Encoder Using CLIP"; the README's model section).
+"""Observation encoders (paper Sec. 3.2, "Visual Encoder Using CLIP"; docs/design.md, "Model").
 
 Three encoders with the same role — turn one observation into the feature that goal fusion reads:
 
