@@ -30,7 +30,7 @@ def raw_render_rate(env, steps: int) -> float:
     rc = env.scene.sensors["agent_view"].camera._render_cameras[0]
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
-    for i in range(steps):
+    for _ in range(steps):
         env.heading_idx[:] = int(rng.integers(12))
         env._update_mount()
         env.scene.update_render(update_sensors=True, update_human_render_cameras=False)

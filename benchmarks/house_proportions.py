@@ -73,7 +73,8 @@ def measure(name: str, houses: int, positions: int, seed: int = 0) -> dict:
         counts.append(window_counts(g, g.cell_to_world(pick)))
         every = window_counts(g, g.cell_to_world(cells)) > THRESHOLDS[0]
         exact.append(every.mean())
-        pooled[0] += int(every.sum()); pooled[1] += len(every)
+        pooled[0] += int(every.sum())
+        pooled[1] += len(every)
         area = sum(r.area for r in h.rooms)
         floor.append(area)
         clear.append(len(cells) * g.resolution ** 2 / area)

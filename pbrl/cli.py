@@ -12,6 +12,7 @@ exceptions propagate as they are.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import sys
 from pathlib import Path
@@ -181,6 +182,33 @@ def set_torch_threads(value) -> int:
     return n
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A handler writing to whatever ``sys.stderr`` is at the time (tests and the pipeline swap it)."""
+
+    def __init__(self):
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):
+        pass
+
+
+def configure_logging(level: int = logging.INFO) -> None:
+    """Diagnostics of the ``pbrl.*`` loggers on stderr as ``LEVEL logger: message`` (once per process).
+    The Hydra app (``train``) has Hydra's logging instead; results and progress bars are not logged."""
+    logger = logging.getLogger("pbrl")
+    if not any(isinstance(h, _StderrHandler) for h in logger.handlers):
+        handler = _StderrHandler()
+        handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+        logger.addHandler(handler)
+    logger.setLevel(level)
+    logger.propagate = False  # not twice where the root logger has handlers too (Hydra's, after a train run)
+
+
 def _usage() -> str:
     return "usage: pbrl <command> [key=value ...]\ncommands: " + ", ".join([*HYDRA_APPS, *COMMANDS])
 
@@ -236,6 +264,7 @@ def _run(cmd: str, overrides: list[str]) -> int:
             overrides = train_overrides(overrides)
         return getattr(importlib.import_module(module), fn)(overrides) or 0
     os.environ.setdefault("MS_RENDERER_LOG_LEVEL", "error")
+    configure_logging()
     config_name, target = COMMANDS[cmd]
     cfg = load_config(config_name, overrides)
     set_torch_threads(cfg.get("torch_threads"))

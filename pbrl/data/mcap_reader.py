@@ -106,7 +106,7 @@ class DatasetInfo:
         return len(self.objectives)
 
     @classmethod
-    def from_record(cls, path: Path, data: dict[str, str]) -> "DatasetInfo":
+    def from_record(cls, path: Path, data: dict[str, str]) -> DatasetInfo:
         if data.get("format") != L.FORMAT:
             raise DatasetFormatError(f"{path}: its '{L.DATASET_RECORD}' record has format {data.get('format')!r}, "
                                      f"expected {L.FORMAT!r}")

@@ -29,7 +29,6 @@ from pbrl.envs.tasks.visibility import geometric_visibility
 from pbrl.envs.torchrl_env import action_indices, reset_output, set_navigation_specs
 
 
-
 class HouseCache:
     """Generated houses by seed, least recently used dropped first (a house and its grid cost ~50 ms)."""
 

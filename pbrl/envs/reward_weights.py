@@ -115,7 +115,7 @@ class RewardWeightTransform(Transform):
         self._weights: torch.Tensor | None = None  # w of the current episode, [*batch, K]
 
     @classmethod
-    def for_mo_gymnasium(cls, mode: str = "dirichlet", weights=None, **kwargs) -> "RewardWeightTransform":
+    def for_mo_gymnasium(cls, mode: str = "dirichlet", weights=None, **kwargs) -> RewardWeightTransform:
         """The transform for an MO-Gymnasium env wrapped by TorchRL (``MOGymEnv`` / ``MOGymWrapper``).
 
         Their vector reward arrives as ``reward`` (``[K]``) and there is no task reward: the vector is

@@ -22,6 +22,7 @@ from torchrl.envs import EnvBase
 
 from pbrl.envs.tasks.navigation import HouseNavigationEnv
 
+
 def set_navigation_specs(env: EnvBase, *, obs_mode: str, resolution: int, state_dim: int, num_goals: int | None,
                          num_objectives: int, metric_keys) -> None:
     """The specs of a navigation env (both backends): observations, action, reward, done (batch [N])."""

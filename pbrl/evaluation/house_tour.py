@@ -58,8 +58,8 @@ def render_house_tour(cfg) -> dict:
     import gymnasium as gym
 
     from pbrl.envs import TASK_IDS
-    from pbrl.envs.tasks import EPISODE_METRICS
     from pbrl.envs.scripted import GreedyGeodesicAgent
+    from pbrl.envs.tasks import EPISODE_METRICS
 
     check_tour_config(cfg, TASK_IDS)  # everything, before a folder is made or a house generated
     out = Path(cfg.out_dir)

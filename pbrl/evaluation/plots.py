@@ -11,7 +11,7 @@ points of the figure (as the paper's figures and tables).
 from __future__ import annotations
 
 import json
-import sys
+import logging
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -19,6 +19,8 @@ import numpy as np
 import torch
 
 from pbrl.evaluation.table import OBJECTIVE_TITLES, prioritized_weights, sweep_weights, z_normalize
+
+log = logging.getLogger(__name__)
 
 #: Objective pairs of the paper's Pareto figures (Supplementary Fig. 7 ObjectNav, Fig. 8 FleeNav).
 PAPER_PARETO_PAIRS = {
@@ -240,7 +242,7 @@ def run_paths(method, objectives, c: dict, out_dir: Path) -> dict:
             paths[f"{label} ({r.steps} steps)"] = xy
             if p["video"] and "rgb" not in traj.keys():
                 if len(paths) == 1:  # say it once
-                    print(f"paths: {method.name}'s env has no rgb observation; no agent-view videos", file=sys.stderr)
+                    log.warning("paths: %s's env has no rgb observation; no agent-view videos", method.name)
             elif p["video"]:
                 frames = list(torch.cat([traj["rgb"], traj["next", "rgb"][-1:]]).cpu().numpy())
                 name = f"paths_{prio or 'uniform'}.{p['video_format']}"

@@ -7,7 +7,12 @@ actor_critic    — GRU core, actor and critic heads, and the factory :func:`mak
 simplex         — validity of reward weights on Δ_K
 """
 
-from pbrl.modules.actor_critic import DEFAULT_MODEL_CONFIG, PromptableActorCritic, make_actor_critic, resolve_model_config
+from pbrl.modules.actor_critic import (
+    DEFAULT_MODEL_CONFIG,
+    PromptableActorCritic,
+    make_actor_critic,
+    resolve_model_config,
+)
 from pbrl.modules.goal_fusion import EmbCLIPGoalFusion, VectorGoalFusion
 from pbrl.modules.simplex import check_reward_weights
 from pbrl.modules.visual_encoders import (

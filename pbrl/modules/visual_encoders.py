@@ -155,7 +155,7 @@ class ClipResNet50(nn.Module):
         grid = self.image_size // 32
         self.output_shape = (self.trunk.out_channels, grid, grid)
 
-    def train(self, mode: bool = True) -> "ClipResNet50":
+    def train(self, mode: bool = True) -> ClipResNet50:
         super().train(mode)
         if self.frozen:
             self.trunk.eval()

@@ -6,7 +6,14 @@ synthetic sub-reward data live in the modules named after them; this package imp
 outside itself.
 """
 
-from pbrl.preferences.comparisons import PREFER_FIRST, PREFER_SECOND, SKIP, GroupComparisons, GroupQuery, PairwiseComparisons
+from pbrl.preferences.comparisons import (
+    PREFER_FIRST,
+    PREFER_SECOND,
+    SKIP,
+    GroupComparisons,
+    GroupQuery,
+    PairwiseComparisons,
+)
 from pbrl.preferences.estimate import WeightEstimate, WeightLearner
 from pbrl.preferences.group import GroupComparisonLearner, GroupQueryGenerator, group_constraint
 from pbrl.preferences.group_guarantee import group_size_bound, guarantee_holds

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import time
 import urllib.error
 import urllib.request
@@ -75,7 +74,7 @@ class ChatCompletionsBackend:
                 if e.code == 429 or e.code >= 500:
                     continue
                 raise ChatCompletionsError(f"chat-completions endpoint {self.url} refused the request: {last}") from None
-            except (urllib.error.URLError, socket.timeout, TimeoutError, ConnectionError) as e:
+            except (urllib.error.URLError, TimeoutError, ConnectionError) as e:
                 reason = getattr(e, "reason", e)
                 last = self._redact(f"{type(e).__name__}: {reason}")
                 continue

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
 PREFER_FIRST = 1
 PREFER_SECOND = 0
 SKIP = -1
@@ -91,7 +90,7 @@ class PairwiseComparisons(_LabelledQueries):
     def num_objectives(self) -> int:
         return self.sub_rewards_first.shape[1]
 
-    def append(self, r_first, r_second, label: int) -> "PairwiseComparisons":
+    def append(self, r_first, r_second, label: int) -> PairwiseComparisons:
         """A new data set with one more query appended."""
         return PairwiseComparisons(
             np.vstack([self.sub_rewards_first, np.reshape(r_first, (1, -1))]),
@@ -99,7 +98,7 @@ class PairwiseComparisons(_LabelledQueries):
             np.append(self.labels, label), self.objectives)
 
     @classmethod
-    def empty(cls, num_objectives: int, objectives: tuple[str, ...] | None = None) -> "PairwiseComparisons":
+    def empty(cls, num_objectives: int, objectives: tuple[str, ...] | None = None) -> PairwiseComparisons:
         z = np.zeros((0, num_objectives))
         return cls(z, z.copy(), np.zeros(0, dtype=np.int64), objectives)
 
@@ -177,7 +176,7 @@ class GroupComparisons(_LabelledQueries):
     def group_size(self) -> int:
         return self.sub_rewards_first.shape[1]
 
-    def append(self, r_first, r_second, label: int, query: GroupQuery | None = None) -> "GroupComparisons":
+    def append(self, r_first, r_second, label: int, query: GroupQuery | None = None) -> GroupComparisons:
         """A new data set with one more group comparison appended."""
         r1 = np.asarray(r_first, dtype=np.float64)[None]
         r2 = np.asarray(r_second, dtype=np.float64)[None]
@@ -199,6 +198,6 @@ class GroupComparisons(_LabelledQueries):
 
     @classmethod
     def empty(cls, num_objectives: int, group_size: int,
-              objectives: tuple[str, ...] | None = None) -> "GroupComparisons":
+              objectives: tuple[str, ...] | None = None) -> GroupComparisons:
         z = np.zeros((0, group_size, num_objectives))
         return cls(z, z.copy(), np.zeros(0, dtype=np.int64), None, objectives)

@@ -53,7 +53,7 @@ class ConstraintSet:
     def __len__(self) -> int:
         return len(self.halfspaces)
 
-    def with_halfspace(self, hs: HalfSpace) -> "ConstraintSet":
+    def with_halfspace(self, hs: HalfSpace) -> ConstraintSet:
         if hs.a.shape[0] != self.num_objectives:
             raise ValueError(f"half-space normal has {hs.a.shape[0]} entries, expected K={self.num_objectives}")
         return ConstraintSet(self.num_objectives, [*self.halfspaces, hs])

@@ -33,6 +33,7 @@ the command with one line ``pbrl infer: <what is wrong>`` on stderr and exit sta
 from __future__ import annotations
 
 import json
+import logging
 import os
 import sys
 import time
@@ -46,6 +47,7 @@ from pbrl.configs import to_plain
 from pbrl.preferences.estimate import WeightEstimate
 
 METHODS = ("demonstration", "pairwise", "group", "language")
+log = logging.getLogger(__name__)
 
 
 class InferInputError(ValueError):
@@ -241,7 +243,12 @@ class _LabelledData:
     """``dataset=`` + ``labels=``: the labels file checked against the dataset, before any fit."""
 
     def __init__(self, cfg):
-        from pbrl.preferences.labels_file import DatasetEpisodes, LabelsFileError, comparisons_from_labels, read_labels_file
+        from pbrl.preferences.labels_file import (
+            DatasetEpisodes,
+            LabelsFileError,
+            comparisons_from_labels,
+            read_labels_file,
+        )
 
         if not cfg.dataset or not cfg.labels:
             raise InferInputError(f"dataset= and labels= go together (got dataset={cfg.dataset}, labels={cfg.labels})")
@@ -249,7 +256,7 @@ class _LabelledData:
             self.labels = read_labels_file(cfg.labels)
             self.dataset = DatasetEpisodes.read(cfg.dataset)
             for w in self.dataset.warnings:
-                print(f"pbrl infer: warning: {w}", file=sys.stderr)
+                log.warning("%s", w)
             self.pooled = comparisons_from_labels(self.labels, self.dataset, cfg.method)
             labellers = self.labels.labellers
             self.by_labeller = ({name: comparisons_from_labels(self.labels, self.dataset, cfg.method, labeller=name)
@@ -299,7 +306,7 @@ def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
     return learner.fit(data.pooled)
 
 
-def _comparisons(cfg, meta, labelled: "_LabelledData | None" = None) -> WeightEstimate:
+def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEstimate:
     from pbrl.preferences.sessions import run_group_session, run_pairwise_session
 
     if labelled is not None:
@@ -385,7 +392,7 @@ def infer(cfg: DictConfig) -> dict:
         raise SystemExit(2) from None
 
 
-def _check_inputs(cfg) -> "_LabelledData | None":
+def _check_inputs(cfg) -> _LabelledData | None:
     """What can be checked before any work: the output path, the comparison options, labels vs dataset."""
     out = Path(cfg.out)
     if out.exists() and not cfg.overwrite:

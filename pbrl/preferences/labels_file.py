@@ -243,7 +243,7 @@ def read_labels_file(path: str | Path) -> LabelsFile:
     return parse_labels(record, p)
 
 
-def write_labels_file(path: str | Path, *, task: str, objectives, queries, dataset: "DatasetEpisodes | None" = None,
+def write_labels_file(path: str | Path, *, task: str, objectives, queries, dataset: DatasetEpisodes | None = None,
                       overwrite: bool = False) -> Path:
     """Write a labels file (``.json``, or ``.jsonl`` by suffix) atomically; with ``dataset``, its
     file name and the fingerprint of the episodes the queries refer to.
@@ -290,7 +290,7 @@ class DatasetEpisodes:
         return self.files[0].name if len(self.files) == 1 else ",".join(f.name for f in self.files)
 
     @classmethod
-    def read(cls, path: str | Path) -> "DatasetEpisodes":
+    def read(cls, path: str | Path) -> DatasetEpisodes:
         from pbrl.data import DatasetFormatError, DatasetMismatchError, EpisodeDataset, read_dataset_info
 
         try:

@@ -17,10 +17,14 @@ from __future__ import annotations
 
 from typing import Protocol
 
-
 from pbrl.preferences.estimate import WeightEstimate
-from pbrl.preferences.language_prompts import (VARIANTS, AnswerParseError, PromptTemplate, load_prompt_template,
-                                               parse_weight_answer)
+from pbrl.preferences.language_prompts import (
+    VARIANTS,
+    AnswerParseError,
+    PromptTemplate,
+    load_prompt_template,
+    parse_weight_answer,
+)
 
 
 class TextBackend(Protocol):

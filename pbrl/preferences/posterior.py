@@ -17,8 +17,8 @@ prior that stays accurate when the posterior is far narrower than the prior.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 from scipy.special import gammaln, logsumexp

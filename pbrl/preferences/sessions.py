@@ -14,18 +14,19 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
 from pbrl.preferences.active import select_group_query, select_pairwise_query
+from pbrl.preferences.bradley_terry import pairwise_log_likelihood, signed_pairwise_differences
 from pbrl.preferences.comparisons import GroupComparisons, PairwiseComparisons
 from pbrl.preferences.estimate import WeightEstimate
 from pbrl.preferences.group import GroupComparisonLearner, GroupQueryGenerator
 from pbrl.preferences.pairwise import PairwiseLearner, PairwiseQueryGenerator
 from pbrl.preferences.posterior import sample_posterior
-from pbrl.preferences.bradley_terry import pairwise_log_likelihood, signed_pairwise_differences
 
 Rollout = Callable[[np.ndarray], np.ndarray]
 

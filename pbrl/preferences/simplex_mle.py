@@ -10,7 +10,7 @@ non-concave group likelihood; the best feasible optimum is returned.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import torch

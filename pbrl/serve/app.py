@@ -15,6 +15,7 @@ cache and the GIF folder are bounded.
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import threading
 from pathlib import Path
@@ -41,6 +42,7 @@ from pbrl.serve.security import BodySizeLimitMiddleware, TokenMiddleware, access
 from pbrl.serve.session_file import SessionFileError, read_session, session_record
 
 STATIC = Path(__file__).resolve().parent / "static"
+log = logging.getLogger(__name__)
 RANDOM_POLICY_WARNING = ("No checkpoint: this is a randomly initialised policy. Its behaviour and the weights "
                          "inferred from it mean nothing; use it only to try the flows. Start with "
                          "`pbrl serve checkpoint=<path>` for a trained policy.")
@@ -445,14 +447,14 @@ def serve(cfg) -> dict:
     app = create_app(cfg, token=token)
     state = app.state.pbrl
     if state.policy.randomly_initialised:
-        print(f"pbrl serve: WARNING – {RANDOM_POLICY_WARNING}")
+        log.warning("%s", RANDOM_POLICY_WARNING)
     url = f"http://{cfg.host}:{cfg.port}/"
     if token is not None:
-        print(f"pbrl serve: WARNING – serving on {cfg.host}, reachable from other machines; every request needs "
-              "the access token (plain HTTP: use it on a trusted network or behind a TLS proxy)")
+        log.warning("serving on %s, reachable from other machines; every request needs the access token "
+                    "(plain HTTP: use it on a trusted network or behind a TLS proxy)", cfg.host)
         url += f"?token={token}"
-        print("pbrl serve: accepted Host names: " + ", ".join(trusted_hosts(str(cfg.host), cfg.trusted_hosts))
-              + " (add others with trusted_hosts=[...])")
+        log.info("accepted Host names: %s (add others with trusted_hosts=[...])",
+                 ", ".join(trusted_hosts(str(cfg.host), cfg.trusted_hosts)))
     print(f"pbrl serve: {url}  (data folder {state.folder.root})")
     try:
         uvicorn.run(app, host=str(cfg.host), port=int(cfg.port), log_level=str(cfg.log_level))

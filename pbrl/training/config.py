@@ -32,7 +32,7 @@ def check_train_config(c: dict) -> None:
         raise ValueError(f"algo.reward_scale must be > 0, got {a['reward_scale']}")
     if a["lr_schedule"] not in ("constant", "linear"):
         raise ValueError(f"algo.lr_schedule must be 'constant' or 'linear', got {a['lr_schedule']!r}")
-    for frames, length in a["rollout_schedule"]:
+    for _frames, length in a["rollout_schedule"]:
         if int(length) % int(a["rollout_length"]):
             raise ValueError(f"algo.rollout_schedule length {length} is not a multiple of rollout_length {a['rollout_length']}")
     col = c["collector"]

@@ -34,7 +34,7 @@ class DistributedContext:
         return self.rank == 0
 
     @classmethod
-    def from_environment(cls, device: torch.device) -> "DistributedContext":
+    def from_environment(cls, device: torch.device) -> DistributedContext:
         env = os.environ
         if "WORLD_SIZE" in env:
             ctx = cls(int(env.get("RANK", 0)), int(env["WORLD_SIZE"]), int(env.get("LOCAL_RANK", 0)))

@@ -35,8 +35,14 @@ from torchrl.objectives.value import GAE
 from pbrl.envs.tasks import ALL_EPISODE_METRICS
 from pbrl.envs.torchrl_env import make_env
 from pbrl.modules.actor_critic import make_actor_critic
-from pbrl.training.checkpoint import (LAST, CheckpointError, check_compatible, load_checkpoint, save_checkpoint,
-                                      set_rng_state)
+from pbrl.training.checkpoint import (
+    LAST,
+    CheckpointError,
+    check_compatible,
+    load_checkpoint,
+    save_checkpoint,
+    set_rng_state,
+)
 from pbrl.training.config import apply_baseline, check_train_config, to_plain
 from pbrl.training.distributed import DistributedContext
 from pbrl.training.env_factory import make_policy_env, objective_names

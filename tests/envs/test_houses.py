@@ -1,6 +1,5 @@
 """The procedural generator: determinism, JSON round trip, connectivity and valid targets."""
 
-import json
 
 import numpy as np
 import pytest

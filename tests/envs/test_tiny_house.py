@@ -58,7 +58,7 @@ def test_episode_by_hand(env):
     env.step(LOOK_UP)
     # 2) six MoveAheads to x = 2.525: path efficiency 0.25 each (1.5 in all), one new 0.25 m cell each
     #    (0.6), the ball becomes visible within 1 m at the last one: 4.0 * 1/1.
-    for k in range(6):
+    for _ in range(6):
         _, _, term, trunc, info = env.step(MOVE_AHEAD)
         subs.append(info["sub_rewards"][0].clone())
         assert not term.any() and not trunc.any()

@@ -9,9 +9,17 @@ import pytest
 import torch
 
 from pbrl.evaluation.plots import pareto_front, pareto_pairs
-from pbrl.evaluation.table import (TableRow, build_table, default_nu, prioritized_weights, promptability,
-                                   row_from_episodes, sweep_weights, z_normalize)
 from pbrl.evaluation.rollout import EpisodeResult
+from pbrl.evaluation.table import (
+    TableRow,
+    build_table,
+    default_nu,
+    prioritized_weights,
+    promptability,
+    row_from_episodes,
+    sweep_weights,
+    z_normalize,
+)
 
 OBJ = ("time_efficiency", "safety")
 
@@ -81,7 +89,7 @@ def test_promptability_hand():
 def test_markdown_and_csv():
     table = build_table(hand_table(), "objectnav", OBJ, nu=4)
     md = table.to_markdown()
-    lines = [l for l in md.splitlines() if l.startswith("| ")]
+    lines = [ln for ln in md.splitlines() if ln.startswith("| ")]
     assert len(lines) == 1 + 5
     assert "Success ↑" in lines[0] and "Distance to Goal ↓" in lines[0] and "Safety ↑" in lines[0]
     assert "| b | ours | Time Efficiency | **0.900** |" in md  # the best success is bold

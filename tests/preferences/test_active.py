@@ -1,11 +1,16 @@
 import numpy as np
 import pytest
 
-from pbrl.preferences.active import (group_information, pairwise_information, select_group_query,
-                                     select_group_split, select_pairwise_query)
-from pbrl.preferences.scenarios import load_scenarios
+from pbrl.preferences.active import (
+    group_information,
+    pairwise_information,
+    select_group_query,
+    select_group_split,
+    select_pairwise_query,
+)
 from pbrl.preferences.metrics import cosine_similarity
 from pbrl.preferences.pairwise import PairwiseLearner
+from pbrl.preferences.scenarios import load_scenarios
 from pbrl.preferences.sessions import run_pairwise_session
 from pbrl.preferences.simulated_users import SimulatedUser
 from pbrl.preferences.synthetic import objectnav_model

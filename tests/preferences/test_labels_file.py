@@ -14,8 +14,7 @@ import pytest
 from pbrl.cli import main
 from pbrl.preferences.comparisons import SKIP, GroupComparisons, PairwiseComparisons
 from pbrl.preferences.group import GroupComparisonLearner
-from pbrl.preferences.labels_file import (DatasetEpisodes, LabelsFileError, read_labels_file,
-                                          write_labels_file)
+from pbrl.preferences.labels_file import DatasetEpisodes, LabelsFileError, read_labels_file, write_labels_file
 from pbrl.preferences.pairwise import PairwiseLearner
 from pbrl.preferences.simulated_users import SimulatedUser
 
@@ -64,7 +63,7 @@ def _refused(tmp_path, capsys, match, *args):
     with pytest.raises(SystemExit) as e:
         main(["infer", f"out={out}", *args])
     assert e.value.code == 2
-    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip() and "warning" not in ln]
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip() and not ln.startswith("WARNING ")]
     assert len(err) == 1 and err[0].startswith("pbrl infer: "), err
     assert match in err[0], err[0]
     assert not out.exists()
@@ -202,7 +201,7 @@ def test_truncated_dataset_uses_its_complete_episodes(synthetic, tmp_path, capsy
     assert main(["infer", "method=pairwise", f"dataset={cut}", f"labels={good}", f"out={out}",
                  "comparisons.num_particles=300"]) == 0
     err = capsys.readouterr().err
-    assert f"pbrl infer: warning: {cut}" in err and "truncated" in err
+    assert f"WARNING pbrl.preferences.infer: {cut}" in err and "truncated" in err
     assert json.loads(out.read_text())["metadata"]["dataset"]["warnings"]
     lost = _labels(tmp_path / "lost.json", [{"first": 0, "second": 5, "label": "first"}])
     line = _refused(tmp_path, capsys, "episode 5 is not in dataset cut.mcap", "method=pairwise", f"dataset={cut}",

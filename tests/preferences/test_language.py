@@ -165,7 +165,7 @@ def test_server_errors_are_retried_then_succeed(server):
 
 
 def test_client_error_is_reported_without_the_key(server):
-    server.script = [(401, ('{"error": "bad key %s"}' % SECRET).encode())]      # a server echoing the key
+    server.script = [(401, f'{{"error": "bad key {SECRET}"}}'.encode())]      # a server echoing the key
     with pytest.raises(RuntimeError, match="HTTP 401") as info:
         LanguageLearner(backend(server)).fit("I am in a hurry.")
     assert SECRET not in str(info.value) and len(server.requests) == 1

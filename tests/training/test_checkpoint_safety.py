@@ -11,7 +11,14 @@ import pytest
 import torch
 
 from pbrl.training import checkpoint as ck
-from pbrl.training.checkpoint import CheckpointError, load_checkpoint, load_policy, rng_state, save_checkpoint, set_rng_state
+from pbrl.training.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    load_policy,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
 
 
 class _Payload:

@@ -28,7 +28,12 @@ import zlib
 import numpy as np
 
 from pbrl.envs.houses.categories import (
-    CATEGORIES, FLOOR_COLORS, OTHER_ROOM_PROBABILITY, ROOM_FURNITURE, ROOM_SMALL_OBJECTS, WALL_COLORS,
+    CATEGORIES,
+    FLOOR_COLORS,
+    OTHER_ROOM_PROBABILITY,
+    ROOM_FURNITURE,
+    ROOM_SMALL_OBJECTS,
+    WALL_COLORS,
 )
 from pbrl.envs.houses.house import Door, House, ObjectInstance, Room, Wall
 from pbrl.envs.houses.presets import HousePreset, get_preset
@@ -180,7 +185,8 @@ def _doors(rng, tree, rooms: list[Room], width: float) -> list[Door]:
     def walk(node):
         if isinstance(node, int):
             return
-        walk(node[0]); walk(node[1])
+        walk(node[0])
+        walk(node[1])
         cands, weights = [], []
         for i in _leaves(node[0]):
             for j in _leaves(node[1]):
@@ -189,7 +195,8 @@ def _doors(rng, tree, rooms: list[Room], width: float) -> list[Door]:
                     ti, tj = rooms[i].room_type, rooms[j].room_type
                     wgt = 3.0 if "living_room" in (ti, tj) else 1.0
                     wgt *= 0.05 if (ti == "bathroom" and tj == "bathroom") else 1.0
-                    cands.append(d); weights.append(wgt)
+                    cands.append(d)
+                    weights.append(wgt)
         if not cands:
             raise _Retry
         doors.append(cands[rng.choice(len(cands), p=np.asarray(weights) / sum(weights))])

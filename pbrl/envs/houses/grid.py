@@ -32,7 +32,7 @@ class NavigationGrid:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_house(cls, house, resolution: float | None = None) -> "NavigationGrid":
+    def from_house(cls, house, resolution: float | None = None) -> NavigationGrid:
         res = resolution or house.grid_resolution
         h, w = int(np.ceil(house.depth / res)), int(np.ceil(house.width / res))
         heights = np.zeros((h, w), np.float32)
@@ -86,7 +86,8 @@ class NavigationGrid:
                 if dr and dc:  # a diagonal step must not cut a corner
                     b = np.where((idx[cells[ok, 0] + dr, cells[ok, 1]] >= 0) & (idx[cells[ok, 0], c2[ok]] >= 0), b, -1)
                 keep = b >= 0
-                rows.append(a[keep]); cols.append(b[keep])
+                rows.append(a[keep])
+                cols.append(b[keep])
                 costs.append(np.full(keep.sum(), self.resolution * (np.sqrt(2.0) if dr and dc else 1.0)))
             r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(costs)
             n = len(cells)
@@ -169,9 +170,11 @@ def _raise_box(heights: np.ndarray, res: float, x0, y0, x1, y1, top) -> None:
     c0, c1 = int(np.ceil(min(x0, x1) / res - 0.5)), int(np.floor(max(x0, x1) / res - 0.5)) + 1
     r0, r1 = int(np.ceil(min(y0, y1) / res - 0.5)), int(np.floor(max(y0, y1) / res - 0.5)) + 1
     if c1 <= c0:  # thinner than a cell: cover the cell under its centre line
-        c0 = int((x0 + x1) / 2 / res); c1 = c0 + 1
+        c0 = int((x0 + x1) / 2 / res)
+        c1 = c0 + 1
     if r1 <= r0:
-        r0 = int((y0 + y1) / 2 / res); r1 = r0 + 1
+        r0 = int((y0 + y1) / 2 / res)
+        r1 = r0 + 1
     c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, w), min(r1, h)
     if c0 < c1 and r0 < r1:
         np.maximum(heights[r0:r1, c0:c1], top, out=heights[r0:r1, c0:c1])

@@ -144,7 +144,7 @@ class House:
         return text
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "House":
+    def from_dict(cls, d: dict[str, Any]) -> House:
         """A house from its JSON dict, every field checked: required fields present, types (numbers
         finite, ints integral, colours/positions/sizes 3 numbers), sizes positive, ``format_version``
         one this code reads. Errors are ``ValueError`` naming the field (``rooms[2].x1``)."""
@@ -178,7 +178,7 @@ class House:
         return house
 
     @classmethod
-    def from_json(cls, text_or_path: str | Path) -> "House":
+    def from_json(cls, text_or_path: str | Path) -> House:
         p = Path(text_or_path) if not str(text_or_path).lstrip().startswith("{") else None
         text = p.read_text() if p is not None else str(text_or_path)
         try:

@@ -47,7 +47,7 @@ class HouseTensors:
     target_categories: tuple[str, ...] = ()
 
     @classmethod
-    def empty(cls, n: int, resolution: float, target_categories, device) -> "HouseTensors":
+    def empty(cls, n: int, resolution: float, target_categories, device) -> HouseTensors:
         z = lambda *s, dtype=torch.float32, fill=0: torch.full(s, fill, dtype=dtype, device=device)  # noqa: E731
         return cls(resolution, z(n, 1, 1, dtype=torch.bool), z(n, 1, 1), z(n, 2, dtype=torch.long), z(n, 1, 3),
                    z(n, 1, 3), z(n, 1, dtype=torch.long, fill=-1), z(n, 1, dtype=torch.long, fill=-1),
@@ -56,7 +56,7 @@ class HouseTensors:
 
     @classmethod
     def build(cls, houses: list[House], object_actors: list[list] | None, target_categories: list[str],
-              device) -> "HouseTensors":
+              device) -> HouseTensors:
         """All slots at once (the SAPIEN backend: its envs change house together)."""
         ht = cls.empty(len(houses), houses[0].grid_resolution, target_categories, device)
         for i, house in enumerate(houses):
@@ -79,10 +79,10 @@ class HouseTensors:
         H, W = max(h, self.reachable.shape[1]), max(w, self.reachable.shape[2])
         grown = (H, W) != tuple(self.reachable.shape[1:])
         self.reachable, self.heights = pad_to(self.reachable, (n, H, W), False), pad_to(self.heights, (n, H, W), 0.0)
-        O = max(o, self.obj_valid.shape[1])
-        self.obj_lo, self.obj_hi = pad_to(self.obj_lo, (n, O, 3), 0.0), pad_to(self.obj_hi, (n, O, 3), 0.0)
-        self.obj_category, self.obj_parent = pad_to(self.obj_category, (n, O), -1), pad_to(self.obj_parent, (n, O), -1)
-        self.obj_valid = pad_to(self.obj_valid, (n, O), False)
+        M = max(o, self.obj_valid.shape[1])
+        self.obj_lo, self.obj_hi = pad_to(self.obj_lo, (n, M, 3), 0.0), pad_to(self.obj_hi, (n, M, 3), 0.0)
+        self.obj_category, self.obj_parent = pad_to(self.obj_category, (n, M), -1), pad_to(self.obj_parent, (n, M), -1)
+        self.obj_valid = pad_to(self.obj_valid, (n, M), False)
         dev = self.reachable.device
         self.reachable[i] = False
         self.reachable[i, :h, :w] = torch.as_tensor(g.reachable, device=dev)
@@ -92,10 +92,10 @@ class HouseTensors:
         index = {c: k for k, c in enumerate(self.target_categories)}
         slot_of = {ob.id: k for k, ob in enumerate(house.objects)}
         k = len(house.objects)
-        lo = np.zeros((O, 3), np.float32)
-        hi = np.zeros((O, 3), np.float32)
-        cat = -np.ones(O, np.int64)
-        parent = -np.ones(O, np.int64)
+        lo = np.zeros((M, 3), np.float32)
+        hi = np.zeros((M, 3), np.float32)
+        cat = -np.ones(M, np.int64)
+        parent = -np.ones(M, np.int64)
         for j, ob in enumerate(house.objects):
             lo[j], hi[j] = ob.bbox_min, ob.bbox_max
             cat[j] = index.get(ob.category, -1)
@@ -108,9 +108,9 @@ class HouseTensors:
 
         plo, phi, pvalid = object_visual_parts(house)
         P = max(plo.shape[1], self.obj_part_valid.shape[2])
-        self.obj_part_lo = pad_to(self.obj_part_lo, (n, O, P, 3), 0.0)
-        self.obj_part_hi = pad_to(self.obj_part_hi, (n, O, P, 3), 0.0)
-        self.obj_part_valid = pad_to(self.obj_part_valid, (n, O, P), False)
+        self.obj_part_lo = pad_to(self.obj_part_lo, (n, M, P, 3), 0.0)
+        self.obj_part_hi = pad_to(self.obj_part_hi, (n, M, P, 3), 0.0)
+        self.obj_part_valid = pad_to(self.obj_part_valid, (n, M, P), False)
         self.obj_part_valid[i] = False
         p = plo.shape[1]
         self.obj_part_lo[i, :k, :p] = torch.as_tensor(plo, device=dev)

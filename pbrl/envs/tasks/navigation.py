@@ -26,8 +26,17 @@ from pbrl.envs.houses.generator import generate_house
 from pbrl.envs.houses.house import House
 from pbrl.envs.houses.presets import get_preset
 from pbrl.envs.houses.scene_builder import HouseSceneBuilder
-from pbrl.envs.tasks.rules import (ACTIONS, DONE, LOOK_DOWN, LOOK_UP, MOVE_AHEAD, ROTATE_LEFT, ROTATE_RIGHT,
-                                   NavigationRules, parse_actions)
+from pbrl.envs.tasks.rules import (
+    ACTIONS,
+    DONE,
+    LOOK_DOWN,
+    LOOK_UP,
+    MOVE_AHEAD,
+    ROTATE_LEFT,
+    ROTATE_RIGHT,
+    NavigationRules,
+    parse_actions,
+)
 
 OBS_MODES = ("rgb", "rgbd", "state", "rgb+state", "rgbd+state")
 HOUSE_SOURCES = ("procedural", "ai2thor")

@@ -331,7 +331,8 @@ def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.T
             rlo, rhi = ht.obj_lo[pe, pp, :2], ht.obj_hi[pe, pp, :2]
             rlo = torch.where(has[:, None], rlo, torch.full_like(rlo, 1e6))  # no receptacle: an empty (finite) box
             rhi = torch.where(has[:, None], rhi, torch.full_like(rhi, -1e6))
-            ign_lo.append(rlo[:, None]); ign_hi.append(rhi[:, None])
+            ign_lo.append(rlo[:, None])
+            ign_hi.append(rhi[:, None])
         occ = _occluded(ht, benv[m_idx], cam[m_idx], blk_c[m_idx, p_idx], torch.cat(ign_lo, 1), torch.cat(ign_hi, 1))
         blk_w = blk_w.clone()
         blk_w[m_idx[occ], p_idx[occ]] = 0.0
