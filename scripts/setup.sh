@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up pbrl on a fresh Debian 12/13 machine: system packages (Vulkan loader + Mesa lavapipe >= 24.3
 # when there is no NVIDIA GPU), the virtual environment at .venv/, torch 2.13.0, and pbrl with its
-# test extras. Idempotent: a second run only checks a stamp and returns.
+# test extra (which holds every other extra the demo and the suite use: serve, language, ai2thor,
+# cluster; and pytest, ruff). Idempotent: a second run only checks a stamp and returns.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$ROOT/.venv"
@@ -69,7 +70,8 @@ fingerprint() { cat "$ROOT/pyproject.toml" "$ROOT/scripts/setup.sh" | sha256sum 
 
 install_python() {
   if [ ! -x "$VENV/bin/python" ]; then
-    "$PYTHON" -c 'import sys; assert sys.version_info >= (3, 11), "pbrl needs Python >= 3.11"' || exit 1
+    # the bounds of pyproject.toml's requires-python: SAPIEN 3.0.3 has wheels up to CPython 3.14
+    "$PYTHON" -c 'import sys; assert (3, 11) <= sys.version_info[:2] < (3, 15), "pbrl needs Python 3.11-3.14 (SAPIEN wheels); set PBRL_PYTHON"' || exit 1
     if ! "$PYTHON" -m venv "$VENV" 2>/dev/null; then
       as_root apt-get update -q && as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q python3-venv
       "$PYTHON" -m venv "$VENV"

@@ -114,3 +114,13 @@ def test_mo_gym_task_trains_as_the_readme_writes_it(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["frames"] >= 64 and len(summary["objectives"]) == 2  # deep-sea-treasure: K = 2
+
+
+def test_a_missing_extra_is_one_line_naming_it(monkeypatch, capsys):
+    """``pbrl serve`` without the serve extra installed: one line saying which extra brings the module."""
+    for name in [m for m in sys.modules if m == "pbrl.serve" or m.startswith("pbrl.serve.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "fastapi", None)  # `import fastapi` now raises ModuleNotFoundError
+    assert command_line(["serve"]) == 2
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert lines == ["pbrl serve: fastapi is not installed; it comes with pip install 'pbrl[serve]'"]
