@@ -27,7 +27,7 @@ from pbrl.envs.houses import generate_house  # noqa: E402
 
 def raw_render_rate(env, steps: int) -> float:
     """Move the camera mount and render + read back Color and PositionSegmentation, nothing else."""
-    rc = env.scene.sensors["agent_view"].camera._render_cameras[0]
+    rc = env._sapien_render_camera()
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
     for _ in range(steps):

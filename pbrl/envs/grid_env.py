@@ -24,7 +24,7 @@ from pbrl.envs.houses.generator import generate_house
 from pbrl.envs.houses.house import House
 from pbrl.envs.houses.presets import get_preset
 from pbrl.envs.tasks import RULES
-from pbrl.envs.tasks.rules import NavigationRules, parse_actions
+from pbrl.envs.tasks.rules import NavigationRules, parse_actions, uniform_reward
 from pbrl.envs.tasks.visibility import geometric_visibility
 from pbrl.envs.torchrl_env import action_indices, reset_output, set_navigation_specs
 
@@ -173,8 +173,7 @@ class GridNavigationEnv(EnvBase):
         self.rules.apply_action(a)
         out = self.rules.step_rewards(a, self._visibility())
         td = self._observation(out)
-        k = len(self.objectives)
-        reward = out["task_reward"] + out["sub_rewards"].sum(-1) / k  # uniform w until RewardWeightTransform
+        reward = uniform_reward(out["sub_rewards"], out["task_reward"])
         term, trunc = out["terminated"].reshape(n, 1), out["truncated"].reshape(n, 1)
         if active is not None:
             self.rules.episode_done |= ~active

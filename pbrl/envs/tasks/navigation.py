@@ -36,12 +36,21 @@ from pbrl.envs.tasks.rules import (
     ROTATE_RIGHT,
     NavigationRules,
     parse_actions,
+    uniform_reward,
 )
 
 OBS_MODES = ("rgb", "rgbd", "state", "rgb+state", "rgbd+state")
 HOUSE_SOURCES = ("procedural", "ai2thor")
 __all__ = ["ACTIONS", "DONE", "LOOK_DOWN", "LOOK_UP", "MOVE_AHEAD", "ROTATE_LEFT", "ROTATE_RIGHT", "OBS_MODES",
            "HouseNavigationEnv"]
+
+
+class _NoFullCollect:
+    """Stands in for the ``gc`` module inside ManiSkill's ``_clear``: its ``collect()`` does nothing."""
+
+    @staticmethod
+    def collect(*args, **kwargs) -> int:
+        return 0
 
 
 class HouseNavigationEnv(BaseEnv):
@@ -120,7 +129,7 @@ class HouseNavigationEnv(BaseEnv):
             self._ai2thor.split_seeds(house_split)
         self._house_cursor = 0
         self.houses: list[House] = []
-        self.reward_weights: torch.Tensor | None = None
+        self._step_result: dict | None = None  # the rules' result of the last step: what evaluate() reports
         if render_backend is None:
             render_backend = "gpu" if torch.cuda.is_available() else "cpu"
         ms_obs = "rgb+depth+segmentation" if "rgbd" in obs_mode else "rgb+segmentation"
@@ -192,25 +201,34 @@ class HouseNavigationEnv(BaseEnv):
         self.scene.set_ambient_light([0.3, 0.3, 0.3])
         self.scene.add_directional_light([0.3, 0.5, -1.0], [0.5, 0.5, 0.5])
 
+    # ================================================================== ManiSkill internals
+    # The only uses of ManiSkill's private names, both for speed on the CPU backend (measured by
+    # benchmarks/env_throughput.py): ``_clear`` (the house-change hook) and ``_render_cameras``.
+
     #: ManiSkill's ``_clear`` runs a full ``gc.collect()`` at every house change (0.5-0.9 s in a process
     #: holding torch, for a CPU scene that reference counting already frees): collect every N changes.
     FULL_GC_EVERY = 10
     _clears = 0
 
     def _clear(self):
-        """ManiSkill's ``BaseEnv._clear`` (drop the scene, sensors, viewer), with the full GC thinned out."""
-        import gc
+        """ManiSkill's ``BaseEnv._clear`` (drop the scene, sensors, viewer), its full GC thinned out on CPU."""
+        from mani_skill.envs import sapien_env
 
         gpu = self.scene is not None and self.gpu_sim_enabled  # GPU memory is what the full GC releases
-        self._close_viewer()
-        self.agent = None
-        self._sensors = dict()
-        self._human_render_cameras = dict()
-        self.scene = None
-        self._hidden_objects = []
         self._clears += 1
         if gpu or self._clears % self.FULL_GC_EVERY == 0:
-            gc.collect()
+            return super()._clear()
+        gc_module = sapien_env.gc
+        sapien_env.gc = _NoFullCollect  # the name ``gc`` of ManiSkill's module, for this call only
+        try:
+            super()._clear()
+        finally:
+            sapien_env.gc = gc_module
+
+    def _sapien_render_camera(self):
+        """The SAPIEN render camera under ManiSkill's agent-view ``Camera`` (its public ``get_obs``
+        copies and converts every texture: 1.5x slower than reading the two we need)."""
+        return self.scene.sensors["agent_view"].camera._render_cameras[0]
 
     def _after_reconfigure(self, options):
         if self.rules is None:
@@ -239,6 +257,7 @@ class HouseNavigationEnv(BaseEnv):
             self._house_cursor = 0
         if "house_seed" in options:
             options["reconfigure"] = True
+        self._step_result = None  # evaluate() reports a reset (no sub-rewards yet)
         obs, info = super().reset(seed=seed, options=options)
         if seed is not None:
             self._np_random, _ = gym.utils.seeding.np_random(int(np.atleast_1d(seed)[0]))
@@ -246,9 +265,6 @@ class HouseNavigationEnv(BaseEnv):
         self.rules.observe_reset(idx, self.rules.visible)
         if "state" in obs:  # the state's seen-object patch includes what the first view pre-marked
             obs["state"] = self.rules.state_obs()
-        k = len(self.OBJECTIVES)
-        info.update(sub_rewards=torch.zeros(self.num_envs, k, device=self.device),
-                    task_reward=torch.zeros(self.num_envs, device=self.device), **self._counters())
         return obs, info
 
     # ================================================================== kinematics -> camera
@@ -273,9 +289,7 @@ class HouseNavigationEnv(BaseEnv):
             if want_depth:
                 out["depth"] = out["depth"].float() / 1000.0
             return out
-        # CPU renderer: read the two textures straight into tensors (ManiSkill's Camera wraps one
-        # SAPIEN render camera; its public get_obs copies and converts every texture: 1.5x slower)
-        rc = cam.camera._render_cameras[0]
+        rc = self._sapien_render_camera()  # CPU renderer: the two textures straight into tensors
         rc.take_picture()
         color = torch.from_numpy(rc.get_picture("Color"))
         ps = torch.from_numpy(rc.get_picture("PositionSegmentation"))
@@ -325,38 +339,49 @@ class HouseNavigationEnv(BaseEnv):
 
     # ================================================================== step
     def step(self, action):
+        """ManiSkill's step in this task's terms: ``BaseEnv.step`` drives a robot controller and ends an
+        episode on ``success | fail``; here an action is a kinematic move on the reachable cells (no
+        robot, no physics step), an episode ends on ``Done`` or after T, and FleeNav's success is a
+        score. The rest is ManiSkill's pattern: :meth:`evaluate` reports success and the metrics, the
+        base class's ``get_info`` builds ``info`` from it and ``get_reward`` the reward."""
         a = parse_actions(action, self.num_envs, self.device)
         blocked = self.rules.apply_action(a)
         self._elapsed_steps += 1
         self._update_mount()
         sensor = self._render()
-        out = self.rules.step_rewards(a, self._compute_visibility(sensor["segmentation"]))
+        self._step_result = {**self.rules.step_rewards(a, self._compute_visibility(sensor["segmentation"])),
+                             "collided": blocked}
+        info = self.get_info()
         obs = self._obs_from(sensor)
-        terminated, truncated = out.pop("terminated"), out.pop("truncated")
-        info = {**out, **self._counters(), "collided": blocked, "episode_done": self.rules.episode_done.clone()}
-        w = self.reward_weights if self.reward_weights is not None else torch.full((len(self.OBJECTIVES),), 1.0 / len(self.OBJECTIVES), device=self.device)
-        reward = out["task_reward"] + (out["sub_rewards"] * w).sum(-1)
-        return obs, reward, terminated, truncated, info
+        reward = self.get_reward(obs=obs, action=a, info=info)
+        return obs, reward, info.pop("terminated"), info.pop("truncated"), info
+
+    def evaluate(self) -> dict:
+        """Success, sub-rewards, task reward, the episode metrics (valid where ``episode_done``) and the
+        counters of the last step; at a reset, zero rewards and the new episodes' counters."""
+        out = self._step_result
+        if out is None:
+            out = {"sub_rewards": torch.zeros(self.num_envs, len(self.OBJECTIVES), device=self.device),
+                   "task_reward": torch.zeros(self.num_envs, device=self.device)}
+        return {**out, **self._counters(), "episode_done": self.rules.episode_done.clone()}
+
+    def compute_dense_reward(self, obs, action, info):
+        """Task reward + uniform-weighted sub-rewards (a RewardWeightTransform replaces the weighting)."""
+        return uniform_reward(info["sub_rewards"], info["task_reward"])
+
+    def compute_normalized_dense_reward(self, obs, action, info):
+        return self.compute_dense_reward(obs, action, info)
 
     def _counters(self) -> dict:
         r = self.rules
         return {"elapsed_steps": r.elapsed.clone(), "collisions": r.collisions.clone(), "path_length": r.path_length.clone()}
 
-    # ================================================================== ManiSkill hooks we do not use
-    def evaluate(self) -> dict:
-        return {}
-
+    # ================================================================== ManiSkill hooks without a role here
     def _get_obs_agent(self):
         return {}
 
     def get_state_dict(self):
         return self.scene.get_sim_state()
-
-    def compute_dense_reward(self, obs, action, info):
-        return torch.zeros(self.num_envs, device=self.device)
-
-    def compute_normalized_dense_reward(self, obs, action, info):
-        return self.compute_dense_reward(obs, action, info)
 
     @property
     def single_observation_space(self) -> gym.spaces.Dict:

@@ -29,6 +29,12 @@ ACTIONS = ("MoveAhead", "RotateRight", "RotateLeft", "Done", "LookUp", "LookDown
 MOVE_AHEAD, ROTATE_RIGHT, ROTATE_LEFT, DONE, LOOK_UP, LOOK_DOWN = range(6)
 
 
+def uniform_reward(sub_rewards: torch.Tensor, task_reward: torch.Tensor) -> torch.Tensor:
+    """The scalar reward of a step before any weighting is chosen: task reward + the sub-rewards [N, K]
+    under uniform w (both backends; a RewardWeightTransform overwrites it with its own w)."""
+    return task_reward + sub_rewards.sum(-1) / sub_rewards.shape[-1]
+
+
 class NavigationRules:
     """Agent state and task rules over ``num_envs`` envs (a task subclass adds its own)."""
 
