@@ -27,10 +27,10 @@ from pbrl.envs.houses import generate_house  # noqa: E402
 
 def raw_render_rate(env, steps: int) -> float:
     """Move the camera mount and render + read back Color and PositionSegmentation, nothing else."""
-    rc = env.scene.sensors["agent_view"].camera._render_cameras[0]
+    rc = env._sapien_render_camera()
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
-    for i in range(steps):
+    for _ in range(steps):
         env.heading_idx[:] = int(rng.integers(12))
         env._update_mount()
         env.scene.update_render(update_sensors=True, update_human_render_cameras=False)

@@ -1,4 +1,4 @@
-"""Observation encoders (paper Sec. 3.2, "Visual Encoder Using CLIP"; the README's model section).
+"""Observation encoders (paper Sec. 3.2, "Visual Encoder Using CLIP"; docs/design.md, "Model").
 
 Three encoders with the same role — turn one observation into the feature that goal fusion reads:
 
@@ -155,7 +155,7 @@ class ClipResNet50(nn.Module):
         grid = self.image_size // 32
         self.output_shape = (self.trunk.out_channels, grid, grid)
 
-    def train(self, mode: bool = True) -> "ClipResNet50":
+    def train(self, mode: bool = True) -> ClipResNet50:
         super().train(mode)
         if self.frozen:
             self.trunk.eval()

@@ -33,6 +33,7 @@ the command with one line ``pbrl infer: <what is wrong>`` on stderr and exit sta
 from __future__ import annotations
 
 import json
+import logging
 import os
 import sys
 import time
@@ -40,11 +41,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
+from pbrl.configs import to_plain
 from pbrl.preferences.estimate import WeightEstimate
 
 METHODS = ("demonstration", "pairwise", "group", "language")
+log = logging.getLogger(__name__)
 
 
 class InferInputError(ValueError):
@@ -73,8 +76,8 @@ class Policy:
                              "step": bundle.step}
         else:
             self.task = cfg.task
-            self._env_cfg = {**OmegaConf.to_container(cfg.random_policy.env, resolve=True), "task": cfg.task}
-            self._model_cfg = OmegaConf.to_container(cfg.random_policy.model, resolve=True)
+            self._env_cfg = {**to_plain(cfg.random_policy.env), "task": cfg.task}
+            self._model_cfg = to_plain(cfg.random_policy.model)
             self._seed = int(cfg.seed)
             self.actor_critic = None      # built on the first env (its specs give the sizes)
             self._make_env = self._random_policy_env
@@ -84,18 +87,15 @@ class Policy:
                 self._random_policy_env().close()
 
     def _random_policy_env(self, **over):
-        from torchrl.envs import Compose, InitTracker, TransformedEnv
-
         from pbrl.envs.torchrl_env import make_env
-        from pbrl.modules import make_actor_critic
+        from pbrl.training.env_factory import untrained_policy, with_recurrent_state
 
         env = make_env({**self._env_cfg, **over, "reward_weights": {"mode": "none"}})
         if self.actor_critic is None:
-            torch.manual_seed(self._seed)
-            self.actor_critic = make_actor_critic(self._model_cfg, env.observation_spec, env.action_spec,
-                                                  num_objectives=len(env.objectives)).eval().requires_grad_(False)
             self.objectives = tuple(env.objectives)
-        return TransformedEnv(env, Compose(InitTracker(), self.actor_critic.recurrent_state_primer()))
+            env, self.actor_critic = untrained_policy(env, self._model_cfg, len(self.objectives), seed=self._seed)
+            return env
+        return with_recurrent_state(env, self.actor_critic.recurrent_state_primer())
 
     def runner(self, max_steps: int, policy=None):
         """An EpisodeRunner with sampled actions and trajectories, w fixed per episode."""
@@ -243,7 +243,12 @@ class _LabelledData:
     """``dataset=`` + ``labels=``: the labels file checked against the dataset, before any fit."""
 
     def __init__(self, cfg):
-        from pbrl.preferences.labels_file import DatasetEpisodes, LabelsFileError, comparisons_from_labels, read_labels_file
+        from pbrl.preferences.labels_file import (
+            DatasetEpisodes,
+            LabelsFileError,
+            comparisons_from_labels,
+            read_labels_file,
+        )
 
         if not cfg.dataset or not cfg.labels:
             raise InferInputError(f"dataset= and labels= go together (got dataset={cfg.dataset}, labels={cfg.labels})")
@@ -251,7 +256,7 @@ class _LabelledData:
             self.labels = read_labels_file(cfg.labels)
             self.dataset = DatasetEpisodes.read(cfg.dataset)
             for w in self.dataset.warnings:
-                print(f"pbrl infer: warning: {w}", file=sys.stderr)
+                log.warning("%s", w)
             self.pooled = comparisons_from_labels(self.labels, self.dataset, cfg.method)
             labellers = self.labels.labellers
             self.by_labeller = ({name: comparisons_from_labels(self.labels, self.dataset, cfg.method, labeller=name)
@@ -301,7 +306,7 @@ def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
     return learner.fit(data.pooled)
 
 
-def _comparisons(cfg, meta, labelled: "_LabelledData | None" = None) -> WeightEstimate:
+def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEstimate:
     from pbrl.preferences.sessions import run_group_session, run_pairwise_session
 
     if labelled is not None:
@@ -387,7 +392,7 @@ def infer(cfg: DictConfig) -> dict:
         raise SystemExit(2) from None
 
 
-def _check_inputs(cfg) -> "_LabelledData | None":
+def _check_inputs(cfg) -> _LabelledData | None:
     """What can be checked before any work: the output path, the comparison options, labels vs dataset."""
     out = Path(cfg.out)
     if out.exists() and not cfg.overwrite:
@@ -442,7 +447,7 @@ def run_infer(cfg: DictConfig) -> dict:
         "method": cfg.method,
         "objectives": objectives,
         "w": est.weights.tolist(),
-        "weights": dict(zip(objectives, est.weights.tolist())) if objectives else None,
+        "weights": est.as_dict() if objectives else None,
         "uncertainty": None if est.std is None else {"std": est.std.tolist(),
                                                      "kind": "std over Adam starts" if cfg.method == "demonstration"
                                                      else "posterior std"},

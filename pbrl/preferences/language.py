@@ -17,10 +17,14 @@ from __future__ import annotations
 
 from typing import Protocol
 
-
 from pbrl.preferences.estimate import WeightEstimate
-from pbrl.preferences.language_prompts import (VARIANTS, AnswerParseError, PromptTemplate, load_prompt_template,
-                                               parse_weight_answer)
+from pbrl.preferences.language_prompts import (
+    VARIANTS,
+    AnswerParseError,
+    PromptTemplate,
+    load_prompt_template,
+    parse_weight_answer,
+)
 
 
 class TextBackend(Protocol):
@@ -70,9 +74,6 @@ class LanguageLearner:
                                         "prompt_order_weights": prompt_ordered})
         raise AnswerParseError(f"no reply of {self.max_attempts} attempt(s) had a list of K={k} weights; "
                                f"last problem: {last_error}")
-
-    def fit_many(self, instructions: list[str]) -> list[WeightEstimate]:
-        return [self.fit(s) for s in instructions]
 
 
 __all__ = ["LanguageLearner", "AnswerParseError", "TextBackend"]

@@ -2,21 +2,14 @@
 
 from __future__ import annotations
 
-import copy
+from pbrl.configs import to_plain
+
+__all__ = ["ALGO_KEYS", "BASELINES", "to_plain", "check_train_config", "check_clip_weights", "spiked_weights", "apply_baseline"]
 
 ALGO_KEYS = {"lr", "lr_schedule", "clip_epsilon", "value_coef", "clip_value", "entropy_coef", "epochs", "minibatches",
              "max_grad_norm", "gamma", "lmbda", "normalize_advantage", "rollout_length", "rollout_schedule",
              "value_loss", "reward_scale", "objective_scales", "entropy_coef_final", "relabel_fraction"}
 BASELINES = ("promptable", "embclip", "prioritized")
-
-
-def to_plain(cfg) -> dict:
-    """A DictConfig (or dict) as plain nested dicts with interpolations resolved, without Hydra's node."""
-    from omegaconf import DictConfig, OmegaConf
-
-    c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else copy.deepcopy(dict(cfg))
-    c.pop("hydra", None)
-    return c
 
 
 def check_train_config(c: dict) -> None:
@@ -39,7 +32,7 @@ def check_train_config(c: dict) -> None:
         raise ValueError(f"algo.reward_scale must be > 0, got {a['reward_scale']}")
     if a["lr_schedule"] not in ("constant", "linear"):
         raise ValueError(f"algo.lr_schedule must be 'constant' or 'linear', got {a['lr_schedule']!r}")
-    for frames, length in a["rollout_schedule"]:
+    for _frames, length in a["rollout_schedule"]:
         if int(length) % int(a["rollout_length"]):
             raise ValueError(f"algo.rollout_schedule length {length} is not a multiple of rollout_length {a['rollout_length']}")
     col = c["collector"]
