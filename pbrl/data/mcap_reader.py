@@ -224,7 +224,7 @@ def _indexed_metadata(f) -> list[Metadata] | None:
         return None
 
 
-def _indexed_episode(ds: "EpisodeDataset", path: Path, episode: int, file_index: int) -> TensorDict | None:
+def _indexed_episode(ds: EpisodeDataset, path: Path, episode: int, file_index: int) -> TensorDict | None:
     """Episode ``episode`` of a complete file through its chunk and metadata indexes; None without them."""
     with open(path, "rb") as f:
         records = _indexed_metadata(f)

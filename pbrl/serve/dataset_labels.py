@@ -16,14 +16,22 @@ import hashlib
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 
-from pbrl.preferences.labels_file import (LABEL_VALUES, DatasetEpisodes, LabelledQuery, LabelsFile,
-                                          LabelsFileError, check_against_dataset, comparisons_from_labels,
-                                          read_labels_file, write_labels_file)
+from pbrl.preferences.labels_file import (
+    LABEL_VALUES,
+    DatasetEpisodes,
+    LabelledQuery,
+    LabelsFile,
+    LabelsFileError,
+    check_against_dataset,
+    comparisons_from_labels,
+    read_labels_file,
+    write_labels_file,
+)
 from pbrl.serve.comparison import AnswerError, Progress
 
 CHOICE_LABELS = {"left": "first", "right": "second", "cant_tell": "skip"}
@@ -126,7 +134,7 @@ class EpisodeViews:
 
 
 def _now() -> str:
-    return datetime.now(timezone.utc).replace(microsecond=0).isoformat()
+    return datetime.now(UTC).replace(microsecond=0).isoformat()
 
 
 @dataclass

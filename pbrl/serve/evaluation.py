@@ -22,7 +22,7 @@ import os
 import tempfile
 import threading
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -233,7 +233,7 @@ class EvaluationSession:
             q = self.shown
             if not 0 <= option < len(q.order):
                 raise AnswerError(f"option {option} does not exist; question {question + 1} shows {len(q.order)}")
-            row = {"time": datetime.now(timezone.utc).replace(microsecond=0).isoformat(),
+            row = {"time": datetime.now(UTC).replace(microsecond=0).isoformat(),
                    "evaluator": self.evaluator or "", "scenario": self.scenario.key, "question": q.index,
                    "episode_seed": q.episode_seed, "shown": ";".join(q.order), "chosen": q.order[option],
                    "position": option, "checkpoint_sha256": self.checkpoint_sha256 or "",

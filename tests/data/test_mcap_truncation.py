@@ -89,7 +89,8 @@ def _same(a, b):
     assert set(a.keys(True, True)) == set(b.keys(True, True))
     for k in a.keys(True, True):
         assert torch.equal(a[k], b[k]), k
-    info = lambda td: {k: v for k, v in td.get_non_tensor("episode_info").items() if k != "file"}
+    def info(td):
+        return {k: v for k, v in td.get_non_tensor("episode_info").items() if k != "file"}
     assert info(a) == info(b)
 
 
