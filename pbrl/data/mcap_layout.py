@@ -6,8 +6,9 @@ both take their names from here, so the format is defined in one place.
 
 File:      Header · Metadata ``pbrl.dataset`` (format, version, task, K, objective and action names)
 Episode e: ``/episode/start`` · ``/reward_weights`` · ``/map`` (foxglove.Grid) at the first step's time,
-           then per step t: ``/camera/rgb`` (foxglove.CompressedImage) · ``/agent/pose``
-           (foxglove.PoseInFrame) · ``/tf`` (foxglove.FrameTransform world→base_link, base_link→camera)
+           then per step t: ``/camera/rgb`` (foxglove.CompressedImage) · ``/camera/calibration``
+           (foxglove.CameraCalibration) · ``/agent/pose`` (foxglove.PoseInFrame) · ``/tf``
+           (foxglove.FrameTransform world→base_link, base_link→camera, camera→camera_optical)
            · ``/action`` · ``/policy/log_probs`` · ``/sub_rewards`` · ``/task_reward``;
            at t = T the last observation (image, pose, tf) and ``/episode/end``;
            then the chunk is closed and a Metadata ``pbrl.episode`` record (the episode's summary)
@@ -23,9 +24,14 @@ FORMAT_VERSION = 1
 DATASET_RECORD = "pbrl.dataset"  # file-level Metadata record
 EPISODE_RECORD = "pbrl.episode"  # per-episode Metadata record (the summary), written after its chunk
 
-WORLD_FRAME, BASE_FRAME, CAMERA_FRAME = "world", "base_link", "camera"
+#: ``camera`` is the camera body (x forward, y left, z up, pitched down by the horizon);
+#: ``camera_optical`` is the image's frame as Foxglove projects it (z forward, x right, y down).
+WORLD_FRAME, BASE_FRAME, CAMERA_FRAME, CAMERA_OPTICAL_FRAME = "world", "base_link", "camera", "camera_optical"
+#: camera → camera_optical: the fixed rotation (x, y, z, w) taking x-forward/z-up axes to z-forward/y-down
+OPTICAL_ROTATION = (-0.5, 0.5, -0.5, 0.5)
 
 IMAGE_TOPIC = "/camera/rgb"
+CALIBRATION_TOPIC = "/camera/calibration"
 POSE_TOPIC = "/agent/pose"
 TF_TOPIC = "/tf"
 MAP_TOPIC = "/map"
@@ -38,8 +44,8 @@ SUB_REWARDS_TOPIC = "/sub_rewards"
 TASK_REWARD_TOPIC = "/task_reward"
 
 #: Foxglove well-known schema of each protobuf topic.
-PROTOBUF_TOPICS = {IMAGE_TOPIC: "foxglove.CompressedImage", POSE_TOPIC: "foxglove.PoseInFrame",
-                   TF_TOPIC: "foxglove.FrameTransform", MAP_TOPIC: "foxglove.Grid"}
+PROTOBUF_TOPICS = {IMAGE_TOPIC: "foxglove.CompressedImage", CALIBRATION_TOPIC: "foxglove.CameraCalibration",
+                   POSE_TOPIC: "foxglove.PoseInFrame", TF_TOPIC: "foxglove.FrameTransform", MAP_TOPIC: "foxglove.Grid"}
 
 _INDEX = {"episode": {"type": "integer", "description": "episode index in this file"},
           "step": {"type": "integer", "description": "time step t within the episode"}}

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.Grid_pb2 import Grid
@@ -73,6 +74,8 @@ class EpisodeRecorder:
         step_seconds: time between steps on the file's timeline (Foxglove plays it back at this rate).
         start_time_ns: log time of the first message; default: now.
         camera_height: height of the camera frame above base_link (m).
+        camera_fov_degrees: the camera's field of view (square images: the same both ways), for the
+            ``/camera/calibration`` pinhole model Foxglove projects the images with.
         dataset_info: extra string fields for the file-level ``pbrl.dataset`` record.
 
     Use as a context manager, or call :meth:`close`; a file that is never closed still reads back up
@@ -82,7 +85,7 @@ class EpisodeRecorder:
     def __init__(self, path: str | Path, *, task: str, objectives: list[str] | tuple[str, ...],
                  target_categories: list[str] | None = None, image_format: str = "jpeg", jpeg_quality: int = 90,
                  compression: str = "zstd", chunk_size: int = 1 << 20, step_seconds: float = 0.1,
-                 start_time_ns: int | None = None, camera_height: float = 0.87,
+                 start_time_ns: int | None = None, camera_height: float = 0.87, camera_fov_degrees: float = 63.453,
                  dataset_info: dict[str, str] | None = None):
         if image_format not in IMAGE_FORMATS:
             raise ValueError(f"image_format must be one of {IMAGE_FORMATS}, got {image_format!r}")
@@ -99,6 +102,7 @@ class EpisodeRecorder:
         self.image_format, self.jpeg_quality = image_format, int(jpeg_quality)
         self.step_ns = int(round(step_seconds * 1e9))
         self.camera_height = float(camera_height)
+        self.camera_fov_degrees = float(camera_fov_degrees)
         self._clock = int(time.time_ns() if start_time_ns is None else start_time_ns)
         self._file = open(self.path, "wb")
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression])
@@ -114,7 +118,8 @@ class EpisodeRecorder:
             sid = self._writer.register_schema(name=schema["title"], encoding=SchemaEncoding.JSONSchema,
                                                data=json.dumps(schema).encode())
             self._channels[topic] = self._writer.register_channel(topic, MessageEncoding.JSON, sid)
-        proto = {"foxglove.CompressedImage": CompressedImage, "foxglove.PoseInFrame": PoseInFrame,
+        proto = {"foxglove.CompressedImage": CompressedImage, "foxglove.CameraCalibration": CameraCalibration,
+                 "foxglove.PoseInFrame": PoseInFrame,
                  "foxglove.FrameTransform": FrameTransform, "foxglove.Grid": Grid}
         for topic, name in L.PROTOBUF_TOPICS.items():
             sid = register_schema(self._writer, proto[name])
@@ -279,10 +284,12 @@ class EpisodeRecorder:
 
     def _write_observation(self, ts: int, frame: np.ndarray | None, pose: np.ndarray) -> None:
         if frame is not None:
-            img = CompressedImage(frame_id=L.CAMERA_FRAME, format=self.image_format,
+            img = CompressedImage(frame_id=L.CAMERA_OPTICAL_FRAME, format=self.image_format,
                                   data=encode_image(frame, self.image_format, self.jpeg_quality))
             img.timestamp.FromNanoseconds(ts)
             self._proto(L.IMAGE_TOPIC, ts, img)
+            self._proto(L.CALIBRATION_TOPIC, ts, camera_calibration(frame.shape[1], frame.shape[0],
+                                                                    self.camera_fov_degrees, ts))
         x, y, heading, horizon = (float(v) for v in pose)
         yaw = Quaternion(x=0.0, y=0.0, z=math.sin(heading / 2), w=math.cos(heading / 2))
         p = PoseInFrame(frame_id=L.WORLD_FRAME, pose=Pose(position=Vector3(x=x, y=y, z=0.0), orientation=yaw))
@@ -298,6 +305,25 @@ class EpisodeRecorder:
                              rotation=Quaternion(x=0.0, y=math.sin(pitch / 2), z=0.0, w=math.cos(pitch / 2)))
         cam.timestamp.FromNanoseconds(ts)
         self._proto(L.TF_TOPIC, ts, cam)
+        qx, qy, qz, qw = L.OPTICAL_ROTATION
+        optical = FrameTransform(parent_frame_id=L.CAMERA_FRAME, child_frame_id=L.CAMERA_OPTICAL_FRAME,
+                                 translation=Vector3(x=0.0, y=0.0, z=0.0), rotation=Quaternion(x=qx, y=qy, z=qz, w=qw))
+        optical.timestamp.FromNanoseconds(ts)
+        self._proto(L.TF_TOPIC, ts, optical)
+
+
+def camera_calibration(width: int, height: int, fov_degrees: float, ts: int) -> CameraCalibration:
+    """The agent camera as an ideal pinhole in the optical frame: f = (height / 2) / tan(fov / 2) (the
+    vertical FOV, as SAPIEN's camera takes it) on both axes (square pixels), the principal point at the
+    image centre in OpenCV's pixel-centre convention, no distortion."""
+    f = (height / 2) / math.tan(math.radians(fov_degrees) / 2)
+    cx, cy = (width - 1) / 2, (height - 1) / 2
+    msg = CameraCalibration(frame_id=L.CAMERA_OPTICAL_FRAME, width=int(width), height=int(height),
+                            distortion_model="plumb_bob", D=[0.0] * 5, K=[f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0],
+                            R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                            P=[f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0])
+    msg.timestamp.FromNanoseconds(ts)
+    return msg
 
 
 def _grid_message(house, ts: int) -> Grid:

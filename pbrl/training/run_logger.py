@@ -7,7 +7,9 @@ The wandb run id is kept in the run dir (``wandb_id.txt``) with the last step it
 (``wandb_step.txt``), so a resumed run appends to the same wandb run; when that run already holds
 steps past the checkpoint, wandb would drop (or mis-order) the repeated steps, so the resumed run
 goes to a new wandb run instead (same name, ``resumed_from`` in its config) and every wandb run's
-steps stay increasing.
+steps stay increasing. Rows are logged against a ``frames`` step metric (``define_metric``), not
+wandb's own ``step``: wandb drops a row whose ``step`` is not above the last one it saw, which a
+resumed run's first rows can be; its own step just counts rows.
 """
 
 from __future__ import annotations
@@ -50,6 +52,8 @@ class RunLogger:
             _write_text(id_file, run_id)
             self._wandb = wandb.init(project=wandb_project, id=run_id, resume="allow", dir=str(self.run_dir),
                                      config=config, name=config.get("name"), reinit="finish_previous")
+            self._wandb.define_metric("frames")
+            self._wandb.define_metric("*", step_metric="frames")
         self._bar = (tqdm(total=total_frames, initial=start_frames, unit="frame", unit_scale=True,
                           dynamic_ncols=True, desc=config.get("name", "train"))
                      if (enabled and progress) else None)
@@ -63,7 +67,7 @@ class RunLogger:
             self._jsonl.write(json.dumps(row) + "\n")
             self._jsonl.flush()
         if self._wandb is not None:
-            self._wandb.log(metrics, step=frames)
+            self._wandb.log({"frames": int(frames), **metrics})
             _write_text(self._step_file, str(int(frames)))
         if self._bar is not None:
             self._bar.update(new_frames)

@@ -33,7 +33,7 @@ def _frames(run: Path) -> list[int]:
 
 
 def _wandb_steps(run: Path) -> dict[str, list[int]]:
-    """History steps per wandb run id, files in creation order (wandb's log: 7-byte header, then
+    """History rows' ``frames`` per wandb run id, files in creation order (wandb's log: 7-byte header, then
     LevelDB-style records in 32 KiB blocks, each a protobuf ``Record``)."""
     from wandb.proto import wandb_internal_pb2 as pb
 
@@ -64,8 +64,9 @@ def _wandb_steps(run: Path) -> dict[str, list[int]]:
                 r.ParseFromString(raw)
             except Exception:  # noqa: BLE001 - the record cut off by the kill
                 continue
-            if r.WhichOneof("record_type") == "history":
-                steps[f.stem.removeprefix("run-")].append(r.history.step.num)
+            if r.WhichOneof("record_type") == "history":  # the frames step metric of each row
+                frames = [json.loads(i.value_json) for i in r.history.item if (i.key or "/".join(i.nested_key)) == "frames"]
+                steps[f.stem.removeprefix("run-")].extend(frames)
     return dict(steps)
 
 
