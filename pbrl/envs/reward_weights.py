@@ -81,7 +81,11 @@ class RewardWeightTransform(Transform):
         reset_key: NestedKey | None = None,
         spiked_fraction: float = 0.0,
         spiked_nu: float = 4.0,
+        alpha: float = 1.0,
     ):
+        if not (float(alpha) > 0 and float(alpha) < float("inf")):
+            raise ValueError(f"alpha (the Dirichlet concentration) must be a finite number > 0, got {alpha}")
+        self.alpha = float(alpha)
         if not 0.0 <= float(spiked_fraction) <= 1.0:
             raise ValueError(f"spiked_fraction must be in [0, 1], got {spiked_fraction}")
         if not float(spiked_nu) > 0:
@@ -165,8 +169,18 @@ class RewardWeightTransform(Transform):
             self._generator.manual_seed(int(torch.randint(0, 2**62, ()).item()))
             self._seeded = True
         if self.mode == "dirichlet":
-            # Dirichlet(1, ..., 1): i.i.d. Exp(1) draws normalised by their sum are uniform on Δ_K.
-            gaps = torch.empty(n, k, dtype=torch.float64).exponential_(generator=self._generator)
+            if self.alpha == 1.0:
+                # Dirichlet(1, ..., 1): i.i.d. Exp(1) draws normalised by their sum are uniform on Δ_K.
+                gaps = torch.empty(n, k, dtype=torch.float64).exponential_(generator=self._generator)
+            else:
+                # Dirichlet(α): normalised Gamma(α) draws. torch's Gamma sampler takes no generator, so it
+                # runs on the global RNG re-seeded from ours inside fork_rng: reproducible, and the
+                # caller's global stream is left as it was.
+                seed = int(torch.randint(0, 2**62, (), generator=self._generator).item())
+                with torch.random.fork_rng(devices=[]):
+                    torch.manual_seed(seed)
+                    gaps = torch._standard_gamma(torch.full((n, k), self.alpha, dtype=torch.float64))
+                gaps = gaps.clamp(min=1e-300)
             w = (gaps / gaps.sum(-1, keepdim=True)).to(torch.float32)
             if self.spiked_fraction > 0:  # a share of episodes under one objective prioritised nu x (the eval table's w)
                 spiked = torch.rand(n, generator=self._generator) < self.spiked_fraction

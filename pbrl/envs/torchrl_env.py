@@ -232,13 +232,14 @@ def _with_reward_weights(env: EnvBase, c: dict, k: int) -> EnvBase:
 
     from pbrl.envs.reward_weights import RewardWeightTransform
 
-    bad = set(rw) - {"mode", "weights", "seed", "spiked_fraction", "spiked_nu"}
+    bad = set(rw) - {"mode", "weights", "seed", "spiked_fraction", "spiked_nu", "alpha"}
     if bad:
         raise ValueError(f"unknown reward_weights key(s) {sorted(bad)}")
     return TransformedEnv(env, RewardWeightTransform(mode=rw.get("mode", "dirichlet"), weights=rw.get("weights"),
                                                      seed=rw.get("seed"), num_objectives=k,
                                                      spiked_fraction=float(rw.get("spiked_fraction") or 0.0),
-                                                     spiked_nu=float(rw.get("spiked_nu") or 4.0)))
+                                                     spiked_nu=float(rw.get("spiked_nu") or 4.0),
+                                                     alpha=float(rw.get("alpha") or 1.0)))
 
 
 def _make_grid_env(task: str, c: dict, house: dict) -> EnvBase:

@@ -253,3 +253,26 @@ def test_spiked_fraction_mixes_prioritised_weights_into_dirichlet_draws():
     assert set(mixed[spiked].argmax(-1).tolist()) == set(range(5))
     with pytest.raises(ValueError, match="spiked_fraction"):
         RewardWeightTransform("dirichlet", num_objectives=5, spiked_fraction=1.5)
+
+
+def test_dirichlet_concentration_alpha():
+    """alpha < 1 puts the draws near the simplex's vertices (E[w_k^2] = (α+1)/(K(Kα+1)) by hand),
+    alpha = 1 keeps the default stream, and the same seed gives the same draws without touching
+    torch's global RNG."""
+    k, n = 5, 20000
+    for alpha in (0.3, 1.0, 3.0):
+        w = RewardWeightTransform(alpha=alpha, num_objectives=k, seed=0).draw(n).double()
+        assert torch.allclose(w.sum(-1), torch.ones(n, dtype=torch.float64), atol=1e-6) and (w >= 0).all()
+        second_moment = (alpha + 1) / (k * (k * alpha + 1))
+        assert (w ** 2).mean().item() == pytest.approx(second_moment, rel=0.03)
+    default = RewardWeightTransform(num_objectives=k, seed=4).draw(8)
+    assert torch.equal(RewardWeightTransform(alpha=1.0, num_objectives=k, seed=4).draw(8), default)
+    torch.manual_seed(123)
+    before = torch.rand(3)
+    torch.manual_seed(123)
+    a = RewardWeightTransform(alpha=0.5, num_objectives=k, seed=9).draw(16)
+    assert torch.equal(torch.rand(3), before)  # the global stream is untouched
+    assert torch.equal(RewardWeightTransform(alpha=0.5, num_objectives=k, seed=9).draw(16), a)
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="alpha"):
+            RewardWeightTransform(alpha=bad, num_objectives=k)
