@@ -52,6 +52,21 @@ class Progress:
     message: str = ""
 
 
+
+
+def continue_or_finish(session, answers: int) -> None:
+    """After an answer: stop at the set number N, or (active queries) once every objective's posterior
+    std is at most ``stop_std``; otherwise prepare the next query. Shared by the live Compare session
+    and dataset labelling, which have the same stopping rule."""
+    if answers >= session.num_queries:
+        session._finish(f"{answers} answers, the set number N = {session.num_queries}")
+    elif (session.active and session.estimate is not None and session.estimate.std is not None
+          and float(np.max(session.estimate.std)) <= session.stop_std):
+        session._finish(f"confident: every objective's posterior std ≤ {session.stop_std}")
+    else:
+        session._prepare_in_background()
+
+
 @dataclass
 class ComparisonSession:
     runner: PolicyRunner
@@ -189,14 +204,7 @@ class ComparisonSession:
             self.data = self.data.append(r1, r2, CHOICES[choice], s.query)
             self.shown = None
             self.estimate = self._fit()
-            n = len(self.data)
-            if n >= self.num_queries:
-                self._finish(f"{n} answers, the set number N = {self.num_queries}")
-            elif (self.active and self.estimate is not None and self.estimate.std is not None
-                  and float(np.max(self.estimate.std)) <= self.stop_std):
-                self._finish(f"confident: every objective's posterior std ≤ {self.stop_std}")
-            else:
-                self._prepare_in_background()
+            continue_or_finish(self, len(self.data))
             return self.estimate
 
     def _fit(self) -> WeightEstimate | None:

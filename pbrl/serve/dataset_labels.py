@@ -32,7 +32,7 @@ from pbrl.preferences.labels_file import (
     read_labels_file,
     write_labels_file,
 )
-from pbrl.serve.comparison import AnswerError, Progress
+from pbrl.serve.comparison import AnswerError, Progress, continue_or_finish
 
 CHOICE_LABELS = {"left": "first", "right": "second", "cant_tell": "skip"}
 VIEW_LABELS = {v: k for k, v in CHOICE_LABELS.items()}
@@ -306,14 +306,7 @@ class DatasetLabelSession:
             self.queries.append(q)
             self.shown = None
             self.estimate = self._fit()
-            n += 1
-            if n >= self.num_queries:
-                self._finish(f"{n} answers, the set number N = {self.num_queries}")
-            elif (self.active and self.estimate is not None and self.estimate.std is not None
-                  and float(np.max(self.estimate.std)) <= self.stop_std):
-                self._finish(f"confident: every objective's posterior std ≤ {self.stop_std}")
-            else:
-                self._prepare_in_background()
+            continue_or_finish(self, n + 1)
             return self.estimate
 
     def save(self, queries) -> Path:
