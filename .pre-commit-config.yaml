@@ -5,7 +5,7 @@ repos:
     hooks:
       - id: ruff
         args: [--fix]
-      # - id: ruff-format   # once the tree has been formatted in one commit
+      - id: ruff-format
   - repo: https://github.com/pre-commit/pre-commit-hooks
     rev: v5.0.0
     hooks:

@@ -56,17 +56,35 @@ def sapien_state_rate(task: str, steps: int) -> float:
     """The SAPIEN env as training used it before the grid backend: state observation, small houses."""
     from pbrl.envs.torchrl_env import make_env
 
-    env = make_env({"task": task, "obs_mode": "state", "resolution": 32, "max_steps": 150,
-                    "house": {"preset": "small", "change_every": 20}, "reward_weights": {"mode": "none"}, "seed": 0})
+    env = make_env(
+        {
+            "task": task,
+            "obs_mode": "state",
+            "resolution": 32,
+            "max_steps": 150,
+            "house": {"preset": "small", "change_every": 20},
+            "reward_weights": {"mode": "none"},
+            "seed": 0,
+        }
+    )
     return _torchrl_rate(env, 1, steps)
 
 
 def grid_rate(task: str, n: int, seconds: float) -> float:
     from pbrl.envs.torchrl_env import make_env
 
-    env = make_env({"task": task, "backend": "grid", "obs_mode": "state", "num_envs": n, "max_steps": 150,
-                    "house": {"preset": "small", "change_every": 4, "pool": 500}, "reward_weights": {"mode": "none"},
-                    "seed": 0})
+    env = make_env(
+        {
+            "task": task,
+            "backend": "grid",
+            "obs_mode": "state",
+            "num_envs": n,
+            "max_steps": 150,
+            "house": {"preset": "small", "change_every": 4, "pool": 500},
+            "reward_weights": {"mode": "none"},
+            "seed": 0,
+        }
+    )
     return _torchrl_rate(env, n, None, seconds)
 
 
@@ -107,8 +125,10 @@ def main():
     args = ap.parse_args()
     torch.set_num_threads(1)
     house = generate_house(args.house_seed, "procthor")
-    print(f"machine: {platform.node()} · {os.cpu_count()} CPUs · {platform.processor() or platform.machine()} · "
-          f"torch {torch.__version__} · house procthor/{args.house_seed} ({len(house.rooms)} rooms, {len(house.objects)} objects)")
+    print(
+        f"machine: {platform.node()} · {os.cpu_count()} CPUs · {platform.processor() or platform.machine()} · "
+        f"torch {torch.__version__} · house procthor/{args.house_seed} ({len(house.rooms)} rooms, {len(house.objects)} objects)"
+    )
     if args.only != "sapien":
         grid_section(args.steps, args.grid_seconds)
     if args.only == "grid":

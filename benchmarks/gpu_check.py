@@ -39,14 +39,22 @@ def env_rate(num_envs: int, steps: int, resolution: int, cpu: bool) -> dict:
 
     t0 = time.perf_counter()
     kwargs = {} if cpu else {"sim_backend": "gpu"}
-    env = gym.make("PBRL-ObjectNav-v0", num_envs=num_envs, house_preset="procthor", obs_mode="rgb",
-                   resolution=resolution, max_steps=10_000, **kwargs).unwrapped
+    env = gym.make(
+        "PBRL-ObjectNav-v0",
+        num_envs=num_envs,
+        house_preset="procthor",
+        obs_mode="rgb",
+        resolution=resolution,
+        max_steps=10_000,
+        **kwargs,
+    ).unwrapped
     env.reset(seed=0)
     build = time.perf_counter() - t0
     houses = len({h.seed for h in env.houses})
     gen = torch.Generator().manual_seed(0)
-    actions = torch.multinomial(torch.tensor([3.0, 1, 1, 0, 0.5, 0.5]), steps * num_envs, replacement=True,
-                                generator=gen).reshape(steps, num_envs)
+    actions = torch.multinomial(
+        torch.tensor([3.0, 1, 1, 0, 0.5, 0.5]), steps * num_envs, replacement=True, generator=gen
+    ).reshape(steps, num_envs)
     for a in actions[:5]:  # warm-up (kernels, first renders)
         env.step(a.to(env.device))
     if not cpu:
@@ -58,9 +66,17 @@ def env_rate(num_envs: int, steps: int, resolution: int, cpu: bool) -> dict:
     if not cpu:
         torch.cuda.synchronize()
     dt = time.perf_counter() - t0
-    out = {"num_envs": num_envs, "houses": houses, "own_house_each": houses == num_envs, "resolution": resolution,
-           "steps": steps - 5, "env_steps_per_s": round(num_envs * (steps - 5) / dt, 1),
-           "build_and_reset_s": round(build, 1), "rgb": list(rgb.shape), "rgb_device": str(rgb.device)}
+    out = {
+        "num_envs": num_envs,
+        "houses": houses,
+        "own_house_each": houses == num_envs,
+        "resolution": resolution,
+        "steps": steps - 5,
+        "env_steps_per_s": round(num_envs * (steps - 5) / dt, 1),
+        "build_and_reset_s": round(build, 1),
+        "rgb": list(rgb.shape),
+        "rgb_device": str(rgb.device),
+    }
     env.close()
     return out
 
@@ -104,7 +120,7 @@ def main() -> int:
     if args.what == "collectives":
         print(json.dumps(collectives(args.cpu)), flush=True)
         return 0
-    for n in ([1] if args.cpu else args.num_envs):
+    for n in [1] if args.cpu else args.num_envs:
         print(json.dumps(env_rate(n, args.steps, args.resolution, args.cpu)), flush=True)
     return 0
 

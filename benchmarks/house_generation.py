@@ -32,7 +32,9 @@ def main():
             NavigationGrid.from_house(h)
             grid.append(time.perf_counter() - t)
         g, b = 1000 * np.array(gen), 1000 * np.array(grid)
-        print(f"{name:9} {g.mean():>9.0f} {np.median(g):>7.0f} {g.max():>6.0f} {b.mean():>8.1f} {g.mean() / b.mean():>12.1f}x")
+        print(
+            f"{name:9} {g.mean():>9.0f} {np.median(g):>7.0f} {g.max():>6.0f} {b.mean():>8.1f} {g.mean() / b.mean():>12.1f}x"
+        )
 
 
 if __name__ == "__main__":

@@ -77,20 +77,27 @@ def measure(name: str, houses: int, positions: int, seed: int = 0) -> dict:
         pooled[1] += len(every)
         area = sum(r.area for r in h.rooms)
         floor.append(area)
-        clear.append(len(cells) * g.resolution ** 2 / area)
+        clear.append(len(cells) * g.resolution**2 / area)
         for r in h.rooms:
             w, d = r.x1 - r.x0, r.y1 - r.y0
             rooms.setdefault(r.room_type, []).append((min(w, d), max(w, d)))
         doors += [d.width for d in h.doors]
     c = np.concatenate(counts)
     return {
-        "preset": name, "houses": houses, "positions": len(c),
-        "fire": {t: float((c > t).mean()) for t in THRESHOLDS}, "median_c": float(np.median(c)),
-        "fire_all": float(np.mean(exact)), "fire_pooled": pooled[0] / pooled[1],
+        "preset": name,
+        "houses": houses,
+        "positions": len(c),
+        "fire": {t: float((c > t).mean()) for t in THRESHOLDS},
+        "median_c": float(np.median(c)),
+        "fire_all": float(np.mean(exact)),
+        "fire_pooled": pooled[0] / pooled[1],
         "rooms": {k: np.asarray(v) for k, v in rooms.items()},
-        "floor": float(np.mean(floor)), "floor_max": float(np.max(floor)), "clear": float(np.mean(clear)),
+        "floor": float(np.mean(floor)),
+        "floor_max": float(np.max(floor)),
+        "clear": float(np.mean(clear)),
         "doors": (float(min(doors)), float(max(doors))) if doors else (0.0, 0.0),
-        "gen_ms": 1000 * float(np.mean(gen)), "grid_ms": 1000 * float(np.mean(grid_ms)),
+        "gen_ms": 1000 * float(np.mean(gen)),
+        "grid_ms": 1000 * float(np.mean(grid_ms)),
     }
 
 
@@ -101,24 +108,30 @@ def main():
     ap.add_argument("--presets", nargs="+", default=["procthor", "robothor", "small"])
     args = ap.parse_args()
     results = [measure(p, args.houses, args.positions) for p in args.presets]
-    print(f"{'preset':9} {'houses':>6} {'pos':>5} {'fire>55':>8} {'all':>6} {'pooled':>7} {'fire>100':>9} {'median c':>9} "
-          f"{'room m2':>8} {'short':>6} {'long':>5} {'house m2':>9} {'max m2':>7} {'clear':>6} {'doors m':>10} "
-          f"{'ms/house':>9} {'grid ms':>8} {'house/grid':>11}")
+    print(
+        f"{'preset':9} {'houses':>6} {'pos':>5} {'fire>55':>8} {'all':>6} {'pooled':>7} {'fire>100':>9} {'median c':>9} "
+        f"{'room m2':>8} {'short':>6} {'long':>5} {'house m2':>9} {'max m2':>7} {'clear':>6} {'doors m':>10} "
+        f"{'ms/house':>9} {'grid ms':>8} {'house/grid':>11}"
+    )
     for r in results:
         sides = np.concatenate(list(r["rooms"].values()))
-        print(f"{r['preset']:9} {r['houses']:>6} {r['positions']:>5} {r['fire'][55]:>8.3f} {r['fire_all']:>6.3f} "
-              f"{r['fire_pooled']:>7.3f} {r['fire'][100]:>9.3f} "
-              f"{r['median_c']:>9.0f} {np.mean(sides.prod(1)):>8.1f} {sides[:, 0].mean():>6.2f} {sides[:, 1].mean():>5.2f} "
-              f"{r['floor']:>9.1f} {r['floor_max']:>7.1f} {r['clear']:>6.3f} {r['doors'][0]:>4.2f}-{r['doors'][1]:<5.2f} "
-              f"{r['gen_ms']:>9.1f} {r['grid_ms']:>8.2f} {r['gen_ms'] / r['grid_ms']:>10.1f}x")
+        print(
+            f"{r['preset']:9} {r['houses']:>6} {r['positions']:>5} {r['fire'][55]:>8.3f} {r['fire_all']:>6.3f} "
+            f"{r['fire_pooled']:>7.3f} {r['fire'][100]:>9.3f} "
+            f"{r['median_c']:>9.0f} {np.mean(sides.prod(1)):>8.1f} {sides[:, 0].mean():>6.2f} {sides[:, 1].mean():>5.2f} "
+            f"{r['floor']:>9.1f} {r['floor_max']:>7.1f} {r['clear']:>6.3f} {r['doors'][0]:>4.2f}-{r['doors'][1]:<5.2f} "
+            f"{r['gen_ms']:>9.1f} {r['grid_ms']:>8.2f} {r['gen_ms'] / r['grid_ms']:>10.1f}x"
+        )
     print("\nroom sizes (m): mean area, mean short x long side, [min short side, max long side], count")
     for r in results:
         parts = []
         for t in ("living_room", "kitchen", "bedroom", "bathroom"):
             if t in r["rooms"]:
                 v = r["rooms"][t]
-                parts.append(f"{t} {v.prod(1).mean():.1f} m2 {v[:, 0].mean():.2f}x{v[:, 1].mean():.2f} "
-                             f"[{v[:, 0].min():.2f}, {v[:, 1].max():.2f}] n={len(v)}")
+                parts.append(
+                    f"{t} {v.prod(1).mean():.1f} m2 {v[:, 0].mean():.2f}x{v[:, 1].mean():.2f} "
+                    f"[{v[:, 0].min():.2f}, {v[:, 1].max():.2f}] n={len(v)}"
+                )
         print(f"{r['preset']:9} " + "; ".join(parts))
 
 

@@ -37,9 +37,12 @@ K, A, G = 5, 6, 16  # ObjectNav: 5 objectives, 6 actions, 16 target categories
 
 def reference_stack() -> tuple[nn.Module, torch.Tensor]:
     net = nn.Sequential(
-        nn.Conv2d(3, 32, 3, stride=2, padding=1), nn.ReLU(),
-        nn.Conv2d(32, 64, 3, stride=2, padding=1), nn.ReLU(),
-        nn.Conv2d(64, 64, 3, stride=2, padding=1), nn.ReLU(),
+        nn.Conv2d(3, 32, 3, stride=2, padding=1),
+        nn.ReLU(),
+        nn.Conv2d(32, 64, 3, stride=2, padding=1),
+        nn.ReLU(),
+        nn.Conv2d(64, 64, 3, stride=2, padding=1),
+        nn.ReLU(),
     )
     return net, torch.rand(16, 3, 64, 64)
 
@@ -111,9 +114,21 @@ def main() -> None:
                         flush=True,
                     )
     load_after = os.getloadavg()[0]
-    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("model name")), platform.processor())
+    cpu = next(
+        (
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("model name")
+        ),
+        platform.processor(),
+    )
     command = "python benchmarks/policy_forward.py " + " ".join(
-        [f"--threads {' '.join(map(str, args.threads))}", f"--repeats {args.repeats}", f"--batches {' '.join(map(str, args.batches))}", "--write"]
+        [
+            f"--threads {' '.join(map(str, args.threads))}",
+            f"--repeats {args.repeats}",
+            f"--batches {' '.join(map(str, args.batches))}",
+            "--write",
+        ]
     )
     lines = [
         HEADING,

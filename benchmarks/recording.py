@@ -33,8 +33,15 @@ from pbrl.evaluation.rollout import EpisodeRunner, navigation_env, with_fixed_we
 
 
 def build(args):
-    env = make_env({"task": "objectnav", "resolution": args.resolution, "max_steps": args.max_steps,
-                    "house": {"preset": args.preset, "split": "val"}, "reward_weights": {"mode": "none"}})
+    env = make_env(
+        {
+            "task": "objectnav",
+            "resolution": args.resolution,
+            "max_steps": args.max_steps,
+            "house": {"preset": args.preset, "split": "val"},
+            "reward_weights": {"mode": "none"},
+        }
+    )
     if args.policy == "scripted":
         return env, ScriptedLogits(env, random_prob=0.1)
     from pbrl.training.env_factory import untrained_policy
@@ -54,15 +61,22 @@ def main():
     ap.add_argument("--copies", type=int, default=20, help="reader file = this many copies of the recorded episodes")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    print(f"machine: {platform.node()} · {os.cpu_count()} CPUs · torch {torch.__version__} · objectnav/{args.preset} "
-          f"{args.resolution}² · max {args.max_steps} steps · policy {args.policy} · {args.image_format}")
+    print(
+        f"machine: {platform.node()} · {os.cpu_count()} CPUs · torch {torch.__version__} · objectnav/{args.preset} "
+        f"{args.resolution}² · max {args.max_steps} steps · policy {args.policy} · {args.image_format}"
+    )
     env, policy = build(args)
     nav = navigation_env(env)
     objectives = tuple(nav.OBJECTIVES)
     w = [1.0 / len(objectives)] * len(objectives)
     tmp = Path(tempfile.mkdtemp(prefix="pbrl_recording_"))
-    rec = EpisodeRecorder(tmp / "rec.mcap", task="objectnav", objectives=objectives,
-                          target_categories=nav.target_categories, image_format=args.image_format)
+    rec = EpisodeRecorder(
+        tmp / "rec.mcap",
+        task="objectnav",
+        objectives=objectives,
+        target_categories=nav.target_categories,
+        image_format=args.image_format,
+    )
     kept, write_s = [], [0.0]
 
     def write(result):
@@ -105,26 +119,37 @@ def main():
     print(f"\n{'':34} {'episodes/s':>11} {'steps/s':>9}")
     print(f"{'rollout, no recording':34} {n / t_plain:11.2f} {steps / t_plain:9.1f}")
     print(f"{'rollout + recording':34} {n / t_rec:11.2f} {steps / t_rec:9.1f}")
-    print(f"recording overhead: {t_rec / t_plain:.3f}x (goal <= 1.2x) · writer alone {write_s[0] / steps * 1e3:.3f} ms/step, "
-          f"{n / write_s[0]:.1f} episodes/s · {steps / n:.1f} steps/episode · {size / rec.num_episodes / 1e3:.1f} kB/episode")
+    print(
+        f"recording overhead: {t_rec / t_plain:.3f}x (goal <= 1.2x) · writer alone {write_s[0] / steps * 1e3:.3f} ms/step, "
+        f"{n / write_s[0]:.1f} episodes/s · {steps / n:.1f} steps/episode · {size / rec.num_episodes / 1e3:.1f} kB/episode"
+    )
 
-    print(f"\none house, no seeded reset ({steady_steps} steps): rollout {steady_steps / t_roll:.1f} steps/s, "
-          f"rollout + recording {steady_steps / (t_roll + t_write):.1f} steps/s · overhead "
-          f"{(t_roll + t_write) / t_roll:.3f}x · writer {t_write / steady_steps * 1e3:.3f} ms/step")
+    print(
+        f"\none house, no seeded reset ({steady_steps} steps): rollout {steady_steps / t_roll:.1f} steps/s, "
+        f"rollout + recording {steady_steps / (t_roll + t_write):.1f} steps/s · overhead "
+        f"{(t_roll + t_write) / t_roll:.3f}x · writer {t_write / steady_steps * 1e3:.3f} ms/step"
+    )
 
     big = tmp / "big.mcap"
     t0 = time.perf_counter()
-    with EpisodeRecorder(big, task="objectnav", objectives=objectives, target_categories=nav.target_categories,
-                         image_format=args.image_format) as r:
+    with EpisodeRecorder(
+        big,
+        task="objectnav",
+        objectives=objectives,
+        target_categories=nav.target_categories,
+        image_format=args.image_format,
+    ) as r:
         for _ in range(args.copies):
             for td, house in kept:
                 r.write_episode(td, house=house)
     t_write = time.perf_counter() - t0
     total = args.copies * n
     rows = [("writer (baseline)", t_write)]
-    for name, fn in (("reader, full decode", lambda: sum(1 for _ in EpisodeDataset(big))),
-                     ("reader, no images", lambda: sum(1 for _ in EpisodeDataset(big, decode_images=False))),
-                     ("reader, summaries only", lambda: sum(1 for _ in EpisodeDataset(big).summaries()))):
+    for name, fn in (
+        ("reader, full decode", lambda: sum(1 for _ in EpisodeDataset(big))),
+        ("reader, no images", lambda: sum(1 for _ in EpisodeDataset(big, decode_images=False))),
+        ("reader, summaries only", lambda: sum(1 for _ in EpisodeDataset(big).summaries())),
+    ):
         t0 = time.perf_counter()
         assert fn() == total
         rows.append((name, time.perf_counter() - t0))

@@ -24,9 +24,18 @@ def compose(task: str, frames: int, run_dir: str):
     from hydra import initialize_config_module
 
     with initialize_config_module(config_module="pbrl.configs", version_base="1.3"):
-        return hydra_compose("train", overrides=[
-            "experiment=cpu_quick", f"task={task}", f"collector.total_frames={frames}", f"run_dir={run_dir}",
-            "logging.wandb=false", "logging.progress=false", f"checkpoint.every_frames={10 * frames}"])
+        return hydra_compose(
+            "train",
+            overrides=[
+                "experiment=cpu_quick",
+                f"task={task}",
+                f"collector.total_frames={frames}",
+                f"run_dir={run_dir}",
+                "logging.wandb=false",
+                "logging.progress=false",
+                f"checkpoint.every_frames={10 * frames}",
+            ],
+        )
 
 
 def bare_fps(cfg, frames: int) -> float:
@@ -77,8 +86,10 @@ def main() -> None:
         cfg = compose(args.task, args.frames, os.path.join(tmp, "run"))
         bare = bare_fps(cfg, args.frames)
         trained = train_fps(cfg)
-    print(f"cpu_quick {args.task}: bare env {bare:.0f} frames/s, training {trained:.0f} frames/s, "
-          f"ratio train/bare {trained / bare:.2f} (goal >= 0.50)")
+    print(
+        f"cpu_quick {args.task}: bare env {bare:.0f} frames/s, training {trained:.0f} frames/s, "
+        f"ratio train/bare {trained / bare:.2f} (goal >= 0.50)"
+    )
 
 
 if __name__ == "__main__":

@@ -53,15 +53,29 @@ from pbrl.preferences.synthetic import objectnav_model  # noqa: E402
 
 # Paper, Table S3 (ProcTHOR ObjectNav): (Sim, GGI); Table 4: win rate.
 PAPER = {
-    ("pairwise", 1, 10): (0.369, 0.800), ("pairwise", 1, 20): (0.356, 0.800), ("pairwise", 1, 50): (0.358, 0.800),
-    ("pairwise", 1, 100): (0.505, 0.800), ("pairwise", 1, 200): (0.587, 0.800), ("pairwise", 1, 500): (0.897, 0.800),
-    ("group", 2, 5): (0.689, 0.626), ("group", 2, 10): (0.793, 0.618), ("group", 2, 25): (0.935, 0.657),
-    ("group", 5, 2): (0.722, 0.634), ("group", 5, 4): (0.682, 0.762), ("group", 5, 10): (0.862, 0.641),
-    ("language", "plain", 1): (0.530, 0.388), ("language", "icl", 1): (0.529, 0.379),
-    ("language", "cot", 1): (0.614, 0.391), ("language", "icl+cot", 1): (0.482, 0.347),
+    ("pairwise", 1, 10): (0.369, 0.800),
+    ("pairwise", 1, 20): (0.356, 0.800),
+    ("pairwise", 1, 50): (0.358, 0.800),
+    ("pairwise", 1, 100): (0.505, 0.800),
+    ("pairwise", 1, 200): (0.587, 0.800),
+    ("pairwise", 1, 500): (0.897, 0.800),
+    ("group", 2, 5): (0.689, 0.626),
+    ("group", 2, 10): (0.793, 0.618),
+    ("group", 2, 25): (0.935, 0.657),
+    ("group", 5, 2): (0.722, 0.634),
+    ("group", 5, 4): (0.682, 0.762),
+    ("group", 5, 10): (0.862, 0.641),
+    ("language", "plain", 1): (0.530, 0.388),
+    ("language", "icl", 1): (0.529, 0.379),
+    ("language", "cot", 1): (0.614, 0.391),
+    ("language", "icl+cot", 1): (0.482, 0.347),
 }
-PAPER_WIN = {("pairwise", 1, 50): 0.552, ("group", 2, 25): 0.650, ("group", 5, 10): 0.588,
-             ("language", "cot", 1): 0.600}
+PAPER_WIN = {
+    ("pairwise", 1, 50): 0.552,
+    ("group", 2, 25): 0.650,
+    ("group", 5, 10): 0.588,
+    ("language", "cot", 1): 0.600,
+}
 PAIRWISE_N = (10, 20, 50, 100, 200, 500)
 GROUP_N = {2: (5, 10, 25), 5: (2, 4, 10)}
 SECTION = "## Weight inference (`benchmarks/weight_inference.py`)"
@@ -72,8 +86,13 @@ def prefix_pairwise(d: PairwiseComparisons, n: int) -> PairwiseComparisons:
 
 
 def prefix_group(d: GroupComparisons, n: int) -> GroupComparisons:
-    return GroupComparisons(d.sub_rewards_first[:n], d.sub_rewards_second[:n], d.labels[:n],
-                            None if d.queries is None else d.queries[:n], d.objectives)
+    return GroupComparisons(
+        d.sub_rewards_first[:n],
+        d.sub_rewards_second[:n],
+        d.labels[:n],
+        None if d.queries is None else d.queries[:n],
+        d.objectives,
+    )
 
 
 class Results:
@@ -81,7 +100,7 @@ class Results:
 
     def __init__(self):
         self.pred: dict = {}
-        self.counts: dict = {}      # (method, m, n, queries) -> list of (labelled, constraints)
+        self.counts: dict = {}  # (method, m, n, queries) -> list of (labelled, constraints)
 
     def add(self, key, seed, scenario, weights, seconds):
         self.pred.setdefault(key, {}).setdefault(seed, {})[scenario] = (np.asarray(weights), seconds)
@@ -98,7 +117,7 @@ class Results:
                 secs.append(s)
                 preds.append(w)
             rng = np.random.default_rng(judge_rng_seed + seed)
-            traj = model.sample(np.stack(preds), rng)       # one trajectory per predicted weight vector
+            traj = model.sample(np.stack(preds), rng)  # one trajectory per predicted weight vector
             wins.append(win_rate(scenario_judgements(np.stack([sc.expert_weights for sc in scenarios]), traj)))
         return (np.mean(sims), np.std(sims), np.mean(ggis), np.std(ggis), np.mean(wins), 1e3 * np.mean(secs))
 
@@ -122,9 +141,16 @@ def run(args) -> str:
                 rng = np.random.default_rng(base + 1)
                 user = SimulatedUser(sc.expert_weights, rationality=args.rationality, seed=base + 2)
                 n_max = max(PAIRWISE_N) if q == "random" else args.active_pairwise_max
-                sess = run_pairwise_session(PairwiseLearner(**post), lambda w: model.sample(w, rng), user, n_max,
-                                            active=q == "active", seed=base + 3, objectives=objectives,
-                                            checkpoints=[n_max])
+                sess = run_pairwise_session(
+                    PairwiseLearner(**post),
+                    lambda w: model.sample(w, rng),
+                    user,
+                    n_max,
+                    active=q == "active",
+                    seed=base + 3,
+                    objectives=objectives,
+                    checkpoints=[n_max],
+                )
                 for n in PAIRWISE_N:
                     if n > n_max:
                         continue
@@ -140,17 +166,28 @@ def run(args) -> str:
                     rng = np.random.default_rng(base + 4 + m)
                     user = SimulatedUser(sc.expert_weights, rationality=args.rationality, seed=base + 5 + m)
                     learner = GroupComparisonLearner(**post)
-                    sess = run_group_session(learner, lambda w: model.sample(w, rng), user, max(ns), m,
-                                             active=q == "active", seed=base + 6 + m, objectives=objectives,
-                                             checkpoints=[max(ns)])
+                    sess = run_group_session(
+                        learner,
+                        lambda w: model.sample(w, rng),
+                        user,
+                        max(ns),
+                        m,
+                        active=q == "active",
+                        seed=base + 6 + m,
+                        objectives=objectives,
+                        checkpoints=[max(ns)],
+                    )
                     for n in ns:
                         d = prefix_group(sess.data, n)
                         n_cons = len(learner.constraint_report(d).constraints) if d.num_labelled else 0
                         res.counts.setdefault(("group", m, n, q), []).append((d.num_labelled, n_cons))
-                        for est, kw in (("mle", mle), ("posterior", {**post, "informative_skips": False}),
-                                        ("posterior_skips", {**post, "informative_skips": True})):
+                        for est, kw in (
+                            ("mle", mle),
+                            ("posterior", {**post, "informative_skips": False}),
+                            ("posterior_skips", {**post, "informative_skips": True}),
+                        ):
                             t = time.perf_counter()
-                            if d.num_labelled == 0 and est != "posterior_skips":   # every query skipped
+                            if d.num_labelled == 0 and est != "posterior_skips":  # every query skipped
                                 w = np.full(len(objectives), 1 / len(objectives))
                             else:
                                 w = GroupComparisonLearner(**kw, seed=seed).fit(d).weights
@@ -163,15 +200,16 @@ def run(args) -> str:
         try:
             from pbrl.preferences.embedding_backend import EmbeddingBackend
             from pbrl.preferences.language import LanguageLearner
+
             backend = EmbeddingBackend()
-            backend.embed(["warm-up"])             # load the model outside the timed fits
+            backend.embed(["warm-up"])  # load the model outside the timed fits
             for variant in ("plain", "icl", "cot", "icl+cot"):
                 learner = LanguageLearner(backend, variant=variant)
                 for sc in scenarios:
                     t = time.perf_counter()
                     w = learner.fit(sc.instruction).weights
                     res.add(("language", variant, 1, "-", "-"), 0, sc.key, w, time.perf_counter() - t)
-        except RuntimeError as e:            # offline model not installed
+        except RuntimeError as e:  # offline model not installed
             print(f"  language benchmark skipped: {e}")
             lang_ok = False
     uniform = np.full(len(objectives), 1 / len(objectives))
@@ -181,12 +219,13 @@ def run(args) -> str:
     ru = random_users(args) if args.users > 0 else None
     if ru is not None and args.save_raw:
         import json
+
         args.save_raw.write_text(json.dumps([[list(map(str, k)), list(map(float, v))] for k, v in ru.items()]))
     elapsed = time.perf_counter() - t_start
     return report(res, scenarios, model, args, elapsed, lang_ok, ru)
 
 
-GROUP_VARIANTS = {            # name -> GroupComparisonLearner keywords (posterior particles added below)
+GROUP_VARIANTS = {  # name -> GroupComparisonLearner keywords (posterior particles added below)
     "MLE (paper)": dict(estimator="mle"),
     "posterior, skips dropped": dict(estimator="posterior_mean", informative_skips=False),
     "posterior, pairs": dict(estimator="posterior_mean", likelihood="pairs"),
@@ -216,8 +255,15 @@ def random_users(args) -> dict:
                 rng = np.random.default_rng(base + 1)
                 user = SimulatedUser(w_star, rationality=args.rationality, seed=base + 2)
                 n_max = max(RU_PAIRWISE_N)
-                sess = run_pairwise_session(PairwiseLearner(**post), lambda w: model.sample(w, rng), user, n_max,
-                                            active=q == "active", seed=base + 3, objectives=objectives)
+                sess = run_pairwise_session(
+                    PairwiseLearner(**post),
+                    lambda w: model.sample(w, rng),
+                    user,
+                    n_max,
+                    active=q == "active",
+                    seed=base + 3,
+                    objectives=objectives,
+                )
                 for n in RU_PAIRWISE_N:
                     d = prefix_pairwise(sess.data, n)
                     for name, kw in (("MLE (paper)", dict(estimator="mle")), ("posterior mean (default)", post)):
@@ -231,13 +277,22 @@ def random_users(args) -> dict:
                         continue
                     rng = np.random.default_rng(base + 4 + m)
                     user = SimulatedUser(w_star, rationality=args.rationality, seed=base + 5 + m)
-                    sess = run_group_session(GroupComparisonLearner(**default, **post), lambda w: model.sample(w, rng),
-                                             user, max(ns), m, active=q == "active", seed=base + 6 + m,
-                                             objectives=objectives)
+                    sess = run_group_session(
+                        GroupComparisonLearner(**default, **post),
+                        lambda w: model.sample(w, rng),
+                        user,
+                        max(ns),
+                        m,
+                        active=q == "active",
+                        seed=base + 6 + m,
+                        objectives=objectives,
+                    )
                     for n in ns:
                         d = prefix_group(sess.data, n)
                         out.setdefault((conc, "labelled", m, n, q, "-"), []).append(d.num_labelled)
-                        variants = GROUP_VARIANTS if q == "random" else {"posterior, informative skips (default)": default}
+                        variants = (
+                            GROUP_VARIANTS if q == "random" else {"posterior, informative skips (default)": default}
+                        )
                         for name, kw in variants.items():
                             learner = GroupComparisonLearner(**kw, **({} if kw["estimator"] == "mle" else post), seed=u)
                             w = learner.fit(d).weights if (d.num_labelled or learner.informative_skips) else uniform
@@ -253,54 +308,83 @@ def random_users_report(ru: dict, args) -> list[str]:
         v = ru.get((conc, *key))
         return "–" if v is None else f"{np.mean(v):.3f}"
 
-    lines = ["", f"### Random-w* users: w* ~ Dirichlet(α), {args.users} users per α (issue 13)", "",
-             "Same synthetic trajectories and Bradley–Terry users (β = "
-             f"{args.rationality:g}, α-rule 2/3) as above, but w* drawn at random instead of the five scenarios; "
-             "mean cosine to w* over the users. Every estimator sees the same sessions (queries drawn at random, "
-             "or actively by expected information under the default learner's posterior). *Before* = the paper's "
-             "MLE (our former default), *after* = the posterior mean with informative skips (the default now of "
-             "`GroupComparisonLearner`, `PairwiseLearner` and `pbrl infer`).", "",
-             "| method | M | N | estimator / likelihood | α = 0.3 | α = 1.0 |", "|---|---|---|---|---|---|"]
-    lines.append(f"| uniform guess | – | 0 | – | {cell(0.3, 'uniform', '-', 0, '-', '-')} | "
-                 f"{cell(1.0, 'uniform', '-', 0, '-', '-')} |")
+    lines = [
+        "",
+        f"### Random-w* users: w* ~ Dirichlet(α), {args.users} users per α (issue 13)",
+        "",
+        "Same synthetic trajectories and Bradley–Terry users (β = "
+        f"{args.rationality:g}, α-rule 2/3) as above, but w* drawn at random instead of the five scenarios; "
+        "mean cosine to w* over the users. Every estimator sees the same sessions (queries drawn at random, "
+        "or actively by expected information under the default learner's posterior). *Before* = the paper's "
+        "MLE (our former default), *after* = the posterior mean with informative skips (the default now of "
+        "`GroupComparisonLearner`, `PairwiseLearner` and `pbrl infer`).",
+        "",
+        "| method | M | N | estimator / likelihood | α = 0.3 | α = 1.0 |",
+        "|---|---|---|---|---|---|",
+    ]
+    lines.append(
+        f"| uniform guess | – | 0 | – | {cell(0.3, 'uniform', '-', 0, '-', '-')} | "
+        f"{cell(1.0, 'uniform', '-', 0, '-', '-')} |"
+    )
     for n in RU_PAIRWISE_N:
         for name in ("MLE (paper)", "posterior mean (default)"):
-            lines.append(f"| pairwise | 1 | {n} | {name} | {cell(0.3, 'pairwise', 1, n, 'random', name)} | "
-                         f"{cell(1.0, 'pairwise', 1, n, 'random', name)} |")
+            lines.append(
+                f"| pairwise | 1 | {n} | {name} | {cell(0.3, 'pairwise', 1, n, 'random', name)} | "
+                f"{cell(1.0, 'pairwise', 1, n, 'random', name)} |"
+            )
     for m, ns in RU_GROUP_N.items():
         for n in ns:
             for name in GROUP_VARIANTS:
-                lines.append(f"| group | {m} | {n} | {name} | {cell(0.3, 'group', m, n, 'random', name)} | "
-                             f"{cell(1.0, 'group', m, n, 'random', name)} |")
-    lab = "; ".join(f"M={m}, N={n}: {np.mean(ru[(1.0, 'labelled', m, n, 'random', '-')]):.1f}"
-                    for m, ns in RU_GROUP_N.items() for n in ns)
-    lines += ["", f"Group queries labelled (not skipped) per session, α = 1.0 users, random queries: {lab}. The "
-              "skipped ones inform only the *informative skips* row (a skip under the α-rule says the groups' "
-              "pairs disagree, i.e. wᵀΔr is small)."]
+                lines.append(
+                    f"| group | {m} | {n} | {name} | {cell(0.3, 'group', m, n, 'random', name)} | "
+                    f"{cell(1.0, 'group', m, n, 'random', name)} |"
+                )
+    lab = "; ".join(
+        f"M={m}, N={n}: {np.mean(ru[(1.0, 'labelled', m, n, 'random', '-')]):.1f}"
+        for m, ns in RU_GROUP_N.items()
+        for n in ns
+    )
+    lines += [
+        "",
+        f"Group queries labelled (not skipped) per session, α = 1.0 users, random queries: {lab}. The "
+        "skipped ones inform only the *informative skips* row (a skip under the α-rule says the groups' "
+        "pairs disagree, i.e. wᵀΔr is small).",
+    ]
     dflt = "posterior, informative skips (default)"
     goals = []
     for conc in (0.3, 1.0):
         g10, g25 = (np.mean(ru[(conc, "group", 2, n, "random", dflt)]) for n in (10, 25))
         p10, p25 = (np.mean(ru[(conc, "pairwise", 1, n, "random", "posterior mean (default)")]) for n in (10, 25))
-        goals.append(f"α = {conc}: group M=2 N=10 {g10:.3f} (goal ≥ 0.90: {'met' if g10 >= 0.9 else 'not met'}), "
-                     f"N=25 {g25:.3f} (goal ≥ 0.95: {'met' if g25 >= 0.95 else 'not met'}); group M=2 vs pairwise "
-                     f"at the same number of labels: N=10 {g10:.3f} vs {p10:.3f}, N=25 {g25:.3f} vs {p25:.3f} "
-                     f"({'group ahead' if g10 > p10 and g25 > p25 else 'group not ahead at both'})")
+        goals.append(
+            f"α = {conc}: group M=2 N=10 {g10:.3f} (goal ≥ 0.90: {'met' if g10 >= 0.9 else 'not met'}), "
+            f"N=25 {g25:.3f} (goal ≥ 0.95: {'met' if g25 >= 0.95 else 'not met'}); group M=2 vs pairwise "
+            f"at the same number of labels: N=10 {g10:.3f} vs {p10:.3f}, N=25 {g25:.3f} vs {p25:.3f} "
+            f"({'group ahead' if g10 > p10 and g25 > p25 else 'group not ahead at both'})"
+        )
     lines += ["", "Goals of issue 13 (default estimator, random queries): " + "; ".join(goals) + "."]
     if not args.no_active:
-        lines += ["", f"**Active vs random queries** (default estimator; cosine to w*, α = 0.3 / α = 1.0; the first "
-                  f"{min(args.active_users, args.users)} users per α, random queries on the same users):", "",
-                  "| method | M | N | random | active |", "|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"**Active vs random queries** (default estimator; cosine to w*, α = 0.3 / α = 1.0; the first "
+            f"{min(args.active_users, args.users)} users per α, random queries on the same users):",
+            "",
+            "| method | M | N | random | active |",
+            "|---|---|---|---|---|",
+        ]
         ra = "random-of-active-users"
         for n in RU_PAIRWISE_N:
-            lines.append(f"| pairwise | 1 | {n} | {cell(0.3, 'pairwise', 1, n, ra, 'posterior mean (default)')} / "
-                         f"{cell(1.0, 'pairwise', 1, n, ra, 'posterior mean (default)')} | "
-                         f"{cell(0.3, 'pairwise', 1, n, 'active', 'posterior mean (default)')} / "
-                         f"{cell(1.0, 'pairwise', 1, n, 'active', 'posterior mean (default)')} |")
+            lines.append(
+                f"| pairwise | 1 | {n} | {cell(0.3, 'pairwise', 1, n, ra, 'posterior mean (default)')} / "
+                f"{cell(1.0, 'pairwise', 1, n, ra, 'posterior mean (default)')} | "
+                f"{cell(0.3, 'pairwise', 1, n, 'active', 'posterior mean (default)')} / "
+                f"{cell(1.0, 'pairwise', 1, n, 'active', 'posterior mean (default)')} |"
+            )
         for n in RU_GROUP_N[2]:
-            lines.append(f"| group | 2 | {n} | {cell(0.3, 'group', 2, n, ra, dflt)} / "
-                         f"{cell(1.0, 'group', 2, n, ra, dflt)} | {cell(0.3, 'group', 2, n, 'active', dflt)} / "
-                         f"{cell(1.0, 'group', 2, n, 'active', dflt)} |")
+            lines.append(
+                f"| group | 2 | {n} | {cell(0.3, 'group', 2, n, ra, dflt)} / "
+                f"{cell(1.0, 'group', 2, n, ra, dflt)} | {cell(0.3, 'group', 2, n, 'active', dflt)} / "
+                f"{cell(1.0, 'group', 2, n, 'active', dflt)} |"
+            )
     return lines
 
 
@@ -309,27 +393,32 @@ def fmt(mean, std):
 
 
 def report(res: Results, scenarios, model, args, elapsed, lang_ok, ru=None) -> str:
-    lines = [SECTION, "",
-             "**Synthetic sub-reward vectors, not policy rollouts**: trajectories' summed sub-rewards come from "
-             "the Pareto-support model in `pbrl/preferences/synthetic.py`; the simulated users are the five "
-             "ObjectNav scenarios with **our** expert weights (`pbrl/configs/scenarios/objectnav.yaml`), "
-             f"Bradley–Terry rationality β = {args.rationality:g}, group rule α = 2/3, δ = 0.05 "
-             f"(Theorem 1: constraints only for M ≥ 5). {args.seeds} seed(s) × 5 users; mean ± std over the "
-             f"{5 * args.seeds} (user, seed) pairs. Language rows use the offline sentence-embedding backend "
-             "(all-MiniLM-L6-v2), not ChatGPT, on the paper's test instructions (deterministic, std over the "
-             "5 scenarios; its fit times reuse sentence embeddings cached by earlier variants). Win rate: Table 4's formula with a simulated judge (each scenario's expert weights "
-             "scoring one sampled trajectory per predicted weight vector), mean over seeds. Paper figures: "
-             "Table S3 (Sim, GGI) and Table 4 (win rate), ProcTHOR ObjectNav with real users and policy.",
-             "",
-             f"Command: `.venv/bin/python benchmarks/weight_inference.py --seeds {args.seeds} --particles "
-             f"{args.particles} --users {args.users} --active-users {args.active_users}"
-             f"{' --no-active' if args.no_active else ''}`; machine: 2-core x86_64 VM, no GPU, "
-             f"torch {torch.__version__}, 1 torch thread; total wall time {elapsed:.0f} s; load average "
-             f"{os.getloadavg()[0]:.1f} at the end (other jobs on the machine inflate the fit times).", "",
-             "### Paper protocol: random queries, maximum-likelihood estimate", "",
-             "| method | M | N | Sim (ours) | GGI (ours) | win rate (sim. judge) | fit ms | paper Sim | paper GGI "
-             "| paper win rate |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        SECTION,
+        "",
+        "**Synthetic sub-reward vectors, not policy rollouts**: trajectories' summed sub-rewards come from "
+        "the Pareto-support model in `pbrl/preferences/synthetic.py`; the simulated users are the five "
+        "ObjectNav scenarios with **our** expert weights (`pbrl/configs/scenarios/objectnav.yaml`), "
+        f"Bradley–Terry rationality β = {args.rationality:g}, group rule α = 2/3, δ = 0.05 "
+        f"(Theorem 1: constraints only for M ≥ 5). {args.seeds} seed(s) × 5 users; mean ± std over the "
+        f"{5 * args.seeds} (user, seed) pairs. Language rows use the offline sentence-embedding backend "
+        "(all-MiniLM-L6-v2), not ChatGPT, on the paper's test instructions (deterministic, std over the "
+        "5 scenarios; its fit times reuse sentence embeddings cached by earlier variants). Win rate: Table 4's formula with a simulated judge (each scenario's expert weights "
+        "scoring one sampled trajectory per predicted weight vector), mean over seeds. Paper figures: "
+        "Table S3 (Sim, GGI) and Table 4 (win rate), ProcTHOR ObjectNav with real users and policy.",
+        "",
+        f"Command: `.venv/bin/python benchmarks/weight_inference.py --seeds {args.seeds} --particles "
+        f"{args.particles} --users {args.users} --active-users {args.active_users}"
+        f"{' --no-active' if args.no_active else ''}`; machine: 2-core x86_64 VM, no GPU, "
+        f"torch {torch.__version__}, 1 torch thread; total wall time {elapsed:.0f} s; load average "
+        f"{os.getloadavg()[0]:.1f} at the end (other jobs on the machine inflate the fit times).",
+        "",
+        "### Paper protocol: random queries, maximum-likelihood estimate",
+        "",
+        "| method | M | N | Sim (ours) | GGI (ours) | win rate (sim. judge) | fit ms | paper Sim | paper GGI "
+        "| paper win rate |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
 
     def paper(key):
         p = PAPER.get(key)
@@ -337,32 +426,52 @@ def report(res: Results, scenarios, model, args, elapsed, lang_ok, ru=None) -> s
         return (f"{p[0]:.3f}" if p else "–", f"{p[1]:.3f}" if p else "–", f"{w:.3f}" if w else "–")
 
     u = res.summary(("uniform", "-", 0, "-", "-"), scenarios, model)
-    lines.append(f"| uniform weights (reference) | – | 0 | {fmt(u[0], u[1])} | {fmt(u[2], u[3])} | {u[4]:.3f} | – "
-                 "| – | – | – |")
+    lines.append(
+        f"| uniform weights (reference) | – | 0 | {fmt(u[0], u[1])} | {fmt(u[2], u[3])} | {u[4]:.3f} | – | – | – | – |"
+    )
     rows = [("pairwise", 1, n) for n in PAIRWISE_N] + [("group", m, n) for m, ns in GROUP_N.items() for n in ns]
     for method, m, n in rows:
         s = res.summary((method, m, n, "random", "mle"), scenarios, model)
         p = paper((method, m, n))
-        lines.append(f"| {method} | {m} | {n} | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | {s[4]:.3f} | {s[5]:.1f} "
-                     f"| {p[0]} | {p[1]} | {p[2]} |")
+        lines.append(
+            f"| {method} | {m} | {n} | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | {s[4]:.3f} | {s[5]:.1f} "
+            f"| {p[0]} | {p[1]} | {p[2]} |"
+        )
     if lang_ok:
         for variant in ("plain", "icl", "cot", "icl+cot"):
             key = ("language", variant, 1, "-", "-")
             s = res.summary(key, scenarios, model)
             p = paper(("language", variant, 1))
-            name = {"plain": "language, offline embedding", "icl": "  w/ ICL", "cot": "  w/ CoT (clauses)",
-                    "icl+cot": "  w/ ICL + CoT"}[variant]
-            lines.append(f"| {name} | – | 1 | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | {s[4]:.3f} | {s[5]:.1f} "
-                         f"| {p[0]} | {p[1]} | {p[2]} |")
-    lines += ["", "Paper language rows are ChatGPT (plain / ICL / CoT / ICL+CoT); ours are the offline backend.", "",
-              "### Beyond the paper: posterior mean and active queries (Sim / GGI)", "",
-              "| method | M | N | MLE, random | posterior mean, random | posterior + informative skips, random "
-              "| MLE, active | posterior mean, active | posterior + informative skips, active | fit ms MLE / posterior |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+            name = {
+                "plain": "language, offline embedding",
+                "icl": "  w/ ICL",
+                "cot": "  w/ CoT (clauses)",
+                "icl+cot": "  w/ ICL + CoT",
+            }[variant]
+            lines.append(
+                f"| {name} | – | 1 | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | {s[4]:.3f} | {s[5]:.1f} "
+                f"| {p[0]} | {p[1]} | {p[2]} |"
+            )
+    lines += [
+        "",
+        "Paper language rows are ChatGPT (plain / ICL / CoT / ICL+CoT); ours are the offline backend.",
+        "",
+        "### Beyond the paper: posterior mean and active queries (Sim / GGI)",
+        "",
+        "| method | M | N | MLE, random | posterior mean, random | posterior + informative skips, random "
+        "| MLE, active | posterior mean, active | posterior + informative skips, active | fit ms MLE / posterior |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for method, m, n in rows:
         cells = []
-        for q, est in (("random", "mle"), ("random", "posterior"), ("random", "posterior_skips"), ("active", "mle"),
-                       ("active", "posterior"), ("active", "posterior_skips")):
+        for q, est in (
+            ("random", "mle"),
+            ("random", "posterior"),
+            ("random", "posterior_skips"),
+            ("active", "mle"),
+            ("active", "posterior"),
+            ("active", "posterior_skips"),
+        ):
             key = (method, m, n, q, est)
             if key in res.pred:
                 s = res.summary(key, scenarios, model)
@@ -372,18 +481,28 @@ def report(res: Results, scenarios, model, args, elapsed, lang_ok, ru=None) -> s
         t_mle = res.summary((method, m, n, "random", "mle"), scenarios, model)[5]
         t_post = res.summary((method, m, n, "random", "posterior"), scenarios, model)[5]
         lines.append(f"| {method} | {m} | {n} | " + " | ".join(cells) + f" | {t_mle:.1f} / {t_post:.1f} |")
-    lines += ["", "Group labels given (not skipped) and half-space constraints added, mean per session "
-              "(random queries): " + "; ".join(
-                  f"M={m}, N={n}: {np.mean([c[0] for c in res.counts[('group', m, n, 'random')]]):.1f} labels, "
-                  f"{np.mean([c[1] for c in res.counts[('group', m, n, 'random')]]):.1f} constraints"
-                  for m, ns in GROUP_N.items() for n in ns) + "."]
+    lines += [
+        "",
+        "Group labels given (not skipped) and half-space constraints added, mean per session "
+        "(random queries): "
+        + "; ".join(
+            f"M={m}, N={n}: {np.mean([c[0] for c in res.counts[('group', m, n, 'random')]]):.1f} labels, "
+            f"{np.mean([c[1] for c in res.counts[('group', m, n, 'random')]]):.1f} constraints"
+            for m, ns in GROUP_N.items()
+            for n in ns
+        )
+        + ".",
+    ]
     if not args.no_active:
-        lines += ["", f"Active pairwise sessions run to N = {args.active_pairwise_max} (`--active-pairwise-max`); "
-                  "each active round rolls out a pool of 16 candidate trajectories (pairwise) or 6 candidate "
-                  "group queries (group) and shows the one with the largest expected information I(y; w) "
-                  "under the current posterior (group: the default learner's, informative skips). Group "
-                  "\"posterior mean\" drops skipped queries; \"+ informative skips\" (the default now) uses them; "
-                  "pairwise users here never skip."]
+        lines += [
+            "",
+            f"Active pairwise sessions run to N = {args.active_pairwise_max} (`--active-pairwise-max`); "
+            "each active round rolls out a pool of 16 candidate trajectories (pairwise) or 6 candidate "
+            "group queries (group) and shows the one with the largest expected information I(y; w) "
+            "under the current posterior (group: the default learner's, informative skips). Group "
+            '"posterior mean" drops skipped queries; "+ informative skips" (the default now) uses them; '
+            "pairwise users here never skip.",
+        ]
     if ru is not None:
         lines += random_users_report(ru, args)
     return "\n".join(lines) + "\n"
@@ -405,12 +524,20 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=3, help="seeds per simulated user (default 3)")
     ap.add_argument("--particles", type=int, default=1000, help="SMC particles of the posterior (default 1000)")
     ap.add_argument("--rationality", type=float, default=1.0, help="simulated users' Bradley–Terry β")
-    ap.add_argument("--active-pairwise-max", type=int, default=100,
-                    help="largest N of the active pairwise sessions (default 100; 500 for the full grid)")
+    ap.add_argument(
+        "--active-pairwise-max",
+        type=int,
+        default=100,
+        help="largest N of the active pairwise sessions (default 100; 500 for the full grid)",
+    )
     ap.add_argument("--no-active", action="store_true", help="skip the active-query sessions")
     ap.add_argument("--no-language", action="store_true", help="skip the offline language backend")
-    ap.add_argument("--active-users", type=int, default=8,
-                    help="random-w* users per α that also get active-query sessions (default 8; they are slow)")
+    ap.add_argument(
+        "--active-users",
+        type=int,
+        default=8,
+        help="random-w* users per α that also get active-query sessions (default 8; they are slow)",
+    )
     ap.add_argument("--save-raw", type=Path, default=None, help="write the random-user cosines to this JSON file")
     ap.add_argument("--users", type=int, default=50, help="random-w* users per Dirichlet α (default 50; 0: skip)")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")

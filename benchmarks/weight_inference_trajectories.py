@@ -60,12 +60,22 @@ class RandomPolicySource:
     """A randomly initialised, w-sensitive promptable policy and envs for it (no checkpoint)."""
 
     def __init__(self, obs_mode="state", encoder="state_mlp", seed=0):
-        self.description = (f"randomly initialised policy ({obs_mode} obs, {encoder} encoder, raw weight encoder, GRU 64; "
-                            "actor gain 3, GRU w-inputs ×10), NOT trained")
-        self.env_cfg = {"task": "objectnav", "obs_mode": obs_mode, "resolution": 64, "house": {"preset": "small"},
-                        "seed": seed}
-        self.model_cfg = {"visual_encoder": {"name": encoder}, "weight_encoder": {"name": "raw"},
-                          "recurrent": {"hidden_size": 64}}
+        self.description = (
+            f"randomly initialised policy ({obs_mode} obs, {encoder} encoder, raw weight encoder, GRU 64; "
+            "actor gain 3, GRU w-inputs ×10), NOT trained"
+        )
+        self.env_cfg = {
+            "task": "objectnav",
+            "obs_mode": obs_mode,
+            "resolution": 64,
+            "house": {"preset": "small"},
+            "seed": seed,
+        }
+        self.model_cfg = {
+            "visual_encoder": {"name": encoder},
+            "weight_encoder": {"name": "raw"},
+            "recurrent": {"hidden_size": 64},
+        }
         self.seed, self.actor_critic = seed, None
 
     def make_env(self, max_steps):
@@ -79,7 +89,7 @@ class RandomPolicySource:
         env, ac = untrained_policy(env, self.model_cfg, len(self.objectives), seed=self.seed)
         with torch.no_grad():
             torch.nn.init.orthogonal_(ac.module[1].module[0].module.weight, gain=3.0)
-            ac.recurrent_core.gru.weight_ih_l0[:, -len(self.objectives):] *= 10.0
+            ac.recurrent_core.gru.weight_ih_l0[:, -len(self.objectives) :] *= 10.0
         self.actor_critic = ac
         return env
 
@@ -98,8 +108,9 @@ class CheckpointSource:
 
 def runner(source, max_steps):
     env = source.make_env(max_steps)
-    return EpisodeRunner(env, source.actor_critic.get_policy_operator(), source.objectives, deterministic=False,
-                         keep_trajectory=True)
+    return EpisodeRunner(
+        env, source.actor_critic.get_policy_operator(), source.objectives, deterministic=False, keep_trajectory=True
+    )
 
 
 def speed(source_factory, args) -> dict:
@@ -111,8 +122,14 @@ def speed(source_factory, args) -> dict:
     w = torch.full((3, len(source.objectives)), 1 / len(source.objectives))
     losses = {}
     for precompute in (True, False):
-        learner = DemonstrationLearner(source.actor_critic, num_starts=3, max_steps=args.speed_adam_steps,
-                                       tolerance=0.0, precompute_visual=precompute, progress=False)
+        learner = DemonstrationLearner(
+            source.actor_critic,
+            num_starts=3,
+            max_steps=args.speed_adam_steps,
+            tolerance=0.0,
+            precompute_visual=precompute,
+            progress=False,
+        )
         t = time.perf_counter()
         est = learner.fit(episodes)
         out["precomputed" if precompute else "full"] = (time.perf_counter() - t) / est.info["adam_steps"]
@@ -143,16 +160,28 @@ def run(args) -> str:
             t = time.perf_counter()
             demo = user.demonstrate(demonstrator)
             demo_lengths.append(demo.shape[0])
-            w = DemonstrationLearner(source.actor_critic, num_starts=args.starts, progress=False,
-                                     seed=base).fit(demo).weights
+            w = (
+                DemonstrationLearner(source.actor_critic, num_starts=args.starts, progress=False, seed=base)
+                .fit(demo)
+                .weights
+            )
             res.setdefault(("demonstration", "-", 1), []).append((w, sc.expert_weights, time.perf_counter() - t))
             t = time.perf_counter()
-            sess = run_pairwise_session(PairwiseLearner(estimator="mle", seed=seed), pool, user, 500, seed=base + 2,
-                                        objectives=source.objectives)
-            res.setdefault(("pairwise", 1, 500), []).append((sess.estimates[500].weights, sc.expert_weights,
-                                                             sess.fit_seconds[500]))
+            sess = run_pairwise_session(
+                PairwiseLearner(estimator="mle", seed=seed),
+                pool,
+                user,
+                500,
+                seed=base + 2,
+                objectives=source.objectives,
+            )
+            res.setdefault(("pairwise", 1, 500), []).append(
+                (sess.estimates[500].weights, sc.expert_weights, sess.fit_seconds[500])
+            )
             for m, n in ((2, 25), (5, 10)):
-                learner = GroupComparisonLearner(estimator="mle", seed=seed)   # the paper's estimator (the default is the posterior mean)
+                learner = GroupComparisonLearner(
+                    estimator="mle", seed=seed
+                )  # the paper's estimator (the default is the posterior mean)
                 sess = run_group_session(learner, pool, user, n, m, seed=base + 3 + m, objectives=source.objectives)
                 w = sess.estimates[n].weights if n in sess.estimates else np.full(len(source.objectives), 0.2)
                 res.setdefault(("group", m, n), []).append((w, sc.expert_weights, sess.fit_seconds.get(n, 0.0)))
@@ -181,46 +210,65 @@ def report(args, source, pool, res, lang, sp, demo_lengths, t_pool, elapsed) -> 
     r = pool.pool_returns
     uniform = np.full(5, 0.2)
     u_sim = np.mean([cosine_similarity(uniform, sc.expert_weights) for sc in load_scenarios("objectnav")])
-    lines = [SECTION, "",
-             f"**Policy: {source.description}.** Trajectories are real episodes of `PBRL-ObjectNav-v0` (small house "
-             f"preset, state observations, ≤ {args.episode_steps} steps): a pool of {args.pool} episodes at weights "
-             "uniform on Δ_K, each query answered with the pool episode whose prompt is nearest to the query's "
-             "weights. Pool sub-reward sums (mean ± std per objective, time / path / house / object / safety): "
-             + ", ".join(f"{m:.2f} ± {s:.2f}" for m, s in zip(r.mean(0), r.std(0))) + ". "
-             f"Simulated users: the 5 ObjectNav scenarios (**our** expert weights) × {args.seeds} seed(s), "
-             f"Bradley–Terry β = {args.rationality:g}, group α = 2/3, δ = 0.05; MLE estimates (the paper's). "
-             f"Demonstration: one episode sampled from the policy at w* (≤ {args.demo_steps} steps; mean length "
-             f"{np.mean(demo_lengths):.1f}), {args.starts} Adam starts. Language: offline sentence-embedding backend, "
-             "not ChatGPT. Paper: Table 3 / S3, ProcTHOR ObjectNav, real users, trained policy.", "",
-             f"Command: `.venv/bin/python benchmarks/weight_inference_trajectories.py {' '.join(sys.argv[1:])}`; 2-core x86_64 VM shared "
-             f"with other jobs, no GPU, torch {torch.__version__}, 1 thread; pool {t_pool:.0f} s, total {elapsed:.0f} s.",
-             "", "| method | M | N | Sim (ours) | GGI (ours) | fit ms | paper Sim | paper GGI |", "|---|---|---|---|---|---|---|---|",
-             f"| uniform weights (reference) | – | 0 | {u_sim:.3f} | 0.000 | – | – | – |"]
+    lines = [
+        SECTION,
+        "",
+        f"**Policy: {source.description}.** Trajectories are real episodes of `PBRL-ObjectNav-v0` (small house "
+        f"preset, state observations, ≤ {args.episode_steps} steps): a pool of {args.pool} episodes at weights "
+        "uniform on Δ_K, each query answered with the pool episode whose prompt is nearest to the query's "
+        "weights. Pool sub-reward sums (mean ± std per objective, time / path / house / object / safety): "
+        + ", ".join(f"{m:.2f} ± {s:.2f}" for m, s in zip(r.mean(0), r.std(0)))
+        + ". "
+        f"Simulated users: the 5 ObjectNav scenarios (**our** expert weights) × {args.seeds} seed(s), "
+        f"Bradley–Terry β = {args.rationality:g}, group α = 2/3, δ = 0.05; MLE estimates (the paper's). "
+        f"Demonstration: one episode sampled from the policy at w* (≤ {args.demo_steps} steps; mean length "
+        f"{np.mean(demo_lengths):.1f}), {args.starts} Adam starts. Language: offline sentence-embedding backend, "
+        "not ChatGPT. Paper: Table 3 / S3, ProcTHOR ObjectNav, real users, trained policy.",
+        "",
+        f"Command: `.venv/bin/python benchmarks/weight_inference_trajectories.py {' '.join(sys.argv[1:])}`; 2-core x86_64 VM shared "
+        f"with other jobs, no GPU, torch {torch.__version__}, 1 thread; pool {t_pool:.0f} s, total {elapsed:.0f} s.",
+        "",
+        "| method | M | N | Sim (ours) | GGI (ours) | fit ms | paper Sim | paper GGI |",
+        "|---|---|---|---|---|---|---|---|",
+        f"| uniform weights (reference) | – | 0 | {u_sim:.3f} | 0.000 | – | – | – |",
+    ]
     for key in ROWS:
         s = summary(res[key])
         p = PAPER_DEMO if key[0] == "demonstration" else PAPER[key]
-        lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | {s[4]:.0f} "
-                     f"| {p[0]:.3f} | {p[1]:.3f} |")
+        lines.append(
+            f"| {key[0]} | {key[1]} | {key[2]} | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | {s[4]:.0f} "
+            f"| {p[0]:.3f} | {p[1]:.3f} |"
+        )
     if lang:
         for variant, rows in lang.items():
             s = summary(rows)
             p = PAPER[("language", variant, 1)]
-            lines.append(f"| language, offline, {variant} | – | 1 | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | – "
-                         f"| {p[0]:.3f} | {p[1]:.3f} |")
-    lines += ["", "Demonstration fit ms includes the demonstration's rollout. Paper language rows are ChatGPT "
-              "(plain / ICL / CoT / ICL+CoT)."]
+            lines.append(
+                f"| language, offline, {variant} | – | 1 | {fmt(s[0], s[1])} | {fmt(s[2], s[3])} | – "
+                f"| {p[0]:.3f} | {p[1]:.3f} |"
+            )
+    lines += [
+        "",
+        "Demonstration fit ms includes the demonstration's rollout. Paper language rows are ChatGPT "
+        "(plain / ICL / CoT / ICL+CoT).",
+    ]
     if not args.checkpoint:
-        lines += ["", "Reading (random-init policy): an untrained policy's episodes barely depend on their prompt, so "
-                  "the group queries' premise – trajectories from G₁ and G₂ differ systematically – fails and the "
-                  "group rows fall below the uniform reference; pairwise labels on the episodes' own sub-rewards "
-                  "do not need that premise. These rows are a pipeline check on real episodes, not a reproduction: "
-                  "rerun with `--checkpoint` once a trained policy exists."]
-    lines += ["",
-              f"**Demonstration learner speed** ({sp['policy']}; {args.speed_demos} demonstrations, {sp['steps']} steps in all, "
-              f"3 starts, {args.speed_adam_steps} Adam steps): precomputed visual embedding "
-              f"{1e3 * sp['precomputed']:.0f} ms/step vs full policy forward {1e3 * sp['full']:.0f} ms/step – "
-              f"**{sp['full'] / sp['precomputed']:.1f}× faster**; the two losses agree to "
-              f"{sp['loss_max_abs_diff']:.1e}."]
+        lines += [
+            "",
+            "Reading (random-init policy): an untrained policy's episodes barely depend on their prompt, so "
+            "the group queries' premise – trajectories from G₁ and G₂ differ systematically – fails and the "
+            "group rows fall below the uniform reference; pairwise labels on the episodes' own sub-rewards "
+            "do not need that premise. These rows are a pipeline check on real episodes, not a reproduction: "
+            "rerun with `--checkpoint` once a trained policy exists.",
+        ]
+    lines += [
+        "",
+        f"**Demonstration learner speed** ({sp['policy']}; {args.speed_demos} demonstrations, {sp['steps']} steps in all, "
+        f"3 starts, {args.speed_adam_steps} Adam steps): precomputed visual embedding "
+        f"{1e3 * sp['precomputed']:.0f} ms/step vs full policy forward {1e3 * sp['full']:.0f} ms/step – "
+        f"**{sp['full'] / sp['precomputed']:.1f}× faster**; the two losses agree to "
+        f"{sp['loss_max_abs_diff']:.1e}.",
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -47,12 +47,24 @@ def run_pipeline(cfg) -> dict:
     # 1. train (or reuse / resume)
     run_dir = out / "train"
     ckpt = run_dir / "checkpoints" / LAST
-    _stage(1, "train", f"experiment={cfg.train.experiment} task={task} → {run_dir}"
-           + (" (resuming / reusing the checkpoint there)" if ckpt.exists() else ""))
+    _stage(
+        1,
+        "train",
+        f"experiment={cfg.train.experiment} task={task} → {run_dir}"
+        + (" (resuming / reusing the checkpoint there)" if ckpt.exists() else ""),
+    )
     from pbrl.training.app import main as train_main
 
-    train_main([f"experiment={cfg.train.experiment}", f"task={task}", f"hydra.run.dir={run_dir}", f"seed={seed}",
-                *(["resume=true"] if ckpt.exists() else []), *cfg.train.overrides])
+    train_main(
+        [
+            f"experiment={cfg.train.experiment}",
+            f"task={task}",
+            f"hydra.run.dir={run_dir}",
+            f"seed={seed}",
+            *(["resume=true"] if ckpt.exists() else []),
+            *cfg.train.overrides,
+        ]
+    )
     from pbrl.training.checkpoint import load_checkpoint
 
     trained = load_checkpoint(ckpt)
@@ -67,18 +79,42 @@ def run_pipeline(cfg) -> dict:
     backend = env_cfg.get("backend") or "sapien"
     _stage(2, "eval", f"{cfg.eval.episodes} episodes × (K+1) weight configurations on validation houses ({backend})")
     plots = "[" + ",".join(cfg.eval.plots) + "]"
-    ev = run_eval(_compose("eval", [*common, f"episodes={cfg.eval.episodes}", f"out_dir={out / 'eval'}",
-                                    f"plots={plots}", *cfg.eval.overrides]))
+    ev = run_eval(
+        _compose(
+            "eval",
+            [
+                *common,
+                f"episodes={cfg.eval.episodes}",
+                f"out_dir={out / 'eval'}",
+                f"plots={plots}",
+                *cfg.eval.overrides,
+            ],
+        )
+    )
 
     # 2b. the grid-trained policy in the rendered env
     transfer = None
     if backend == "grid":
-        _stage(3, "transfer", f"{cfg.transfer.episodes} episodes × (K+1) in the SAPIEN env (rgb+state, "
-               "segmentation visibility) + Fig. 4b paths")
+        _stage(
+            3,
+            "transfer",
+            f"{cfg.transfer.episodes} episodes × (K+1) in the SAPIEN env (rgb+state, "
+            "segmentation visibility) + Fig. 4b paths",
+        )
         tplots = "[" + ",".join(cfg.transfer.plots) + "]"
-        transfer = run_eval(_compose("eval", [*common, "env.backend=sapien", f"episodes={cfg.transfer.episodes}",
-                                              f"out_dir={out / 'eval_sapien'}", f"plots={tplots}",
-                                              *cfg.transfer.overrides]))
+        transfer = run_eval(
+            _compose(
+                "eval",
+                [
+                    *common,
+                    "env.backend=sapien",
+                    f"episodes={cfg.transfer.episodes}",
+                    f"out_dir={out / 'eval_sapien'}",
+                    f"plots={tplots}",
+                    *cfg.transfer.overrides,
+                ],
+            )
+        )
     else:
         _stage(3, "transfer", "skipped: the policy trained in the SAPIEN env (stage 2 is already rendered)")
 
@@ -86,25 +122,57 @@ def run_pipeline(cfg) -> dict:
     from pbrl.data.record import run_record
 
     _stage(4, "record", f"{cfg.record.episodes} episodes under Dirichlet-drawn w → MCAP")
-    rec = run_record(_compose("record", [*common, f"episodes={cfg.record.episodes}",
-                                         f"out={out / 'record' / 'episodes.mcap'}", "overwrite=true",
-                                         *cfg.record.overrides]))
+    rec = run_record(
+        _compose(
+            "record",
+            [
+                *common,
+                f"episodes={cfg.record.episodes}",
+                f"out={out / 'record' / 'episodes.mcap'}",
+                "overwrite=true",
+                *cfg.record.overrides,
+            ],
+        )
+    )
 
     # 4-5. weight inference for the scenario's simulated user
     from pbrl.preferences.infer import infer
 
     _stage(5, "infer group", f"scenario {key!r}: {cfg.infer.queries} group comparisons (M={cfg.infer.group_size})")
-    group = infer(_compose("infer", [
-        "method=group", f"task={task}", f"checkpoint={ckpt}", f"scenario={key}", f"seed={seed}",
-        f"comparisons.num_queries={cfg.infer.queries}", f"comparisons.group_size={cfg.infer.group_size}",
-        f"comparisons.episode_steps={max_steps}", f"comparisons.pool_size={cfg.infer.pool_size}",
-        f"out={out / 'infer' / 'group.json'}", "overwrite=true", *cfg.infer.overrides]))
+    group = infer(
+        _compose(
+            "infer",
+            [
+                "method=group",
+                f"task={task}",
+                f"checkpoint={ckpt}",
+                f"scenario={key}",
+                f"seed={seed}",
+                f"comparisons.num_queries={cfg.infer.queries}",
+                f"comparisons.group_size={cfg.infer.group_size}",
+                f"comparisons.episode_steps={max_steps}",
+                f"comparisons.pool_size={cfg.infer.pool_size}",
+                f"out={out / 'infer' / 'group.json'}",
+                "overwrite=true",
+                *cfg.infer.overrides,
+            ],
+        )
+    )
     language = None
     if scenario.instruction:
         _stage(6, "infer language", f"offline backend on the scenario's instruction: {scenario.instruction!r}")
-        lang_cfg = _compose("infer", ["method=language", f"task={task}", f"scenario={key}", f"seed={seed}",
-                                      "language.backend=offline", f"out={out / 'infer' / 'language.json'}",
-                                      "overwrite=true"])
+        lang_cfg = _compose(
+            "infer",
+            [
+                "method=language",
+                f"task={task}",
+                f"scenario={key}",
+                f"seed={seed}",
+                "language.backend=offline",
+                f"out={out / 'infer' / 'language.json'}",
+                "overwrite=true",
+            ],
+        )
         lang_cfg.instruction = scenario.instruction  # set after composing: free text needs no override quoting
         language = infer(lang_cfg)
     else:  # the paper gives FleeNav scenarios weights, not instructions
@@ -115,19 +183,31 @@ def run_pipeline(cfg) -> dict:
         "promptability": ev.get("promptability") if isinstance(ev, dict) else None,
         "success": _successes(ev),
         "spearman": ev.get("spearman") if isinstance(ev, dict) else None,
-        "transfer": None if transfer is None else {"table": transfer["files"].get("table_md"),
-                                                   "promptability": transfer["promptability"],
-                                                   "success": _successes(transfer)},
+        "transfer": None
+        if transfer is None
+        else {
+            "table": transfer["files"].get("table_md"),
+            "promptability": transfer["promptability"],
+            "success": _successes(transfer),
+        },
         "scenario": key,
         "expert_weights": scenario.expert_weights.tolist(),
         "inferred": {
             "group": {"w": group["w"], "cosine": group["metadata"]["scenario"]["cosine_similarity"]},
-            **({"language": {"w": language["w"], "cosine": language["metadata"]["scenario"]["cosine_similarity"]}}
-               if language is not None else {}),
+            **(
+                {"language": {"w": language["w"], "cosine": language["metadata"]["scenario"]["cosine_similarity"]}}
+                if language is not None
+                else {}
+            ),
         },
-        "outputs": {"train": str(run_dir), "checkpoint": str(ckpt), "eval": str(out / "eval"),
-                    **({"eval_sapien": str(out / "eval_sapien")} if transfer is not None else {}),
-                    "mcap": rec.get("out"), "weights": str(out / "infer")},
+        "outputs": {
+            "train": str(run_dir),
+            "checkpoint": str(ckpt),
+            "eval": str(out / "eval"),
+            **({"eval_sapien": str(out / "eval_sapien")} if transfer is not None else {}),
+            "mcap": rec.get("out"),
+            "weights": str(out / "infer"),
+        },
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     _print_summary(out, ev, summary, scenario)
@@ -138,7 +218,9 @@ def _successes(ev) -> dict | None:
     """Success per row of a table: ``{"uniform": s, "<objective>": s, ...}``."""
     if not isinstance(ev, dict) or not ev.get("rows"):
         return None
-    return {r["prioritized"] or "uniform": round(float(r["metrics"].get("success", float("nan"))), 3) for r in ev["rows"]}
+    return {
+        r["prioritized"] or "uniform": round(float(r["metrics"].get("success", float("nan"))), 3) for r in ev["rows"]
+    }
 
 
 def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
@@ -147,8 +229,10 @@ def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
     if table is not None and table.exists():
         print(table.read_text())
     if summary.get("spearman"):
-        print("weight sweep, Spearman rho (w_k vs objective k's return): "
-              + ", ".join(f"{k} {v:+.2f}" for k, v in summary["spearman"].items()))
+        print(
+            "weight sweep, Spearman rho (w_k vs objective k's return): "
+            + ", ".join(f"{k} {v:+.2f}" for k, v in summary["spearman"].items())
+        )
     t = summary.get("transfer")
     if t:
         tt = Path(t["table"]) if t.get("table") else None

@@ -19,11 +19,19 @@ def test_to_plain_resolves_drops_hydra_and_copies():
 
 def test_merged_is_omegaconf_merge():
     """Nested mappings merge key by key; lists, None and scalars replace; the inputs are untouched."""
-    base = {"house": {"preset": "small", "pool": 4}, "reward_weights": {"mode": "dirichlet", "seed": 3},
-            "seeds": [1, 2], "max_steps": 500}
+    base = {
+        "house": {"preset": "small", "pool": 4},
+        "reward_weights": {"mode": "dirichlet", "seed": 3},
+        "seeds": [1, 2],
+        "max_steps": 500,
+    }
     over = {"house": {"pool": None}, "reward_weights": {"mode": "none"}, "seeds": [7], "num_envs": 2}
-    assert merged(base, over) == {"house": {"preset": "small", "pool": None},
-                                  "reward_weights": {"mode": "none", "seed": 3}, "seeds": [7], "max_steps": 500,
-                                  "num_envs": 2}
+    assert merged(base, over) == {
+        "house": {"preset": "small", "pool": None},
+        "reward_weights": {"mode": "none", "seed": 3},
+        "seeds": [7],
+        "max_steps": 500,
+        "num_envs": 2,
+    }
     assert base["house"]["pool"] == 4
     assert merged(OmegaConf.create(base), {}) == base

@@ -15,8 +15,9 @@ from pbrl.cli import check_number, check_writable, command_line, train_overrides
 
 def _pbrl(cwd: Path, *args: str, debug: bool = False, timeout: int = 300) -> subprocess.CompletedProcess:
     env = {**os.environ, "PBRL_DEBUG": "1" if debug else ""}
-    return subprocess.run([sys.executable, "-m", "pbrl.cli", *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "pbrl.cli", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout
+    )
 
 
 def _one_line(r: subprocess.CompletedProcess, cmd: str) -> str:
@@ -56,9 +57,14 @@ def workdir(tmp_path_factory):
 
     from pbrl.training.checkpoint import save_checkpoint
 
-    save_checkpoint(d / "trained" / "checkpoints" / "last.pt", model=torch.nn.Linear(1, 1), optimizer=None,
-                    counters={"frames": 1, "updates": 1, "episodes": 0},
-                    config={"env": {"task": "objectnav"}}, extra={"objectives": []})
+    save_checkpoint(
+        d / "trained" / "checkpoints" / "last.pt",
+        model=torch.nn.Linear(1, 1),
+        optimizer=None,
+        counters={"frames": 1, "updates": 1, "episodes": 0},
+        config={"env": {"task": "objectnav"}},
+        extra={"objectives": []},
+    )
     return d
 
 
@@ -109,8 +115,17 @@ def test_task_picks_its_model_unless_the_command_line_does():
 
 def test_mo_gym_task_trains_as_the_readme_writes_it(tmp_path):
     pytest.importorskip("mo_gymnasium")
-    r = _pbrl(tmp_path, "train", "task=mo_gym", "env_id=deep-sea-treasure-v0", f"hydra.run.dir={tmp_path / 'run'}",
-              "collector.total_frames=64", "logging.progress=false", "logging.wandb=false", timeout=600)
+    r = _pbrl(
+        tmp_path,
+        "train",
+        "task=mo_gym",
+        "env_id=deep-sea-treasure-v0",
+        f"hydra.run.dir={tmp_path / 'run'}",
+        "collector.total_frames=64",
+        "logging.progress=false",
+        "logging.wandb=false",
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["frames"] >= 64 and len(summary["objectives"]) == 2  # deep-sea-treasure: K = 2

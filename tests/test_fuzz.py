@@ -21,10 +21,11 @@ from pbrl.envs.houses.house import House  # noqa: E402
 from tests.data.episodes import OBJECTNAV, synthetic_episode  # noqa: E402
 
 CASES = settings(max_examples=1000, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
-JSON = st.recursive(st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats(allow_nan=True)
-                    | st.text(max_size=8),
-                    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4),
-                    max_leaves=12)
+JSON = st.recursive(
+    st.none() | st.booleans() | st.integers(-(2**70), 2**70) | st.floats(allow_nan=True) | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4),
+    max_leaves=12,
+)
 HOUSE = generate_house(3, "small").to_dict()
 
 
@@ -118,8 +119,9 @@ def _read_all(path) -> None:
 
 def test_mcap_reader_on_flipped_and_cut_bytes(good, tmp_path):
     @CASES
-    @given(st.lists(st.tuples(st.integers(0, len(good) - 1), st.integers(0, 255)), max_size=6),
-           st.integers(8, len(good)))
+    @given(
+        st.lists(st.tuples(st.integers(0, len(good) - 1), st.integers(0, 255)), max_size=6), st.integers(8, len(good))
+    )
     def run(flips, cut):
         data = bytearray(good[:cut])
         for pos, byte in flips:
@@ -150,8 +152,11 @@ def test_mcap_reader_on_crafted_chunk_sizes(good, tmp_path):
     assert chunks, "the test file has chunks"
 
     @CASES
-    @given(st.sampled_from(chunks), st.sampled_from([0, 8, 16, 24]),
-           st.integers(0, 2**64 - 1) | st.sampled_from([0, 1, 2**31, 2**63, 2**64 - 1]))
+    @given(
+        st.sampled_from(chunks),
+        st.sampled_from([0, 8, 16, 24]),
+        st.integers(0, 2**64 - 1) | st.sampled_from([0, 1, 2**31, 2**63, 2**64 - 1]),
+    )
     def run(chunk, field, value):
         data = bytearray(good)
         # chunk record: opcode, length, then message_start_time, message_end_time, uncompressed_size, crc...
@@ -167,12 +172,20 @@ def test_mcap_reader_on_crafted_chunk_sizes(good, tmp_path):
 def test_mcap_reader_on_crafted_metadata(tmp_path):
     from mcap.writer import Writer
 
-    fields = st.dictionaries(st.sampled_from(["format", "format_version", "task", "objectives", "actions", "x"]),
-                             st.sampled_from([L.FORMAT, "1", "99", "-1", "objectnav", "[]", "[1, 2]", '{"a": 1}',
-                                              json.dumps(OBJECTNAV), "nope", ""]), max_size=6)
-    episode = st.dictionaries(st.sampled_from(["summary", "metadata"]),
-                              st.sampled_from(["{}", "[]", "1", "null", '{"episode": 0}', "{bad",
-                                               json.dumps({"sub_rewards": {}, "episode": "x"})]), max_size=2)
+    fields = st.dictionaries(
+        st.sampled_from(["format", "format_version", "task", "objectives", "actions", "x"]),
+        st.sampled_from(
+            [L.FORMAT, "1", "99", "-1", "objectnav", "[]", "[1, 2]", '{"a": 1}', json.dumps(OBJECTNAV), "nope", ""]
+        ),
+        max_size=6,
+    )
+    episode = st.dictionaries(
+        st.sampled_from(["summary", "metadata"]),
+        st.sampled_from(
+            ["{}", "[]", "1", "null", '{"episode": 0}', "{bad", json.dumps({"sub_rewards": {}, "episode": "x"})]
+        ),
+        max_size=2,
+    )
 
     @CASES
     @given(fields, st.lists(episode, max_size=2), st.booleans())
@@ -193,10 +206,34 @@ def test_mcap_reader_on_crafted_metadata(tmp_path):
 
 
 @CASES
-@given(st.text(max_size=200) | st.lists(st.sampled_from(["Answer:", "[", "]", ",", " ", "0.2", "1e308", "-1", "nan",
-                                                          "inf", "weights", "\n", "0", "1", ":", "=", "3"]),
-                                         max_size=30).map("".join),
-       st.integers(1, 6))
+@given(
+    st.text(max_size=200)
+    | st.lists(
+        st.sampled_from(
+            [
+                "Answer:",
+                "[",
+                "]",
+                ",",
+                " ",
+                "0.2",
+                "1e308",
+                "-1",
+                "nan",
+                "inf",
+                "weights",
+                "\n",
+                "0",
+                "1",
+                ":",
+                "=",
+                "3",
+            ]
+        ),
+        max_size=30,
+    ).map("".join),
+    st.integers(1, 6),
+)
 def test_llm_answer_parser(text, k):
     from pbrl.preferences.language_prompts import AnswerParseError, parse_weight_answer
 

@@ -22,6 +22,25 @@ def test_ruff_check_passes_on_the_package():
     ruff = _ruff()
     if ruff is None:
         pytest.skip("ruff is not installed (pip install -e '.[test]', or ./run.sh test, installs it)")
-    done = subprocess.run([*ruff, "check", "--no-cache", "pbrl", "tests", "benchmarks"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [*ruff, "check", "--no-cache", "pbrl", "tests", "benchmarks"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, f"ruff check found problems:\n{done.stdout}{done.stderr}"
+
+
+def test_ruff_format_leaves_the_package_unchanged():
+    ruff = _ruff()
+    if ruff is None:
+        pytest.skip("ruff is not installed (pip install -e '.[test]', or ./run.sh test, installs it)")
+    done = subprocess.run(
+        [*ruff, "format", "--check", "--no-cache", "pbrl", "tests", "benchmarks"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, f"ruff format would change files (run `ruff format`):\n{done.stdout}{done.stderr}"

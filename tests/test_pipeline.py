@@ -27,7 +27,9 @@ def test_pipeline_smoke_end_to_end(tmp_path, capsys):
     # the 'urgent' scenario's instruction puts time efficiency first
     lang = summary["inferred"]["language"]["w"]
     assert max(range(5), key=lambda i: lang[i]) == 0
-    assert "=== pbrl demo: done ===" in printed and "cosine similarity" in printed and str(out / "summary.json") in printed
+    assert (
+        "=== pbrl demo: done ===" in printed and "cosine similarity" in printed and str(out / "summary.json") in printed
+    )
 
 
 def test_pipeline_smoke_fleenav(tmp_path):

@@ -38,8 +38,14 @@ from torch.utils.data import IterableDataset
 
 from pbrl.data import mcap_layout as L
 
-__all__ = ["EpisodeDataset", "DatasetFormatError", "DatasetMismatchError", "TruncatedFileWarning", "DatasetInfo",
-           "read_dataset_info"]
+__all__ = [
+    "EpisodeDataset",
+    "DatasetFormatError",
+    "DatasetMismatchError",
+    "TruncatedFileWarning",
+    "DatasetInfo",
+    "read_dataset_info",
+]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
@@ -69,18 +75,36 @@ class _malformed:
     def __exit__(self, exc_type, exc, tb):
         if exc_type is None or issubclass(exc_type, (DatasetFormatError, DatasetMismatchError)):
             return False
-        if issubclass(exc_type, (KeyError, IndexError, TypeError, ValueError, AttributeError, OverflowError,
-                                 RuntimeError, RecursionError)) or exc_type.__name__ == "DecodeError":
+        if (
+            issubclass(
+                exc_type,
+                (
+                    KeyError,
+                    IndexError,
+                    TypeError,
+                    ValueError,
+                    AttributeError,
+                    OverflowError,
+                    RuntimeError,
+                    RecursionError,
+                ),
+            )
+            or exc_type.__name__ == "DecodeError"
+        ):
             detail = f"missing field {exc}" if issubclass(exc_type, KeyError) else f"{exc_type.__name__}: {exc}"
-            raise DatasetFormatError(f"{self.where} is malformed ({detail[:300]}); the file is damaged or "
-                                     "not written by pbrl") from None
+            raise DatasetFormatError(
+                f"{self.where} is malformed ({detail[:300]}); the file is damaged or not written by pbrl"
+            ) from None
         return False
 
 
 def _check_types(where: str, **values) -> None:
     for name, (value, kind) in values.items():
-        ok = isinstance(value, kind) if kind is not list else (isinstance(value, list)
-                                                                and all(isinstance(x, str) for x in value))
+        ok = (
+            isinstance(value, kind)
+            if kind is not list
+            else (isinstance(value, list) and all(isinstance(x, str) for x in value))
+        )
         if not ok:
             what = "a list of strings" if kind is list else kind.__name__
             raise DatasetFormatError(f"{where}: {name} must be {what}, got {type(value).__name__}")
@@ -108,14 +132,17 @@ class DatasetInfo:
     @classmethod
     def from_record(cls, path: Path, data: dict[str, str]) -> DatasetInfo:
         if data.get("format") != L.FORMAT:
-            raise DatasetFormatError(f"{path}: its '{L.DATASET_RECORD}' record has format {data.get('format')!r}, "
-                                     f"expected {L.FORMAT!r}")
+            raise DatasetFormatError(
+                f"{path}: its '{L.DATASET_RECORD}' record has format {data.get('format')!r}, expected {L.FORMAT!r}"
+            )
         where = f"{path}: the '{L.DATASET_RECORD}' record"
         with _malformed(where):
             version = int(data.get("format_version", "0"))
             if version > L.FORMAT_VERSION:
-                raise DatasetFormatError(f"{path}: format version {version} is newer than this reader "
-                                         f"(reads up to {L.FORMAT_VERSION}); update pbrl")
+                raise DatasetFormatError(
+                    f"{path}: format version {version} is newer than this reader "
+                    f"(reads up to {L.FORMAT_VERSION}); update pbrl"
+                )
             known = {"format", "format_version", "task", "objectives", "actions", "num_objectives"}
             task, objectives, actions = data["task"], json.loads(data["objectives"]), json.loads(data["actions"])
         _check_types(where, task=(task, str), objectives=(objectives, list), actions=(actions, list))
@@ -152,8 +179,9 @@ class _Records:
         with open(path, "rb") as f:
             magic = f.read(len(MCAP_MAGIC))
             if magic != MCAP_MAGIC:
-                raise DatasetFormatError(f"{path} is not an MCAP file (it starts with {magic!r}, "
-                                         f"MCAP files start with {MCAP_MAGIC!r})")
+                raise DatasetFormatError(
+                    f"{path} is not an MCAP file (it starts with {magic!r}, MCAP files start with {MCAP_MAGIC!r})"
+                )
             if not self.decode_chunks and self.use_index:
                 indexed = _indexed_metadata(f)
                 if indexed is not None:  # a complete file: seek to its metadata records, skip the chunks
@@ -178,11 +206,18 @@ class _Records:
                     yield from self._metadata(record)
                 elif isinstance(record, Chunk) and self.decode_chunks:
                     if not info_seen:
-                        raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
-                                                 f"(no '{L.DATASET_RECORD}' metadata record before its data)")
+                        raise DatasetFormatError(
+                            f"{path} is an MCAP file but not a pbrl episode dataset "
+                            f"(no '{L.DATASET_RECORD}' metadata record before its data)"
+                        )
                     if not 0 <= record.uncompressed_size <= MAX_CHUNK_BYTES:
-                        self.truncated_at, self.error = good, (f"damaged chunk: it claims {record.uncompressed_size} "
-                                                               f"bytes uncompressed (at most {MAX_CHUNK_BYTES})")
+                        self.truncated_at, self.error = (
+                            good,
+                            (
+                                f"damaged chunk: it claims {record.uncompressed_size} "
+                                f"bytes uncompressed (at most {MAX_CHUNK_BYTES})"
+                            ),
+                        )
                         return
                     try:
                         inner = breakup_chunk(record, validate_crc=True)
@@ -197,7 +232,6 @@ class _Records:
                 elif isinstance(record, Channel):
                     topics[record.id] = record.topic
                 good = f.tell()
-
 
     def _metadata(self, record: Metadata) -> Iterator[tuple[str, object]]:
         if record.name == L.DATASET_RECORD:
@@ -239,8 +273,9 @@ def _indexed_episode(ds: EpisodeDataset, path: Path, episode: int, file_index: i
                     summary = json.loads(record.metadata["summary"])
                     t0, t1 = int(summary["start_time_ns"]), int(summary["end_time_ns"])
         if info is None:
-            raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
-                                     f"(no '{L.DATASET_RECORD}' metadata record)")
+            raise DatasetFormatError(
+                f"{path} is an MCAP file but not a pbrl episode dataset (no '{L.DATASET_RECORD}' metadata record)"
+            )
         ds._check(info)
         if summary is None:
             raise KeyError(f"{path} holds no complete episode {episode}")
@@ -256,7 +291,9 @@ def _indexed_episode(ds: EpisodeDataset, path: Path, episode: int, file_index: i
                     return builder.build(json.loads(message.data), file_index)
                 elif builder is not None:
                     builder.add(topic, message.data)
-        raise DatasetFormatError(f"{path}: episode {episode} has a summary but no complete messages; the file is damaged")
+        raise DatasetFormatError(
+            f"{path}: episode {episode} has a summary but no complete messages; the file is damaged"
+        )
 
 
 def _describe(e: Exception) -> str:
@@ -320,7 +357,9 @@ class _EpisodeBuilder:
             self.actions.append(int(json.loads(data)["action"]))
         elif topic == L.LOG_PROBS_TOPIC:
             m = json.loads(data)
-            self.log_probs.append(None if m["log_probs"] is None else [_log_prob(m["log_probs"][a]) for a in self.info.actions])
+            self.log_probs.append(
+                None if m["log_probs"] is None else [_log_prob(m["log_probs"][a]) for a in self.info.actions]
+            )
             self.action_log_prob.append(_log_prob(m["action_log_prob"]))
         elif topic == L.SUB_REWARDS_TOPIC:
             m = json.loads(data)["sub_rewards"]
@@ -336,8 +375,12 @@ class _EpisodeBuilder:
     def build(self, end: dict, file_index: int) -> TensorDict:
         t = self.steps
         where = f"{self.info.path} episode {end['episode']}"
-        for name, got, want in (("poses", len(self.poses), t + 1), ("sub_rewards", len(self.sub_rewards), t),
-                                ("task rewards", len(self.task_reward), t), ("camera transforms", len(self.horizons), t + 1)):
+        for name, got, want in (
+            ("poses", len(self.poses), t + 1),
+            ("sub_rewards", len(self.sub_rewards), t),
+            ("task rewards", len(self.task_reward), t),
+            ("camera transforms", len(self.horizons), t + 1),
+        ):
             if got != want:
                 raise DatasetFormatError(f"{where}: {got} {name} for {t} steps (expected {want}); the file is damaged")
         if t != end["length"]:
@@ -350,18 +393,29 @@ class _EpisodeBuilder:
         false = torch.zeros(t, 1, dtype=torch.bool)
         done = false.clone()
         done[-1] = True
-        nxt = {"pose": pose[1:], "reward_weights": w.clone(),
-               "sub_rewards": torch.tensor(self.sub_rewards, dtype=torch.float32),
-               "task_reward": torch.tensor(self.task_reward, dtype=torch.float32)[:, None],
-               "done": done, "terminated": done & bool(end["terminated"]), "truncated": done & bool(end["truncated"])}
+        nxt = {
+            "pose": pose[1:],
+            "reward_weights": w.clone(),
+            "sub_rewards": torch.tensor(self.sub_rewards, dtype=torch.float32),
+            "task_reward": torch.tensor(self.task_reward, dtype=torch.float32)[:, None],
+            "done": done,
+            "terminated": done & bool(end["terminated"]),
+            "truncated": done & bool(end["truncated"]),
+        }
         if all(r is not None for r in self.reward):
             nxt["reward"] = torch.tensor(self.reward, dtype=torch.float32)[:, None]
         for k, v in end["metrics"].items():  # valid where done, as in the env
             m = torch.zeros(t, 1)
             m[-1] = v
             nxt[k] = m
-        td = {"pose": pose[:-1], "reward_weights": w, "action": torch.tensor(self.actions, dtype=torch.int64),
-              "done": false, "terminated": false.clone(), "truncated": false.clone()}
+        td = {
+            "pose": pose[:-1],
+            "reward_weights": w,
+            "action": torch.tensor(self.actions, dtype=torch.int64),
+            "done": false,
+            "terminated": false.clone(),
+            "truncated": false.clone(),
+        }
         if self.start.get("goal") is not None:
             td["goal"] = torch.full((t,), int(self.start["goal"]), dtype=torch.int64)
             nxt["goal"] = td["goal"].clone()
@@ -373,25 +427,39 @@ class _EpisodeBuilder:
             frames = torch.from_numpy(np.stack([decode_image(b) for b in self.images]))
             td["rgb"], nxt["rgb"] = frames[:t], frames[1:]
         out = TensorDict({**td, "next": TensorDict(nxt, batch_size=[t])}, batch_size=[t])
-        out.set_non_tensor("episode_info", {"file": str(self.info.path), "file_index": file_index,
-                                            "episode": end["episode"], "task": self.start["task"],
-                                            "target": self.start.get("target"), "house": self.start.get("house"),
-                                            "metadata": self.start.get("metadata", {}), "summary": end})
+        out.set_non_tensor(
+            "episode_info",
+            {
+                "file": str(self.info.path),
+                "file_index": file_index,
+                "episode": end["episode"],
+                "task": self.start["task"],
+                "target": self.start.get("target"),
+                "house": self.start.get("house"),
+                "metadata": self.start.get("metadata", {}),
+                "summary": end,
+            },
+        )
         return out
 
 
 def _summary_td(s: dict, names: list[str], file_index: int) -> TensorDict:
     """One episode's summary record as a ``[]`` TensorDict (float64 sums, float32 weights)."""
-    return TensorDict({
-        "sub_rewards": torch.tensor([s["sub_rewards"][n] for n in names], dtype=torch.float64),
-        "reward_weights": torch.tensor([s["reward_weights"][n] for n in names], dtype=torch.float32),
-        "task_return": torch.tensor(s["task_return"], dtype=torch.float64),
-        "return": torch.tensor(math.nan if s.get("return") is None else s["return"], dtype=torch.float64),
-        "length": torch.tensor(s["length"], dtype=torch.int64),
-        "terminated": torch.tensor(bool(s["terminated"])), "truncated": torch.tensor(bool(s["truncated"])),
-        "metrics": TensorDict({k: torch.tensor(v, dtype=torch.float64) for k, v in s["metrics"].items()}, []),
-        "episode": torch.tensor(s["episode"], dtype=torch.int64), "file_index": torch.tensor(file_index),
-    }, batch_size=[])
+    return TensorDict(
+        {
+            "sub_rewards": torch.tensor([s["sub_rewards"][n] for n in names], dtype=torch.float64),
+            "reward_weights": torch.tensor([s["reward_weights"][n] for n in names], dtype=torch.float32),
+            "task_return": torch.tensor(s["task_return"], dtype=torch.float64),
+            "return": torch.tensor(math.nan if s.get("return") is None else s["return"], dtype=torch.float64),
+            "length": torch.tensor(s["length"], dtype=torch.int64),
+            "terminated": torch.tensor(bool(s["terminated"])),
+            "truncated": torch.tensor(bool(s["truncated"])),
+            "metrics": TensorDict({k: torch.tensor(v, dtype=torch.float64) for k, v in s["metrics"].items()}, []),
+            "episode": torch.tensor(s["episode"], dtype=torch.int64),
+            "file_index": torch.tensor(file_index),
+        },
+        batch_size=[],
+    )
 
 
 class EpisodeDataset(IterableDataset):
@@ -411,8 +479,15 @@ class EpisodeDataset(IterableDataset):
     policy/checkpoint metadata, summary).
     """
 
-    def __init__(self, paths: str | Path | Iterable[str | Path], *, task: str | None = None,
-                 num_objectives: int | None = None, objectives: list[str] | None = None, decode_images: bool = True):
+    def __init__(
+        self,
+        paths: str | Path | Iterable[str | Path],
+        *,
+        task: str | None = None,
+        num_objectives: int | None = None,
+        objectives: list[str] | None = None,
+        decode_images: bool = True,
+    ):
         super().__init__()
         self.files = _expand(paths)
         self.task, self.decode_images = task, decode_images
@@ -427,17 +502,22 @@ class EpisodeDataset(IterableDataset):
         got = {"task": info.task, "K": info.num_objectives, "objectives": info.objectives}
         for key in ("task", "K", "objectives"):
             if want[key] is not None and want[key] != got[key]:
-                raise DatasetMismatchError(f"{info.path} records {key} = {got[key]!r} (task {info.task}, "
-                                           f"objectives {info.objectives}) but {key} = {want[key]!r} was requested")
+                raise DatasetMismatchError(
+                    f"{info.path} records {key} = {got[key]!r} (task {info.task}, "
+                    f"objectives {info.objectives}) but {key} = {want[key]!r} was requested"
+                )
         if self.task is None:  # the first file decides for the rest
             self.task, self.num_objectives, self.objectives = info.task, info.num_objectives, info.objectives
 
     @staticmethod
     def _warn_truncated(records: _Records, complete: int, partial: str) -> None:
         if records.truncated_at is not None:
-            warnings.warn(f"{records.path} is truncated or damaged after byte {records.truncated_at} of {records.size} "
-                          f"({records.error}); read {complete} complete episode(s){partial}",
-                          TruncatedFileWarning, stacklevel=3)
+            warnings.warn(
+                f"{records.path} is truncated or damaged after byte {records.truncated_at} of {records.size} "
+                f"({records.error}); read {complete} complete episode(s){partial}",
+                TruncatedFileWarning,
+                stacklevel=3,
+            )
 
     # ------------------------------------------------------------------ full episodes
     def _my_files(self) -> list[tuple[int, Path]]:
@@ -446,7 +526,7 @@ class EpisodeDataset(IterableDataset):
 
         worker = get_worker_info()
         files = list(enumerate(self.files))
-        return files if worker is None else files[worker.id::worker.num_workers]
+        return files if worker is None else files[worker.id :: worker.num_workers]
 
     def __iter__(self) -> Iterator[TensorDict]:
         for file_index, path in self._my_files():
@@ -488,10 +568,14 @@ class EpisodeDataset(IterableDataset):
                     with _malformed(f"{path}: a {topic} message of episode {current.start.get('episode')!r}"):
                         current.add(topic, data)
         if info is None and records.truncated_at is None:
-            raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
-                                     f"(no '{L.DATASET_RECORD}' metadata record)")
-        partial = (f"; dropped the incomplete episode {current.start.get('episode')} ({current.steps} step(s) "
-                   "recorded)") if current is not None else ""
+            raise DatasetFormatError(
+                f"{path} is an MCAP file but not a pbrl episode dataset (no '{L.DATASET_RECORD}' metadata record)"
+            )
+        partial = (
+            (f"; dropped the incomplete episode {current.start.get('episode')} ({current.steps} step(s) recorded)")
+            if current is not None
+            else ""
+        )
         self._warn_truncated(records, complete, partial)
 
     # ------------------------------------------------------------------ one episode
@@ -505,7 +589,7 @@ class EpisodeDataset(IterableDataset):
         found = _indexed_episode(self, path, int(episode), file_index)
         if found is None:
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore", TruncatedFileWarning)   # DatasetEpisodes.read warned already
+                warnings.simplefilter("ignore", TruncatedFileWarning)  # DatasetEpisodes.read warned already
                 found = next(self._episodes_of(file_index, path, only=int(episode)), None)
         if found is None:
             raise KeyError(f"{path} holds no complete episode {episode}")
@@ -531,14 +615,23 @@ class EpisodeDataset(IterableDataset):
                         td = _summary_td(value["summary"], names, file_index)
                         if with_info:
                             s = value["summary"]
-                            td.set_non_tensor("episode_info", {"file": str(path), "episode": s["episode"],
-                                                               "task": s["task"], "target": s.get("target"),
-                                                               "house": s.get("house"), "metadata": value["metadata"]})
+                            td.set_non_tensor(
+                                "episode_info",
+                                {
+                                    "file": str(path),
+                                    "episode": s["episode"],
+                                    "task": s["task"],
+                                    "target": s.get("target"),
+                                    "house": s.get("house"),
+                                    "metadata": value["metadata"],
+                                },
+                            )
                     complete += 1
                     yield td
             if names is None and records.truncated_at is None:
-                raise DatasetFormatError(f"{path} is an MCAP file but not a pbrl episode dataset "
-                                         f"(no '{L.DATASET_RECORD}' metadata record)")
+                raise DatasetFormatError(
+                    f"{path} is an MCAP file but not a pbrl episode dataset (no '{L.DATASET_RECORD}' metadata record)"
+                )
             self._warn_truncated(records, complete, "")
 
     def summary_table(self) -> TensorDict:

@@ -82,11 +82,23 @@ class EpisodeRecorder:
     to its last finished episode.
     """
 
-    def __init__(self, path: str | Path, *, task: str, objectives: list[str] | tuple[str, ...],
-                 target_categories: list[str] | None = None, image_format: str = "jpeg", jpeg_quality: int = 90,
-                 compression: str = "zstd", chunk_size: int = 1 << 20, step_seconds: float = 0.1,
-                 start_time_ns: int | None = None, camera_height: float = 0.87, camera_fov_degrees: float = 63.453,
-                 dataset_info: dict[str, str] | None = None):
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        task: str,
+        objectives: list[str] | tuple[str, ...],
+        target_categories: list[str] | None = None,
+        image_format: str = "jpeg",
+        jpeg_quality: int = 90,
+        compression: str = "zstd",
+        chunk_size: int = 1 << 20,
+        step_seconds: float = 0.1,
+        start_time_ns: int | None = None,
+        camera_height: float = 0.87,
+        camera_fov_degrees: float = 63.453,
+        dataset_info: dict[str, str] | None = None,
+    ):
         if image_format not in IMAGE_FORMATS:
             raise ValueError(f"image_format must be one of {IMAGE_FORMATS}, got {image_format!r}")
         if compression not in _COMPRESSION:
@@ -107,20 +119,34 @@ class EpisodeRecorder:
         self._file = open(self.path, "wb")
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression])
         self._writer.start(profile="", library=f"pbrl {pbrl.__version__}")
-        self._writer.add_metadata(L.DATASET_RECORD, {
-            "format": L.FORMAT, "format_version": str(L.FORMAT_VERSION), "task": task,
-            "num_objectives": str(len(self.objectives)), "objectives": json.dumps(self.objectives),
-            "actions": json.dumps(list(L.ACTIONS)), "image_format": image_format,
-            "step_seconds": repr(float(step_seconds)), **{k: str(v) for k, v in (dataset_info or {}).items()}})
+        self._writer.add_metadata(
+            L.DATASET_RECORD,
+            {
+                "format": L.FORMAT,
+                "format_version": str(L.FORMAT_VERSION),
+                "task": task,
+                "num_objectives": str(len(self.objectives)),
+                "objectives": json.dumps(self.objectives),
+                "actions": json.dumps(list(L.ACTIONS)),
+                "image_format": image_format,
+                "step_seconds": repr(float(step_seconds)),
+                **{k: str(v) for k, v in (dataset_info or {}).items()},
+            },
+        )
         self._channels: dict[str, int] = {}
         schemas = L.json_schemas(self.objectives)
         for topic, schema in schemas.items():
-            sid = self._writer.register_schema(name=schema["title"], encoding=SchemaEncoding.JSONSchema,
-                                               data=json.dumps(schema).encode())
+            sid = self._writer.register_schema(
+                name=schema["title"], encoding=SchemaEncoding.JSONSchema, data=json.dumps(schema).encode()
+            )
             self._channels[topic] = self._writer.register_channel(topic, MessageEncoding.JSON, sid)
-        proto = {"foxglove.CompressedImage": CompressedImage, "foxglove.CameraCalibration": CameraCalibration,
-                 "foxglove.PoseInFrame": PoseInFrame,
-                 "foxglove.FrameTransform": FrameTransform, "foxglove.Grid": Grid}
+        proto = {
+            "foxglove.CompressedImage": CompressedImage,
+            "foxglove.CameraCalibration": CameraCalibration,
+            "foxglove.PoseInFrame": PoseInFrame,
+            "foxglove.FrameTransform": FrameTransform,
+            "foxglove.Grid": Grid,
+        }
         for topic, name in L.PROTOBUF_TOPICS.items():
             sid = register_schema(self._writer, proto[name])
             self._channels[topic] = self._writer.register_channel(topic, MessageEncoding.Protobuf, sid)
@@ -189,8 +215,10 @@ class EpisodeRecorder:
         nxt = ep.get("next")
         sub = nxt.get("sub_rewards").reshape(len(ep), -1)
         if sub.shape[-1] != k:
-            raise ValueError(f"episode has {sub.shape[-1]} sub-rewards per step but this file records K={k} "
-                             f"objectives {self.objectives}")
+            raise ValueError(
+                f"episode has {sub.shape[-1]} sub-rewards per step but this file records K={k} "
+                f"objectives {self.objectives}"
+            )
         weights = ep.get("reward_weights").reshape(len(ep), -1)
         if weights.shape[-1] != k:
             raise ValueError(f"episode has reward_weights of size {weights.shape[-1]}, expected K={k}")
@@ -204,7 +232,9 @@ class EpisodeRecorder:
         else:
             log_probs = None
             chosen = ep.get("action_log_prob").reshape(len(ep)) if "action_log_prob" in ep.keys() else None
-        terminated = nxt.get("terminated").reshape(-1)[-1] if "terminated" in nxt.keys() else nxt.get("done").reshape(-1)[-1]
+        terminated = (
+            nxt.get("terminated").reshape(-1)[-1] if "terminated" in nxt.keys() else nxt.get("done").reshape(-1)[-1]
+        )
         truncated = nxt.get("truncated").reshape(-1)[-1] if "truncated" in nxt.keys() else torch.tensor(False)
         metrics = {key: float(nxt.get(key).reshape(-1)[-1]) for key in _metric_keys(nxt)}
         frames = None
@@ -217,14 +247,22 @@ class EpisodeRecorder:
         task_reward = nxt.get("task_reward").reshape(len(ep)).double()
         reward = nxt.get("reward").reshape(len(ep)) if "reward" in nxt.keys() else None
         return {
-            "frames": frames, "poses": poses.double().cpu().numpy(), "action": action.tolist(),
+            "frames": frames,
+            "poses": poses.double().cpu().numpy(),
+            "action": action.tolist(),
             "log_probs": None if log_probs is None else log_probs.tolist(),
             "action_log_prob": None if chosen is None else chosen.tolist(),
-            "sub_rewards": sub.tolist(), "weights": weights.tolist(), "task_reward": task_reward.tolist(),
-            "reward": None if reward is None else reward.tolist(), "goal": goal,
-            "sub_reward_sums": sub.double().sum(0).tolist(), "task_return": float(task_reward.sum()),
+            "sub_rewards": sub.tolist(),
+            "weights": weights.tolist(),
+            "task_reward": task_reward.tolist(),
+            "reward": None if reward is None else reward.tolist(),
+            "goal": goal,
+            "sub_reward_sums": sub.double().sum(0).tolist(),
+            "task_return": float(task_reward.sum()),
             "return": float(reward.double().sum()) if reward is not None else None,
-            "terminated": bool(terminated), "truncated": bool(truncated), "metrics": metrics,
+            "terminated": bool(terminated),
+            "truncated": bool(truncated),
+            "metrics": metrics,
         }
 
     # ------------------------------------------------------------------ writing
@@ -238,11 +276,21 @@ class EpisodeRecorder:
         e, names, t0 = self.num_episodes, self.objectives, self._clock
         steps = len(f["action"])
         named = lambda v: dict(zip(names, v))  # noqa: E731
-        target = (self.target_categories[f["goal"]] if f["goal"] is not None and self.target_categories else None)
-        house_info = ({"preset": house.preset, "seed": int(house.seed), "width": house.width, "depth": house.depth}
-                      if house is not None else metadata.pop("house", None))
-        start = {"episode": e, "task": self.task, "reward_weights": named(f["weights"][0]), "goal": f["goal"],
-                 "target": target, "house": house_info, "metadata": metadata}
+        target = self.target_categories[f["goal"]] if f["goal"] is not None and self.target_categories else None
+        house_info = (
+            {"preset": house.preset, "seed": int(house.seed), "width": house.width, "depth": house.depth}
+            if house is not None
+            else metadata.pop("house", None)
+        )
+        start = {
+            "episode": e,
+            "task": self.task,
+            "reward_weights": named(f["weights"][0]),
+            "goal": f["goal"],
+            "target": target,
+            "house": house_info,
+            "metadata": metadata,
+        }
         self._json(L.EPISODE_START_TOPIC, t0, start)
         if house is not None:
             self._proto(L.MAP_TOPIC, t0, _grid_message(house, t0))
@@ -260,23 +308,60 @@ class EpisodeRecorder:
             a = f["action"][t]
             self._json(L.ACTION_TOPIC, ts, {"episode": e, "step": t, "action": a, "name": L.ACTIONS[a]})
             if f["action_log_prob"] is not None:
-                lp = None if f["log_probs"] is None else {n: _json_number(v) for n, v in zip(L.ACTIONS, f["log_probs"][t])}
-                self._json(L.LOG_PROBS_TOPIC, ts, {"episode": e, "step": t, "log_probs": lp,
-                                                   "action_log_prob": _json_number(f["action_log_prob"][t])})
+                lp = (
+                    None
+                    if f["log_probs"] is None
+                    else {n: _json_number(v) for n, v in zip(L.ACTIONS, f["log_probs"][t])}
+                )
+                self._json(
+                    L.LOG_PROBS_TOPIC,
+                    ts,
+                    {
+                        "episode": e,
+                        "step": t,
+                        "log_probs": lp,
+                        "action_log_prob": _json_number(f["action_log_prob"][t]),
+                    },
+                )
             self._json(L.SUB_REWARDS_TOPIC, ts, {"episode": e, "step": t, "sub_rewards": named(f["sub_rewards"][t])})
-            self._json(L.TASK_REWARD_TOPIC, ts, {"episode": e, "step": t, "task_reward": f["task_reward"][t],
-                                                 "reward": None if f["reward"] is None else f["reward"][t]})
-        end = {"episode": e, "length": steps, "terminated": f["terminated"], "truncated": f["truncated"],
-               "sub_rewards": named(f["sub_reward_sums"]), "task_return": f["task_return"], "return": f["return"],
-               "metrics": f["metrics"]}
+            self._json(
+                L.TASK_REWARD_TOPIC,
+                ts,
+                {
+                    "episode": e,
+                    "step": t,
+                    "task_reward": f["task_reward"][t],
+                    "reward": None if f["reward"] is None else f["reward"][t],
+                },
+            )
+        end = {
+            "episode": e,
+            "length": steps,
+            "terminated": f["terminated"],
+            "truncated": f["truncated"],
+            "sub_rewards": named(f["sub_reward_sums"]),
+            "task_return": f["task_return"],
+            "return": f["return"],
+            "metrics": f["metrics"],
+        }
         t_end = t0 + steps * self.step_ns
         self._json(L.EPISODE_END_TOPIC, t_end, end)
         # close the chunk, then the summary record: a summary on disk implies its whole episode is
         self._writer.flush()
-        summary = {**end, "reward_weights": start["reward_weights"], "goal": f["goal"], "target": target,
-                   "house": house_info, "task": self.task, "start_time_ns": t0, "end_time_ns": t_end}
-        self._writer.add_metadata(L.EPISODE_RECORD, {"episode": str(e), "summary": json.dumps(summary),
-                                                     "metadata": json.dumps(metadata, default=str)})
+        summary = {
+            **end,
+            "reward_weights": start["reward_weights"],
+            "goal": f["goal"],
+            "target": target,
+            "house": house_info,
+            "task": self.task,
+            "start_time_ns": t0,
+            "end_time_ns": t_end,
+        }
+        self._writer.add_metadata(
+            L.EPISODE_RECORD,
+            {"episode": str(e), "summary": json.dumps(summary), "metadata": json.dumps(metadata, default=str)},
+        )
         self._file.flush()
         self._clock = t_end + 2 * self.step_ns  # a gap on the timeline between episodes
         self.num_episodes += 1
@@ -284,30 +369,45 @@ class EpisodeRecorder:
 
     def _write_observation(self, ts: int, frame: np.ndarray | None, pose: np.ndarray) -> None:
         if frame is not None:
-            img = CompressedImage(frame_id=L.CAMERA_OPTICAL_FRAME, format=self.image_format,
-                                  data=encode_image(frame, self.image_format, self.jpeg_quality))
+            img = CompressedImage(
+                frame_id=L.CAMERA_OPTICAL_FRAME,
+                format=self.image_format,
+                data=encode_image(frame, self.image_format, self.jpeg_quality),
+            )
             img.timestamp.FromNanoseconds(ts)
             self._proto(L.IMAGE_TOPIC, ts, img)
-            self._proto(L.CALIBRATION_TOPIC, ts, camera_calibration(frame.shape[1], frame.shape[0],
-                                                                    self.camera_fov_degrees, ts))
+            self._proto(
+                L.CALIBRATION_TOPIC, ts, camera_calibration(frame.shape[1], frame.shape[0], self.camera_fov_degrees, ts)
+            )
         x, y, heading, horizon = (float(v) for v in pose)
         yaw = Quaternion(x=0.0, y=0.0, z=math.sin(heading / 2), w=math.cos(heading / 2))
         p = PoseInFrame(frame_id=L.WORLD_FRAME, pose=Pose(position=Vector3(x=x, y=y, z=0.0), orientation=yaw))
         p.timestamp.FromNanoseconds(ts)
         self._proto(L.POSE_TOPIC, ts, p)
-        base = FrameTransform(parent_frame_id=L.WORLD_FRAME, child_frame_id=L.BASE_FRAME,
-                              translation=Vector3(x=x, y=y, z=0.0), rotation=yaw)
+        base = FrameTransform(
+            parent_frame_id=L.WORLD_FRAME,
+            child_frame_id=L.BASE_FRAME,
+            translation=Vector3(x=x, y=y, z=0.0),
+            rotation=yaw,
+        )
         base.timestamp.FromNanoseconds(ts)
         self._proto(L.TF_TOPIC, ts, base)
         pitch = math.radians(horizon)  # degrees down = positive rotation about base_link's y axis
-        cam = FrameTransform(parent_frame_id=L.BASE_FRAME, child_frame_id=L.CAMERA_FRAME,
-                             translation=Vector3(x=0.0, y=0.0, z=self.camera_height),
-                             rotation=Quaternion(x=0.0, y=math.sin(pitch / 2), z=0.0, w=math.cos(pitch / 2)))
+        cam = FrameTransform(
+            parent_frame_id=L.BASE_FRAME,
+            child_frame_id=L.CAMERA_FRAME,
+            translation=Vector3(x=0.0, y=0.0, z=self.camera_height),
+            rotation=Quaternion(x=0.0, y=math.sin(pitch / 2), z=0.0, w=math.cos(pitch / 2)),
+        )
         cam.timestamp.FromNanoseconds(ts)
         self._proto(L.TF_TOPIC, ts, cam)
         qx, qy, qz, qw = L.OPTICAL_ROTATION
-        optical = FrameTransform(parent_frame_id=L.CAMERA_FRAME, child_frame_id=L.CAMERA_OPTICAL_FRAME,
-                                 translation=Vector3(x=0.0, y=0.0, z=0.0), rotation=Quaternion(x=qx, y=qy, z=qz, w=qw))
+        optical = FrameTransform(
+            parent_frame_id=L.CAMERA_FRAME,
+            child_frame_id=L.CAMERA_OPTICAL_FRAME,
+            translation=Vector3(x=0.0, y=0.0, z=0.0),
+            rotation=Quaternion(x=qx, y=qy, z=qz, w=qw),
+        )
         optical.timestamp.FromNanoseconds(ts)
         self._proto(L.TF_TOPIC, ts, optical)
 
@@ -318,10 +418,16 @@ def camera_calibration(width: int, height: int, fov_degrees: float, ts: int) -> 
     image centre in OpenCV's pixel-centre convention, no distortion."""
     f = (height / 2) / math.tan(math.radians(fov_degrees) / 2)
     cx, cy = (width - 1) / 2, (height - 1) / 2
-    msg = CameraCalibration(frame_id=L.CAMERA_OPTICAL_FRAME, width=int(width), height=int(height),
-                            distortion_model="plumb_bob", D=[0.0] * 5, K=[f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0],
-                            R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                            P=[f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0])
+    msg = CameraCalibration(
+        frame_id=L.CAMERA_OPTICAL_FRAME,
+        width=int(width),
+        height=int(height),
+        distortion_model="plumb_bob",
+        D=[0.0] * 5,
+        K=[f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0],
+        R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        P=[f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    )
     msg.timestamp.FromNanoseconds(ts)
     return msg
 
@@ -332,10 +438,18 @@ def _grid_message(house, ts: int) -> Grid:
     g = house.grid
     h, w = g.shape
     cells = np.stack([g.reachable, g.occupancy], -1).astype(np.uint8)  # rows along +y, columns along +x
-    msg = Grid(frame_id=L.WORLD_FRAME, column_count=w, cell_size=Vector2(x=g.resolution, y=g.resolution),
-               row_stride=2 * w, cell_stride=2, data=cells.tobytes(),
-               fields=[PackedElementField(name="reachable", offset=0, type=PackedElementField.UINT8),
-                       PackedElementField(name="occupied", offset=1, type=PackedElementField.UINT8)])
+    msg = Grid(
+        frame_id=L.WORLD_FRAME,
+        column_count=w,
+        cell_size=Vector2(x=g.resolution, y=g.resolution),
+        row_stride=2 * w,
+        cell_stride=2,
+        data=cells.tobytes(),
+        fields=[
+            PackedElementField(name="reachable", offset=0, type=PackedElementField.UINT8),
+            PackedElementField(name="occupied", offset=1, type=PackedElementField.UINT8),
+        ],
+    )
     msg.timestamp.FromNanoseconds(ts)
     msg.pose.orientation.w = 1.0
     return msg
@@ -354,11 +468,15 @@ def _as_episode(td: TensorDictBase) -> TensorDictBase:
     if td.batch_dims == 2 and td.batch_size[0] == 1:
         td = td[0]
     if td.batch_dims != 1 or len(td) == 0:
-        raise ValueError(f"an episode is a [T] (or [1, T]) TensorDict, got batch size {list(td.batch_size)}; "
-                         "split batched rollouts with pbrl.data.episodes.split_episodes")
-    missing = [k for k in ("pose", "reward_weights", "action", ("next", "sub_rewards"), ("next", "task_reward"))
-               if k not in td.keys(include_nested=True)]
+        raise ValueError(
+            f"an episode is a [T] (or [1, T]) TensorDict, got batch size {list(td.batch_size)}; "
+            "split batched rollouts with pbrl.data.episodes.split_episodes"
+        )
+    missing = [
+        k
+        for k in ("pose", "reward_weights", "action", ("next", "sub_rewards"), ("next", "task_reward"))
+        if k not in td.keys(include_nested=True)
+    ]
     if missing:
         raise ValueError(f"episode TensorDict lacks {missing}")
     return td
-

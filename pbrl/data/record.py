@@ -138,8 +138,10 @@ def _build_policy(c: dict):
     task = c["env"].get("task")
     if c["policy"] == "ours":
         bundle = load_checkpoint_policy(c["checkpoint"], task)
-        env = make_policy_env(eval_env_config(bundle.env_config(**env_overrides(c["env"])), int(c["env"]["num_envs"])),
-                              bundle.actor_critic.recurrent_state_primer())
+        env = make_policy_env(
+            eval_env_config(bundle.env_config(**env_overrides(c["env"])), int(c["env"]["num_envs"])),
+            bundle.actor_critic.recurrent_state_primer(),
+        )
         ckpt = {"path": bundle.path, "sha256": bundle.sha256, "step": bundle.step, "config": bundle.config}
         return env, bundle.actor_critic.get_policy_operator(), tuple(bundle.objectives), bundle.task, ckpt
     task = task or "objectnav"
@@ -169,16 +171,32 @@ def run_record(cfg) -> dict:
     info = {"record_config": json.dumps(c, default=str), "policy": c["policy"]}
     if ckpt is not None:
         info.update(checkpoint=json.dumps(checkpoint), training_config=json.dumps(ckpt["config"], default=str))
-    recorder = EpisodeRecorder(out, task=task, objectives=objectives, target_categories=nav.target_categories,
-                               image_format=c["image_format"], jpeg_quality=int(c["jpeg_quality"]),
-                               compression=c["compression"], chunk_size=int(c["chunk_size"]),
-                               step_seconds=float(c["step_seconds"]), camera_height=nav.camera_height,
-                               dataset_info=info)
+    recorder = EpisodeRecorder(
+        out,
+        task=task,
+        objectives=objectives,
+        target_categories=nav.target_categories,
+        image_format=c["image_format"],
+        jpeg_quality=int(c["jpeg_quality"]),
+        compression=c["compression"],
+        chunk_size=int(c["chunk_size"]),
+        step_seconds=float(c["step_seconds"]),
+        camera_height=nav.camera_height,
+        dataset_info=info,
+    )
 
     def write(result: EpisodeResult) -> None:
-        recorder.write_episode(result.trajectory, house=nav.houses[result.index], metadata={
-            "policy": c["policy"], "checkpoint": checkpoint, "seed": result.seed, "env_index": result.index,
-            "deterministic": bool(c["deterministic"])})
+        recorder.write_episode(
+            result.trajectory,
+            house=nav.houses[result.index],
+            metadata={
+                "policy": c["policy"],
+                "checkpoint": checkpoint,
+                "seed": result.seed,
+                "env_index": result.index,
+                "deterministic": bool(c["deterministic"]),
+            },
+        )
 
     runner = EpisodeRunner(env, policy, objectives, deterministic=bool(c["deterministic"]), on_episode=write)
     seed, written = int(c["seed"]), 0
@@ -193,6 +211,13 @@ def run_record(cfg) -> dict:
         env.close(raise_if_closed=False)
     sizes = out.stat().st_size
     tqdm.write(f"pbrl record: wrote {written} episodes to {out} ({sizes / 1e6:.2f} MB)", file=sys.stderr)
-    return {"out": str(out), "episodes": written, "task": task, "objectives": list(objectives),
-            "policy": c["policy"], "checkpoint": checkpoint, "bytes": sizes,
-            "reward_weights": np.round(np.asarray(weights), 4).tolist()[:10]}
+    return {
+        "out": str(out),
+        "episodes": written,
+        "task": task,
+        "objectives": list(objectives),
+        "policy": c["policy"],
+        "checkpoint": checkpoint,
+        "bytes": sizes,
+        "reward_weights": np.round(np.asarray(weights), 4).tolist()[:10],
+    }

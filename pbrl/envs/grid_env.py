@@ -57,10 +57,22 @@ class GridNavigationEnv(EnvBase):
 
     batch_locked = True
 
-    def __init__(self, task: str = "objectnav", num_envs: int = 1, *, house_preset: str = "procthor",
-                 house_split: str = "train", house_seeds: list[int] | None = None, houses: list | None = None,
-                 house_change_every: int = 10, house_pool: int | None = None, visible_pixel_fraction: float = 0.001,
-                 device="cpu", seed: int | None = None, **rule_kwargs):
+    def __init__(
+        self,
+        task: str = "objectnav",
+        num_envs: int = 1,
+        *,
+        house_preset: str = "procthor",
+        house_split: str = "train",
+        house_seeds: list[int] | None = None,
+        houses: list | None = None,
+        house_change_every: int = 10,
+        house_pool: int | None = None,
+        visible_pixel_fraction: float = 0.001,
+        device="cpu",
+        seed: int | None = None,
+        **rule_kwargs,
+    ):
         if task not in RULES:
             raise ValueError(f"the grid backend runs tasks {sorted(RULES)}, not {task!r}")
         super().__init__(batch_size=torch.Size([int(num_envs)]), device=device)
@@ -80,8 +92,13 @@ class GridNavigationEnv(EnvBase):
         self.visible_pixel_fraction = visible_pixel_fraction
         self._houses = HouseCache(self.preset, max_items=max(512, 2 * int(num_envs)))
         n = int(num_envs)
-        self.rules: NavigationRules = RULES[task](n, self.device, target_categories=self.preset.target_categories,
-                                                  grid_resolution=self.preset.grid_resolution, **rule_kwargs)
+        self.rules: NavigationRules = RULES[task](
+            n,
+            self.device,
+            target_categories=self.preset.target_categories,
+            grid_resolution=self.preset.grid_resolution,
+            **rule_kwargs,
+        )
         # every (house, goal) field of the pool stays cached (a field costs ~20 ms, a reset needs one)
         pool = len(self._explicit) or len(self._seeds)
         self.rules.field_cache.max_items = max(self.rules.field_cache.max_items, 8 * n, 17 * min(pool, 1000))
@@ -92,9 +109,15 @@ class GridNavigationEnv(EnvBase):
         self._episodes_in_house = np.zeros(n, np.int64)
         self._house_of = [None] * n
         self._seed_rngs(0 if seed is None else int(seed))
-        set_navigation_specs(self, obs_mode="state", resolution=0, state_dim=self.rules.state_dim(),
-                             num_goals=len(self.target_categories) if task == "objectnav" else None,
-                             num_objectives=len(self.objectives), metric_keys=self.metric_keys)
+        set_navigation_specs(
+            self,
+            obs_mode="state",
+            resolution=0,
+            state_dim=self.rules.state_dim(),
+            num_goals=len(self.target_categories) if task == "objectnav" else None,
+            num_objectives=len(self.objectives),
+            metric_keys=self.metric_keys,
+        )
 
     # ------------------------------------------------------------------ seeding and houses
     def _seed_rngs(self, seed: int) -> None:
@@ -129,14 +152,25 @@ class GridNavigationEnv(EnvBase):
     # ------------------------------------------------------------------ observation
     def _visibility(self) -> torch.Tensor:
         r = self.rules
-        return geometric_visibility(r.ht, r.pos, r.heading(), r.horizon, camera_height=r.camera_height,
-                                    fov_degrees=r.fov_degrees, visibility_distance=r.visibility_distance,
-                                    candidates=r.ht.is_target, visible_fraction=self.visible_pixel_fraction)
+        return geometric_visibility(
+            r.ht,
+            r.pos,
+            r.heading(),
+            r.horizon,
+            camera_height=r.camera_height,
+            fov_degrees=r.fov_degrees,
+            visibility_distance=r.visibility_distance,
+            candidates=r.ht.is_target,
+            visible_fraction=self.visible_pixel_fraction,
+        )
 
     def _observation(self, out: dict | None) -> dict:
         r, n = self.rules, self.batch_size[0]
-        td = {"state": r.state_obs(), **r.task_obs(),
-              "pose": torch.stack([r.pos[:, 0], r.pos[:, 1], r.heading(), r.horizon], -1)}
+        td = {
+            "state": r.state_obs(),
+            **r.task_obs(),
+            "pose": torch.stack([r.pos[:, 0], r.pos[:, 1], r.heading(), r.horizon], -1),
+        }
         k = len(self.objectives)
         td["sub_rewards"] = torch.zeros(n, k, device=self.device) if out is None else out["sub_rewards"].float()
         td["task_reward"] = (torch.zeros(n, device=self.device) if out is None else out["task_reward"].float())[:, None]
@@ -158,8 +192,9 @@ class GridNavigationEnv(EnvBase):
         self.rules.initialize_episodes(idx, self._rngs, options)
         self._episodes_in_house[idx] += 1
         self.rules.observe_reset(idx_t, self._visibility())
-        return reset_output(self._observation(None), tensordict, None if mask is None else ~mask, self.batch_size,
-                            self.device)
+        return reset_output(
+            self._observation(None), tensordict, None if mask is None else ~mask, self.batch_size, self.device
+        )
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         n = self.batch_size[0]

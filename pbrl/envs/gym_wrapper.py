@@ -45,7 +45,10 @@ class SingleEnvGymWrapper(gym.Env):
 
     @staticmethod
     def _info(info: dict) -> dict:
-        return {k: (_to_numpy(v)[0] if isinstance(v, torch.Tensor) and v.ndim > 0 else _to_numpy(v)) for k, v in info.items()}
+        return {
+            k: (_to_numpy(v)[0] if isinstance(v, torch.Tensor) and v.ndim > 0 else _to_numpy(v))
+            for k, v in info.items()
+        }
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -54,8 +57,13 @@ class SingleEnvGymWrapper(gym.Env):
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(np.asarray([int(action)]))
-        return (self._obs(obs), float(_to_numpy(reward)[0]), bool(_to_numpy(terminated)[0]),
-                bool(_to_numpy(truncated)[0]), self._info(info))
+        return (
+            self._obs(obs),
+            float(_to_numpy(reward)[0]),
+            bool(_to_numpy(terminated)[0]),
+            bool(_to_numpy(truncated)[0]),
+            self._info(info),
+        )
 
     def render(self):
         obs = self.env.get_obs()

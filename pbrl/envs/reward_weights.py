@@ -182,7 +182,9 @@ class RewardWeightTransform(Transform):
                     gaps = torch._standard_gamma(torch.full((n, k), self.alpha, dtype=torch.float64))
                 gaps = gaps.clamp(min=1e-300)
             w = (gaps / gaps.sum(-1, keepdim=True)).to(torch.float32)
-            if self.spiked_fraction > 0:  # a share of episodes under one objective prioritised nu x (the eval table's w)
+            if (
+                self.spiked_fraction > 0
+            ):  # a share of episodes under one objective prioritised nu x (the eval table's w)
                 spiked = torch.rand(n, generator=self._generator) < self.spiked_fraction
                 which = torch.randint(k, (n,), generator=self._generator)
                 raw = torch.ones(n, k).scatter_(1, which[:, None], self.spiked_nu)
@@ -302,13 +304,17 @@ class RewardWeightTransform(Transform):
         if self.vector_reward_key is not None:
             vector = next_tensordict.get(self.vector_reward_key, None)
             if vector is None:
-                raise KeyError(f"RewardWeightTransform: vector reward {self.vector_reward_key!r} not found in {list(next_tensordict.keys(True, True))}")
+                raise KeyError(
+                    f"RewardWeightTransform: vector reward {self.vector_reward_key!r} not found in {list(next_tensordict.keys(True, True))}"
+                )
             if self.vector_reward_key != self.reward_key:
                 del next_tensordict[self.vector_reward_key]
             next_tensordict.set(self.sub_rewards_key, vector)
         sub_rewards = next_tensordict.get(self.sub_rewards_key, None)
         if sub_rewards is None:
-            raise KeyError(f"RewardWeightTransform: sub-rewards {self.sub_rewards_key!r} not found in {list(next_tensordict.keys(True, True))}")
+            raise KeyError(
+                f"RewardWeightTransform: sub-rewards {self.sub_rewards_key!r} not found in {list(next_tensordict.keys(True, True))}"
+            )
         weights = next_tensordict.get(self.weights_key)
         if sub_rewards.shape[-1] != weights.shape[-1]:
             raise ValueError(

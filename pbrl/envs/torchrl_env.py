@@ -23,24 +23,50 @@ from torchrl.envs import EnvBase
 from pbrl.envs.tasks.navigation import HouseNavigationEnv
 
 
-def set_navigation_specs(env: EnvBase, *, obs_mode: str, resolution: int, state_dim: int, num_goals: int | None,
-                         num_objectives: int, metric_keys) -> None:
+def set_navigation_specs(
+    env: EnvBase,
+    *,
+    obs_mode: str,
+    resolution: int,
+    state_dim: int,
+    num_goals: int | None,
+    num_objectives: int,
+    metric_keys,
+) -> None:
     """The specs of a navigation env (both backends): observations, action, reward, done (batch [N])."""
     n, dev = env.batch_size[0], env.device
-    env.observation_spec = observation_specs(n, dev, obs_mode=obs_mode, resolution=resolution, state_dim=state_dim,
-                                             num_goals=num_goals, num_objectives=num_objectives,
-                                             metric_keys=metric_keys)
+    env.observation_spec = observation_specs(
+        n,
+        dev,
+        obs_mode=obs_mode,
+        resolution=resolution,
+        state_dim=state_dim,
+        num_goals=num_goals,
+        num_objectives=num_objectives,
+        metric_keys=metric_keys,
+    )
     env.action_spec = Categorical(6, shape=(n,), dtype=torch.int64, device=dev)
     env.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
     env.done_spec = Composite(
         done=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
         terminated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
         truncated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
-        shape=(n,), device=dev)
+        shape=(n,),
+        device=dev,
+    )
 
 
-def observation_specs(n: int, dev, *, obs_mode: str, resolution: int, state_dim: int, num_goals: int | None,
-                      num_objectives: int, metric_keys) -> Composite:
+def observation_specs(
+    n: int,
+    dev,
+    *,
+    obs_mode: str,
+    resolution: int,
+    state_dim: int,
+    num_goals: int | None,
+    num_objectives: int,
+    metric_keys,
+) -> Composite:
     r = resolution
     obs: dict[str, Any] = {}
     if "rgb" in obs_mode:
@@ -76,16 +102,24 @@ def navigation_specs(cfg: dict) -> tuple[Composite, Categorical, tuple[str, ...]
     rules = ObjectNavRules if task == "objectnav" else FleeNavRules
     objectives = OBJECTNAV_OBJECTIVES if task == "objectnav" else fleenav_objectives(bool(cfg.get("weighted_distance")))
     preset = get_preset((cfg.get("house") or {}).get("preset", "procthor"))
-    state_dim = 6 + rules.STATE_TASK_DIM + 4 * window ** 2
-    obs = observation_specs(1, torch.device("cpu"), obs_mode=obs_mode, resolution=int(cfg.get("resolution", 64)),
-                            state_dim=state_dim, num_goals=len(preset.target_categories) if task == "objectnav" else None,
-                            num_objectives=len(objectives), metric_keys=rules.METRICS)
+    state_dim = 6 + rules.STATE_TASK_DIM + 4 * window**2
+    obs = observation_specs(
+        1,
+        torch.device("cpu"),
+        obs_mode=obs_mode,
+        resolution=int(cfg.get("resolution", 64)),
+        state_dim=state_dim,
+        num_goals=len(preset.target_categories) if task == "objectnav" else None,
+        num_objectives=len(objectives),
+        metric_keys=rules.METRICS,
+    )
     obs["reward_weights"] = Unbounded(shape=(1, len(objectives)), dtype=torch.float32)
     return obs, Categorical(6, shape=(1,), dtype=torch.int64), tuple(objectives)
 
 
-def reset_output(td: dict, previous: TensorDictBase | None, keep: torch.Tensor | None, batch_size,
-                 device) -> TensorDictBase:
+def reset_output(
+    td: dict, previous: TensorDictBase | None, keep: torch.Tensor | None, batch_size, device
+) -> TensorDictBase:
     """A (partial) reset's output for both backends: envs in the bool mask ``keep`` keep their last
     observation from ``previous``; no env is done."""
     if keep is not None and bool(keep.any()):
@@ -115,21 +149,30 @@ class NavigationTorchRLEnv(EnvBase):
         self.metric_keys = env.RULES.METRICS
         self.objectives = tuple(env.OBJECTIVES)
         num_goals = len(env.target_categories) if "goal" in env.single_observation_space.spaces else None
-        set_navigation_specs(self, obs_mode=env.pbrl_obs_mode, resolution=env.resolution, state_dim=env.state_dim(),
-                             num_goals=num_goals, num_objectives=len(self.objectives), metric_keys=self.metric_keys)
+        set_navigation_specs(
+            self,
+            obs_mode=env.pbrl_obs_mode,
+            resolution=env.resolution,
+            state_dim=env.state_dim(),
+            num_goals=num_goals,
+            num_objectives=len(self.objectives),
+            metric_keys=self.metric_keys,
+        )
 
     def _observation_td(self, obs: dict, info: dict) -> dict:
         n = self.env.num_envs
         out = {k: v.to(self.device) for k, v in obs.items()}
         e = self.env
-        out["pose"] = torch.cat([e.pos.reshape(n, 2).float(), e.heading().reshape(n, 1), e.horizon.reshape(n, 1).float()],
-                                dim=-1).to(self.device)
+        out["pose"] = torch.cat(
+            [e.pos.reshape(n, 2).float(), e.heading().reshape(n, 1), e.horizon.reshape(n, 1).float()], dim=-1
+        ).to(self.device)
         out["sub_rewards"] = info["sub_rewards"].to(self.device, torch.float32).reshape(n, -1)
         out["task_reward"] = info["task_reward"].to(self.device, torch.float32).reshape(n, 1)
         for m in self.metric_keys:
             v = info.get(m)
-            out[m] = (torch.zeros(n, 1, device=self.device) if v is None
-                      else v.to(self.device, torch.float32).reshape(n, 1))
+            out[m] = (
+                torch.zeros(n, 1, device=self.device) if v is None else v.to(self.device, torch.float32).reshape(n, 1)
+            )
         return out
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -152,8 +195,12 @@ class NavigationTorchRLEnv(EnvBase):
         td = self._observation_td(obs, info)
         term = terminated.to(self.device).reshape(n, 1)
         trunc = truncated.to(self.device).reshape(n, 1)
-        td.update(reward=reward.to(self.device, torch.float32).reshape(n, 1), terminated=term, truncated=trunc,
-                  done=term | trunc)
+        td.update(
+            reward=reward.to(self.device, torch.float32).reshape(n, 1),
+            terminated=term,
+            truncated=trunc,
+            done=term | trunc,
+        )
         return TensorDict(td, batch_size=self.batch_size, device=self.device)
 
     _pending_seed: int | None = None
@@ -167,9 +214,28 @@ class NavigationTorchRLEnv(EnvBase):
         super().close(raise_if_closed=raise_if_closed)
 
 
-ENV_KEYS = {"task", "num_envs", "obs_mode", "resolution", "max_steps", "house", "objectives", "reward_weights",
-            "sim_backend", "mirror_probability", "randomize_materials", "visibility_distance",
-            "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance", "seed", "env_id", "ai2thor_dataset", "backend"}
+ENV_KEYS = {
+    "task",
+    "num_envs",
+    "obs_mode",
+    "resolution",
+    "max_steps",
+    "house",
+    "objectives",
+    "reward_weights",
+    "sim_backend",
+    "mirror_probability",
+    "randomize_materials",
+    "visibility_distance",
+    "visible_pixel_fraction",
+    "success_distance",
+    "goal_categories",
+    "weighted_distance",
+    "seed",
+    "env_id",
+    "ai2thor_dataset",
+    "backend",
+}
 BACKENDS = ("sapien", "grid")
 
 
@@ -207,14 +273,32 @@ def make_env(cfg) -> EnvBase:
         base = _make_grid_env(task, c, house)
         return _with_reward_weights(base, c, len(base.objectives))
     if house.get("pool") is not None:
-        raise ValueError("house.pool is a grid-backend option (env.backend=grid); the SAPIEN env draws from the whole split")
-    kwargs = dict(num_envs=int(c.get("num_envs", 1)), obs_mode=c.get("obs_mode", "rgb"),
-                  resolution=int(c.get("resolution", 64)), max_steps=int(c.get("max_steps", 500)),
-                  house_preset=house.get("preset", "procthor"), house_split=house.get("split", "train"),
-                  house_source=house.get("source", "procedural"), house_change_every=int(house.get("change_every", 10)),
-                  house_seeds=house.get("seeds"), objectives=c.get("objectives"))
-    for k in ("sim_backend", "mirror_probability", "randomize_materials", "visibility_distance",
-              "visible_pixel_fraction", "success_distance", "goal_categories", "weighted_distance", "ai2thor_dataset"):
+        raise ValueError(
+            "house.pool is a grid-backend option (env.backend=grid); the SAPIEN env draws from the whole split"
+        )
+    kwargs = dict(
+        num_envs=int(c.get("num_envs", 1)),
+        obs_mode=c.get("obs_mode", "rgb"),
+        resolution=int(c.get("resolution", 64)),
+        max_steps=int(c.get("max_steps", 500)),
+        house_preset=house.get("preset", "procthor"),
+        house_split=house.get("split", "train"),
+        house_source=house.get("source", "procedural"),
+        house_change_every=int(house.get("change_every", 10)),
+        house_seeds=house.get("seeds"),
+        objectives=c.get("objectives"),
+    )
+    for k in (
+        "sim_backend",
+        "mirror_probability",
+        "randomize_materials",
+        "visibility_distance",
+        "visible_pixel_fraction",
+        "success_distance",
+        "goal_categories",
+        "weighted_distance",
+        "ai2thor_dataset",
+    ):
         if c.get(k) is not None:
             kwargs[k] = c[k]
     base = gym.make(TASK_IDS[task], **kwargs).unwrapped
@@ -235,11 +319,18 @@ def _with_reward_weights(env: EnvBase, c: dict, k: int) -> EnvBase:
     bad = set(rw) - {"mode", "weights", "seed", "spiked_fraction", "spiked_nu", "alpha"}
     if bad:
         raise ValueError(f"unknown reward_weights key(s) {sorted(bad)}")
-    return TransformedEnv(env, RewardWeightTransform(mode=rw.get("mode", "dirichlet"), weights=rw.get("weights"),
-                                                     seed=rw.get("seed"), num_objectives=k,
-                                                     spiked_fraction=float(rw.get("spiked_fraction") or 0.0),
-                                                     spiked_nu=float(rw.get("spiked_nu") or 4.0),
-                                                     alpha=float(rw.get("alpha") or 1.0)))
+    return TransformedEnv(
+        env,
+        RewardWeightTransform(
+            mode=rw.get("mode", "dirichlet"),
+            weights=rw.get("weights"),
+            seed=rw.get("seed"),
+            num_objectives=k,
+            spiked_fraction=float(rw.get("spiked_fraction") or 0.0),
+            spiked_nu=float(rw.get("spiked_nu") or 4.0),
+            alpha=float(rw.get("alpha") or 1.0),
+        ),
+    )
 
 
 def _make_grid_env(task: str, c: dict, house: dict) -> EnvBase:
@@ -247,15 +338,23 @@ def _make_grid_env(task: str, c: dict, house: dict) -> EnvBase:
 
     obs_mode = c.get("obs_mode", "state")
     if obs_mode != "state":
-        raise ValueError(f"env.backend=grid renders nothing: it needs obs_mode=state, got {obs_mode!r} "
-                         "(use env.backend=sapien for camera observations)")
+        raise ValueError(
+            f"env.backend=grid renders nothing: it needs obs_mode=state, got {obs_mode!r} "
+            "(use env.backend=sapien for camera observations)"
+        )
     if house.get("source", "procedural") != "procedural":
         raise ValueError("env.backend=grid builds procedural houses only (house.source=procedural)")
-    kw = dict(num_envs=int(c.get("num_envs", 1)), house_preset=house.get("preset", "procthor"),
-              house_split=house.get("split", "train"), house_seeds=house.get("seeds"),
-              house_change_every=int(house.get("change_every", 10)), house_pool=house.get("pool"),
-              max_steps=int(c.get("max_steps", 500)), objectives=c.get("objectives"),
-              seed=None if c.get("seed") is None else int(c["seed"]))
+    kw = dict(
+        num_envs=int(c.get("num_envs", 1)),
+        house_preset=house.get("preset", "procthor"),
+        house_split=house.get("split", "train"),
+        house_seeds=house.get("seeds"),
+        house_change_every=int(house.get("change_every", 10)),
+        house_pool=house.get("pool"),
+        max_steps=int(c.get("max_steps", 500)),
+        objectives=c.get("objectives"),
+        seed=None if c.get("seed") is None else int(c["seed"]),
+    )
     for k in ("mirror_probability", "visibility_distance", "visible_pixel_fraction", "success_distance"):
         if c.get(k) is not None:
             kw[k] = c[k]
@@ -284,5 +383,9 @@ def _make_mo_gym_env(c: dict) -> EnvBase:
     if c.get("seed") is not None:
         env.set_seed(int(c["seed"]))
     rw = dict(c.get("reward_weights") or {"mode": "dirichlet"})
-    return TransformedEnv(env, RewardWeightTransform.for_mo_gymnasium(mode=rw.get("mode", "dirichlet"),
-                                                                      weights=rw.get("weights"), seed=rw.get("seed")))
+    return TransformedEnv(
+        env,
+        RewardWeightTransform.for_mo_gymnasium(
+            mode=rw.get("mode", "dirichlet"), weights=rw.get("weights"), seed=rw.get("seed")
+        ),
+    )

@@ -102,8 +102,10 @@ def load_checkpoint_policy(path: str, task: str | None):
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     bundle = load_policy(path)
     if task is not None and bundle.task != task:
-        raise ValueError(f"checkpoint {path} is a {bundle.task} policy (objectives {', '.join(bundle.objectives)}), "
-                         f"but this evaluation is task={task}; pass task={bundle.task} or a {task} checkpoint")
+        raise ValueError(
+            f"checkpoint {path} is a {bundle.task} policy (objectives {', '.join(bundle.objectives)}), "
+            f"but this evaluation is task={task}; pass task={bundle.task} or a {task} checkpoint"
+        )
     return bundle
 
 
@@ -111,8 +113,12 @@ def env_overrides(e: dict) -> dict:
     """What ``pbrl eval`` and ``pbrl record`` change in a checkpoint's env config (``e``: the command's
     ``env`` section): the houses, episode length, the backend; no w (the runner fixes it per episode).
     The batch size is the caller's (:func:`eval_env_config`)."""
-    out = {"house": {k: v for k, v in e["house"].items() if v is not None}, "max_steps": int(e["max_steps"]),
-           "reward_weights": {"mode": "none"}, "seed": None}
+    out = {
+        "house": {k: v for k, v in e["house"].items() if v is not None},
+        "max_steps": int(e["max_steps"]),
+        "reward_weights": {"mode": "none"},
+        "seed": None,
+    }
     if e.get("backend") is not None:
         out["backend"] = e["backend"]
     return out
@@ -237,21 +243,31 @@ def table_nu(c: dict, task: str, ck: Checkpoints) -> float:
     return default_nu(task, preset)
 
 
-def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck: Checkpoints,
-                  pool: EnvPool) -> list[Method]:
+def build_methods(
+    c: dict, task: str, objectives: tuple[str, ...], nu: float, ck: Checkpoints, pool: EnvPool
+) -> list[Method]:
     """Envs (in ``pool``, which the caller closes) and runners for every method of the table."""
     from pbrl.envs.tasks import EPISODE_METRICS
 
-    run_kw = {"deterministic": bool(c["deterministic"]), "metric_keys": EPISODE_METRICS[task],
-              "max_steps": int(c["env"]["max_steps"])}
+    run_kw = {
+        "deterministic": bool(c["deterministic"]),
+        "metric_keys": EPISODE_METRICS[task],
+        "max_steps": int(c["env"]["max_steps"]),
+    }
     methods: list[Method] = []
     if ck.ours:
         for b in ck.ours:
             env = pool.for_checkpoint(b)
             name = "Promptable Behaviors" if len(ck.ours) == 1 else f"Promptable Behaviors ({Path(b.path).stem})"
             runner = EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, **run_kw)
-            methods.append(Method(name, runner, prioritized_weights(objectives, nu),
-                                  {"path": b.path, "sha256": b.sha256, "step": b.step}))
+            methods.append(
+                Method(
+                    name,
+                    runner,
+                    prioritized_weights(objectives, nu),
+                    {"path": b.path, "sha256": b.sha256, "step": b.step},
+                )
+            )
     else:
         env_cfg = eval_env_config(configured_env(c["env"], task), c["env"].get("num_envs"), int(c["episodes"]))
         env = pool.plain(env_cfg)
@@ -269,10 +285,15 @@ def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck
         methods.append(Method(c["policy"], runner, prioritized_weights(objectives, nu)))
     if ck.embclip is not None:
         b = ck.embclip
-        runner = EpisodeRunner(pool.for_checkpoint(b), b.actor_critic.get_policy_operator(), objectives,
-                               **run_kw)
-        methods.append(Method("EmbCLIP", runner, [(None, _own_weights(b, len(objectives)))],
-                              {"path": b.path, "sha256": b.sha256, "step": b.step}))
+        runner = EpisodeRunner(pool.for_checkpoint(b), b.actor_critic.get_policy_operator(), objectives, **run_kw)
+        methods.append(
+            Method(
+                "EmbCLIP",
+                runner,
+                [(None, _own_weights(b, len(objectives)))],
+                {"path": b.path, "sha256": b.sha256, "step": b.step},
+            )
+        )
     if ck.prioritized:
         methods.append(_prioritized_method(ck.prioritized, objectives, nu, pool, run_kw))
     return methods
@@ -281,21 +302,27 @@ def build_methods(c: dict, task: str, objectives: tuple[str, ...], nu: float, ck
 def _prioritized_method(bundles, objectives, nu, pool: EnvPool, run_kw: dict) -> Method:
     """Prioritized EmbCLIP: checkpoint i prioritises objective i (its config's ``baseline.objective`` when set)."""
     if len(bundles) != len(objectives):
-        raise ValueError(f"baselines.prioritized needs one checkpoint per objective ({len(objectives)}: "
-                         f"{', '.join(objectives)}), got {len(bundles)}")
+        raise ValueError(
+            f"baselines.prioritized needs one checkpoint per objective ({len(objectives)}: "
+            f"{', '.join(objectives)}), got {len(bundles)}"
+        )
     order = []
     for i, b in enumerate(bundles):
         j = (b.config.get("baseline") or {}).get("objective", i)
         order.append(int(j))
     if sorted(order) != list(range(len(objectives))):
-        raise ValueError(f"baselines.prioritized: the checkpoints prioritise objectives {order}; need each of "
-                         f"0..{len(objectives) - 1} once")
+        raise ValueError(
+            f"baselines.prioritized: the checkpoints prioritise objectives {order}; need each of "
+            f"0..{len(objectives) - 1} once"
+        )
     runners, rows, ckpts = [], [], []
     spiked = dict(prioritized_weights(objectives, nu)[1:])
     for i, b in sorted(zip(order, bundles), key=lambda t: t[0]):
         env = pool.for_checkpoint(b)
         runners.append(EpisodeRunner(env, b.actor_critic.get_policy_operator(), objectives, **run_kw))
-        rows.append((objectives[i], _own_weights(b, len(objectives)) if b.config.get("baseline") else spiked[objectives[i]]))
+        rows.append(
+            (objectives[i], _own_weights(b, len(objectives)) if b.config.get("baseline") else spiked[objectives[i]])
+        )
         ckpts.append({"path": b.path, "sha256": b.sha256, "step": b.step})
     return Method("Prioritized EmbCLIP", runners[0], rows, {"checkpoints": ckpts}, row_runners=runners)
 
@@ -344,18 +371,24 @@ def run_eval(cfg) -> dict:
         out_dir.mkdir(parents=True, exist_ok=True)
         rows = evaluate_methods(methods, int(c["episodes"]), int(c["seed"]), out_dir)
         table: EvalTable = build_table(rows, task, objectives, nu=nu)
-        files = {"table_md": _write(out_dir / "table.md", table.to_markdown()),
-                 "table_csv": _write(out_dir / "table.csv", table.to_csv()),
-                 "episodes": out_dir / "episodes.jsonl"}
+        files = {
+            "table_md": _write(out_dir / "table.md", table.to_markdown()),
+            "table_csv": _write(out_dir / "table.csv", table.to_csv()),
+            "episodes": out_dir / "episodes.jsonl",
+        }
         print(table.to_markdown())
         for name in _as_list(c["plots"]):
             files.update(P.PLOT_RUNNERS[name](methods[0], objectives, c, out_dir))
     finally:
         pool.close()
     sweep = json.loads(Path(files["sweep_data"]).read_text()).get("spearman") if "sweep_data" in files else None
-    return {"task": task, "nu": nu, "episodes": int(c["episodes"]),
-            "promptability": {m: f"{s}/{n}" for m, (s, n) in table.promptability.items()},
-            "rows": [{"method": r.method, "prioritized": r.prioritized, "metrics": r.metrics} for r in rows],
-            "spearman": sweep,
-            "checkpoints": [m.checkpoint for m in methods if m.checkpoint],
-            "files": {k: str(v) for k, v in files.items()}}
+    return {
+        "task": task,
+        "nu": nu,
+        "episodes": int(c["episodes"]),
+        "promptability": {m: f"{s}/{n}" for m, (s, n) in table.promptability.items()},
+        "rows": [{"method": r.method, "prioritized": r.prioritized, "metrics": r.metrics} for r in rows],
+        "spearman": sweep,
+        "checkpoints": [m.checkpoint for m in methods if m.checkpoint],
+        "files": {k: str(v) for k, v in files.items()},
+    }

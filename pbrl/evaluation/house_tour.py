@@ -48,9 +48,11 @@ def check_tour_config(cfg, task_ids) -> None:
     if cfg.house.get("split") is not None:
         seeds = preset.seeds(str(cfg.house.split))
         if seed not in seeds:
-            raise ValueError(f"house.seed={seed} is not in the {preset.name} {cfg.house.split!r} split (seeds "
-                             f"{seeds.start}..{seeds.stop - 1}); pick a seed there, another house.split, "
-                             "or house.split=null for any seed")
+            raise ValueError(
+                f"house.seed={seed} is not in the {preset.name} {cfg.house.split!r} split (seeds "
+                f"{seeds.start}..{seeds.stop - 1}); pick a seed there, another house.split, "
+                "or house.split=null for any seed"
+            )
     check_writable(cfg.out_dir, "out_dir", directory=True)
 
 
@@ -65,8 +67,14 @@ def render_house_tour(cfg) -> dict:
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     house = generate_house(int(cfg.house.seed), cfg.house.preset)
-    env = gym.make(TASK_IDS[cfg.task], houses=[house], house_preset=cfg.house.preset, obs_mode="rgb",
-                   resolution=int(cfg.resolution), max_steps=int(cfg.max_steps)).unwrapped
+    env = gym.make(
+        TASK_IDS[cfg.task],
+        houses=[house],
+        house_preset=cfg.house.preset,
+        obs_mode="rgb",
+        resolution=int(cfg.resolution),
+        max_steps=int(cfg.max_steps),
+    ).unwrapped
     obs, info = env.reset(seed=int(cfg.seed))
     agent = GreedyGeodesicAgent(env, random_prob=float(cfg.random_prob), seed=int(cfg.seed))
     gen = torch.Generator().manual_seed(int(cfg.seed))
@@ -87,14 +95,19 @@ def render_house_tour(cfg) -> dict:
                 break
     goal = env.target_categories[int(obs["goal"][0])] if "goal" in obs else None
     metrics = {k: float(info[k][0]) for k in EPISODE_METRICS[cfg.task] if k in info}
-    summary = {"task": cfg.task, "house": {"preset": house.preset, "seed": house.seed, "rooms": len(house.rooms),
-                                           "objects": len(house.objects)},
-               "goal": goal, "metrics": metrics, "task_return": task_return,
-               "sub_rewards": dict(zip(env.OBJECTIVES, [round(float(v), 4) for v in totals]))}
+    summary = {
+        "task": cfg.task,
+        "house": {"preset": house.preset, "seed": house.seed, "rooms": len(house.rooms), "objects": len(house.objects)},
+        "goal": goal,
+        "metrics": metrics,
+        "task_return": task_return,
+        "sub_rewards": dict(zip(env.OBJECTIVES, [round(float(v), 4) for v in totals])),
+    }
     title = f"{house.preset} house {house.seed} · {cfg.task}" + (f" · goal {goal}" if goal else "")
     files = {
-        "map": save_top_down(house, out / "top_down.png", paths={f"{cfg.agent} agent": np.asarray(path)}, title=title,
-                             highlight=goal),
+        "map": save_top_down(
+            house, out / "top_down.png", paths={f"{cfg.agent} agent": np.asarray(path)}, title=title, highlight=goal
+        ),
         "video": write_video(frames, out / f"agent_view.{cfg.video_format}"),
         "house": out / "house.json",
         "summary": out / "summary.json",

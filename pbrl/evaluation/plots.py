@@ -24,8 +24,12 @@ log = logging.getLogger(__name__)
 
 #: Objective pairs of the paper's Pareto figures (Supplementary Fig. 7 ObjectNav, Fig. 8 FleeNav).
 PAPER_PARETO_PAIRS = {
-    5: [("time_efficiency", "house_exploration"), ("path_efficiency", "house_exploration"),
-        ("path_efficiency", "safety"), ("time_efficiency", "path_efficiency")],
+    5: [
+        ("time_efficiency", "house_exploration"),
+        ("path_efficiency", "house_exploration"),
+        ("path_efficiency", "safety"),
+        ("time_efficiency", "path_efficiency"),
+    ],
     3: [("time_efficiency", "house_exploration")],
 }
 
@@ -78,8 +82,13 @@ def plot_sweep(values: Sequence[float], objectives: Sequence[str], sweeps: dict[
     return Path(path)
 
 
-def plot_pareto(points: torch.Tensor, objectives: Sequence[str], pairs: Sequence[tuple[str, str]], path: Path,
-                labels: Sequence[str | None] | None = None) -> Path:
+def plot_pareto(
+    points: torch.Tensor,
+    objectives: Sequence[str],
+    pairs: Sequence[tuple[str, str]],
+    path: Path,
+    labels: Sequence[str | None] | None = None,
+) -> Path:
     """Supplementary Fig. 7–8: for each pair, normalised sub-rewards per sampled ``w``, front highlighted.
 
     ``points``: ``[M, K]`` mean sub-rewards, one row per weight vector; ``labels``: an optional name
@@ -97,7 +106,9 @@ def plot_pareto(points: torch.Tensor, objectives: Sequence[str], pairs: Sequence
         ax.plot(f[:, 0], f[:, 1], "-o", color="tab:red", ms=5, label="Pareto front")
         for i, lab in enumerate(labels or []):
             if lab:
-                ax.annotate(lab, (float(xy[i, 0]), float(xy[i, 1])), fontsize=6, xytext=(3, 3), textcoords="offset points")
+                ax.annotate(
+                    lab, (float(xy[i, 0]), float(xy[i, 1])), fontsize=6, xytext=(3, 3), textcoords="offset points"
+                )
         ax.set(xlabel=_title(a), ylabel=_title(b), title=f"{_title(a)} vs {_title(b)}")
         ax.legend(fontsize=7)
     fig.tight_layout()
@@ -117,7 +128,9 @@ def pareto_pairs(c: dict, objectives: Sequence[str]) -> list[tuple[str, str]]:
             raise ValueError(f"a Pareto pair needs two different objectives, got {list(pair)}")
         for o in pair:
             if o not in objectives:
-                raise ValueError(f"unknown objective {o!r} in Pareto pair {list(pair)}; objectives: {', '.join(objectives)}")
+                raise ValueError(
+                    f"unknown objective {o!r} in Pareto pair {list(pair)}; objectives: {', '.join(objectives)}"
+                )
         out.append((pair[0], pair[1]))
     return out
 
@@ -171,17 +184,30 @@ def run_sweep(method, objectives, c: dict, out_dir: Path) -> dict:
     sweeps: dict[str, torch.Tensor] = {}
     with tqdm(total=len(values) * len(chosen) * n, desc="sweep", unit="episode") as bar:
         for o in chosen:
-            rows = [_means(method.runner.run(w, n, seed=int(c["seed"]), progress=bar)) for w in sweep_weights(objectives, o, values)]
+            rows = [
+                _means(method.runner.run(w, n, seed=int(c["seed"]), progress=bar))
+                for w in sweep_weights(objectives, o, values)
+            ]
             sweeps[o] = torch.tensor(rows, dtype=torch.float64)
     rho = sweep_spearman(values, objectives, sweeps)
-    data = {"method": method.name, "values": values, "objectives": list(objectives),
-            "sub_rewards": {o: v.tolist() for o, v in sweeps.items()}, "spearman": rho}
+    data = {
+        "method": method.name,
+        "values": values,
+        "objectives": list(objectives),
+        "sub_rewards": {o: v.tolist() for o, v in sweeps.items()},
+        "spearman": rho,
+    }
     (out_dir / "sweep.json").write_text(json.dumps(data, indent=1))
-    print(f"sweep ({method.name}): Spearman rho between w_k and the mean episode return of objective k over "
-          f"{len(values)} weights x {n} episodes:")
+    print(
+        f"sweep ({method.name}): Spearman rho between w_k and the mean episode return of objective k over "
+        f"{len(values)} weights x {n} episodes:"
+    )
     for o, r in rho.items():
         print(f"  {o:<20} {r:+.3f}")
-    return {"sweep": plot_sweep(values, objectives, sweeps, out_dir / "sweep.png"), "sweep_data": out_dir / "sweep.json"}
+    return {
+        "sweep": plot_sweep(values, objectives, sweeps, out_dir / "sweep.png"),
+        "sweep_data": out_dir / "sweep.json",
+    }
 
 
 def sweep_spearman(values: Sequence[float], objectives: Sequence[str], sweeps: dict[str, torch.Tensor]) -> dict:
@@ -210,13 +236,22 @@ def run_pareto(method, objectives, c: dict, out_dir: Path) -> dict:
     weights = [w for _, w in configs] + drawn
     labels = [p or "uniform" for p, _ in configs] + [None] * len(drawn)
     with tqdm(total=len(weights) * n, desc="pareto", unit="episode") as bar:
-        points = torch.tensor([_means(method.runner.run(w, n, seed=int(c["seed"]), progress=bar)) for w in weights],
-                              dtype=torch.float64)
-    data = {"method": method.name, "objectives": list(objectives), "weights": weights, "labels": labels,
-            "sub_rewards": points.tolist(), "pairs": [list(p) for p in pairs]}
+        points = torch.tensor(
+            [_means(method.runner.run(w, n, seed=int(c["seed"]), progress=bar)) for w in weights], dtype=torch.float64
+        )
+    data = {
+        "method": method.name,
+        "objectives": list(objectives),
+        "weights": weights,
+        "labels": labels,
+        "sub_rewards": points.tolist(),
+        "pairs": [list(p) for p in pairs],
+    }
     (out_dir / "pareto.json").write_text(json.dumps(data, indent=1))
-    return {"pareto": plot_pareto(points, objectives, pairs, out_dir / "pareto.png", labels),
-            "pareto_data": out_dir / "pareto.json"}
+    return {
+        "pareto": plot_pareto(points, objectives, pairs, out_dir / "pareto.png", labels),
+        "pareto_data": out_dir / "pareto.json",
+    }
 
 
 def run_paths(method, objectives, c: dict, out_dir: Path) -> dict:
@@ -248,7 +283,9 @@ def run_paths(method, objectives, c: dict, out_dir: Path) -> dict:
                 name = f"paths_{prio or 'uniform'}.{p['video_format']}"
                 files[f"video_{prio or 'uniform'}"] = write_video(frames, out_dir / name)
         house = runner.nav.houses[0]
-        title = f"{method.name} · {house.preset} house {house.seed} · seed {seed}" + (f" · goal {r.goal}" if r.goal else "")
+        title = f"{method.name} · {house.preset} house {house.seed} · seed {seed}" + (
+            f" · goal {r.goal}" if r.goal else ""
+        )
         files["paths"] = save_top_down(house, out_dir / "paths.png", paths=paths, title=title, highlight=r.goal)
     finally:
         runner.keep_trajectory = keep

@@ -46,9 +46,17 @@ class EpisodeResult:
 
     def to_json(self) -> dict:
         """Everything but the trajectory, as JSON-ready values."""
-        return {"seed": self.seed, "index": self.index, "reward_weights": self.reward_weights,
-                "sub_rewards": self.sub_rewards, "task_reward": self.task_reward, "metrics": self.metrics,
-                "steps": self.steps, "house": self.house, "goal": self.goal}
+        return {
+            "seed": self.seed,
+            "index": self.index,
+            "reward_weights": self.reward_weights,
+            "sub_rewards": self.sub_rewards,
+            "task_reward": self.task_reward,
+            "metrics": self.metrics,
+            "steps": self.steps,
+            "house": self.house,
+            "goal": self.goal,
+        }
 
 
 def navigation_env(env: EnvBase) -> HouseNavigationEnv | None:
@@ -103,9 +111,18 @@ class EpisodeRunner:
         on_episode: called with every finished :class:`EpisodeResult` (with its trajectory), e.g. a recorder.
     """
 
-    def __init__(self, env: EnvBase, policy: Callable[[TensorDictBase], TensorDictBase], objectives: Sequence[str],
-                 *, metric_keys: Sequence[str] | None = None, max_steps: int | None = None, deterministic: bool = True,
-                 keep_trajectory: bool = False, on_episode: Callable[[EpisodeResult], None] | None = None):
+    def __init__(
+        self,
+        env: EnvBase,
+        policy: Callable[[TensorDictBase], TensorDictBase],
+        objectives: Sequence[str],
+        *,
+        metric_keys: Sequence[str] | None = None,
+        max_steps: int | None = None,
+        deterministic: bool = True,
+        keep_trajectory: bool = False,
+        on_episode: Callable[[EpisodeResult], None] | None = None,
+    ):
         self.env = env
         self.policy = policy
         self.objectives = tuple(objectives)
@@ -125,15 +142,23 @@ class EpisodeRunner:
     def batch_size(self) -> int:
         return max(1, self.env.batch_size.numel())
 
-    def run(self, weights: Sequence[float] | torch.Tensor, episodes: int, seed: int = 0, progress=None,
-            max_steps: int | None = None) -> list[EpisodeResult]:
+    def run(
+        self,
+        weights: Sequence[float] | torch.Tensor,
+        episodes: int,
+        seed: int = 0,
+        progress=None,
+        max_steps: int | None = None,
+    ) -> list[EpisodeResult]:
         """``episodes`` results under ``w = weights``; ``progress``: a tqdm bar to advance per episode."""
         if episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {episodes}")
         w = torch.as_tensor(weights, dtype=torch.float32)
         if w.shape != (len(self.objectives),):
-            raise ValueError(f"reward weights must have K={len(self.objectives)} entries ({', '.join(self.objectives)}), "
-                             f"got shape {tuple(w.shape)}")
+            raise ValueError(
+                f"reward weights must have K={len(self.objectives)} entries ({', '.join(self.objectives)}), "
+                f"got shape {tuple(w.shape)}"
+            )
         horizon = max_steps or self.max_steps
         if horizon is None:
             raise ValueError("pass max_steps: the episode length cannot be read from this env")
@@ -169,12 +194,20 @@ class EpisodeRunner:
         for b, end in enumerate(ends.tolist()):
             steps = td[b, : end + 1]
             nxt = steps["next"]
-            out.append(EpisodeResult(
-                seed=seed, index=b, reward_weights=[round(float(x), 6) for x in steps[0]["reward_weights"]],
-                sub_rewards={k: float(v) for k, v in zip(self.objectives, nxt["sub_rewards"].sum(0).tolist())},
-                task_reward=float(nxt["task_reward"].sum()),
-                metrics={m: float(nxt[m][-1]) for m in self.metric_keys},
-                steps=end + 1, house=self._house(b), goal=self._goal(steps, b), trajectory=steps))
+            out.append(
+                EpisodeResult(
+                    seed=seed,
+                    index=b,
+                    reward_weights=[round(float(x), 6) for x in steps[0]["reward_weights"]],
+                    sub_rewards={k: float(v) for k, v in zip(self.objectives, nxt["sub_rewards"].sum(0).tolist())},
+                    task_reward=float(nxt["task_reward"].sum()),
+                    metrics={m: float(nxt[m][-1]) for m in self.metric_keys},
+                    steps=end + 1,
+                    house=self._house(b),
+                    goal=self._goal(steps, b),
+                    trajectory=steps,
+                )
+            )
         return out
 
     def _house(self, b: int) -> dict | None:

@@ -23,19 +23,43 @@ import torch
 
 from pbrl.training.config import spiked_weights  # the weights Prioritized EmbCLIP is trained with
 
-__all__ = ["METRIC_COLUMNS", "OBJECTIVE_TITLES", "EvalTable", "TableRow", "build_table", "default_nu",
-           "prioritized_weights", "promptability", "row_from_episodes", "sweep_weights", "z_normalize"]
+__all__ = [
+    "METRIC_COLUMNS",
+    "OBJECTIVE_TITLES",
+    "EvalTable",
+    "TableRow",
+    "build_table",
+    "default_nu",
+    "prioritized_weights",
+    "promptability",
+    "row_from_episodes",
+    "sweep_weights",
+    "z_normalize",
+]
 
 #: (metric key, column title, +1 higher is better / -1 lower is better), per task (paper Tables 1 and 2).
 METRIC_COLUMNS = {
-    "objectnav": (("success", "Success", 1), ("spl", "SPL", 1), ("distance_to_goal", "Distance to Goal", -1),
-                  ("episode_length", "Episode Length", -1)),
-    "fleenav": (("success", "Success ℓ/ℓmax", 1), ("plopl", "PLOPL", 1),
-                ("distance_to_furthest", "Distance to Furthest", -1), ("episode_length", "Episode Length", -1)),
+    "objectnav": (
+        ("success", "Success", 1),
+        ("spl", "SPL", 1),
+        ("distance_to_goal", "Distance to Goal", -1),
+        ("episode_length", "Episode Length", -1),
+    ),
+    "fleenav": (
+        ("success", "Success ℓ/ℓmax", 1),
+        ("plopl", "PLOPL", 1),
+        ("distance_to_furthest", "Distance to Furthest", -1),
+        ("episode_length", "Episode Length", -1),
+    ),
 }
-OBJECTIVE_TITLES = {"time_efficiency": "Time Efficiency", "path_efficiency": "Path Efficiency",
-                    "house_exploration": "House Exploration", "object_exploration": "Object Exploration",
-                    "safety": "Safety", "far_from_initial": "Far From Initial"}
+OBJECTIVE_TITLES = {
+    "time_efficiency": "Time Efficiency",
+    "path_efficiency": "Path Efficiency",
+    "house_exploration": "House Exploration",
+    "object_exploration": "Object Exploration",
+    "safety": "Safety",
+    "far_from_initial": "Far From Initial",
+}
 #: The paper's ν: 4 in ProcTHOR ObjectNav, 3 in ProcTHOR FleeNav, 10 in RoboTHOR (Sec. 4.1, Supp. C).
 PAPER_NU = {"objectnav": 4.0, "fleenav": 3.0, "robothor": 10.0}
 
@@ -52,7 +76,9 @@ def default_nu(task: str, preset: str | None = None) -> float:
 def _check_nu(nu: float) -> float:
     nu = float(nu)
     if not nu > 0 or nu != nu or nu == float("inf"):
-        raise ValueError(f"nu (how many times the prioritised objective outweighs the others) must be a finite number > 0, got {nu}")
+        raise ValueError(
+            f"nu (how many times the prioritised objective outweighs the others) must be a finite number > 0, got {nu}"
+        )
     return nu
 
 
@@ -154,16 +180,24 @@ class EvalTable:
         head += [f"{OBJECTIVE_TITLES.get(o, o)} ↑" for o in self.objectives]
         lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * len(head)) + "|"]
         for i, r in enumerate(self.rows):
-            cells = [_row_letter(i), r.method, OBJECTIVE_TITLES.get(r.prioritized, r.prioritized) if r.prioritized else "-"]
+            cells = [
+                _row_letter(i),
+                r.method,
+                OBJECTIVE_TITLES.get(r.prioritized, r.prioritized) if r.prioritized else "-",
+            ]
             cells += [self._cell(i, key, r.metrics[key]) for key, _, _ in self.metric_columns]
             cells += [self._cell(i, o, float(self.normalized[i, k])) for k, o in enumerate(self.objectives)]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
-        lines.append("Sub-rewards: per-episode sums, averaged over episodes, z-normalised per objective across all "
-                     "rows; **bold**: best in the column." + (f" ν = {self.nu:g}." if self.nu is not None else ""))
+        lines.append(
+            "Sub-rewards: per-episode sums, averaged over episodes, z-normalised per objective across all "
+            "rows; **bold**: best in the column." + (f" ν = {self.nu:g}." if self.nu is not None else "")
+        )
         if self.promptability:
-            lines.append("Promptability (objectives whose prioritised row is that method's best in its sub-reward): "
-                         + ", ".join(f"{m} {s}/{n}" for m, (s, n) in self.promptability.items()))
+            lines.append(
+                "Promptability (objectives whose prioritised row is that method's best in its sub-reward): "
+                + ", ".join(f"{m} {s}/{n}" for m, (s, n) in self.promptability.items())
+            )
         return "\n".join(lines) + "\n"
 
     def to_csv(self) -> str:
@@ -171,15 +205,34 @@ class EvalTable:
         buf = io.StringIO()
         w = csv.writer(buf)
         metric_keys = [key for key, _, _ in self.metric_columns]
-        w.writerow(["row", "method", "prioritized", "episodes", *metric_keys, *self.objectives,
-                    *[f"{o}_raw" for o in self.objectives], "reward_weights", "best"])
+        w.writerow(
+            [
+                "row",
+                "method",
+                "prioritized",
+                "episodes",
+                *metric_keys,
+                *self.objectives,
+                *[f"{o}_raw" for o in self.objectives],
+                "reward_weights",
+                "best",
+            ]
+        )
         for i, r in enumerate(self.rows):
             best = [key for key, idx in self.best.items() if i in idx]
-            w.writerow([_row_letter(i), r.method, r.prioritized or "", r.episodes,
-                        *[f"{r.metrics[k]:.6g}" for k in metric_keys],
-                        *[f"{float(self.normalized[i, k]):.6g}" for k in range(len(self.objectives))],
-                        *[f"{r.sub_rewards[o]:.6g}" for o in self.objectives],
-                        " ".join(f"{x:.4g}" for x in r.reward_weights or []), ";".join(best)])
+            w.writerow(
+                [
+                    _row_letter(i),
+                    r.method,
+                    r.prioritized or "",
+                    r.episodes,
+                    *[f"{r.metrics[k]:.6g}" for k in metric_keys],
+                    *[f"{float(self.normalized[i, k]):.6g}" for k in range(len(self.objectives))],
+                    *[f"{r.sub_rewards[o]:.6g}" for o in self.objectives],
+                    " ".join(f"{x:.4g}" for x in r.reward_weights or []),
+                    ";".join(best),
+                ]
+            )
         return buf.getvalue()
 
 
@@ -195,11 +248,15 @@ def build_table(rows: Sequence[TableRow], task: str, objectives: Sequence[str], 
         raise ValueError("the table has no rows")
     objectives = tuple(objectives)
     for r in rows:
-        missing = [o for o in objectives if o not in r.sub_rewards] + [k for k, _, _ in METRIC_COLUMNS[task] if k not in r.metrics]
+        missing = [o for o in objectives if o not in r.sub_rewards] + [
+            k for k, _, _ in METRIC_COLUMNS[task] if k not in r.metrics
+        ]
         if missing:
             raise ValueError(f"row {r.method!r} ({r.prioritized or 'uniform'}) lacks {missing}")
         if r.prioritized is not None and r.prioritized not in objectives:
-            raise ValueError(f"row {r.method!r} prioritises unknown objective {r.prioritized!r}; objectives: {', '.join(objectives)}")
+            raise ValueError(
+                f"row {r.method!r} prioritises unknown objective {r.prioritized!r}; objectives: {', '.join(objectives)}"
+            )
     raw = torch.tensor([[r.sub_rewards[o] for o in objectives] for r in rows], dtype=torch.float64)
     normalized = z_normalize(raw)
     best: dict[str, list[int]] = {}

@@ -108,7 +108,9 @@ def resolve_model_config(cfg: Mapping | None = None) -> dict:
             elif key not in _OPEN_SECTIONS:
                 bad = set(value) - set(merged[key])
                 if bad:
-                    raise ValueError(f"unknown entries {sorted(bad)} in model config {key!r}; valid: {sorted(merged[key])}")
+                    raise ValueError(
+                        f"unknown entries {sorted(bad)} in model config {key!r}; valid: {sorted(merged[key])}"
+                    )
             merged[key].update(value)
         else:
             merged[key] = value
@@ -185,7 +187,9 @@ class PromptableActorCritic(ActorValueOperator):
         optimisation step over ``w``.
         """
         concat = self.trunk.module[3]
-        return SafeProbabilisticTensorDictSequential(self.weight_encoder, concat, self.recurrent_core, *self.module[1].module)
+        return SafeProbabilisticTensorDictSequential(
+            self.weight_encoder, concat, self.recurrent_core, *self.module[1].module
+        )
 
     def recurrent_state_primer(self):
         """``TensorDictPrimer`` to append to the env so ``recurrent_state`` exists in its specs (zeros at reset)."""
@@ -260,7 +264,9 @@ def make_actor_critic(
     elif isinstance(action_spec, CategoricalSpec):
         distribution_class = torch.distributions.Categorical
     else:
-        raise ValueError(f"the promptable policy needs a discrete action spec (OneHot or Categorical), got {type(action_spec).__name__}")
+        raise ValueError(
+            f"the promptable policy needs a discrete action spec (OneHot or Categorical), got {type(action_spec).__name__}"
+        )
     num_actions = int(action_spec.space.n)
 
     # -- visual encoder
@@ -270,7 +276,9 @@ def make_actor_critic(
         if state_dim is None:
             s_spec = _spec_leaf(observation_spec, keys["state"])
             if s_spec is None:
-                raise ValueError(f"visual_encoder 'state_mlp' needs state_dim or an observation_spec with {keys['state']!r}")
+                raise ValueError(
+                    f"visual_encoder 'state_mlp' needs state_dim or an observation_spec with {keys['state']!r}"
+                )
             state_dim = int(s_spec.shape[-1])
         enc_cfg.setdefault("in_features", state_dim)
         encoder_in_keys = [keys["state"]]
@@ -292,7 +300,9 @@ def make_actor_critic(
             **config["fusion"],
         )
     else:
-        fusion = VectorGoalFusion(encoder.output_shape[0], num_goals=num_goals, use_goal=use_goal, goal_dim=goal_cfg["embedding_dim"])
+        fusion = VectorGoalFusion(
+            encoder.output_shape[0], num_goals=num_goals, use_goal=use_goal, goal_dim=goal_cfg["embedding_dim"]
+        )
     fused = TensorDictModule(fusion, in_keys=fusion_in_keys, out_keys=["visual_embedding"])
 
     # -- reward-weight encoder

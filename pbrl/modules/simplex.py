@@ -60,15 +60,12 @@ def check_reward_weights(
         bad = weights[~finite][0].item()
         raise ValueError(f"{name} must be finite, found {bad} (non-finite: NaN or inf)")
     if bool((weights < 0).any()):
-        raise ValueError(
-            f"{name} must be non-negative (on the simplex Δ_K), found minimum {weights.min().item():.6g}"
-        )
+        raise ValueError(f"{name} must be non-negative (on the simplex Δ_K), found minimum {weights.min().item():.6g}")
     sums = weights.sum(-1)
     err = (sums - 1).abs()
     if bool((err > SIMPLEX_ATOL).any()):
         worst = sums.reshape(-1)[err.reshape(-1).argmax()].item()
         raise ValueError(
-            f"{name} must sum to 1 (on the simplex Δ_K), found a sum of {worst:.6g} "
-            f"(tolerance {SIMPLEX_ATOL:g})"
+            f"{name} must sum to 1 (on the simplex Δ_K), found a sum of {worst:.6g} (tolerance {SIMPLEX_ATOL:g})"
         )
     return weights

@@ -165,7 +165,9 @@ class ClipResNet50(nn.Module):
         """uint8 ``[..., H, W, 3]`` → normalised float ``[N, 3, S, S]`` (S = ``image_size``)."""
         x, lead = _to_chw_float(rgb)
         if x.shape[-2:] != (self.image_size, self.image_size):
-            x = F.interpolate(x, size=(self.image_size, self.image_size), mode="bilinear", align_corners=False, antialias=True)
+            x = F.interpolate(
+                x, size=(self.image_size, self.image_size), mode="bilinear", align_corners=False, antialias=True
+            )
         return (x - self.mean) / self.std, lead
 
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
@@ -233,7 +235,9 @@ def load_clip_resnet50_weights(trunk: ClipResNetTrunk, source: str | os.PathLike
             "checkpoint is not a CLIP ResNet-50: "
             f"missing {len(missing)} keys (e.g. {missing[:3]}), unexpected {len(unexpected)} (e.g. {unexpected[:3]})"
         )
-    wrong = [f"{k}: {tuple(v.shape)} vs {tuple(expected[k].shape)}" for k, v in state.items() if v.shape != expected[k].shape]
+    wrong = [
+        f"{k}: {tuple(v.shape)} vs {tuple(expected[k].shape)}" for k, v in state.items() if v.shape != expected[k].shape
+    ]
     if wrong:
         raise ValueError(f"checkpoint tensors have the wrong shapes for CLIP ResNet-50: {wrong[:3]}")
     trunk.load_state_dict(state, strict=False)
@@ -322,5 +326,7 @@ def make_visual_encoder(name: str, **kwargs) -> nn.Module:
     allowed = set(inspect.signature(cls.__init__).parameters) - {"self"}
     unknown = set(kwargs) - allowed
     if unknown:
-        raise ValueError(f"visual encoder {name!r} has no option(s) {sorted(unknown)}; valid options: {sorted(allowed)}")
+        raise ValueError(
+            f"visual encoder {name!r} has no option(s) {sorted(unknown)}; valid options: {sorted(allowed)}"
+        )
     return cls(**kwargs)

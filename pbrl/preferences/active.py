@@ -28,12 +28,13 @@ def _binary_entropy(p: np.ndarray) -> np.ndarray:
     return -(p * np.log(p) + (1 - p) * np.log1p(-p))
 
 
-def pairwise_information(posterior_samples, sub_rewards_first, sub_rewards_second,
-                         rationality: float = 1.0) -> np.ndarray:
+def pairwise_information(
+    posterior_samples, sub_rewards_first, sub_rewards_second, rationality: float = 1.0
+) -> np.ndarray:
     """BALD score I(y; w) of each candidate pair (rows of the two (P, K) arrays)."""
     w = np.asarray(posterior_samples, dtype=np.float64)
     d = np.asarray(sub_rewards_first, dtype=np.float64) - np.asarray(sub_rewards_second, dtype=np.float64)
-    z = rationality * (w @ d.T)                   # (S, P)
+    z = rationality * (w @ d.T)  # (S, P)
     p = 0.5 * (1.0 + np.tanh(0.5 * z))
     return _binary_entropy(p.mean(axis=0)) - _binary_entropy(p).mean(axis=0)
 
@@ -45,9 +46,13 @@ def _thin(samples: np.ndarray, max_samples: int, rng) -> np.ndarray:
     return samples[np.random.default_rng(rng).choice(samples.shape[0], max_samples, replace=False)]
 
 
-def select_pairwise_query(posterior_samples, candidate_sub_rewards, rationality: float = 1.0,
-                          max_samples: int = 1000, rng: np.random.Generator | int | None = None
-                          ) -> tuple[int, int, float]:
+def select_pairwise_query(
+    posterior_samples,
+    candidate_sub_rewards,
+    rationality: float = 1.0,
+    max_samples: int = 1000,
+    rng: np.random.Generator | int | None = None,
+) -> tuple[int, int, float]:
     """Indices (i, j) of the most informative pair among P candidate rollouts (P, K), and its score."""
     c = np.asarray(candidate_sub_rewards, dtype=np.float64)
     if c.ndim != 2 or c.shape[0] < 2:
@@ -68,8 +73,9 @@ def _trace_cov(x: np.ndarray) -> float:
     return float(np.sum(x.var(axis=0)))
 
 
-def select_group_split(posterior_samples, gap: float, num_random_directions: int = 24,
-                       rng: np.random.Generator | int | None = None) -> tuple[np.ndarray, float, float]:
+def select_group_split(
+    posterior_samples, gap: float, num_random_directions: int = 24, rng: np.random.Generator | int | None = None
+) -> tuple[np.ndarray, float, float]:
     """(unit direction u ⟂ 1, threshold t, score) of the best split uᵀw = t (see module docstring).
 
     The groups are then {uᵀw ≥ t + gap/2} and {uᵀw ≤ t − gap/2}; ``score`` is the expected trace
@@ -107,19 +113,27 @@ def _entropy(p: np.ndarray, axis: int) -> np.ndarray:
     return -np.sum(p * np.log(p), axis=axis)
 
 
-def group_information(posterior_samples, sub_rewards_first, sub_rewards_second, *, alpha: float = 2 / 3,
-                      rationality: float = 1.0) -> np.ndarray:
+def group_information(
+    posterior_samples, sub_rewards_first, sub_rewards_second, *, alpha: float = 2 / 3, rationality: float = 1.0
+) -> np.ndarray:
     """I(y; w) of each candidate group query; ``sub_rewards_*`` are (P, M, K) rollouts."""
     w = np.asarray(posterior_samples, dtype=np.float64)
     lf, ls = group_label_log_probs(w, sub_rewards_first, sub_rewards_second, alpha, rationality)
-    pf, ps = np.exp(lf.numpy()), np.exp(ls.numpy())           # (S, P)
+    pf, ps = np.exp(lf.numpy()), np.exp(ls.numpy())  # (S, P)
     probs = np.stack([pf, ps, np.clip(1.0 - pf - ps, 0.0, 1.0)], axis=-1)
     return _entropy(probs.mean(axis=0), axis=-1) - _entropy(probs, axis=-1).mean(axis=0)
 
 
-def select_group_query(posterior_samples, candidates_first, candidates_second, *, alpha: float = 2 / 3,
-                       rationality: float = 1.0, max_samples: int = 1000,
-                       rng: np.random.Generator | int | None = None) -> tuple[int, float]:
+def select_group_query(
+    posterior_samples,
+    candidates_first,
+    candidates_second,
+    *,
+    alpha: float = 2 / 3,
+    rationality: float = 1.0,
+    max_samples: int = 1000,
+    rng: np.random.Generator | int | None = None,
+) -> tuple[int, float]:
     """Index of the most informative of P candidate group queries ((P, M, K) each) and its score."""
     c1 = np.asarray(candidates_first, dtype=np.float64)
     c2 = np.asarray(candidates_second, dtype=np.float64)

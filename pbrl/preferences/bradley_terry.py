@@ -68,15 +68,17 @@ def _poisson_binomial_log_pmf(log_p: torch.Tensor, log_q: torch.Tensor) -> torch
     out = torch.full((*shape, m + 1), _LOG_ZERO, dtype=log_p.dtype)
     out[..., 0] = 0.0
     for j in range(m):
-        stay = out + log_q[..., j:j + 1]
-        move = torch.cat([torch.full((*shape, 1), _LOG_ZERO, dtype=log_p.dtype),
-                          out[..., :-1] + log_p[..., j:j + 1]], dim=-1)
+        stay = out + log_q[..., j : j + 1]
+        move = torch.cat(
+            [torch.full((*shape, 1), _LOG_ZERO, dtype=log_p.dtype), out[..., :-1] + log_p[..., j : j + 1]], dim=-1
+        )
         out = torch.logaddexp(stay, move).clamp(min=_LOG_ZERO)
     return out
 
 
-def group_label_log_probs(weights, sub_rewards_first, sub_rewards_second, alpha: float,
-                          rationality: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+def group_label_log_probs(
+    weights, sub_rewards_first, sub_rewards_second, alpha: float, rationality: float = 1.0
+) -> tuple[torch.Tensor, torch.Tensor]:
     """log P(G1 declared preferred), log P(G2 declared preferred) under the α-rule.
 
     ``sub_rewards_*`` are (N, M, K); returns two (S, N) tensors for weights (S, K).
@@ -92,9 +94,15 @@ def group_label_log_probs(weights, sub_rewards_first, sub_rewards_second, alpha:
     return log_first, log_second
 
 
-def group_log_likelihood(weights, data: GroupComparisons, *, alpha: float = 2 / 3,
-                         rationality: float = 1.0, likelihood: str = "alpha_rule",
-                         informative_skips: bool = False) -> torch.Tensor:
+def group_log_likelihood(
+    weights,
+    data: GroupComparisons,
+    *,
+    alpha: float = 2 / 3,
+    rationality: float = 1.0,
+    likelihood: str = "alpha_rule",
+    informative_skips: bool = False,
+) -> torch.Tensor:
     """Σ_n log P(y_n | G¹_n, G²_n; w) over the labelled group comparisons, for weights (S, K).
 
     With ``informative_skips`` (α-rule only) skipped queries count too, through
@@ -107,8 +115,9 @@ def group_log_likelihood(weights, data: GroupComparisons, *, alpha: float = 2 / 
         if likelihood != "alpha_rule":
             raise ValueError("informative skips need the 'alpha_rule' group likelihood")
         w = _as_tensor(weights)
-        log_first, log_second = group_label_log_probs(w, data.sub_rewards_first, data.sub_rewards_second,
-                                                      alpha, rationality)
+        log_first, log_second = group_label_log_probs(
+            w, data.sub_rewards_first, data.sub_rewards_second, alpha, rationality
+        )
         log_skip = torch.log1p(-torch.exp(torch.logaddexp(log_first, log_second)).clamp(max=1 - 1e-12))
         y = torch.as_tensor(data.labels)
         chosen = torch.where(y == PREFER_FIRST, log_first, torch.where(y == SKIP, log_skip, log_second))

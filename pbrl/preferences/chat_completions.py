@@ -31,9 +31,18 @@ class ChatCompletionsError(RuntimeError):
 class ChatCompletionsBackend:
     """Sends a prompt as one user message and returns the reply text."""
 
-    def __init__(self, base_url: str | None = None, model: str | None = None, api_key: str | None = None, *,
-                 temperature: float = 0.0, timeout: float = 60.0, max_retries: int = 3,
-                 backoff: float = 0.5, system_prompt: str | None = None):
+    def __init__(
+        self,
+        base_url: str | None = None,
+        model: str | None = None,
+        api_key: str | None = None,
+        *,
+        temperature: float = 0.0,
+        timeout: float = 60.0,
+        max_retries: int = 3,
+        backoff: float = 0.5,
+        system_prompt: str | None = None,
+    ):
         self.base_url = (base_url or os.environ.get("OPENAI_BASE_URL") or DEFAULT_BASE_URL).rstrip("/")
         self.model = model or os.environ.get("OPENAI_MODEL") or DEFAULT_MODEL
         self._api_key = api_key if api_key is not None else os.environ.get("OPENAI_API_KEY")
@@ -53,10 +62,9 @@ class ChatCompletionsBackend:
 
     def complete(self, prompt: str) -> str:
         """The model's reply to ``prompt`` (retrying transient failures)."""
-        messages = ([{"role": "system", "content": self.system_prompt}] if self.system_prompt else [])
+        messages = [{"role": "system", "content": self.system_prompt}] if self.system_prompt else []
         messages.append({"role": "user", "content": prompt})
-        body = json.dumps({"model": self.model, "messages": messages,
-                           "temperature": self.temperature}).encode()
+        body = json.dumps({"model": self.model, "messages": messages, "temperature": self.temperature}).encode()
         headers = {"Content-Type": "application/json"}
         if self._api_key:
             headers["Authorization"] = f"Bearer {self._api_key}"
@@ -73,14 +81,17 @@ class ChatCompletionsBackend:
                 last = f"HTTP {e.code} {e.reason}: {detail}"
                 if e.code == 429 or e.code >= 500:
                     continue
-                raise ChatCompletionsError(f"chat-completions endpoint {self.url} refused the request: {last}") from None
+                raise ChatCompletionsError(
+                    f"chat-completions endpoint {self.url} refused the request: {last}"
+                ) from None
             except (urllib.error.URLError, TimeoutError, ConnectionError) as e:
                 reason = getattr(e, "reason", e)
                 last = self._redact(f"{type(e).__name__}: {reason}")
                 continue
             return self._content(raw)
-        raise ChatCompletionsError(f"could not reach chat-completions endpoint {self.url} after "
-                                   f"{self.max_retries + 1} attempts ({last})")
+        raise ChatCompletionsError(
+            f"could not reach chat-completions endpoint {self.url} after {self.max_retries + 1} attempts ({last})"
+        )
 
     def _redact(self, text: str) -> str:
         """Remove the API key from text that is about to go into an error message."""
@@ -91,8 +102,10 @@ class ChatCompletionsBackend:
             reply = json.loads(raw)
             content = reply["choices"][0]["message"]["content"]
         except (ValueError, KeyError, IndexError, TypeError):
-            raise ChatCompletionsError(f"chat-completions endpoint {self.url} sent a reply without "
-                                       f"choices[0].message.content: {self._redact(repr(raw[:200]))}") from None
+            raise ChatCompletionsError(
+                f"chat-completions endpoint {self.url} sent a reply without "
+                f"choices[0].message.content: {self._redact(repr(raw[:200]))}"
+            ) from None
         if not isinstance(content, str):
             raise ChatCompletionsError(f"chat-completions endpoint {self.url} sent non-text content")
         return content

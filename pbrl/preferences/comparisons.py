@@ -95,7 +95,9 @@ class PairwiseComparisons(_LabelledQueries):
         return PairwiseComparisons(
             np.vstack([self.sub_rewards_first, np.reshape(r_first, (1, -1))]),
             np.vstack([self.sub_rewards_second, np.reshape(r_second, (1, -1))]),
-            np.append(self.labels, label), self.objectives)
+            np.append(self.labels, label),
+            self.objectives,
+        )
 
     @classmethod
     def empty(cls, num_objectives: int, objectives: tuple[str, ...] | None = None) -> PairwiseComparisons:
@@ -161,8 +163,10 @@ class GroupComparisons(_LabelledQueries):
                 raise ValueError(f"{len(q)} queries given for {r1.shape[0]} group comparisons")
             for i, qi in enumerate(q):
                 if qi.normal.shape[0] != r1.shape[2] or qi.group_size != r1.shape[1]:
-                    raise ValueError(f"query {i} has K={qi.normal.shape[0]}, M={qi.group_size} but the "
-                                     f"sub-rewards have K={r1.shape[2]}, M={r1.shape[1]}")
+                    raise ValueError(
+                        f"query {i} has K={qi.normal.shape[0]}, M={qi.group_size} but the "
+                        f"sub-rewards have K={r1.shape[2]}, M={r1.shape[1]}"
+                    )
         object.__setattr__(self, "sub_rewards_first", r1)
         object.__setattr__(self, "sub_rewards_second", r2)
         object.__setattr__(self, "labels", y)
@@ -197,7 +201,6 @@ class GroupComparisons(_LabelledQueries):
         return GroupComparisons(s1, s2, np.append(self.labels, label), queries, self.objectives)
 
     @classmethod
-    def empty(cls, num_objectives: int, group_size: int,
-              objectives: tuple[str, ...] | None = None) -> GroupComparisons:
+    def empty(cls, num_objectives: int, group_size: int, objectives: tuple[str, ...] | None = None) -> GroupComparisons:
         z = np.zeros((0, group_size, num_objectives))
         return cls(z, z.copy(), np.zeros(0, dtype=np.int64), None, objectives)

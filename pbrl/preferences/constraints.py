@@ -83,8 +83,9 @@ class ConstraintSet:
         a_ub = np.hstack([-g, norms[:, None]])
         b_ub = -h
         a_eq = np.hstack([np.ones((1, k)), np.zeros((1, 1))])
-        res = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0],
-                      bounds=[(None, None)] * k + [(0, None)], method="highs")
+        res = linprog(
+            c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0], bounds=[(None, None)] * k + [(0, None)], method="highs"
+        )
         if res.status != 0:
             return None
         return res.x[:k], float(res.x[-1])
@@ -94,8 +95,14 @@ class ConstraintSet:
         cc = self.chebyshev_center()
         return cc is not None and cc[1] > min_radius
 
-    def sample_uniform(self, n: int, rng: np.random.Generator | int | None = None, *,
-                       burn_in: int | None = None, start: np.ndarray | None = None) -> np.ndarray:
+    def sample_uniform(
+        self,
+        n: int,
+        rng: np.random.Generator | int | None = None,
+        *,
+        burn_in: int | None = None,
+        start: np.ndarray | None = None,
+    ) -> np.ndarray:
         """``n`` approximately uniform points of the set, by hit-and-run (n independent chains).
 
         Without half-spaces this is exact: Dirichlet(1) is uniform on Δ_K. With half-spaces the
@@ -119,8 +126,8 @@ class ConstraintSet:
             d = rng.standard_normal((n, k))
             d -= d.mean(axis=1, keepdims=True)
             d /= np.linalg.norm(d, axis=1, keepdims=True)
-            gd = d @ g.T                     # (n, rows)
-            slack = x @ g.T - h              # ≥ 0 inside
+            gd = d @ g.T  # (n, rows)
+            slack = x @ g.T - h  # ≥ 0 inside
             with np.errstate(divide="ignore", invalid="ignore"):
                 t = -slack / gd
             lo = np.where(gd > 1e-12, t, -np.inf).max(axis=1)

@@ -42,16 +42,26 @@ def _posterior_samples(dataset, labels, method, learner, rng) -> np.ndarray:
         ll = lambda w: ll_t(w).numpy()  # noqa: E731
         report = learner.constraint_report(data)
         cons = report.constraints if len(report.constraints) else None
-    return sample_posterior(ll, k, prior_concentration=learner.prior_concentration, constraints=cons,
-                            num_particles=1000, rng=rng).samples
+    return sample_posterior(
+        ll, k, prior_concentration=learner.prior_concentration, constraints=cons, num_particles=1000, rng=rng
+    ).samples
 
 
 def _short_id(dataset: DatasetEpisodes, key: str):
     return int(key.rpartition(":")[2]) if len(dataset.files) == 1 else key
 
 
-def suggest_queries(dataset: DatasetEpisodes, labels: LabelsFile | None, method: str, *, num: int = 1,
-                    group_size: int = 2, learner=None, num_candidates: int = 2000, seed: int = 0) -> list[dict]:
+def suggest_queries(
+    dataset: DatasetEpisodes,
+    labels: LabelsFile | None,
+    method: str,
+    *,
+    num: int = 1,
+    group_size: int = 2,
+    learner=None,
+    num_candidates: int = 2000,
+    seed: int = 0,
+) -> list[dict]:
     """The ``num`` most informative next queries on ``dataset``'s episodes (see the module docstring).
 
     Each is ``{"first": [ids], "second": [ids], "information": nats}``, best first."""
@@ -64,8 +74,10 @@ def suggest_queries(dataset: DatasetEpisodes, labels: LabelsFile | None, method:
         group_size = 1
     keys = sorted(dataset.sub_rewards)
     if len(keys) < 2 * group_size:
-        raise ValueError(f"dataset {dataset.name} has {len(keys)} episode(s); a query of M={group_size} per side "
-                         f"needs {2 * group_size}")
+        raise ValueError(
+            f"dataset {dataset.name} has {len(keys)} episode(s); a query of M={group_size} per side "
+            f"needs {2 * group_size}"
+        )
     learner = learner or (PairwiseLearner() if method == "pairwise" else GroupComparisonLearner())
     samples = _posterior_samples(dataset, labels, method, learner, rng)
     asked = set()
@@ -90,9 +102,9 @@ def suggest_queries(dataset: DatasetEpisodes, labels: LabelsFile | None, method:
             q = gen.propose()
             sides = []
             for weights in (q.weights_first, q.weights_second):
-                dist = ((weights[:, None, :] - prompts[None]) ** 2).sum(-1)       # (M, episodes)
+                dist = ((weights[:, None, :] - prompts[None]) ** 2).sum(-1)  # (M, episodes)
                 chosen = []
-                for row in dist:                      # nearest prompt, distinct episodes within the query
+                for row in dist:  # nearest prompt, distinct episodes within the query
                     for e in np.argsort(row):
                         if e not in chosen and all(e not in s for s in sides):
                             chosen.append(int(e))
@@ -110,8 +122,13 @@ def suggest_queries(dataset: DatasetEpisodes, labels: LabelsFile | None, method:
         if key in seen:
             continue
         seen.add(key)
-        out.append({"first": [_short_id(dataset, keys[x]) for x in a],
-                    "second": [_short_id(dataset, keys[x]) for x in b], "information": s})
+        out.append(
+            {
+                "first": [_short_id(dataset, keys[x]) for x in a],
+                "second": [_short_id(dataset, keys[x]) for x in b],
+                "information": s,
+            }
+        )
         if len(out) == num:
             break
     return out

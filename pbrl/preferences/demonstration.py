@@ -56,7 +56,9 @@ def demonstration_episodes(demonstrations) -> list[TensorDictBase]:
     if isinstance(demonstrations, TensorDictBase):
         demonstrations = [demonstrations]
     if not isinstance(demonstrations, Iterable):
-        raise TypeError(f"demonstrations must be a TensorDict or an iterable of TensorDicts, got {type(demonstrations).__name__}")
+        raise TypeError(
+            f"demonstrations must be a TensorDict or an iterable of TensorDicts, got {type(demonstrations).__name__}"
+        )
     episodes = []
     for i, td in enumerate(demonstrations):
         if not isinstance(td, TensorDictBase):
@@ -78,7 +80,7 @@ def demonstration_episodes(demonstrations) -> list[TensorDictBase]:
                 if done is not None:
                     is_init[1:] = done[:-1]
             is_init = is_init.clone()
-            is_init[0] = True          # the demonstration starts an episode: zero hidden state
+            is_init[0] = True  # the demonstration starts an episode: zero hidden state
             row.set("is_init", is_init.reshape(-1, 1))
             episodes.append(row)
     if not episodes:
@@ -101,9 +103,20 @@ class DemonstrationLearner:
         objectives: objective names attached to the estimate.
     """
 
-    def __init__(self, actor_critic, *, num_starts: int = 5, max_steps: int = 300, lr: float = 0.1,
-                 tolerance: float = 1e-5, patience: int = 10, precompute_visual: bool = True,
-                 objectives: Sequence[str] | None = None, seed: int | None = 0, progress: bool = True):
+    def __init__(
+        self,
+        actor_critic,
+        *,
+        num_starts: int = 5,
+        max_steps: int = 300,
+        lr: float = 0.1,
+        tolerance: float = 1e-5,
+        patience: int = 10,
+        precompute_visual: bool = True,
+        objectives: Sequence[str] | None = None,
+        seed: int | None = 0,
+        progress: bool = True,
+    ):
         if num_starts < 1:
             raise ValueError("num_starts must be ≥ 1")
         if max_steps < 1 or not lr > 0:
@@ -136,7 +149,7 @@ class DemonstrationLearner:
         for i, ep in enumerate(episodes):
             self._check_episode(i, ep)
             action = ep.get(self.action_key)
-            if action.ndim == 2:                        # one-hot actions → indices
+            if action.ndim == 2:  # one-hot actions → indices
                 action = action.argmax(-1)
             td = ep.select(*self.observation_keys, "is_init")
             td.set("action_index", action.long().reshape(-1))
@@ -153,26 +166,36 @@ class DemonstrationLearner:
         present = set(ep.keys(True, True))
         missing = [k for k in [*self.observation_keys, self.action_key] if k not in present]
         if missing:
-            raise ValueError(f"demonstration {i} lacks {missing} needed by the policy (it has {sorted(map(str, present))}); "
-                             "were these demonstrations recorded for another task or observation mode?")
+            raise ValueError(
+                f"demonstration {i} lacks {missing} needed by the policy (it has {sorted(map(str, present))}); "
+                "were these demonstrations recorded for another task or observation mode?"
+            )
         w = ep.get(self.weights_key, None)
         if w is not None and w.shape[-1] != self.num_objectives:
-            raise ValueError(f"demonstration {i} was recorded with K={w.shape[-1]} objectives ({self.weights_key!r}) "
-                             f"but the policy has K={self.num_objectives}")
+            raise ValueError(
+                f"demonstration {i} was recorded with K={w.shape[-1]} objectives ({self.weights_key!r}) "
+                f"but the policy has K={self.num_objectives}"
+            )
         for key in self.observation_keys:
             v = ep.get(key)
             if v.is_floating_point() and not bool(torch.isfinite(v).all()):
                 t = int((~torch.isfinite(v)).reshape(v.shape[0], -1).any(-1).nonzero()[0])
-                raise ValueError(f"demonstration {i}: observation {key!r} has non-finite values (NaN or inf) at step {t}")
+                raise ValueError(
+                    f"demonstration {i}: observation {key!r} has non-finite values (NaN or inf) at step {t}"
+                )
         a = ep.get(self.action_key)
         if a.is_floating_point() and not bool(torch.isfinite(a).all()):
             raise ValueError(f"demonstration {i}: actions contain non-finite values")
         idx = a.argmax(-1) if a.ndim == 2 else a.reshape(-1)
         if a.ndim == 2 and a.shape[-1] != self.num_actions:
-            raise ValueError(f"demonstration {i} has one-hot actions of size {a.shape[-1]}; the policy has {self.num_actions} actions")
+            raise ValueError(
+                f"demonstration {i} has one-hot actions of size {a.shape[-1]}; the policy has {self.num_actions} actions"
+            )
         if bool((idx < 0).any()) or bool((idx >= self.num_actions).any()):
-            raise ValueError(f"demonstration {i} has actions outside [0, {self.num_actions}): "
-                             f"min {int(idx.min())}, max {int(idx.max())}")
+            raise ValueError(
+                f"demonstration {i} has actions outside [0, {self.num_actions}): "
+                f"min {int(idx.min())}, max {int(idx.max())}"
+            )
 
     # ---------------------------------------------------------------- Eq. 1
     def loss(self, weights: torch.Tensor, batch: TensorDict) -> torch.Tensor:
@@ -204,10 +227,11 @@ class DemonstrationLearner:
         theta = torch.tensor(np.log(np.clip(starts, 1e-6, None)), dtype=torch.float32, requires_grad=True)
         opt = torch.optim.Adam([theta], lr=self.lr)
         previous, calm, history = None, 0, []
-        bar = tqdm(range(self.max_steps), desc="demonstration: Eq. 1", unit="step", disable=not self.progress,
-                   leave=False)
+        bar = tqdm(
+            range(self.max_steps), desc="demonstration: Eq. 1", unit="step", disable=not self.progress, leave=False
+        )
         for _ in bar:
-            per_start = self.loss(torch.softmax(theta, -1), batch) / num_steps   # mean NLL per step
+            per_start = self.loss(torch.softmax(theta, -1), batch) / num_steps  # mean NLL per step
             (grad,) = torch.autograd.grad(per_start.sum(), theta)
             if not bool(torch.isfinite(grad).all()):
                 raise FloatingPointError("non-finite gradient of the demonstration loss; check the policy checkpoint")
@@ -233,12 +257,23 @@ class DemonstrationLearner:
             nll_mean = float(self.loss(torch.as_tensor(mean, dtype=torch.float32)[None], batch)[0])
         std = results.numpy().std(0)
         return WeightEstimate(
-            weights=mean, method="demonstration", std=std, samples=results.numpy(),
-            log_likelihood=-nll_mean, num_queries=int(batch.shape[0]), objectives=self.objectives,
-            info={"start_weights": starts, "start_results": results.numpy(), "start_nll": final,
-                  "num_steps": num_steps, "adam_steps": len(history),
-                  "uniform_nll": float(np.asarray(history[0])[0] * num_steps) if history else math.nan,
-                  "precompute_visual": self.precompute_visual})
+            weights=mean,
+            method="demonstration",
+            std=std,
+            samples=results.numpy(),
+            log_likelihood=-nll_mean,
+            num_queries=int(batch.shape[0]),
+            objectives=self.objectives,
+            info={
+                "start_weights": starts,
+                "start_results": results.numpy(),
+                "start_nll": final,
+                "num_steps": num_steps,
+                "adam_steps": len(history),
+                "uniform_nll": float(np.asarray(history[0])[0] * num_steps) if history else math.nan,
+                "precompute_visual": self.precompute_visual,
+            },
+        )
 
 
 class NoisyPolicy:
@@ -248,7 +283,12 @@ class NoisyPolicy:
     def __init__(self, policy, num_actions: int, action_noise: float, *, action_key="action", seed: int = 0):
         if not 0.0 <= action_noise <= 1.0:
             raise ValueError(f"action_noise must lie in [0, 1], got {action_noise}")
-        self.policy, self.num_actions, self.action_noise, self.action_key = policy, num_actions, action_noise, action_key
+        self.policy, self.num_actions, self.action_noise, self.action_key = (
+            policy,
+            num_actions,
+            action_noise,
+            action_key,
+        )
         self.gen = torch.Generator().manual_seed(seed)
 
     def reseed(self, seed: int) -> None:
@@ -263,7 +303,10 @@ class NoisyPolicy:
         idx = a.argmax(-1) if one_hot else a
         flip = torch.rand(idx.shape, generator=self.gen) < self.action_noise
         idx = torch.where(flip, torch.randint(0, self.num_actions, idx.shape, generator=self.gen), idx)
-        return td.set(self.action_key, torch.nn.functional.one_hot(idx, self.num_actions).to(a.dtype) if one_hot else idx.to(a.dtype))
+        return td.set(
+            self.action_key,
+            torch.nn.functional.one_hot(idx, self.num_actions).to(a.dtype) if one_hot else idx.to(a.dtype),
+        )
 
 
 class PolicyDemonstrator:
@@ -275,7 +318,9 @@ class PolicyDemonstrator:
 
     def __init__(self, runner, *, seed: int = 0):
         if runner.deterministic or not runner.keep_trajectory:
-            raise ValueError("the demonstration runner needs sampled actions (deterministic=False) and keep_trajectory=True")
+            raise ValueError(
+                "the demonstration runner needs sampled actions (deterministic=False) and keep_trajectory=True"
+            )
         self.runner, self.seed, self.calls = runner, int(seed), 0
 
     def __call__(self, weights) -> TensorDictBase:

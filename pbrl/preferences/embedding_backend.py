@@ -32,8 +32,10 @@ import numpy as np
 
 from pbrl.preferences.language_prompts import VARIANTS, PromptTemplate
 
-DEFAULT_REFERENCE = {"objectnav": "Find an object in the house.",
-                     "fleenav": "Move as far away as possible from the starting position."}
+DEFAULT_REFERENCE = {
+    "objectnav": "Find an object in the house.",
+    "fleenav": "Move as far away as possible from the starting position.",
+}
 
 
 @lru_cache(maxsize=2)
@@ -89,7 +91,7 @@ class EmbeddingBackend:
 
         def w_def(texts):
             e = self.embed(texts)
-            contrast = e @ e_def.T - e_ref @ e_def.T          # (clauses, K)
+            contrast = e @ e_def.T - e_ref @ e_def.T  # (clauses, K)
             return _softmax(contrast.max(axis=0), self.temperature)
 
         def w_icl():
@@ -113,5 +115,7 @@ class EmbeddingBackend:
     def answer(self, template: PromptTemplate, variant: str, instruction: str) -> str:
         """The weights as a reply text ("Answer: [...]" in the prompt's objective order)."""
         w = template.to_prompt_order(self.weights(template, variant, instruction))
-        return ("Rationale: offline sentence-embedding backend (all-MiniLM-L6-v2), variant "
-                f"{variant}.\nAnswer: [" + ",".join(f"{x:.4f}" for x in w) + "]")
+        return (
+            "Rationale: offline sentence-embedding backend (all-MiniLM-L6-v2), variant "
+            f"{variant}.\nAnswer: [" + ",".join(f"{x:.4f}" for x in w) + "]"
+        )

@@ -43,15 +43,17 @@ from pbrl.preferences.posterior import sample_posterior
 from pbrl.preferences.simplex_mle import maximize_on_simplex
 
 
-def group_constraint(sub_rewards_first, sub_rewards_second, label: int, *, rationality: float = 1.0,
-                     margin: float = PAPER_MARGIN) -> HalfSpace:
+def group_constraint(
+    sub_rewards_first, sub_rewards_second, label: int, *, rationality: float = 1.0, margin: float = PAPER_MARGIN
+) -> HalfSpace:
     """The half-space a trusted group label keeps (step 3 of the module docstring).
 
     ``sub_rewards_*`` are the two groups' (M, K) rollouts, paired by row. Group 1 preferred:
     keep β d̄ᵀw ≥ −κ; group 2 preferred: keep −β d̄ᵀw ≥ −κ; d̄ the mean pair difference, κ = margin.
     """
-    d = np.mean(np.asarray(sub_rewards_first, dtype=np.float64) - np.asarray(sub_rewards_second, dtype=np.float64),
-                axis=0)
+    d = np.mean(
+        np.asarray(sub_rewards_first, dtype=np.float64) - np.asarray(sub_rewards_second, dtype=np.float64), axis=0
+    )
     if label == PREFER_FIRST:
         return HalfSpace(rationality * d, -margin)
     if label == PREFER_SECOND:
@@ -64,9 +66,9 @@ class ConstraintReport:
     """Which group labels became half-space constraints, and why the others did not."""
 
     constraints: ConstraintSet
-    used: tuple[int, ...]              # query indices whose constraint was added
-    conflicting: tuple[int, ...]       # labels whose constraint would have emptied Δ_K ∩ C
-    guarantee: bool                    # Theorem 1 holds for (M, α, δ)
+    used: tuple[int, ...]  # query indices whose constraint was added
+    conflicting: tuple[int, ...]  # labels whose constraint would have emptied Δ_K ∩ C
+    guarantee: bool  # Theorem 1 holds for (M, α, δ)
     group_size_bound: float
 
 
@@ -86,13 +88,25 @@ class GroupComparisonLearner:
     estimator, which drops skipped queries) and for the ``pairs`` likelihood.
     """
 
-    def __init__(self, *, alpha: float = 2 / 3, delta: float = 0.05, rationality: float = 1.0,
-                 likelihood: str = "alpha_rule", informative_skips: bool | None = None,
-                 estimator: str = "posterior_mean", use_constraints: bool = True, margin: float = PAPER_MARGIN,
-                 prior_concentration=1.0, num_particles: int = 2000, with_posterior: bool = False,
-                 num_starts: int = 3, seed: int | None = 0):
-        required_count(2, alpha)                      # validates α
-        group_size_bound(alpha, delta)                # validates δ
+    def __init__(
+        self,
+        *,
+        alpha: float = 2 / 3,
+        delta: float = 0.05,
+        rationality: float = 1.0,
+        likelihood: str = "alpha_rule",
+        informative_skips: bool | None = None,
+        estimator: str = "posterior_mean",
+        use_constraints: bool = True,
+        margin: float = PAPER_MARGIN,
+        prior_concentration=1.0,
+        num_particles: int = 2000,
+        with_posterior: bool = False,
+        num_starts: int = 3,
+        seed: int | None = 0,
+    ):
+        required_count(2, alpha)  # validates α
+        group_size_bound(alpha, delta)  # validates δ
         if likelihood not in GROUP_LIKELIHOODS:
             raise ValueError(f"unknown group likelihood {likelihood!r}; choose one of {GROUP_LIKELIHOODS}")
         if informative_skips is None:
@@ -119,8 +133,12 @@ class GroupComparisonLearner:
 
     def log_likelihood(self, data: GroupComparisons):
         """w (S, K) ↦ Σ_n log P(y_n | …; w) as a torch tensor (S,), with this learner's settings."""
-        kw = dict(alpha=self.alpha, rationality=self.rationality, likelihood=self.likelihood,
-                  informative_skips=self.informative_skips)
+        kw = dict(
+            alpha=self.alpha,
+            rationality=self.rationality,
+            likelihood=self.likelihood,
+            informative_skips=self.informative_skips,
+        )
         return lambda w: group_log_likelihood(w, data, **kw)
 
     def constraint_report(self, data: GroupComparisons) -> ConstraintReport:
@@ -134,8 +152,13 @@ class GroupComparisonLearner:
             for n, y in enumerate(data.labels):
                 if y == SKIP:
                     continue
-                hs = group_constraint(data.sub_rewards_first[n], data.sub_rewards_second[n], int(y),
-                                      rationality=self.rationality, margin=self.margin)
+                hs = group_constraint(
+                    data.sub_rewards_first[n],
+                    data.sub_rewards_second[n],
+                    int(y),
+                    rationality=self.rationality,
+                    margin=self.margin,
+                )
                 candidate = cset.with_halfspace(hs)
                 if candidate.is_feasible(min_radius=1e-6):
                     cset = candidate
@@ -162,25 +185,42 @@ class GroupComparisonLearner:
         cons = report.constraints if len(report.constraints) else None
         post = None
         if self.estimator == "posterior_mean" or self.with_posterior:
-            post = sample_posterior(ll_numpy, k, prior_concentration=self.prior_concentration,
-                                    constraints=cons, num_particles=self.num_particles, rng=rng)
+            post = sample_posterior(
+                ll_numpy,
+                k,
+                prior_concentration=self.prior_concentration,
+                constraints=cons,
+                num_particles=self.num_particles,
+                rng=rng,
+            )
         if self.estimator == "mle":
             w, ll = maximize_on_simplex(ll_torch, k, constraints=cons, num_starts=self.num_starts, rng=rng)
         else:
             w = post.mean
             ll = float(ll_numpy(w)[0])
-        info = {"constraints": report.constraints, "used_queries": report.used,
-                "conflicting_queries": report.conflicting, "guarantee_holds": report.guarantee,
-                "group_size_bound": report.group_size_bound, "alpha": self.alpha, "delta": self.delta}
+        info = {
+            "constraints": report.constraints,
+            "used_queries": report.used,
+            "conflicting_queries": report.conflicting,
+            "guarantee_holds": report.guarantee,
+            "group_size_bound": report.group_size_bound,
+            "alpha": self.alpha,
+            "delta": self.delta,
+        }
         if post is not None:
             info.update(smc_stages=post.num_stages, mh_acceptance=post.acceptance_rate)
         return WeightEstimate(
-            weights=w, method=self.estimator, log_likelihood=ll,
+            weights=w,
+            method=self.estimator,
+            log_likelihood=ll,
             std=None if post is None else post.std,
             covariance=None if post is None else post.covariance,
             samples=None if post is None else post.samples,
-            num_queries=len(data), num_skipped=len(data) - data.num_labelled,
-            objectives=data.objectives, info=info)
+            num_queries=len(data),
+            num_skipped=len(data) - data.num_labelled,
+            objectives=data.objectives,
+            info=info,
+        )
 
 
 class GroupQueryGenerator:
@@ -195,8 +235,9 @@ class GroupQueryGenerator:
     b_high − b_low = 0.5, Supplementary A's normalisation b₁ − b₂ = 0.5.
     """
 
-    def __init__(self, num_objectives: int, group_size: int, *, gap: float = 0.1,
-                 seed: int | None = None, max_tries: int = 200):
+    def __init__(
+        self, num_objectives: int, group_size: int, *, gap: float = 0.1, seed: int | None = None, max_tries: int = 200
+    ):
         if num_objectives < 2:
             raise ValueError("group queries need K ≥ 2 objectives")
         if group_size < 1:
@@ -224,11 +265,13 @@ class GroupQueryGenerator:
         w1 = g1.sample_uniform(self.group_size, self.rng, start=c1[0])
         w2 = g2.sample_uniform(self.group_size, self.rng, start=c2[0])
         scale = PAPER_GAP / self.gap
-        return GroupQuery(normal=u * scale, b_high=(t + half) * scale, b_low=(t - half) * scale,
-                          weights_first=w1, weights_second=w2)
+        return GroupQuery(
+            normal=u * scale, b_high=(t + half) * scale, b_low=(t - half) * scale, weights_first=w1, weights_second=w2
+        )
 
-    def propose(self, constraints: ConstraintSet | None = None, *, posterior_samples=None,
-                active: bool = False) -> GroupQuery:
+    def propose(
+        self, constraints: ConstraintSet | None = None, *, posterior_samples=None, active: bool = False
+    ) -> GroupQuery:
         feasible = constraints if constraints is not None else ConstraintSet(self.num_objectives)
         if active:
             if posterior_samples is None:
@@ -243,5 +286,7 @@ class GroupQueryGenerator:
             q = self._build(u, float(u @ centre), feasible)
             if q is not None:
                 return q
-        raise RuntimeError(f"could not split the feasible weights into two groups {self.gap} apart "
-                           f"after {self.max_tries} tries; the feasible set is too small – lower gap")
+        raise RuntimeError(
+            f"could not split the feasible weights into two groups {self.gap} apart "
+            f"after {self.max_tries} tries; the feasible set is too small – lower gap"
+        )

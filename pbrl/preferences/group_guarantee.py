@@ -52,8 +52,7 @@ def group_size_bound(alpha: float, delta: float, *, c: float = PAPER_C, gap: flo
     return numerator / denominator
 
 
-def guarantee_holds(group_size: int, alpha: float, delta: float, *, c: float = PAPER_C,
-                    gap: float = PAPER_GAP) -> bool:
+def guarantee_holds(group_size: int, alpha: float, delta: float, *, c: float = PAPER_C, gap: float = PAPER_GAP) -> bool:
     """True when M = ``group_size`` satisfies Theorem 1's bound for (α, δ)."""
     if int(group_size) != group_size or group_size < 1:
         raise ValueError(f"the group size M must be a positive integer, got {group_size}")

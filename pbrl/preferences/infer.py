@@ -72,17 +72,23 @@ class Policy:
             # one env per rollout (the runner's episodes are one per call): a grid-trained checkpoint's
             # training batch of envs would roll out all of them for each episode
             self._make_env = lambda **over: bundle.make_env(**{"num_envs": 1, **over})
-            self.metadata = {"policy": "checkpoint", "checkpoint": str(bundle.path), "sha256": bundle.sha256,
-                             "step": bundle.step}
+            self.metadata = {
+                "policy": "checkpoint",
+                "checkpoint": str(bundle.path),
+                "sha256": bundle.sha256,
+                "step": bundle.step,
+            }
         else:
             self.task = cfg.task
             self._env_cfg = {**to_plain(cfg.random_policy.env), "task": cfg.task}
             self._model_cfg = to_plain(cfg.random_policy.model)
             self._seed = int(cfg.seed)
-            self.actor_critic = None      # built on the first env (its specs give the sizes)
+            self.actor_critic = None  # built on the first env (its specs give the sizes)
             self._make_env = self._random_policy_env
-            self.metadata = {"policy": "random-init (no checkpoint: weights are NOT a trained policy's)",
-                             "model": self._model_cfg}
+            self.metadata = {
+                "policy": "random-init (no checkpoint: weights are NOT a trained policy's)",
+                "model": self._model_cfg,
+            }
             if not lazy:
                 self._random_policy_env().close()
 
@@ -102,8 +108,13 @@ class Policy:
         from pbrl.evaluation.rollout import EpisodeRunner
 
         env = self._make_env(reward_weights={"mode": "none"}, max_steps=int(max_steps))
-        return EpisodeRunner(env, policy or self.actor_critic.get_policy_operator(), self.objectives,
-                             deterministic=False, keep_trajectory=True)
+        return EpisodeRunner(
+            env,
+            policy or self.actor_critic.get_policy_operator(),
+            self.objectives,
+            deterministic=False,
+            keep_trajectory=True,
+        )
 
 
 # ----------------------------------------------------------------------------- data
@@ -149,9 +160,11 @@ def _load_pt_safely(f: Path):
         detail = next((ln.strip() for ln in str(e).splitlines() if "Unsupported global" in ln), "")
         detail = detail.split(" was not an allowed global")[0].replace("WeightsUnpickler error: ", "")
         detail = detail or "not loadable with weights_only=True"
-        raise InferInputError(f"{f} holds more than tensors and TensorDicts ({detail}), so it is not loaded: a "
-                              "pickle can run code. Record demonstrations to MCAP (pbrl record) or torch.save "
-                              "TensorDicts of episodes") from None
+        raise InferInputError(
+            f"{f} holds more than tensors and TensorDicts ({detail}), so it is not loaded: a "
+            "pickle can run code. Record demonstrations to MCAP (pbrl record) or torch.save "
+            "TensorDicts of episodes"
+        ) from None
 
 
 def _check_pt(f: Path) -> None:
@@ -160,15 +173,17 @@ def _check_pt(f: Path) -> None:
     from torch.serialization import get_unsafe_globals_in_checkpoint
 
     if not f.is_file():
-        return                                      # load_demonstrations reports it
+        return  # load_demonstrations reports it
     try:
         unsafe = get_unsafe_globals_in_checkpoint(f)
     except Exception:  # noqa: BLE001 - not a zip checkpoint: the weights_only load decides
         unsafe = []
     if unsafe:
-        raise InferInputError(f"{f} holds more than tensors and TensorDicts ({', '.join(unsafe[:3])}), so it is not "
-                              "loaded: a pickle can run code. Record demonstrations to MCAP (pbrl record) or "
-                              "torch.save TensorDicts of episodes")
+        raise InferInputError(
+            f"{f} holds more than tensors and TensorDicts ({', '.join(unsafe[:3])}), so it is not "
+            "loaded: a pickle can run code. Record demonstrations to MCAP (pbrl record) or "
+            "torch.save TensorDicts of episodes"
+        )
 
 
 def _scenario(task: str, key: str | None):
@@ -186,8 +201,14 @@ def _user(cfg, scenario):
     from pbrl.preferences.simulated_users import SimulatedUser
 
     u = cfg.user
-    return SimulatedUser(scenario.expert_weights, rationality=u.rationality, skip_margin=u.skip_margin,
-                         alpha=u.alpha, objectives=scenario.objectives, seed=int(cfg.seed))
+    return SimulatedUser(
+        scenario.expert_weights,
+        rationality=u.rationality,
+        skip_margin=u.skip_margin,
+        alpha=u.alpha,
+        objectives=scenario.objectives,
+        seed=int(cfg.seed),
+    )
 
 
 # ----------------------------------------------------------------------------- methods
@@ -202,14 +223,26 @@ def _demonstration(cfg, meta) -> WeightEstimate:
         meta["data"] = str(cfg.demonstrations)
     else:
         sc = _scenario(policy.task, cfg.scenario)
-        noisy = NoisyPolicy(policy.actor_critic.get_policy_operator(), policy.actor_critic.config["resolved"]["num_actions"],
-                            cfg.user.action_noise, seed=int(cfg.seed))
+        noisy = NoisyPolicy(
+            policy.actor_critic.get_policy_operator(),
+            policy.actor_critic.config["resolved"]["num_actions"],
+            cfg.user.action_noise,
+            seed=int(cfg.seed),
+        )
         hook = PolicyDemonstrator(policy.runner(d.episode_steps, noisy), seed=int(cfg.seed))
         demos = [_user(cfg, sc).demonstrate(hook) for _ in range(int(d.num_demonstrations))]
-        meta["data"] = (f"simulated user {sc.key!r}: {d.num_demonstrations} rollout(s) of the policy at its expert "
-                        f"weights, action noise {cfg.user.action_noise}")
-    learner = DemonstrationLearner(policy.actor_critic, num_starts=d.num_starts, max_steps=d.max_steps, lr=d.lr,
-                                   objectives=policy.objectives, seed=int(cfg.seed))
+        meta["data"] = (
+            f"simulated user {sc.key!r}: {d.num_demonstrations} rollout(s) of the policy at its expert "
+            f"weights, action noise {cfg.user.action_noise}"
+        )
+    learner = DemonstrationLearner(
+        policy.actor_critic,
+        num_starts=d.num_starts,
+        max_steps=d.max_steps,
+        lr=d.lr,
+        objectives=policy.objectives,
+        seed=int(cfg.seed),
+    )
     return learner.fit(demos)
 
 
@@ -219,12 +252,18 @@ def _comparison_learner(cfg):
     from pbrl.preferences.pairwise import PairwiseLearner
 
     c = cfg.comparisons
-    kw = dict(estimator=c.estimator, rationality=cfg.user.rationality, num_particles=int(c.num_particles),
-              prior_concentration=float(c.prior_concentration), seed=int(cfg.seed))
+    kw = dict(
+        estimator=c.estimator,
+        rationality=cfg.user.rationality,
+        num_particles=int(c.num_particles),
+        prior_concentration=float(c.prior_concentration),
+        seed=int(cfg.seed),
+    )
     if cfg.method == "pairwise":
         return PairwiseLearner(**kw)
-    return GroupComparisonLearner(alpha=cfg.user.alpha, delta=c.delta, likelihood=c.likelihood,
-                                  informative_skips=c.informative_skips, **kw)
+    return GroupComparisonLearner(
+        alpha=cfg.user.alpha, delta=c.delta, likelihood=c.likelihood, informative_skips=c.informative_skips, **kw
+    )
 
 
 def _check_comparison_options(cfg) -> None:
@@ -259,29 +298,51 @@ class _LabelledData:
                 log.warning("%s", w)
             self.pooled = comparisons_from_labels(self.labels, self.dataset, cfg.method)
             labellers = self.labels.labellers
-            self.by_labeller = ({name: comparisons_from_labels(self.labels, self.dataset, cfg.method, labeller=name)
-                                 for name in labellers} if len(labellers) > 1 else {})
+            self.by_labeller = (
+                {
+                    name: comparisons_from_labels(self.labels, self.dataset, cfg.method, labeller=name)
+                    for name in labellers
+                }
+                if len(labellers) > 1
+                else {}
+            )
         except LabelsFileError as e:
             raise InferInputError(str(e)) from None
         if cfg.task and self.dataset.task != cfg.task:
-            raise InferInputError(f"dataset {cfg.dataset} records task {self.dataset.task!r} but task={cfg.task} "
-                                  f"(pass task={self.dataset.task})")
+            raise InferInputError(
+                f"dataset {cfg.dataset} records task {self.dataset.task!r} but task={cfg.task} "
+                f"(pass task={self.dataset.task})"
+            )
         if self.pooled.num_labelled == 0 and not (cfg.method == "group" and _comparison_learner(cfg).informative_skips):
-            raise InferInputError(f"{cfg.labels}: all {len(self.pooled)} queries are skipped: no label to learn from "
-                                  "with this estimator")
+            raise InferInputError(
+                f"{cfg.labels}: all {len(self.pooled)} queries are skipped: no label to learn from with this estimator"
+            )
 
 
 def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
     """One estimate from all labels (returned) and, for several labellers, one per labeller (in meta)."""
     learner = _comparison_learner(cfg)
     ds, lab = data.dataset, data.labels
-    meta.update(data=f"labels {cfg.labels} on the episodes of dataset {cfg.dataset}", dataset={
-        "path": str(cfg.dataset), "files": [str(f) for f in ds.files], "task": ds.task,
-        "objectives": list(ds.objectives), "episodes": ds.info["episodes"], "warnings": ds.warnings,
-        **{k: v for k, v in ds.info.items() if k in ("policy", "checkpoint")}},
-        labels={"path": str(cfg.labels), "queries": len(lab.queries), "labelled": int(data.pooled.num_labelled),
-                "skipped": len(lab.queries) - int(data.pooled.num_labelled), "group_size": lab.group_size,
-                "labellers": [name for name in lab.labellers]})
+    meta.update(
+        data=f"labels {cfg.labels} on the episodes of dataset {cfg.dataset}",
+        dataset={
+            "path": str(cfg.dataset),
+            "files": [str(f) for f in ds.files],
+            "task": ds.task,
+            "objectives": list(ds.objectives),
+            "episodes": ds.info["episodes"],
+            "warnings": ds.warnings,
+            **{k: v for k, v in ds.info.items() if k in ("policy", "checkpoint")},
+        },
+        labels={
+            "path": str(cfg.labels),
+            "queries": len(lab.queries),
+            "labelled": int(data.pooled.num_labelled),
+            "skipped": len(lab.queries) - int(data.pooled.num_labelled),
+            "group_size": lab.group_size,
+            "labellers": [name for name in lab.labellers],
+        },
+    )
     if cfg.method == "group":
         meta["group_size"] = lab.group_size
     if data.by_labeller:
@@ -290,19 +351,24 @@ def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
             key = name if name is not None else "(no labeller)"
             try:
                 est = learner.fit(d)
-            except ValueError as e:         # e.g. every query of this labeller skipped (estimator=mle)
+            except ValueError as e:  # e.g. every query of this labeller skipped (estimator=mle)
                 per[key] = {"w": None, "error": str(e), "num_queries": len(d)}
                 continue
-            per[key] = {"w": est.weights.tolist(), "weights": est.as_dict(),
-                        "std": None if est.std is None else est.std.tolist(),
-                        "num_queries": len(d), "num_labelled": int(d.num_labelled)}
+            per[key] = {
+                "w": est.weights.tolist(),
+                "weights": est.as_dict(),
+                "std": None if est.std is None else est.std.tolist(),
+                "num_queries": len(d),
+                "num_labelled": int(d.num_labelled),
+            }
         meta["labellers"] = per
     meta["labelled"] = int(data.pooled.num_labelled)
     if int(cfg.suggest) > 0:
         from pbrl.preferences.dataset_queries import suggest_queries
 
-        meta["suggested_queries"] = suggest_queries(ds, lab, cfg.method, num=int(cfg.suggest), learner=learner,
-                                                    seed=int(cfg.seed))
+        meta["suggested_queries"] = suggest_queries(
+            ds, lab, cfg.method, num=int(cfg.suggest), learner=learner, seed=int(cfg.seed)
+        )
     return learner.fit(data.pooled)
 
 
@@ -319,8 +385,9 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
         meta.update(policy.metadata)
         rollout = PolicyRollouts(policy.runner(c.episode_steps), seed=int(cfg.seed), pool_size=c.pool_size)
         task, objectives = policy.task, policy.objectives
-        meta["trajectories"] = (f"episodes of the policy ({c.episode_steps} steps max)"
-                                + (f", nearest of a pool of {c.pool_size}" if c.pool_size else ", one per query weight"))
+        meta["trajectories"] = f"episodes of the policy ({c.episode_steps} steps max)" + (
+            f", nearest of a pool of {c.pool_size}" if c.pool_size else ", one per query weight"
+        )
     elif c.rollouts == "synthetic":
         from pbrl.preferences.synthetic import fleenav_model, objectnav_model
 
@@ -337,11 +404,26 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
     user = _user(cfg, sc)
     learner = _comparison_learner(cfg)
     if cfg.method == "pairwise":
-        session = run_pairwise_session(learner, rollout, user, int(c.num_queries), active=c.active,
-                                       seed=int(cfg.seed), objectives=tuple(objectives))
+        session = run_pairwise_session(
+            learner,
+            rollout,
+            user,
+            int(c.num_queries),
+            active=c.active,
+            seed=int(cfg.seed),
+            objectives=tuple(objectives),
+        )
     else:
-        session = run_group_session(learner, rollout, user, int(c.num_queries), int(c.group_size), active=c.active,
-                                    seed=int(cfg.seed), objectives=tuple(objectives))
+        session = run_group_session(
+            learner,
+            rollout,
+            user,
+            int(c.num_queries),
+            int(c.group_size),
+            active=c.active,
+            seed=int(cfg.seed),
+            objectives=tuple(objectives),
+        )
         meta["group_size"] = int(c.group_size)
     if int(c.num_queries) not in session.estimates:
         raise ValueError(f"all {c.num_queries} queries were skipped by the simulated user: no label to learn from")
@@ -364,11 +446,13 @@ def _language(cfg, meta) -> WeightEstimate:
         from pbrl.preferences.chat_completions import ChatCompletionsBackend
 
         backend = ChatCompletionsBackend(base_url=lang.base_url, model=lang.model, timeout=lang.timeout)
-        meta["backend"] = f"chat completions {backend.base_url} model {backend.model}"   # never the key
+        meta["backend"] = f"chat completions {backend.base_url} model {backend.model}"  # never the key
     else:
         raise ValueError(f"language.backend must be 'offline' or 'chat', got {lang.backend!r}")
     meta["instruction"] = cfg.instruction
-    return LanguageLearner(backend, task=cfg.task, variant=lang.variant, max_attempts=lang.max_attempts).fit(cfg.instruction)
+    return LanguageLearner(backend, task=cfg.task, variant=lang.variant, max_attempts=lang.max_attempts).fit(
+        cfg.instruction
+    )
 
 
 # ----------------------------------------------------------------------------- entry point
@@ -402,8 +486,9 @@ def _check_inputs(cfg) -> _LabelledData | None:
     if cfg.method in ("pairwise", "group"):
         _check_comparison_options(cfg)
         if int(cfg.suggest) < 0 or (int(cfg.suggest) > 0 and not cfg.labels):
-            raise InferInputError(f"suggest={cfg.suggest}: suggestions of next queries need dataset= and labels= "
-                                  "and a count ≥ 0")
+            raise InferInputError(
+                f"suggest={cfg.suggest}: suggestions of next queries need dataset= and labels= and a count ≥ 0"
+            )
         if cfg.dataset or cfg.labels:
             data = _LabelledData(cfg)
             if cfg.scenario:
@@ -416,7 +501,7 @@ def _check_inputs(cfg) -> _LabelledData | None:
         raise InferInputError(f"dataset= and labels= are for method=pairwise|group, not method={cfg.method}")
     if cfg.method == "demonstration" and cfg.demonstrations:
         p = Path(cfg.demonstrations)
-        for f in (sorted(p.glob("*.pt")) if p.is_dir() else [p] if p.suffix == ".pt" else []):
+        for f in sorted(p.glob("*.pt")) if p.is_dir() else [p] if p.suffix == ".pt" else []:
             _check_pt(f)
     return None
 
@@ -440,17 +525,23 @@ def run_infer(cfg: DictConfig) -> dict:
         from pbrl.preferences.metrics import cosine_similarity
 
         sc = _scenario(meta.get("task", cfg.task), cfg.scenario)
-        meta["scenario"] = {"key": sc.key, "expert_weights": sc.expert_weights.tolist(),
-                            "cosine_similarity": float(cosine_similarity(est.weights, sc.expert_weights))}
+        meta["scenario"] = {
+            "key": sc.key,
+            "expert_weights": sc.expert_weights.tolist(),
+            "cosine_similarity": float(cosine_similarity(est.weights, sc.expert_weights)),
+        }
     objectives = list(est.objectives) if est.objectives is not None else None
     payload = {
         "method": cfg.method,
         "objectives": objectives,
         "w": est.weights.tolist(),
         "weights": est.as_dict() if objectives else None,
-        "uncertainty": None if est.std is None else {"std": est.std.tolist(),
-                                                     "kind": "std over Adam starts" if cfg.method == "demonstration"
-                                                     else "posterior std"},
+        "uncertainty": None
+        if est.std is None
+        else {
+            "std": est.std.tolist(),
+            "kind": "std over Adam starts" if cfg.method == "demonstration" else "posterior std",
+        },
         "metadata": meta,
     }
     for key in ("labellers", "suggested_queries"):

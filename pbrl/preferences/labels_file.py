@@ -75,8 +75,11 @@ class LabelledQuery:
         return (self.labeller, frozenset((frozenset(self.first), frozenset(self.second))))
 
     def as_json(self) -> dict:
-        out = {"first": [_json_id(i) for i in self.first], "second": [_json_id(i) for i in self.second],
-               "label": LABEL_NAMES[self.label]}
+        out = {
+            "first": [_json_id(i) for i in self.first],
+            "second": [_json_id(i) for i in self.second],
+            "label": LABEL_NAMES[self.label],
+        }
         if self.labeller is not None:
             out["labeller"] = self.labeller
         if self.time is not None:
@@ -154,8 +157,10 @@ def _parse_query(q, path, n: int) -> LabelledQuery:
         raise LabelsFileError(f"{where} has unknown key(s) {unknown}; a query has {sorted(_QUERY_KEYS)}")
     first, second = _parse_side(q["first"], where, "first"), _parse_side(q["second"], where, "second")
     if len(first) != len(second):
-        raise LabelsFileError(f"{where}: the sides have {len(first)} and {len(second)} episodes; "
-                              "a group query pairs the j-th episodes of both sides")
+        raise LabelsFileError(
+            f"{where}: the sides have {len(first)} and {len(second)} episodes; "
+            "a group query pairs the j-th episodes of both sides"
+        )
     for side, ids in (("first", first), ("second", second)):
         if len(set(ids)) != len(ids):
             raise LabelsFileError(f"{where}: '{side}' lists an episode twice ({list(ids)})")
@@ -183,8 +188,9 @@ def parse_labels(record: dict, path: str | Path | None = None) -> LabelsFile:
     if not isinstance(record, dict):
         raise LabelsFileError(f"{where} holds a {type(record).__name__}, not a labels object")
     if record.get("format") != FORMAT:
-        raise LabelsFileError(f"{where} is not a pbrl labels file (format {record.get('format')!r}, "
-                              f"expected {FORMAT!r})")
+        raise LabelsFileError(
+            f"{where} is not a pbrl labels file (format {record.get('format')!r}, expected {FORMAT!r})"
+        )
     if record.get("version") != VERSION:
         raise LabelsFileError(f"{where} has labels format version {record.get('version')!r}; this pbrl reads {VERSION}")
     task, objectives = record.get("task"), record.get("objectives")
@@ -207,8 +213,9 @@ def parse_labels(record: dict, path: str | Path | None = None) -> LabelsFile:
         k = q.key()
         if k in seen:
             who = "" if q.labeller is None else f" by labeller {q.labeller!r}"
-            raise LabelsFileError(f"{where}: query {n} repeats query {seen[k]} (episodes {list(q.first)} vs "
-                                  f"{list(q.second)}){who}")
+            raise LabelsFileError(
+                f"{where}: query {n} repeats query {seen[k]} (episodes {list(q.first)} vs {list(q.second)}){who}"
+            )
         seen[k] = n
     return LabelsFile(None if path is None else Path(path), task, tuple(objectives), queries, dict(dataset))
 
@@ -227,8 +234,9 @@ def read_labels_file(path: str | Path) -> LabelsFile:
             record = json.loads(lines[0][1])
             if isinstance(record, dict):
                 if "queries" in record:
-                    raise LabelsFileError(f"{p}: a .jsonl labels file has its queries on their own lines, "
-                                          "not in the header line")
+                    raise LabelsFileError(
+                        f"{p}: a .jsonl labels file has its queries on their own lines, not in the header line"
+                    )
                 queries = []
                 for no, ln in lines[1:]:
                     try:
@@ -243,8 +251,9 @@ def read_labels_file(path: str | Path) -> LabelsFile:
     return parse_labels(record, p)
 
 
-def write_labels_file(path: str | Path, *, task: str, objectives, queries, dataset: DatasetEpisodes | None = None,
-                      overwrite: bool = False) -> Path:
+def write_labels_file(
+    path: str | Path, *, task: str, objectives, queries, dataset: DatasetEpisodes | None = None, overwrite: bool = False
+) -> Path:
     """Write a labels file (``.json``, or ``.jsonl`` by suffix) atomically; with ``dataset``, its
     file name and the fingerprint of the episodes the queries refer to.
 
@@ -254,7 +263,7 @@ def write_labels_file(path: str | Path, *, task: str, objectives, queries, datas
         raise FileExistsError(f"{p} exists; pass overwrite=True to replace it")
     qs = [q.as_json() if isinstance(q, LabelledQuery) else dict(q) for q in queries]
     header = {"format": FORMAT, "version": VERSION, "task": task, "objectives": list(objectives)}
-    parsed = parse_labels({**header, "queries": qs}, p)     # never write a file we would refuse to read
+    parsed = parse_labels({**header, "queries": qs}, p)  # never write a file we would refuse to read
     if dataset is not None:
         resolved = [dataset.resolve(i, p) for i in parsed.episode_ids()]
         header["dataset"] = {"file": dataset.name, "fingerprint": dataset.fingerprint(resolved)}
@@ -280,7 +289,7 @@ class DatasetEpisodes:
     files: list[Path]
     task: str
     objectives: tuple[str, ...]
-    sub_rewards: dict[str, np.ndarray]          # "file.mcap:3" -> (K,)
+    sub_rewards: dict[str, np.ndarray]  # "file.mcap:3" -> (K,)
     reward_weights: dict[str, np.ndarray]
     info: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
@@ -310,8 +319,9 @@ class DatasetEpisodes:
         for k in ("policy", "checkpoint"):
             if k in first.extra:
                 info[k] = first.extra[k] if k == "policy" else json.loads(first.extra[k])
-        return cls(list(ds.files), first.task, tuple(first.objectives), sub, weights, info,
-                   [str(w.message) for w in caught])
+        return cls(
+            list(ds.files), first.task, tuple(first.objectives), sub, weights, info, [str(w.message) for w in caught]
+        )
 
     def resolve(self, episode_id: str, labels_path=None) -> str:
         """The dataset key of an id of a labels file ("3" → "<the file>:3"), or a LabelsFileError."""
@@ -320,13 +330,17 @@ class DatasetEpisodes:
         elif len(self.files) == 1:
             key = f"{self.files[0].name}:{episode_id}"
         else:
-            raise LabelsFileError(f"{_where(labels_path)}: episode id {episode_id} is ambiguous in a dataset of "
-                                  f"{len(self.files)} files; write it as '<file name>:{episode_id}'")
+            raise LabelsFileError(
+                f"{_where(labels_path)}: episode id {episode_id} is ambiguous in a dataset of "
+                f"{len(self.files)} files; write it as '<file name>:{episode_id}'"
+            )
         if key not in self.sub_rewards:
             n = len(self.sub_rewards)
             hint = f" ({'; '.join(self.warnings)})" if self.warnings else ""
-            raise LabelsFileError(f"{_where(labels_path)}: episode {episode_id} is not in dataset {self.name} "
-                                  f"({n} complete episode(s){hint})")
+            raise LabelsFileError(
+                f"{_where(labels_path)}: episode {episode_id} is not in dataset {self.name} "
+                f"({n} complete episode(s){hint})"
+            )
         return key
 
     def fingerprint(self, keys) -> str:
@@ -342,29 +356,37 @@ def check_against_dataset(labels: LabelsFile, dataset: DatasetEpisodes) -> list[
     """Refuse labels that do not belong to ``dataset``; return each query's resolved (first, second) keys."""
     where = _where(labels.path)
     if labels.task != dataset.task:
-        raise LabelsFileError(f"{where} is for task {labels.task!r} but dataset {dataset.name} records "
-                              f"{dataset.task!r}")
+        raise LabelsFileError(
+            f"{where} is for task {labels.task!r} but dataset {dataset.name} records {dataset.task!r}"
+        )
     if tuple(labels.objectives) != tuple(dataset.objectives):
-        raise LabelsFileError(f"{where} has K={len(labels.objectives)} objectives {list(labels.objectives)} but "
-                              f"dataset {dataset.name} has K={len(dataset.objectives)} {list(dataset.objectives)}")
+        raise LabelsFileError(
+            f"{where} has K={len(labels.objectives)} objectives {list(labels.objectives)} but "
+            f"dataset {dataset.name} has K={len(dataset.objectives)} {list(dataset.objectives)}"
+        )
     keys = {i: dataset.resolve(i, labels.path) for i in labels.episode_ids()}
     fp = labels.dataset.get("fingerprint")
     if fp is not None and fp != dataset.fingerprint(keys.values()):
         made_on = labels.dataset.get("file", "another dataset")
-        raise LabelsFileError(f"{where} was made on another dataset ({made_on}): the summed sub-rewards of its "
-                              f"{len(keys)} episode(s) differ from those in {dataset.name}")
+        raise LabelsFileError(
+            f"{where} was made on another dataset ({made_on}): the summed sub-rewards of its "
+            f"{len(keys)} episode(s) differ from those in {dataset.name}"
+        )
     return [[(keys[a], keys[b]) for a, b in zip(q.first, q.second)] for q in labels.queries]
 
 
-def comparisons_from_labels(labels: LabelsFile, dataset: DatasetEpisodes, method: str, *,
-                            labeller: str | None | type = ...) -> PairwiseComparisons | GroupComparisons:
+def comparisons_from_labels(
+    labels: LabelsFile, dataset: DatasetEpisodes, method: str, *, labeller: str | None | type = ...
+) -> PairwiseComparisons | GroupComparisons:
     """The labelled queries (all, or those of one ``labeller``) as the comparison set of ``method``.
 
     ``method="pairwise"`` needs one episode per side; ``"group"`` takes any M (M = 1 included)."""
     pairs = check_against_dataset(labels, dataset)
     if method == "pairwise" and labels.group_size != 1:
-        raise LabelsFileError(f"{_where(labels.path)} holds group queries of M={labels.group_size} episodes per "
-                              "side; use method=group (method=pairwise takes one episode per side)")
+        raise LabelsFileError(
+            f"{_where(labels.path)} holds group queries of M={labels.group_size} episodes per "
+            "side; use method=group (method=pairwise takes one episode per side)"
+        )
     if method not in ("pairwise", "group"):
         raise ValueError(f"labels give pairwise or group comparisons, not {method!r}")
     rows = [(q, p) for q, p in zip(labels.queries, pairs) if labeller is ... or q.labeller == labeller]

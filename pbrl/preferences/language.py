@@ -34,8 +34,15 @@ class TextBackend(Protocol):
 class LanguageLearner:
     """``fit(instruction) -> WeightEstimate`` through an LLM (or the offline embedding backend)."""
 
-    def __init__(self, backend, *, task: str = "objectnav", template: PromptTemplate | None = None,
-                 variant: str = "cot", max_attempts: int = 3):
+    def __init__(
+        self,
+        backend,
+        *,
+        task: str = "objectnav",
+        template: PromptTemplate | None = None,
+        variant: str = "cot",
+        max_attempts: int = 3,
+    ):
         if variant not in VARIANTS:
             raise ValueError(f"unknown prompt variant {variant!r}; choose one of {VARIANTS}")
         if max_attempts < 1:
@@ -68,12 +75,16 @@ class LanguageLearner:
                 last_error = e
                 continue
             w = self.template.to_canonical(prompt_ordered)
-            return WeightEstimate(weights=w / w.sum(), method=f"language:{self.variant}",
-                                  objectives=self.template.objectives, num_queries=1,
-                                  info={"reply": reply, "attempts": len(replies),
-                                        "prompt_order_weights": prompt_ordered})
-        raise AnswerParseError(f"no reply of {self.max_attempts} attempt(s) had a list of K={k} weights; "
-                               f"last problem: {last_error}")
+            return WeightEstimate(
+                weights=w / w.sum(),
+                method=f"language:{self.variant}",
+                objectives=self.template.objectives,
+                num_queries=1,
+                info={"reply": reply, "attempts": len(replies), "prompt_order_weights": prompt_ordered},
+            )
+        raise AnswerParseError(
+            f"no reply of {self.max_attempts} attempt(s) had a list of K={k} weights; last problem: {last_error}"
+        )
 
 
 __all__ = ["LanguageLearner", "AnswerParseError", "TextBackend"]

@@ -50,8 +50,8 @@ class PromptTemplate:
     """One task's prompt content (see module docstring) and its objective orders."""
 
     task: str
-    objectives: tuple[str, ...]            # pbrl's canonical sub_rewards order
-    prompt_order: tuple[str, ...]          # order used in the prompt and in its answers
+    objectives: tuple[str, ...]  # pbrl's canonical sub_rewards order
+    prompt_order: tuple[str, ...]  # order used in the prompt and in its answers
     names: dict[str, str]
     definitions: dict[str, str]
     task_description: str
@@ -96,9 +96,9 @@ class PromptTemplate:
         lines += [f"{i}. {self.names[o]}: {self.definitions[o]}" for i, o in enumerate(self.prompt_order, 1)]
         lines += ["", self.question.format(names=names), self.spiked, self.answer_format]
         if cot:
-            lines.append("First explain your rationale, then give the answer on a line starting with \"Answer:\".")
+            lines.append('First explain your rationale, then give the answer on a line starting with "Answer:".')
         else:
-            lines.append("Give only the answer, on a line starting with \"Answer:\".")
+            lines.append('Give only the answer, on a line starting with "Answer:".')
         if icl:
             lines += ["", "Here are some examples."]
             for i, ex in enumerate(self.examples, 1):
@@ -132,12 +132,19 @@ def load_prompt_template(task: str = "objectnav", path: str | Path | None = None
         examples.append(Example(ex["scenario"], ex["rationale"], {k: float(v) for k, v in ex["answer"].items()}))
     tests = tuple((t.get("scenario"), t["text"]) for t in cfg.get("test_instructions") or [])
     return PromptTemplate(
-        task=task, objectives=tuple(canonical), prompt_order=prompt_order,
-        names={k: v["name"] for k, v in objs.items()}, definitions={k: v["definition"] for k, v in objs.items()},
-        task_description=cfg["task_description"].strip(), question=cfg["question"].strip(),
-        spiked=cfg["spiked"].strip(), answer_format=cfg["answer_format"].strip(),
-        example_label=cfg.get("example_label", "Instruction"), examples=tuple(examples),
-        test_instructions=tests)
+        task=task,
+        objectives=tuple(canonical),
+        prompt_order=prompt_order,
+        names={k: v["name"] for k, v in objs.items()},
+        definitions={k: v["definition"] for k, v in objs.items()},
+        task_description=cfg["task_description"].strip(),
+        question=cfg["question"].strip(),
+        spiked=cfg["spiked"].strip(),
+        answer_format=cfg["answer_format"].strip(),
+        example_label=cfg.get("example_label", "Instruction"),
+        examples=tuple(examples),
+        test_instructions=tests,
+    )
 
 
 _NUMBER = r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?"
@@ -160,7 +167,7 @@ def parse_weight_answer(text: str, num_objectives: int) -> np.ndarray:
         raise AnswerParseError("the LLM answer is empty")
     k = num_objectives
     idx = text.lower().rfind("answer:")
-    regions = [text[idx + len("answer:"):], text] if idx >= 0 else [text]
+    regions = [text[idx + len("answer:") :], text] if idx >= 0 else [text]
     found_sizes = []
     for region in regions:
         lists = [_numbers(m.group(1)) for m in _LIST.finditer(region)]
@@ -178,7 +185,8 @@ def parse_weight_answer(text: str, num_objectives: int) -> np.ndarray:
         raise AnswerParseError(
             f"no list of K={k} weights found in the LLM answer"
             + (f" (found lists of {sizes} numbers)" if sizes else "")
-            + f": {text.strip()[:200]!r}")
+            + f": {text.strip()[:200]!r}"
+        )
     if not np.all(np.isfinite(values)):
         raise AnswerParseError(f"the LLM answer's weights are not finite: {values.tolist()}")
     if np.all(values >= 0) and values.sum() > 0:

@@ -99,6 +99,6 @@ def scenario_judgements(scenario_weights, trajectory_returns) -> np.ndarray:
     r = np.asarray(trajectory_returns, dtype=np.float64)
     if w.shape != r.shape or w.ndim != 2:
         raise ValueError(f"scenario weights {w.shape} and trajectory returns {r.shape} must both be (S, K)")
-    score = w @ r.T                      # score[i, j] = w_iᵀ r(τ_j)
+    score = w @ r.T  # score[i, j] = w_iᵀ r(τ_j)
     own = np.diag(score)[:, None]
     return np.where(own > score, 1.0, np.where(own == score, 0.5, 0.0))

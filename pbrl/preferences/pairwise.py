@@ -44,9 +44,17 @@ class PairwiseLearner:
     ``estimator="mle"`` is the paper's estimate.
     """
 
-    def __init__(self, *, estimator: str = "posterior_mean", rationality: float = 1.0, prior_concentration=1.0,
-                 num_particles: int = 2000, with_posterior: bool = False, num_starts: int = 1,
-                 seed: int | None = 0):
+    def __init__(
+        self,
+        *,
+        estimator: str = "posterior_mean",
+        rationality: float = 1.0,
+        prior_concentration=1.0,
+        num_particles: int = 2000,
+        with_posterior: bool = False,
+        num_starts: int = 1,
+        seed: int | None = 0,
+    ):
         if not np.isfinite(rationality) or rationality <= 0:
             raise ValueError(f"rationality β must be positive and finite, got {rationality}")
         self.estimator = _check_estimator(estimator)
@@ -77,22 +85,26 @@ class PairwiseLearner:
 
         post = None
         if self.estimator == "posterior_mean" or self.with_posterior:
-            post = sample_posterior(ll_numpy, k, prior_concentration=self.prior_concentration,
-                                    num_particles=self.num_particles, rng=rng)
+            post = sample_posterior(
+                ll_numpy, k, prior_concentration=self.prior_concentration, num_particles=self.num_particles, rng=rng
+            )
         if self.estimator == "mle":
             w, ll = maximize_on_simplex(ll_torch, k, num_starts=self.num_starts, rng=rng)
         else:
             w = post.mean
             ll = float(ll_numpy(w)[0])
         return WeightEstimate(
-            weights=w, method=self.estimator, log_likelihood=ll,
+            weights=w,
+            method=self.estimator,
+            log_likelihood=ll,
             std=None if post is None else post.std,
             covariance=None if post is None else post.covariance,
             samples=None if post is None else post.samples,
-            num_queries=len(data), num_skipped=len(data) - data.num_labelled,
+            num_queries=len(data),
+            num_skipped=len(data) - data.num_labelled,
             objectives=data.objectives,
-            info={} if post is None else {"smc_stages": post.num_stages,
-                                          "mh_acceptance": post.acceptance_rate})
+            info={} if post is None else {"smc_stages": post.num_stages, "mh_acceptance": post.acceptance_rate},
+        )
 
 
 class PairwiseQueryGenerator:

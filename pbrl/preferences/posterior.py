@@ -69,13 +69,21 @@ def _systematic_resample(log_w: np.ndarray, rng: np.random.Generator) -> np.ndar
 
 def _ess(log_w: np.ndarray) -> float:
     w = np.exp(log_w - logsumexp(log_w))
-    return float(1.0 / np.sum(w ** 2))
+    return float(1.0 / np.sum(w**2))
 
 
-def sample_posterior(log_likelihood: Callable[[np.ndarray], np.ndarray], num_objectives: int, *,
-                     prior_concentration=1.0, constraints: ConstraintSet | None = None,
-                     num_particles: int = 2000, ess_fraction: float = 0.5, mh_steps: int = 4,
-                     rng: np.random.Generator | int | None = None, max_stages: int = 200) -> PosteriorSamples:
+def sample_posterior(
+    log_likelihood: Callable[[np.ndarray], np.ndarray],
+    num_objectives: int,
+    *,
+    prior_concentration=1.0,
+    constraints: ConstraintSet | None = None,
+    num_particles: int = 2000,
+    ess_fraction: float = 0.5,
+    mh_steps: int = 4,
+    rng: np.random.Generator | int | None = None,
+    max_stages: int = 200,
+) -> PosteriorSamples:
     """Sample p(w | data) ∝ Dir(w; α₀) L(w) 1_C(w) on Δ_K by tempered SMC (see module docstring).
 
     ``log_likelihood`` maps weights (S, K) to log L (S,). Returns equally weighted particles.
@@ -90,6 +98,7 @@ def sample_posterior(log_likelihood: Callable[[np.ndarray], np.ndarray], num_obj
         if not constraints.is_feasible():
             raise ValueError("the constraint set is empty: the posterior has no support")
         x = constraints.sample_uniform(num_particles, rng)
+
         # start uniform on C: the prior density enters the tempered target
         def log_target(w):
             return log_likelihood(w) + dirichlet_log_density(w, alpha0)
@@ -145,7 +154,9 @@ def sample_posterior(log_likelihood: Callable[[np.ndarray], np.ndarray], num_obj
             if np.any(ok):
                 ll_prop[ok] = log_target(prop[ok])
             with np.errstate(invalid="ignore"):
-                log_ratio = lam * (ll_prop - ll) + np.where(ok, log_base(np.where(ok[:, None], prop, x)) - log_base(x), 0.0)
+                log_ratio = lam * (ll_prop - ll) + np.where(
+                    ok, log_base(np.where(ok[:, None], prop, x)) - log_base(x), 0.0
+                )
             acc = ok & (np.log(rng.random(num_particles)) < log_ratio)
             x = np.where(acc[:, None], prop, x)
             ll = np.where(acc, ll_prop, ll)
@@ -157,6 +168,10 @@ def sample_posterior(log_likelihood: Callable[[np.ndarray], np.ndarray], num_obj
                 scale *= 1.3
     x = np.clip(x, 0.0, None)
     x /= x.sum(axis=1, keepdims=True)
-    return PosteriorSamples(samples=x, log_evidence=log_z, num_stages=stages,
-                            acceptance_rate=accepted / max(proposed, 1),
-                            info={"constrained": constrained, "num_particles": num_particles})
+    return PosteriorSamples(
+        samples=x,
+        log_evidence=log_z,
+        num_stages=stages,
+        acceptance_rate=accepted / max(proposed, 1),
+        info={"constrained": constrained, "num_particles": num_particles},
+    )

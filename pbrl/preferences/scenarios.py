@@ -40,6 +40,14 @@ def load_scenarios(task: str = "objectnav", path: str | Path | None = None) -> l
     out = []
     for key, s in cfg["scenarios"].items():
         w = validate_weights(s["expert_weights"], len(objectives), name=f"expert_weights of {key!r}")
-        out.append(Scenario(key=key, name=s["name"], description=s["description"], expert_weights=w,
-                            objectives=objectives, instruction=s.get("instruction")))
+        out.append(
+            Scenario(
+                key=key,
+                name=s["name"],
+                description=s["description"],
+                expert_weights=w,
+                objectives=objectives,
+                instruction=s.get("instruction"),
+            )
+        )
     return out

@@ -49,11 +49,20 @@ def _refit_due(n: int, last: int, growth: float) -> bool:
     return n >= max(last + 1, math.ceil(last * growth))
 
 
-def run_pairwise_session(learner: PairwiseLearner, rollout: Rollout, labeller: Labeller,
-                         num_queries: int, *, checkpoints: Sequence[int] | None = None,
-                         active: bool = False, pool_size: int = 16, refit_growth: float = 1.25,
-                         num_objectives: int | None = None, seed: int | None = None,
-                         objectives: tuple[str, ...] | None = None) -> SessionResult:
+def run_pairwise_session(
+    learner: PairwiseLearner,
+    rollout: Rollout,
+    labeller: Labeller,
+    num_queries: int,
+    *,
+    checkpoints: Sequence[int] | None = None,
+    active: bool = False,
+    pool_size: int = 16,
+    refit_growth: float = 1.25,
+    num_objectives: int | None = None,
+    seed: int | None = None,
+    objectives: tuple[str, ...] | None = None,
+) -> SessionResult:
     """Collect ``num_queries`` pairwise labels; fit at each checkpoint (default: the end).
 
     Random queries: one rollout at each of two uniform weights. Active queries: ``pool_size``
@@ -75,9 +84,13 @@ def run_pairwise_session(learner: PairwiseLearner, rollout: Rollout, labeller: L
             pool = rollout(gen.candidate_weights(pool_size))
             if data.num_labelled > 0 and (samples is None or _refit_due(data.num_labelled, last_refit, refit_growth)):
                 d = signed_pairwise_differences(data)
-                post = sample_posterior(lambda w: pairwise_log_likelihood(w, d, learner.rationality).numpy(), k,
-                                        prior_concentration=learner.prior_concentration,
-                                        num_particles=1000, rng=rng)
+                post = sample_posterior(
+                    lambda w: pairwise_log_likelihood(w, d, learner.rationality).numpy(),
+                    k,
+                    prior_concentration=learner.prior_concentration,
+                    num_particles=1000,
+                    rng=rng,
+                )
                 samples, last_refit = post.samples, data.num_labelled
             if samples is None:
                 i, j = 0, 1
@@ -96,11 +109,21 @@ def run_pairwise_session(learner: PairwiseLearner, rollout: Rollout, labeller: L
     return result
 
 
-def run_group_session(learner: GroupComparisonLearner, rollout: Rollout, labeller: Labeller,
-                      num_queries: int, group_size: int, *, checkpoints: Sequence[int] | None = None,
-                      active: bool = False, num_candidates: int = 6, gap: float = 0.1,
-                      num_objectives: int | None = None, seed: int | None = None,
-                      objectives: tuple[str, ...] | None = None) -> SessionResult:
+def run_group_session(
+    learner: GroupComparisonLearner,
+    rollout: Rollout,
+    labeller: Labeller,
+    num_queries: int,
+    group_size: int,
+    *,
+    checkpoints: Sequence[int] | None = None,
+    active: bool = False,
+    num_candidates: int = 6,
+    gap: float = 0.1,
+    num_objectives: int | None = None,
+    seed: int | None = None,
+    objectives: tuple[str, ...] | None = None,
+) -> SessionResult:
     """Run Algorithm 1 for ``num_queries`` group comparisons of ``group_size`` rollouts each.
 
     Each round: the generator draws two weight groups inside the current feasible set, the policy
@@ -122,14 +145,21 @@ def run_group_session(learner: GroupComparisonLearner, rollout: Rollout, labelle
             constraints = None
         if active and data.num_labelled > 0:
             ll = learner.log_likelihood(data)
-            post = sample_posterior(lambda w: ll(w).numpy(), k, prior_concentration=learner.prior_concentration,
-                                    constraints=constraints, num_particles=1000, rng=rng)
+            post = sample_posterior(
+                lambda w: ll(w).numpy(),
+                k,
+                prior_concentration=learner.prior_concentration,
+                constraints=constraints,
+                num_particles=1000,
+                rng=rng,
+            )
             queries = [gen.propose(constraints, posterior_samples=post.samples, active=True)]
             queries += [gen.propose(constraints) for _ in range(num_candidates - 1)]
             r1s = np.stack([rollout(q.weights_first) for q in queries])
             r2s = np.stack([rollout(q.weights_second) for q in queries])
-            best, _ = select_group_query(post.samples, r1s, r2s, alpha=learner.alpha,
-                                         rationality=learner.rationality, rng=rng)
+            best, _ = select_group_query(
+                post.samples, r1s, r2s, alpha=learner.alpha, rationality=learner.rationality, rng=rng
+            )
             query, r1, r2 = queries[best], r1s[best], r2s[best]
         else:
             query = gen.propose(constraints)

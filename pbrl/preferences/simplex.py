@@ -45,19 +45,20 @@ def project_to_simplex(v) -> np.ndarray:
     squeeze = v.ndim == 1
     x = np.atleast_2d(v)
     k = x.shape[-1]
-    u = -np.sort(-x, axis=-1)                       # descending
+    u = -np.sort(-x, axis=-1)  # descending
     css = np.cumsum(u, axis=-1) - 1.0
     idx = np.arange(1, k + 1)
     cond = u - css / idx > 0
-    rho = k - 1 - np.argmax(cond[..., ::-1], axis=-1)   # last index where cond holds
+    rho = k - 1 - np.argmax(cond[..., ::-1], axis=-1)  # last index where cond holds
     theta = css[np.arange(x.shape[0]), rho] / (rho + 1)
     w = np.maximum(x - theta[:, None], 0.0)
-    w /= w.sum(axis=-1, keepdims=True)              # remove rounding drift
+    w /= w.sum(axis=-1, keepdims=True)  # remove rounding drift
     return w[0] if squeeze else w
 
 
-def sample_dirichlet(num_objectives: int, size: int | None = None, *, concentration=1.0,
-                     rng: np.random.Generator | int | None = None) -> np.ndarray:
+def sample_dirichlet(
+    num_objectives: int, size: int | None = None, *, concentration=1.0, rng: np.random.Generator | int | None = None
+) -> np.ndarray:
     """Draw weight vectors from Dirichlet(concentration) on Δ_K.
 
     ``concentration`` is a scalar (symmetric) or a length-K vector. ``concentration = 1`` is the

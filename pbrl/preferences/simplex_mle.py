@@ -20,10 +20,16 @@ from pbrl.preferences.constraints import ConstraintSet
 from pbrl.preferences.simplex import project_to_simplex, uniform_weights
 
 
-def maximize_on_simplex(log_likelihood: Callable[[torch.Tensor], torch.Tensor], num_objectives: int, *,
-                        constraints: ConstraintSet | None = None, num_starts: int = 3,
-                        rng: np.random.Generator | int | None = None,
-                        tol: float = 1e-10, max_iter: int = 500) -> tuple[np.ndarray, float]:
+def maximize_on_simplex(
+    log_likelihood: Callable[[torch.Tensor], torch.Tensor],
+    num_objectives: int,
+    *,
+    constraints: ConstraintSet | None = None,
+    num_starts: int = 3,
+    rng: np.random.Generator | int | None = None,
+    tol: float = 1e-10,
+    max_iter: int = 500,
+) -> tuple[np.ndarray, float]:
     """Return (w_hat, ℓ(w_hat)) maximising ``log_likelihood`` over Δ_K ∩ ``constraints``.
 
     ``log_likelihood`` takes a (1, K) float64 tensor and returns a (1,) tensor.
@@ -56,8 +62,15 @@ def maximize_on_simplex(log_likelihood: Callable[[torch.Tensor], torch.Tensor], 
 
     best_w, best_f = None, np.inf
     for w0 in starts:
-        res = minimize(fun, w0, jac=True, method="SLSQP", bounds=[(0.0, 1.0)] * k,
-                       constraints=cons, options={"ftol": tol, "maxiter": max_iter})
+        res = minimize(
+            fun,
+            w0,
+            jac=True,
+            method="SLSQP",
+            bounds=[(0.0, 1.0)] * k,
+            constraints=cons,
+            options={"ftol": tol, "maxiter": max_iter},
+        )
         w = project_to_simplex(res.x)
         if constrained and not constraints.contains(w, tol=1e-6):
             continue

@@ -32,15 +32,23 @@ class DemonstrationHook(Protocol):
 class SimulatedUser:
     """A user with true weights w* who labels comparisons (see module docstring)."""
 
-    def __init__(self, true_weights, *, rationality: float = 1.0, skip_margin: float = 0.0,
-                 alpha: float = 2 / 3, objectives: tuple[str, ...] | None = None, seed: int | None = None):
+    def __init__(
+        self,
+        true_weights,
+        *,
+        rationality: float = 1.0,
+        skip_margin: float = 0.0,
+        alpha: float = 2 / 3,
+        objectives: tuple[str, ...] | None = None,
+        seed: int | None = None,
+    ):
         k = len(objectives) if objectives is not None else None
         self.true_weights = validate_weights(true_weights, k, name="true weights")
         if not rationality > 0 or not np.isfinite(rationality):
             raise ValueError(f"rationality β must be positive and finite, got {rationality}")
         if skip_margin < 0:
             raise ValueError("skip_margin must be ≥ 0")
-        required_count(2, alpha)   # validates α ∈ (1/2, 1]
+        required_count(2, alpha)  # validates α ∈ (1/2, 1]
         self.rationality = float(rationality)
         self.skip_margin = float(skip_margin)
         self.alpha = float(alpha)
@@ -98,6 +106,8 @@ class SimulatedUser:
     def demonstrate(self, rollout: DemonstrationHook | None) -> Any:
         """A demonstration of w*: the caller's policy rollout conditioned on the true weights."""
         if rollout is None:
-            raise RuntimeError("a simulated demonstration needs a DemonstrationHook (a rollout of the "
-                               "promptable policy); none was given")
+            raise RuntimeError(
+                "a simulated demonstration needs a DemonstrationHook (a rollout of the "
+                "promptable policy); none was given"
+            )
         return rollout(self.true_weights.copy())

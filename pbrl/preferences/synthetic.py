@@ -35,8 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-OBJECTNAV_OBJECTIVES = ("time_efficiency", "path_efficiency", "house_exploration",
-                        "object_exploration", "safety")
+OBJECTNAV_OBJECTIVES = ("time_efficiency", "path_efficiency", "house_exploration", "object_exploration", "safety")
 FLEENAV_OBJECTIVES = ("time_efficiency", "house_exploration", "safety")
 
 
@@ -45,17 +44,22 @@ class SyntheticSubRewardModel:
     """Pareto-support generative model of summed sub-rewards (see module docstring)."""
 
     objectives: tuple[str, ...]
-    uniform_return: np.ndarray   # E[r | w = uniform], (K,)
-    spread: np.ndarray           # D, (K,)
-    correlation: np.ndarray      # C, (K, K), positive definite
-    noise_scale: np.ndarray      # σ, (K,)
-    shared_loading: np.ndarray   # s, (K,)
+    uniform_return: np.ndarray  # E[r | w = uniform], (K,)
+    spread: np.ndarray  # D, (K,)
+    correlation: np.ndarray  # C, (K, K), positive definite
+    noise_scale: np.ndarray  # σ, (K,)
+    shared_loading: np.ndarray  # s, (K,)
     shared_correlation: float = 0.5
 
     def __post_init__(self):
         k = len(self.objectives)
-        for name, shape in (("uniform_return", (k,)), ("spread", (k,)), ("correlation", (k, k)),
-                            ("noise_scale", (k,)), ("shared_loading", (k,))):
+        for name, shape in (
+            ("uniform_return", (k,)),
+            ("spread", (k,)),
+            ("correlation", (k, k)),
+            ("noise_scale", (k,)),
+            ("shared_loading", (k,)),
+        ):
             arr = np.asarray(getattr(self, name), dtype=np.float64)
             if arr.shape != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
@@ -104,29 +108,35 @@ class SyntheticSubRewardModel:
 
 def objectnav_model() -> SyntheticSubRewardModel:
     """ObjectNav preset (K = 5: time, path, house exploration, object exploration, safety)."""
-    correlation = np.array([[1.0, 0.5, -0.6, -0.4, 0.0],     # time efficiency
-                            [0.5, 1.0, -0.6, -0.3, -0.1],    # path efficiency
-                            [-0.6, -0.6, 1.0, 0.5, -0.4],    # house exploration
-                            [-0.4, -0.3, 0.5, 1.0, -0.2],    # object exploration
-                            [0.0, -0.1, -0.4, -0.2, 1.0]])   # safety
+    correlation = np.array(
+        [
+            [1.0, 0.5, -0.6, -0.4, 0.0],  # time efficiency
+            [0.5, 1.0, -0.6, -0.3, -0.1],  # path efficiency
+            [-0.6, -0.6, 1.0, 0.5, -0.4],  # house exploration
+            [-0.4, -0.3, 0.5, 1.0, -0.2],  # object exploration
+            [0.0, -0.1, -0.4, -0.2, 1.0],
+        ]
+    )  # safety
     spread = np.array([1.5, 1.2, 3.0, 2.0, 3.5])
     return SyntheticSubRewardModel(
         objectives=OBJECTNAV_OBJECTIVES,
         uniform_return=np.array([-1.8, 1.2, 3.4, 2.1, -3.2]),
-        spread=spread, correlation=correlation,
+        spread=spread,
+        correlation=correlation,
         noise_scale=0.4 * spread,
-        shared_loading=np.array([-1.0, 0.0, 1.0, 1.0, -1.0]))
+        shared_loading=np.array([-1.0, 0.0, 1.0, 1.0, -1.0]),
+    )
 
 
 def fleenav_model() -> SyntheticSubRewardModel:
     """FleeNav preset (K = 3: time efficiency, house exploration, safety)."""
-    correlation = np.array([[1.0, -0.6, 0.0],
-                            [-0.6, 1.0, -0.4],
-                            [0.0, -0.4, 1.0]])
+    correlation = np.array([[1.0, -0.6, 0.0], [-0.6, 1.0, -0.4], [0.0, -0.4, 1.0]])
     spread = np.array([0.6, 2.0, 2.5])
     return SyntheticSubRewardModel(
         objectives=FLEENAV_OBJECTIVES,
         uniform_return=np.array([-0.6, 2.0, -1.5]),
-        spread=spread, correlation=correlation,
+        spread=spread,
+        correlation=correlation,
         noise_scale=0.4 * spread,
-        shared_loading=np.array([-1.0, 1.0, -1.0]))
+        shared_loading=np.array([-1.0, 1.0, -1.0]),
+    )

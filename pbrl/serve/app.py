@@ -45,17 +45,23 @@ from pbrl.serve.session_file import SessionFileError, read_session, session_reco
 
 STATIC = Path(__file__).resolve().parent / "static"
 log = logging.getLogger(__name__)
-RANDOM_POLICY_WARNING = ("No checkpoint: this is a randomly initialised policy. Its behaviour and the weights "
-                         "inferred from it mean nothing; use it only to try the flows. Start with "
-                         "`pbrl serve checkpoint=<path>` for a trained policy.")
+RANDOM_POLICY_WARNING = (
+    "No checkpoint: this is a randomly initialised policy. Its behaviour and the weights "
+    "inferred from it mean nothing; use it only to try the flows. Start with "
+    "`pbrl serve checkpoint=<path>` for a trained policy."
+)
 
 
 def estimate_view(est: WeightEstimate | None, objectives) -> dict | None:
     if est is None:
         return None
-    return {"objectives": list(objectives), "weights": est.weights.tolist(),
-            "std": None if est.std is None else est.std.tolist(), "method": est.method,
-            "num_queries": est.num_queries}
+    return {
+        "objectives": list(objectives),
+        "weights": est.weights.tolist(),
+        "std": None if est.std is None else est.std.tolist(),
+        "method": est.method,
+        "num_queries": est.num_queries,
+    }
 
 
 def labelling_source(cfg):
@@ -102,16 +108,22 @@ def configured_weights(cfg, objectives) -> dict[str, np.ndarray]:
         if isinstance(w, dict):
             unknown = sorted(set(w) - set(objectives))
             if unknown:
-                raise ValueError(f"evaluate weights {name!r} name unknown objectives {unknown}; this policy has "
-                                 f"{list(objectives)}")
+                raise ValueError(
+                    f"evaluate weights {name!r} name unknown objectives {unknown}; this policy has {list(objectives)}"
+                )
             w = [w.get(o, 0.0) for o in objectives]
         out[name] = validate_weights(w, len(objectives), name=f"evaluate weights {name!r}")
     return out
 
 
 #: evaluation methods the session provides: name -> where the weights come from
-BUILT_IN_METHODS = {"demonstration": "demonstrate", "comparisons": "compare", "instruction": "instruct",
-                    "scenario_language": "the language learner on the scenario's text", "uniform": "uniform weights"}
+BUILT_IN_METHODS = {
+    "demonstration": "demonstrate",
+    "comparisons": "compare",
+    "instruction": "instruct",
+    "scenario_language": "the language learner on the scenario's text",
+    "uniform": "uniform weights",
+}
 
 
 class ServeState:
@@ -120,12 +132,13 @@ class ServeState:
     def __init__(self, cfg, runner: PolicyRunner | None = None):
         self.cfg = cfg
         self.folder = DataFolder(cfg.data_dir)
-        self.source = labelling_source(cfg)         # dataset mode: Compare labels the dataset's episodes
+        self.source = labelling_source(cfg)  # dataset mode: Compare labels the dataset's episodes
         if self.source is not None and not cfg.checkpoint:
             cfg.env.task = self.source.dataset.task  # the random policy's task follows the dataset
         self.jobs = JobBoard(max_pending=int(cfg.jobs.max_pending), keep_finished=int(cfg.jobs.keep_finished))
-        self.runner = runner or PolicyRunner(load_served_policy(cfg.checkpoint, cfg.env, cfg.model),
-                                             cache_size=int(cfg.rollout_cache_size))
+        self.runner = runner or PolicyRunner(
+            load_served_policy(cfg.checkpoint, cfg.env, cfg.model), cache_size=int(cfg.rollout_cache_size)
+        )
         self.policy = self.runner.policy
         self._media_lock = threading.Lock()
         self.demo = DemonstrationDrive(self.runner)
@@ -141,7 +154,7 @@ class ServeState:
         try:
             self._check_against_policy(cfg)
         except BaseException:
-            self.runner.close()    # refused after the policy was built: its simulation thread ends too
+            self.runner.close()  # refused after the policy was built: its simulation thread ends too
             raise
 
     def _check_against_policy(self, cfg) -> None:
@@ -149,9 +162,11 @@ class ServeState:
         if self.source is not None:
             ds = self.source.dataset
             if (ds.task, tuple(ds.objectives)) != (self.policy.task, tuple(self.policy.objectives)):
-                raise ValueError(f"dataset {cfg.dataset} records task {ds.task!r} with objectives "
-                                 f"{list(ds.objectives)}, but the checkpoint's policy is {self.policy.task!r} with "
-                                 f"{list(self.policy.objectives)}")
+                raise ValueError(
+                    f"dataset {cfg.dataset} records task {ds.task!r} with objectives "
+                    f"{list(ds.objectives)}, but the checkpoint's policy is {self.policy.task!r} with "
+                    f"{list(self.policy.objectives)}"
+                )
             self.episode_views = EpisodeViews(ds, self.folder, self.house_map_of)
         self.eval_weights = configured_weights(cfg, self.policy.objectives)
         self.eval_board = AnswersBoard(self.folder.resolve(str(cfg.evaluate.dir)))
@@ -189,7 +204,9 @@ class ServeState:
         return {"url": None, "extent": [-MAP_MARGIN, w + MAP_MARGIN, -MAP_MARGIN, d + MAP_MARGIN] if w and d else None}
 
     def trajectory_view(self, t: Trajectory) -> dict:
-        key = hashlib.sha1(f"{np.round(t.weights, 6).tolist()}|{t.episode_seed}|{len(t.actions)}".encode()).hexdigest()[:16]
+        key = hashlib.sha1(f"{np.round(t.weights, 6).tolist()}|{t.episode_seed}|{len(t.actions)}".encode()).hexdigest()[
+            :16
+        ]
         name = f"cache/rollouts/{key}.gif"
         path = self.folder.resolve(name)
         if path.exists():
@@ -198,16 +215,28 @@ class ServeState:
             save_episode_gif(t.frames, path)
             with self._media_lock:
                 prune_files(path.parent, int(self.cfg.media.max_files))
-        return {"gif": f"/data/{name}", "path": t.path.tolist(), "map": self.house_map(t.house),
-                "weights": t.weights.tolist(), "sub_rewards": dict(zip(self.policy.objectives, t.sub_rewards.tolist())),
-                "steps": int(len(t.actions)), "goal": t.goal, "episode_seed": t.episode_seed,
-                "metrics": t.info.get("metrics", {})}
+        return {
+            "gif": f"/data/{name}",
+            "path": t.path.tolist(),
+            "map": self.house_map(t.house),
+            "weights": t.weights.tolist(),
+            "sub_rewards": dict(zip(self.policy.objectives, t.sub_rewards.tolist())),
+            "steps": int(len(t.actions)),
+            "goal": t.goal,
+            "episode_seed": t.episode_seed,
+            "metrics": t.info.get("metrics", {}),
+        }
 
     # ------------------------------------------------------------------ learners
     def group_learner(self) -> GroupComparisonLearner:
         c = self.cfg.compare
-        return GroupComparisonLearner(alpha=float(c.alpha), delta=float(c.delta), estimator="posterior_mean",
-                                      num_particles=int(c.num_particles), seed=int(c.seed))
+        return GroupComparisonLearner(
+            alpha=float(c.alpha),
+            delta=float(c.delta),
+            estimator="posterior_mean",
+            num_particles=int(c.num_particles),
+            seed=int(c.seed),
+        )
 
     def learner_for(self, group_size: int):
         """What the dataset labelling refits after each answer: pairwise (M = 1) or group comparisons,
@@ -221,42 +250,75 @@ class ServeState:
 
     def new_labelling(self, group_size=None, num_queries=None, active=None) -> DatasetLabelSession:
         c = self.cfg.compare
-        source = labelling_source(self.cfg)   # what is on disk now (every answer was autosaved there)
+        source = labelling_source(self.cfg)  # what is on disk now (every answer was autosaved there)
         queries = source.queries
         m = int(group_size or (len(queries[0].first) if queries else c.group_size))
-        return DatasetLabelSession(source, self.learner_for, group_size=m,
-                                   num_queries=int(num_queries or c.num_queries),
-                                   active=bool(c.active if active is None else active), stop_std=float(c.stop_std),
-                                   min_information=float(c.min_information), seed=int(c.seed))
+        return DatasetLabelSession(
+            source,
+            self.learner_for,
+            group_size=m,
+            num_queries=int(num_queries or c.num_queries),
+            active=bool(c.active if active is None else active),
+            stop_std=float(c.stop_std),
+            min_information=float(c.min_information),
+            seed=int(c.seed),
+        )
 
     def labelling_view(self) -> dict:
         s = self.labelling
         ds = self.source.dataset
-        base = {"source": "dataset", "dataset": ds.name, "labels_file": str(self.source.labels_path),
-                "labeller": self.source.labeller, "episodes": len(ds.sub_rewards)}
+        base = {
+            "source": "dataset",
+            "dataset": ds.name,
+            "labels_file": str(self.source.labels_path),
+            "labeller": self.source.labeller,
+            "episodes": len(ds.sub_rewards),
+        }
         if s is None:
             return {**base, "status": "idle"}
         with s._lock:
             shown = s.shown
-            view = {**base, "status": s.status, "progress": vars(s.progress).copy(), "num_answers": len(s.mine()),
-                    "num_queries": s.num_queries, "group_size": s.group_size, "active": s.active,
-                    "stop_reason": s.stop_reason, "error": s.error, "answers": s.labels,
-                    "estimate": estimate_view(s.estimate, self.policy.objectives), "history": list(s.estimates),
-                    "labels_in_file": len(s.queries)}
-        view["query"] = None if shown is None else {
-            "index": shown.index, "information": shown.information,
-            "left": [self.episode_views.view(k) for k in shown.first],
-            "right": [self.episode_views.view(k) for k in shown.second]}
+            view = {
+                **base,
+                "status": s.status,
+                "progress": vars(s.progress).copy(),
+                "num_answers": len(s.mine()),
+                "num_queries": s.num_queries,
+                "group_size": s.group_size,
+                "active": s.active,
+                "stop_reason": s.stop_reason,
+                "error": s.error,
+                "answers": s.labels,
+                "estimate": estimate_view(s.estimate, self.policy.objectives),
+                "history": list(s.estimates),
+                "labels_in_file": len(s.queries),
+            }
+        view["query"] = (
+            None
+            if shown is None
+            else {
+                "index": shown.index,
+                "information": shown.information,
+                "left": [self.episode_views.view(k) for k in shown.first],
+                "right": [self.episode_views.view(k) for k in shown.second],
+            }
+        )
         return view
 
     def new_comparison(self, group_size=None, num_queries=None, active=None) -> ComparisonSession:
         c = self.cfg.compare
-        return ComparisonSession(self.runner, self.group_learner(),
-                                 group_size=int(group_size or c.group_size),
-                                 num_queries=int(num_queries or c.num_queries),
-                                 active=bool(c.active if active is None else active),
-                                 num_candidates=int(c.num_candidates), gap=float(c.gap), stop_std=float(c.stop_std),
-                                 min_information=float(c.min_information), seed=int(c.seed))
+        return ComparisonSession(
+            self.runner,
+            self.group_learner(),
+            group_size=int(group_size or c.group_size),
+            num_queries=int(num_queries or c.num_queries),
+            active=bool(c.active if active is None else active),
+            num_candidates=int(c.num_candidates),
+            gap=float(c.gap),
+            stop_std=float(c.stop_std),
+            min_information=float(c.min_information),
+            seed=int(c.seed),
+        )
 
     def language_learner(self):
         if self._language is None:
@@ -284,15 +346,29 @@ class ServeState:
             return {"status": "idle"}
         with s._lock:
             shown = s.shown
-            view = {"status": s.status, "progress": vars(s.progress).copy(), "num_answers": len(s.data),
-                    "num_queries": s.num_queries, "group_size": s.group_size, "active": s.active,
-                    "stop_reason": s.stop_reason, "error": s.error,
-                    "answers": [{1: "left", 0: "right", -1: "cant_tell"}[int(y)] for y in s.data.labels],
-                    "estimate": estimate_view(s.estimate, self.policy.objectives), "history": list(s.estimates)}
-        view["query"] = None if shown is None else {
-            "index": shown.index, "information": shown.information,
-            "left": [self.trajectory_view(t) for t in shown.first],
-            "right": [self.trajectory_view(t) for t in shown.second]}
+            view = {
+                "status": s.status,
+                "progress": vars(s.progress).copy(),
+                "num_answers": len(s.data),
+                "num_queries": s.num_queries,
+                "group_size": s.group_size,
+                "active": s.active,
+                "stop_reason": s.stop_reason,
+                "error": s.error,
+                "answers": [{1: "left", 0: "right", -1: "cant_tell"}[int(y)] for y in s.data.labels],
+                "estimate": estimate_view(s.estimate, self.policy.objectives),
+                "history": list(s.estimates),
+            }
+        view["query"] = (
+            None
+            if shown is None
+            else {
+                "index": shown.index,
+                "information": shown.information,
+                "left": [self.trajectory_view(t) for t in shown.first],
+                "right": [self.trajectory_view(t) for t in shown.second],
+            }
+        )
         return view
 
     def evaluation_methods(self) -> dict[str, np.ndarray | None]:
@@ -310,33 +386,56 @@ class ServeState:
     def evaluation_view(self) -> dict:
         s = self.evaluation
         table = self.eval_board.table()
-        files = {"answers": str(self.eval_board.answers_path.relative_to(self.folder.root)),
-                 "win_rates": str(self.eval_board.win_rates_path.relative_to(self.folder.root))}
+        files = {
+            "answers": str(self.eval_board.answers_path.relative_to(self.folder.root)),
+            "win_rates": str(self.eval_board.win_rates_path.relative_to(self.folder.root)),
+        }
         if s is None:
             return {"status": "idle", "win_rates": table, "files": files}
         with s._lock:
             shown = s.shown
-            view = {"status": s.status, "progress": vars(s.progress).copy(), "num_answers": len(s.answered),
-                    "num_questions": s.num_questions, "error": s.error, "win_rates": table, "files": files,
-                    "scenario": {"key": s.scenario.key, "name": s.scenario.name, "description": s.scenario.description},
-                    "num_methods": len(s.methods)}
+            view = {
+                "status": s.status,
+                "progress": vars(s.progress).copy(),
+                "num_answers": len(s.answered),
+                "num_questions": s.num_questions,
+                "error": s.error,
+                "win_rates": table,
+                "files": files,
+                "scenario": {"key": s.scenario.key, "name": s.scenario.name, "description": s.scenario.description},
+                "num_methods": len(s.methods),
+            }
             if s.status == "done":  # revealed only when every question is answered
-                view["answers"] = [{k: a[k] for k in ("question", "episode_seed", "shown", "chosen", "position",
-                                                      "sub_rewards")} for a in s.answered]
+                view["answers"] = [
+                    {k: a[k] for k in ("question", "episode_seed", "shown", "chosen", "position", "sub_rewards")}
+                    for a in s.answered
+                ]
         if shown is not None:
             options = []
-            for n, t in enumerate(shown.trajectories):   # blinded: no method name, no weights
+            for n, t in enumerate(shown.trajectories):  # blinded: no method name, no weights
                 v = self.trajectory_view(t)
-                options.append({"label": chr(ord("A") + n), "gif": v["gif"], "path": v["path"], "map": v["map"],
-                                "steps": v["steps"], "goal": v["goal"], "sub_rewards": v["sub_rewards"]})
+                options.append(
+                    {
+                        "label": chr(ord("A") + n),
+                        "gif": v["gif"],
+                        "path": v["path"],
+                        "map": v["map"],
+                        "steps": v["steps"],
+                        "goal": v["goal"],
+                        "sub_rewards": v["sub_rewards"],
+                    }
+                )
             view["question"] = {"index": shown.index, "episode_seed": shown.episode_seed, "options": options}
         else:
             view["question"] = None
         return view
 
     def demo_view(self, v: dict) -> dict:
-        return {**{k: v[k] for k in ("path", "steps", "done", "sub_rewards", "goal", "episode_seed", "max_steps")},
-                "frame": png_data_url(v["frame"]), "map": self.house_map(v["house"])}
+        return {
+            **{k: v[k] for k in ("path", "steps", "done", "sub_rewards", "goal", "episode_seed", "max_steps")},
+            "frame": png_data_url(v["frame"]),
+            "map": self.house_map(v["house"]),
+        }
 
 
 def _error(status: int, message: str) -> JSONResponse:
@@ -361,8 +460,13 @@ def check_serve_config(cfg) -> str | None:
         raise ServeConfigError(f"port must be an integer, got {cfg.port!r}") from None
     if not 0 <= port <= 65535:
         raise ServeConfigError(f"port must be in 0..65535, got {port}")
-    for key, low in (("max_body_bytes", 1024), ("rollout_cache_size", 1), ("jobs.max_pending", 1),
-                     ("jobs.keep_finished", 0), ("media.max_files", 16)):
+    for key, low in (
+        ("max_body_bytes", 1024),
+        ("rollout_cache_size", 1),
+        ("jobs.max_pending", 1),
+        ("jobs.keep_finished", 0),
+        ("media.max_files", 16),
+    ):
         node = cfg
         for part in key.split("."):
             node = node[part]
@@ -386,14 +490,14 @@ def check_serve_config(cfg) -> str | None:
         if not ok:
             raise ServeConfigError(f"{key} must be an integer >= 1, got {cfg.evaluate.questions!r}")
     token = access_token(str(cfg.host), bool(cfg.allow_remote), cfg.token)
-    source = labelling_source(cfg)          # the dataset and its labels file, checked against each other
+    source = labelling_source(cfg)  # the dataset and its labels file, checked against each other
     if source is not None and source.existing is None:
         from pbrl.cli import check_writable
 
         check_writable(source.labels_path, "labels")
     from pbrl.serve.evaluation import read_answers
 
-    read_answers(data_dir / str(cfg.evaluate.dir) / "answers.csv")    # an answers file we can continue
+    read_answers(data_dir / str(cfg.evaluate.dir) / "answers.csv")  # an answers file we can continue
     return token
 
 
@@ -420,10 +524,16 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
         return _error(422, "invalid request – " + "; ".join(parts))
 
     # errors the flows raise, as the HTTP status the page shows them with (most specific first)
-    for exc_type, status in ((UnsafePathError, 400), (AnswerError, 409), (SessionFileError, 400),
-                             (EvaluationFileError, 409),
-                             (FileNotFoundError, 404), (FileExistsError, 409), (ValueError, 400),
-                             (JobQueueFull, 429)):
+    for exc_type, status in (
+        (UnsafePathError, 400),
+        (AnswerError, 409),
+        (SessionFileError, 400),
+        (EvaluationFileError, 409),
+        (FileNotFoundError, 404),
+        (FileExistsError, 409),
+        (ValueError, 400),
+        (JobQueueFull, 429),
+    ):
         app.add_exception_handler(exc_type, _status_handler(status))
 
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
@@ -442,19 +552,34 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
     @app.get("/api/status")
     def status():
         p = state.policy
-        return {"task": p.task, "objectives": list(p.objectives), "actions": list(ACTIONS),
-                "randomly_initialised": p.randomly_initialised,
-                "warning": RANDOM_POLICY_WARNING if p.randomly_initialised else None,
-                "checkpoint": p.checkpoint, "sha256": p.sha256, "step": p.step,
-                "compare": {"group_size": int(cfg.compare.group_size), "num_queries": int(cfg.compare.num_queries),
-                            "active": bool(cfg.compare.active)},
-                "language_backend": str(cfg.language.backend), "data_dir": str(state.folder.root),
-                "dataset": None if state.source is None else {
-                    "name": state.source.dataset.name, "episodes": len(state.source.dataset.sub_rewards),
-                    "labels_file": str(state.source.labels_path), "labeller": state.source.labeller,
-                    "labels_in_file": len(state.source.queries),
-                    "group_size": len(state.source.queries[0].first) if state.source.queries else None,
-                    "warnings": list(state.source.dataset.warnings)}}
+        return {
+            "task": p.task,
+            "objectives": list(p.objectives),
+            "actions": list(ACTIONS),
+            "randomly_initialised": p.randomly_initialised,
+            "warning": RANDOM_POLICY_WARNING if p.randomly_initialised else None,
+            "checkpoint": p.checkpoint,
+            "sha256": p.sha256,
+            "step": p.step,
+            "compare": {
+                "group_size": int(cfg.compare.group_size),
+                "num_queries": int(cfg.compare.num_queries),
+                "active": bool(cfg.compare.active),
+            },
+            "language_backend": str(cfg.language.backend),
+            "data_dir": str(state.folder.root),
+            "dataset": None
+            if state.source is None
+            else {
+                "name": state.source.dataset.name,
+                "episodes": len(state.source.dataset.sub_rewards),
+                "labels_file": str(state.source.labels_path),
+                "labeller": state.source.labeller,
+                "labels_in_file": len(state.source.queries),
+                "group_size": len(state.source.queries[0].first) if state.source.queries else None,
+                "warnings": list(state.source.dataset.warnings),
+            },
+        }
 
     # ---------------------------------------------------------------- demonstrate
     @app.post("/api/demo/reset")
@@ -491,9 +616,12 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
             from pbrl.preferences.demonstration import DemonstrationLearner
 
             job.message = "fitting w to the demonstration (Eq. 1)"
-            learner = DemonstrationLearner(state.policy.actor_critic, num_starts=int(cfg.demonstration.num_starts),
-                                           max_steps=int(cfg.demonstration.max_steps),
-                                           objectives=state.policy.objectives)
+            learner = DemonstrationLearner(
+                state.policy.actor_critic,
+                num_starts=int(cfg.demonstration.num_starts),
+                max_steps=int(cfg.demonstration.max_steps),
+                objectives=state.policy.objectives,
+            )
             est = learner.fit(episode)
             state.estimates["demonstrate"] = est
             job.advance(1)
@@ -505,7 +633,7 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
     # ---------------------------------------------------------------- compare
     @app.post("/api/compare/start")
     def compare_start(body: schemas.CompareStart):
-        if state.source is not None:   # dataset mode: pairs / groups of the dataset's episodes
+        if state.source is not None:  # dataset mode: pairs / groups of the dataset's episodes
             with state.lock:
                 if state.labelling is not None:
                     state.labelling.cancel()
@@ -525,11 +653,11 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
 
     @app.post("/api/compare/answer")
     def compare_answer(body: schemas.CompareAnswer):
-        if state.source is not None:   # the answer is in the labels file before this returns
+        if state.source is not None:  # the answer is in the labels file before this returns
             if state.labelling is None:
                 raise AnswerError("no labelling session: press Start first")
             est = state.labelling.answer(body.query, body.choice)
-            if est is not None:   # "comparisons" for Behaviour, Save weights and Evaluate
+            if est is not None:  # "comparisons" for Behaviour, Save weights and Evaluate
                 state.estimates["compare"] = est
             return state.comparison_view()
         s = state.comparison
@@ -548,8 +676,12 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
         reply = str(est.info.get("reply", ""))
         rationale = reply.split("Answer:")[0].replace("Rationale:", "").strip()
         state.estimates["instruct"] = est
-        entry = {"instruction": body.instruction, "weights": est.weights.tolist(), "rationale": rationale,
-                 "method": est.method}
+        entry = {
+            "instruction": body.instruction,
+            "weights": est.weights.tolist(),
+            "rationale": rationale,
+            "method": est.method,
+        }
         state.instructions.append(entry)
         return {**entry, "estimate": estimate_view(est, state.policy.objectives)}
 
@@ -562,12 +694,20 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
             k = len(state.policy.objectives)
             with np.errstate(over="ignore", invalid="ignore"):
                 total = w.sum() if w.ndim == 1 else np.nan
-                ok = (w.shape == (k,) and np.all(np.isfinite(w)) and np.all(w >= 0) and np.isfinite(total)
-                      and total > 0 and np.all(np.isfinite(w / total)))
+                ok = (
+                    w.shape == (k,)
+                    and np.all(np.isfinite(w))
+                    and np.all(w >= 0)
+                    and np.isfinite(total)
+                    and total > 0
+                    and np.all(np.isfinite(w / total))
+                )
             if not ok:
-                shown = ", ".join(f"{x:.3g}" for x in list(custom)[:k + 1]) + (", …" if len(custom) > k + 1 else "")
-                raise ValueError(f"weights must be {k} non-negative finite numbers, not all 0, with a finite sum; "
-                                 f"got {len(custom)} numbers [{shown}]")
+                shown = ", ".join(f"{x:.3g}" for x in list(custom)[: k + 1]) + (", …" if len(custom) > k + 1 else "")
+                raise ValueError(
+                    f"weights must be {k} non-negative finite numbers, not all 0, with a finite sum; "
+                    f"got {len(custom)} numbers [{shown}]"
+                )
             return w / total
         if source not in state.estimates:
             raise ValueError(f"no weights inferred from '{source}' yet: finish that flow first")
@@ -582,8 +722,12 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
         seeds = [int(cfg.behaviour.seed) + i for i in range(n)]
 
         def run(job):
-            out = {"objectives": list(state.policy.objectives), "inferred": [], "uniform": [],
-                   "weights": {"inferred": w.tolist(), "uniform": uniform.tolist()}}
+            out = {
+                "objectives": list(state.policy.objectives),
+                "inferred": [],
+                "uniform": [],
+                "weights": {"inferred": w.tolist(), "uniform": uniform.tolist()},
+            }
             for s in seeds:
                 for label, weights in (("inferred", w), ("uniform", uniform)):
                     out[label].append(state.trajectory_view(state.runner.rollout(weights, s)))
@@ -605,10 +749,15 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
         if body.source not in state.estimates:
             raise ValueError(f"no weights inferred from '{body.source}' yet: finish that flow first")
         est = state.estimates[body.source]
-        record = {"task": state.policy.task, "source": body.source, "method": est.method,
-                  "weights": dict(zip(state.policy.objectives, est.weights.tolist())),
-                  "std": None if est.std is None else dict(zip(state.policy.objectives, est.std.tolist())),
-                  "num_queries": est.num_queries, "checkpoint_sha256": state.policy.sha256}
+        record = {
+            "task": state.policy.task,
+            "source": body.source,
+            "method": est.method,
+            "weights": dict(zip(state.policy.objectives, est.weights.tolist())),
+            "std": None if est.std is None else dict(zip(state.policy.objectives, est.std.tolist())),
+            "num_queries": est.num_queries,
+            "checkpoint_sha256": state.policy.sha256,
+        }
         name = f"weights/{body.name}.json"
         state.folder.write_json(name, record)
         return {"file": name, "record": record}
@@ -641,37 +790,45 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
 
     @app.post("/api/load/session")
     def load_session(body: schemas.LoadSession):
-        record = read_session(state.folder, body.path, state.policy)   # validated before anything changes
+        record = read_session(state.folder, body.path, state.policy)  # validated before anything changes
         if state.source is not None and len(record["comparisons"]):
-            raise SessionFileError(f"{body.path!r} holds comparisons of live rollouts, but this server labels the "
-                                   f"episodes of {state.source.dataset.name} (its labels are in "
-                                   f"{state.source.labels_path}); serve without dataset= to continue it. "
-                                   "Nothing was loaded.")
+            raise SessionFileError(
+                f"{body.path!r} holds comparisons of live rollouts, but this server labels the "
+                f"episodes of {state.source.dataset.name} (its labels are in "
+                f"{state.source.labels_path}); serve without dataset= to continue it. "
+                "Nothing was loaded."
+            )
         with state.lock:
             data = record["comparisons"]
             if state.comparison is not None:
                 state.comparison.cancel()
             if state.source is None:
-                state.comparison = state.new_comparison(group_size=data.group_size if len(data) else None,
-                                                        num_queries=record.get("num_queries"))
+                state.comparison = state.new_comparison(
+                    group_size=data.group_size if len(data) else None, num_queries=record.get("num_queries")
+                )
                 state.comparison.load(data)
                 if state.comparison.estimate is not None:
                     state.estimates["compare"] = state.comparison.estimate
-            for source, e in record["estimates"].items():   # instruction / demonstration weights come back too
+            for source, e in record["estimates"].items():  # instruction / demonstration weights come back too
                 if source != "compare":
                     state.estimates[source] = e
             state.instructions = list(record["instructions"])
             state.demo_files = list(record["demonstrations"])
-        return {"loaded": body.path, "compare": state.comparison_view(), "instructions": state.instructions,
-                "demonstrations": state.demo_files}
+        return {
+            "loaded": body.path,
+            "compare": state.comparison_view(),
+            "instructions": state.instructions,
+            "demonstrations": state.demo_files,
+        }
 
     # ---------------------------------------------------------------- evaluate (Table 4)
     @app.get("/api/evaluate/setup")
     def evaluate_setup():
         from pbrl.preferences.scenarios import load_scenarios
 
-        scenarios = [{"key": s.key, "name": s.name, "description": s.description}
-                     for s in load_scenarios(state.policy.task)]
+        scenarios = [
+            {"key": s.key, "name": s.name, "description": s.description} for s in load_scenarios(state.policy.task)
+        ]
         methods = [{"name": name, "ready": True} for name in state.evaluation_methods()]
         return {"scenarios": scenarios, "methods": methods, "questions": int(cfg.evaluate.questions)}
 
@@ -684,8 +841,9 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
             raise ValueError(f"unknown scenario {body.scenario!r}; choose one of {sorted(scenarios)}")
         sc = scenarios[body.scenario]
         if tuple(sc.objectives) != tuple(state.policy.objectives):
-            raise ValueError(f"scenario objectives {list(sc.objectives)} differ from the policy's "
-                             f"{list(state.policy.objectives)}")
+            raise ValueError(
+                f"scenario objectives {list(sc.objectives)} differ from the policy's {list(state.policy.objectives)}"
+            )
         available = state.evaluation_methods()
         names = list(dict.fromkeys(body.methods or available))
         missing = [m for m in names if m not in available]
@@ -702,9 +860,16 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
                 state.evaluation.cancel()
             runs = len({(r["scenario"], r["time"]) for r in state.eval_board.rows()})
             state.evaluation = EvaluationSession(
-                state.runner, state.eval_board, sc, methods, num_questions=int(body.questions or cfg.evaluate.questions),
-                seed=int(cfg.evaluate.seed), shuffle_seed=int(cfg.evaluate.seed) * 1000 + runs,
-                evaluator=body.evaluator, checkpoint_sha256=state.policy.sha256)
+                state.runner,
+                state.eval_board,
+                sc,
+                methods,
+                num_questions=int(body.questions or cfg.evaluate.questions),
+                seed=int(cfg.evaluate.seed),
+                shuffle_seed=int(cfg.evaluate.seed) * 1000 + runs,
+                evaluator=body.evaluator,
+                checkpoint_sha256=state.policy.sha256,
+            )
             state.evaluation.start()
         return state.evaluation_view()
 
@@ -734,15 +899,22 @@ def serve(cfg) -> dict:
     if state.source is not None:
         for w in state.source.dataset.warnings:
             log.warning("%s", w)
-        print(f"pbrl serve: labelling {len(state.source.dataset.sub_rewards)} episodes of {state.source.dataset.name}; "
-              f"answers go to {state.source.labels_path}")
+        print(
+            f"pbrl serve: labelling {len(state.source.dataset.sub_rewards)} episodes of {state.source.dataset.name}; "
+            f"answers go to {state.source.labels_path}"
+        )
     url = f"http://{cfg.host}:{cfg.port}/"
     if token is not None:
-        log.warning("serving on %s, reachable from other machines; every request needs the access token "
-                    "(plain HTTP: use it on a trusted network or behind a TLS proxy)", cfg.host)
+        log.warning(
+            "serving on %s, reachable from other machines; every request needs the access token "
+            "(plain HTTP: use it on a trusted network or behind a TLS proxy)",
+            cfg.host,
+        )
         url += f"?token={token}"
-        log.info("accepted Host names: %s (add others with trusted_hosts=[...])",
-                 ", ".join(trusted_hosts(str(cfg.host), cfg.trusted_hosts)))
+        log.info(
+            "accepted Host names: %s (add others with trusted_hosts=[...])",
+            ", ".join(trusted_hosts(str(cfg.host), cfg.trusted_hosts)),
+        )
     print(f"pbrl serve: {url}  (data folder {state.folder.root})")
     try:
         uvicorn.run(app, host=str(cfg.host), port=int(cfg.port), log_level=str(cfg.log_level))

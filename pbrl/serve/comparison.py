@@ -52,16 +52,18 @@ class Progress:
     message: str = ""
 
 
-
-
 def continue_or_finish(session, answers: int) -> None:
     """After an answer: stop at the set number N, or (active queries) once every objective's posterior
     std is at most ``stop_std``; otherwise prepare the next query. Shared by the live Compare session
     and dataset labelling, which have the same stopping rule."""
     if answers >= session.num_queries:
         session._finish(f"{answers} answers, the set number N = {session.num_queries}")
-    elif (session.active and session.estimate is not None and session.estimate.std is not None
-          and float(np.max(session.estimate.std)) <= session.stop_std):
+    elif (
+        session.active
+        and session.estimate is not None
+        and session.estimate.std is not None
+        and float(np.max(session.estimate.std)) <= session.stop_std
+    ):
         session._finish(f"confident: every objective's posterior std ≤ {session.stop_std}")
     else:
         session._prepare_in_background()
@@ -83,7 +85,7 @@ class ComparisonSession:
     shown: ShownQuery | None = field(init=False, default=None)
     estimate: WeightEstimate | None = field(init=False, default=None)
     estimates: list[dict] = field(init=False, default_factory=list)
-    status: str = field(init=False, default="generating")   # generating | waiting | done | error
+    status: str = field(init=False, default="generating")  # generating | waiting | done | error
     stop_reason: str | None = field(init=False, default=None)
     error: str | None = field(init=False, default=None)
     progress: Progress = field(init=False, default_factory=Progress)
@@ -124,8 +126,11 @@ class ComparisonSession:
         """The rollouts behind every answered query, group 1 then group 2 (from the runner's cache)."""
         if self.data.queries is None:
             return []
-        return [self.runner.rollout(w, self.episode_seed(n))
-                for n, q in enumerate(self.data.queries) for w in (*q.weights_first, *q.weights_second)]
+        return [
+            self.runner.rollout(w, self.episode_seed(n))
+            for n, q in enumerate(self.data.queries)
+            for w in (*q.weights_first, *q.weights_second)
+        ]
 
     def _constraints(self):
         if len(self.data) == 0:
@@ -168,12 +173,20 @@ class ComparisonSession:
             if use_active:
                 r1s = np.stack([[t.sub_rewards for t in g[0]] for g in rolled])
                 r2s = np.stack([[t.sub_rewards for t in g[1]] for g in rolled])
-                best, information = select_group_query(samples, r1s, r2s, alpha=self.learner.alpha,
-                                                       rationality=self.learner.rationality, rng=self.seed + index)
+                best, information = select_group_query(
+                    samples,
+                    r1s,
+                    r2s,
+                    alpha=self.learner.alpha,
+                    rationality=self.learner.rationality,
+                    rng=self.seed + index,
+                )
             with self._lock:
                 if use_active and information < self.min_information:
-                    self._finish(f"no candidate query is expected to tell more than {self.min_information} nats "
-                                 f"about w (best {information:.4f})")
+                    self._finish(
+                        f"no candidate query is expected to tell more than {self.min_information} nats "
+                        f"about w (best {information:.4f})"
+                    )
                     return
                 self.shown = ShownQuery(index, queries[best], rolled[best][0], rolled[best][1], information)
                 self.status = "waiting"
@@ -191,11 +204,14 @@ class ComparisonSession:
             raise AnswerError(f"unknown choice {choice!r}; choose one of {sorted(CHOICES)}")
         with self._lock:
             if self.status == "done":
-                raise AnswerError(f"the comparison session is finished ({self.stop_reason}); "
-                                  f"its {len(self.data)} answers are kept")
+                raise AnswerError(
+                    f"the comparison session is finished ({self.stop_reason}); its {len(self.data)} answers are kept"
+                )
             if query_index < len(self.data):
-                raise AnswerError(f"query {query_index + 1} was already answered; its answer is kept "
-                                  f"({len(self.data)} answers so far)")
+                raise AnswerError(
+                    f"query {query_index + 1} was already answered; its answer is kept "
+                    f"({len(self.data)} answers so far)"
+                )
             if self.shown is None or self.shown.index != query_index:
                 raise AnswerError(f"query {query_index + 1} is not on the page yet (status: {self.status})")
             s = self.shown
@@ -211,16 +227,23 @@ class ComparisonSession:
         if self.data.num_labelled == 0 and not self.learner.informative_skips:
             return None
         est = self.learner.fit(self.data)
-        self.estimates.append({"num_answers": len(self.data), "weights": est.weights.tolist(),
-                               "std": None if est.std is None else est.std.tolist()})
+        self.estimates.append(
+            {
+                "num_answers": len(self.data),
+                "weights": est.weights.tolist(),
+                "std": None if est.std is None else est.std.tolist(),
+            }
+        )
         return est
 
     def load(self, data: GroupComparisons) -> None:
         """Continue from saved comparisons (a reloaded session): refit, then the next round."""
         with self._lock:
             if data.num_objectives != self.data.num_objectives or data.group_size != self.group_size:
-                raise ValueError(f"saved comparisons have K={data.num_objectives}, M={data.group_size}; "
-                                 f"this session has K={self.data.num_objectives}, M={self.group_size}")
+                raise ValueError(
+                    f"saved comparisons have K={data.num_objectives}, M={data.group_size}; "
+                    f"this session has K={self.data.num_objectives}, M={self.group_size}"
+                )
             self.data = data
             self.estimate = self._fit() if len(data) else None
             if len(data) >= self.num_queries:

@@ -39,8 +39,10 @@ class DataFolder:
             raise UnsafePathError(f"path {name!r} refused: '..' would leave the data folder")
         for p in parts:
             if not _PART.match(p):
-                raise UnsafePathError(f"path {name!r} refused: the part {p!r} is not a plain file name "
-                                      "(letters, digits, '.', '_', '-'; not starting with '.')")
+                raise UnsafePathError(
+                    f"path {name!r} refused: the part {p!r} is not a plain file name "
+                    "(letters, digits, '.', '_', '-'; not starting with '.')"
+                )
         path = self.root.joinpath(*parts)
         real = path.resolve()
         if real != self.root and self.root not in real.parents:
@@ -74,7 +76,9 @@ class DataFolder:
                     try:
                         os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
                     except FileExistsError:
-                        raise FileExistsError(f"{name!r} already exists in the data folder; choose another name") from None
+                        raise FileExistsError(
+                            f"{name!r} already exists in the data folder; choose another name"
+                        ) from None
                     os.replace(tmp, path)
         finally:
             Path(tmp).unlink(missing_ok=True)

@@ -66,8 +66,9 @@ def open_labelling_source(dataset_path, labels_path, labeller=None) -> Labelling
         raise LabelsFileError(f"labeller must be a non-empty name, got {labeller!r}")
     dataset = DatasetEpisodes.read(dataset_path)
     if len(dataset.sub_rewards) < 2:
-        raise LabelsFileError(f"dataset {dataset_path} has {len(dataset.sub_rewards)} complete episode(s); "
-                              "labelling needs at least 2")
+        raise LabelsFileError(
+            f"dataset {dataset_path} has {len(dataset.sub_rewards)} complete episode(s); labelling needs at least 2"
+        )
     path = Path(str(labels_path)).expanduser()
     existing = None
     if path.exists():
@@ -126,11 +127,17 @@ class EpisodeViews:
                 frames = np.concatenate([ep["rgb"].numpy(), ep["next", "rgb"][-1:].numpy()])
                 save_episode_gif(frames, path)
             gif = f"/data/{gif}"
-        return {"gif": gif, "path": pose[:, :2].astype(float).tolist(), "map": self.house_map(info.get("house")),
-                "sub_rewards": dict(zip(self.dataset.objectives, self.dataset.sub_rewards[key].tolist())),
-                "steps": len(ep), "goal": info.get("target"), "episode": key,
-                "weights": self.dataset.reward_weights[key].tolist(),
-                "metrics": {k: float(v) for k, v in info["summary"].get("metrics", {}).items()}}
+        return {
+            "gif": gif,
+            "path": pose[:, :2].astype(float).tolist(),
+            "map": self.house_map(info.get("house")),
+            "sub_rewards": dict(zip(self.dataset.objectives, self.dataset.sub_rewards[key].tolist())),
+            "steps": len(ep),
+            "goal": info.get("target"),
+            "episode": key,
+            "weights": self.dataset.reward_weights[key].tolist(),
+            "metrics": {k: float(v) for k, v in info["summary"].get("metrics", {}).items()},
+        }
 
 
 def _now() -> str:
@@ -140,7 +147,7 @@ def _now() -> str:
 @dataclass
 class ShownDatasetQuery:
     index: int
-    first: tuple[str, ...]     # dataset keys ("file.mcap:3")
+    first: tuple[str, ...]  # dataset keys ("file.mcap:3")
     second: tuple[str, ...]
     information: float | None = None
 
@@ -153,7 +160,7 @@ class DatasetLabelSession:
     counts, refits and stops on this ``labeller``'s answers of group size ``group_size``."""
 
     source: LabellingSource
-    learner_factory: object             # group_size -> a PairwiseLearner (M = 1) or GroupComparisonLearner
+    learner_factory: object  # group_size -> a PairwiseLearner (M = 1) or GroupComparisonLearner
     group_size: int = 1
     num_queries: int = 10
     active: bool = False
@@ -174,12 +181,16 @@ class DatasetLabelSession:
         self.queries = self.source.queries
         sizes = {len(q.first) for q in self.queries}
         if sizes and sizes != {self.group_size}:
-            raise ValueError(f"labels file {self.source.labels_path} holds queries of M={sizes.pop()} episodes per "
-                             f"side and one labels file holds one M: start with M={len(self.queries[0].first)}, "
-                             "or serve with another labels= file")
+            raise ValueError(
+                f"labels file {self.source.labels_path} holds queries of M={sizes.pop()} episodes per "
+                f"side and one labels file holds one M: start with M={len(self.queries[0].first)}, "
+                "or serve with another labels= file"
+            )
         if len(ds.sub_rewards) < 2 * self.group_size:
-            raise ValueError(f"dataset {ds.name} has {len(ds.sub_rewards)} complete episodes; M={self.group_size} "
-                             f"per side needs {2 * self.group_size}")
+            raise ValueError(
+                f"dataset {ds.name} has {len(ds.sub_rewards)} complete episodes; M={self.group_size} "
+                f"per side needs {2 * self.group_size}"
+            )
         self.method = "pairwise" if self.group_size == 1 else "group"
         self.learner = self.learner_factory(self.group_size)
         self.keys = sorted(ds.sub_rewards)
@@ -196,8 +207,9 @@ class DatasetLabelSession:
         return key.rpartition(":")[2] if len(self.source.dataset.files) == 1 else key
 
     def _asked(self) -> set:
-        return {frozenset((frozenset(map(self._key, q.first)), frozenset(map(self._key, q.second))))
-                for q in self.queries}
+        return {
+            frozenset((frozenset(map(self._key, q.first)), frozenset(map(self._key, q.second)))) for q in self.queries
+        }
 
     def mine(self) -> list[LabelledQuery]:
         return [q for q in self.queries if q.labeller == self.source.labeller]
@@ -248,9 +260,15 @@ class DatasetLabelSession:
 
         mine = self.mine()
         others = len(self.queries) - len(mine)
-        found = suggest_queries(self.source.dataset, self._labels(mine) if mine else None, self.method,
-                                num=others + 1, group_size=self.group_size, learner=self.learner,
-                                seed=self.seed + len(mine))
+        found = suggest_queries(
+            self.source.dataset,
+            self._labels(mine) if mine else None,
+            self.method,
+            num=others + 1,
+            group_size=self.group_size,
+            learner=self.learner,
+            seed=self.seed + len(mine),
+        )
         ds = self.source.dataset
         for q in found:
             a = tuple(ds.resolve(str(i)) for i in q["first"])
@@ -273,8 +291,10 @@ class DatasetLabelSession:
                     return
                 a, b, information = chosen
                 if use_active and information is not None and information < self.min_information:
-                    self._finish(f"no query on the dataset is expected to tell more than {self.min_information} "
-                                 f"nats about w (best {information:.4f})")
+                    self._finish(
+                        f"no query on the dataset is expected to tell more than {self.min_information} "
+                        f"nats about w (best {information:.4f})"
+                    )
                     return
                 self.shown = ShownDatasetQuery(len(self.mine()), a, b, information)
                 self.progress = Progress(1, 1, "")
@@ -296,12 +316,19 @@ class DatasetLabelSession:
             if self.status == "done":
                 raise AnswerError(f"the labelling session is finished ({self.stop_reason}); its {n} answers are kept")
             if query_index < n:
-                raise AnswerError(f"query {query_index + 1} was already answered; its answer is kept ({n} answers so far)")
+                raise AnswerError(
+                    f"query {query_index + 1} was already answered; its answer is kept ({n} answers so far)"
+                )
             if self.shown is None or self.shown.index != query_index:
                 raise AnswerError(f"query {query_index + 1} is not on the page yet (status: {self.status})")
             s = self.shown
-            q = LabelledQuery(tuple(map(self._short, s.first)), tuple(map(self._short, s.second)),
-                              LABEL_VALUES[CHOICE_LABELS[choice]], self.source.labeller, _now())
+            q = LabelledQuery(
+                tuple(map(self._short, s.first)),
+                tuple(map(self._short, s.second)),
+                LABEL_VALUES[CHOICE_LABELS[choice]],
+                self.source.labeller,
+                _now(),
+            )
             self.save(self.queries + [q])
             self.queries.append(q)
             self.shown = None
@@ -311,8 +338,9 @@ class DatasetLabelSession:
 
     def save(self, queries) -> Path:
         ds = self.source.dataset
-        return write_labels_file(self.source.labels_path, task=ds.task, objectives=ds.objectives, queries=queries,
-                                 dataset=ds, overwrite=True)
+        return write_labels_file(
+            self.source.labels_path, task=ds.task, objectives=ds.objectives, queries=queries, dataset=ds, overwrite=True
+        )
 
     def _fit(self):
         mine = self.mine()
@@ -322,6 +350,11 @@ class DatasetLabelSession:
         if data.num_labelled == 0 and not getattr(self.learner, "informative_skips", False):
             return None
         est = self.learner.fit(data)
-        self.estimates.append({"num_answers": len(mine), "weights": est.weights.tolist(),
-                               "std": None if est.std is None else est.std.tolist()})
+        self.estimates.append(
+            {
+                "num_answers": len(mine),
+                "weights": est.weights.tolist(),
+                "std": None if est.std is None else est.std.tolist(),
+            }
+        )
         return est

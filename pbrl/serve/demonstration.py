@@ -56,12 +56,23 @@ class DemonstrationDrive:
     def _view(self, env) -> dict:
         base = env.base_env.env
         path = [s["pose"][0, :2].tolist() for s in self.steps] + [self.current["pose"][0, :2].tolist()]
-        totals = (torch.stack([s["next", "sub_rewards"][0] for s in self.steps]).sum(0).tolist()
-                  if self.steps else [0.0] * self.runner.num_objectives)
+        totals = (
+            torch.stack([s["next", "sub_rewards"][0] for s in self.steps]).sum(0).tolist()
+            if self.steps
+            else [0.0] * self.runner.num_objectives
+        )
         goal = base.target_categories[int(self.current["goal"][0])] if "goal" in self.current.keys() else None
-        return {"frame": self.current["rgb"][0].numpy(), "path": path, "steps": len(self.steps), "done": self.done,
-                "sub_rewards": dict(zip(self.runner.objectives, totals)), "goal": goal, "house": base.houses[0],
-                "episode_seed": self.episode_seed, "max_steps": int(base.max_episode_steps)}
+        return {
+            "frame": self.current["rgb"][0].numpy(),
+            "path": path,
+            "steps": len(self.steps),
+            "done": self.done,
+            "sub_rewards": dict(zip(self.runner.objectives, totals)),
+            "goal": goal,
+            "house": base.houses[0],
+            "episode_seed": self.episode_seed,
+            "max_steps": int(base.max_episode_steps),
+        }
 
     def episode(self) -> TensorDictBase:
         """The demonstration as an ``env.rollout``-shaped TensorDict ``[1, T]``."""
@@ -71,5 +82,8 @@ class DemonstrationDrive:
 
     def trajectory(self) -> Trajectory:
         ep = self.episode()
-        return self.runner.call(lambda: trajectory_from_episode(
-            ep, self.runner.env("demonstration"), ep[0, 0]["reward_weights"].double().numpy(), self.episode_seed))
+        return self.runner.call(
+            lambda: trajectory_from_episode(
+                ep, self.runner.env("demonstration"), ep[0, 0]["reward_weights"].double().numpy(), self.episode_seed
+            )
+        )

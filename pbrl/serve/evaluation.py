@@ -29,8 +29,18 @@ import numpy as np
 
 from pbrl.serve.comparison import AnswerError, Progress
 
-ANSWER_COLUMNS = ["time", "evaluator", "scenario", "question", "episode_seed", "shown", "chosen", "position",
-                  "checkpoint_sha256", "weights"]
+ANSWER_COLUMNS = [
+    "time",
+    "evaluator",
+    "scenario",
+    "question",
+    "episode_seed",
+    "shown",
+    "chosen",
+    "position",
+    "checkpoint_sha256",
+    "weights",
+]
 WIN_RATE_COLUMNS = ["scenario", "method", "wins", "questions", "win_rate"]
 ALL_SCENARIOS = "(all)"
 
@@ -68,17 +78,21 @@ def read_answers(path: Path) -> list[dict]:
         with open(path, newline="", encoding="utf-8") as f:
             reader = csv.DictReader(f)
             if reader.fieldnames != ANSWER_COLUMNS:
-                raise EvaluationFileError(f"{path} is not a pbrl evaluation answers file (columns "
-                                          f"{reader.fieldnames}, expected {ANSWER_COLUMNS}); it is left untouched: "
-                                          "move it away or set evaluate.dir to another folder")
+                raise EvaluationFileError(
+                    f"{path} is not a pbrl evaluation answers file (columns "
+                    f"{reader.fieldnames}, expected {ANSWER_COLUMNS}); it is left untouched: "
+                    "move it away or set evaluate.dir to another folder"
+                )
             rows = list(reader)
     except (UnicodeDecodeError, csv.Error) as e:
         raise EvaluationFileError(f"{path} cannot be read as CSV ({e}); it is left untouched") from None
     for n, r in enumerate(rows, 2):
         shown = r["shown"].split(";")
         if None in r.values() or r["chosen"] not in shown or len(shown) < 2:
-            raise EvaluationFileError(f"{path}: line {n} is malformed (its chosen method must be one of the "
-                                      "methods shown); the file is left untouched")
+            raise EvaluationFileError(
+                f"{path}: line {n} is malformed (its chosen method must be one of the "
+                "methods shown); the file is left untouched"
+            )
     return rows
 
 
@@ -94,8 +108,9 @@ def win_rates(rows: list[dict]) -> list[dict]:
                 c[0] += int(m == r["chosen"])
     out = []
     for (scenario, method), (wins, n) in sorted(counts.items(), key=lambda kv: (kv[0][0] == ALL_SCENARIOS, kv[0])):
-        out.append({"scenario": scenario, "method": method, "wins": wins, "questions": n,
-                    "win_rate": round(wins / n, 4)})
+        out.append(
+            {"scenario": scenario, "method": method, "wins": wins, "questions": n, "win_rate": round(wins / n, 4)}
+        )
     return out
 
 
@@ -107,7 +122,7 @@ class AnswersBoard:
         self.answers_path = self.folder / "answers.csv"
         self.win_rates_path = self.folder / "win_rates.csv"
         self._lock = threading.Lock()
-        read_answers(self.answers_path)        # refuse a file we could not continue, before any question
+        read_answers(self.answers_path)  # refuse a file we could not continue, before any question
 
     def rows(self) -> list[dict]:
         with self._lock:
@@ -145,7 +160,7 @@ class SimulatedJudge:
 class EvalQuestion:
     index: int
     episode_seed: int
-    order: list[str]              # method names in the order shown (never sent to the page before answering)
+    order: list[str]  # method names in the order shown (never sent to the page before answering)
     trajectories: list
 
 
@@ -157,7 +172,7 @@ class EvaluationSession:
     runner: object
     board: AnswersBoard
     scenario: object
-    methods: dict                  # name -> weights (K,)
+    methods: dict  # name -> weights (K,)
     num_questions: int = 3
     seed: int = 200
     shuffle_seed: int = 0
@@ -171,8 +186,10 @@ class EvaluationSession:
 
     def __post_init__(self):
         if len(self.methods) < 2:
-            raise ValueError(f"an evaluation compares at least 2 methods, got {len(self.methods)}: "
-                             "finish a flow (demonstrate, compare, instruct) or add weights in evaluate.weights")
+            raise ValueError(
+                f"an evaluation compares at least 2 methods, got {len(self.methods)}: "
+                "finish a flow (demonstrate, compare, instruct) or add weights in evaluate.weights"
+            )
         k = self.runner.num_objectives
         for name, w in self.methods.items():
             w = np.asarray(w, dtype=np.float64)
@@ -233,12 +250,19 @@ class EvaluationSession:
             q = self.shown
             if not 0 <= option < len(q.order):
                 raise AnswerError(f"option {option} does not exist; question {question + 1} shows {len(q.order)}")
-            row = {"time": datetime.now(UTC).replace(microsecond=0).isoformat(),
-                   "evaluator": self.evaluator or "", "scenario": self.scenario.key, "question": q.index,
-                   "episode_seed": q.episode_seed, "shown": ";".join(q.order), "chosen": q.order[option],
-                   "position": option, "checkpoint_sha256": self.checkpoint_sha256 or "",
-                   "weights": json.dumps({m: np.round(np.asarray(self.methods[m], float), 6).tolist() for m in q.order})}
-            table = self.board.append(row)     # on disk before the answer counts
+            row = {
+                "time": datetime.now(UTC).replace(microsecond=0).isoformat(),
+                "evaluator": self.evaluator or "",
+                "scenario": self.scenario.key,
+                "question": q.index,
+                "episode_seed": q.episode_seed,
+                "shown": ";".join(q.order),
+                "chosen": q.order[option],
+                "position": option,
+                "checkpoint_sha256": self.checkpoint_sha256 or "",
+                "weights": json.dumps({m: np.round(np.asarray(self.methods[m], float), 6).tolist() for m in q.order}),
+            }
+            table = self.board.append(row)  # on disk before the answer counts
             self.answered.append({**row, "sub_rewards": [t.sub_rewards.tolist() for t in q.trajectories]})
             self.shown = None
             if len(self.answered) >= self.num_questions:

@@ -26,7 +26,7 @@ class Job:
 
     id: int
     kind: str
-    status: str = "queued"             # queued | running | done | error
+    status: str = "queued"  # queued | running | done | error
     done: int = 0
     total: int = 0
     message: str = ""
@@ -46,8 +46,16 @@ class Job:
 
     def view(self) -> dict:
         with self._lock:
-            return {"id": self.id, "kind": self.kind, "status": self.status, "done": self.done, "total": self.total,
-                    "message": self.message, "result": self.result, "error": self.error}
+            return {
+                "id": self.id,
+                "kind": self.kind,
+                "status": self.status,
+                "done": self.done,
+                "total": self.total,
+                "message": self.message,
+                "result": self.result,
+                "error": self.error,
+            }
 
 
 class JobBoard:
@@ -55,8 +63,9 @@ class JobBoard:
 
     def __init__(self, max_pending: int = 4, keep_finished: int = 32):
         if int(max_pending) < 1 or int(keep_finished) < 0:
-            raise ValueError(f"jobs.max_pending must be >= 1 and jobs.keep_finished >= 0, got {max_pending}, "
-                             f"{keep_finished}")
+            raise ValueError(
+                f"jobs.max_pending must be >= 1 and jobs.keep_finished >= 0, got {max_pending}, {keep_finished}"
+            )
         self.max_pending = int(max_pending)
         self.keep_finished = int(keep_finished)
         self._jobs: OrderedDict[int, Job] = OrderedDict()
@@ -73,8 +82,10 @@ class JobBoard:
         with self._lock:
             busy = sum(not j.finished for j in self._jobs.values())
             if busy >= self.max_pending:
-                raise JobQueueFull(f"the server is busy: {busy} jobs are queued or running (at most "
-                                   f"{self.max_pending}); try again when one has finished")
+                raise JobQueueFull(
+                    f"the server is busy: {busy} jobs are queued or running (at most "
+                    f"{self.max_pending}); try again when one has finished"
+                )
             job = Job(next(self._ids), kind, total=total)
             self._jobs[job.id] = job
             self._prune()
@@ -98,7 +109,7 @@ class JobBoard:
     def _prune(self) -> None:
         """Forget the oldest finished jobs beyond ``keep_finished`` (caller holds the lock)."""
         finished = [i for i, j in self._jobs.items() if j.finished]
-        for i in finished[:max(0, len(finished) - self.keep_finished)]:
+        for i in finished[: max(0, len(finished) - self.keep_finished)]:
             del self._jobs[i]
 
     def get(self, job_id: int) -> Job:

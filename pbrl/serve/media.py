@@ -98,7 +98,7 @@ def prune_files(folder: Path, keep: int, pattern: str = "*.gif") -> int:
             continue
     files.sort()
     removed = 0
-    for _, f in files[:max(0, len(files) - int(keep))]:
+    for _, f in files[: max(0, len(files) - int(keep))]:
         f.unlink(missing_ok=True)
         removed += 1
     return removed

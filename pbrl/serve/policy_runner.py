@@ -28,13 +28,13 @@ from pbrl.configs import merged, to_plain
 class Trajectory:
     """One rollout of the policy at fixed weights: what the page shows and the learners read."""
 
-    weights: np.ndarray            # (K,) reward weights the policy was conditioned on
+    weights: np.ndarray  # (K,) reward weights the policy was conditioned on
     episode_seed: int
-    frames: np.ndarray             # (T + 1, H, W, 3) uint8 agent-view frames
-    path: np.ndarray               # (T + 1, 2) x, y in metres
-    sub_rewards: np.ndarray        # (K,) summed over the episode, r(τ) of Sec. 3.3
-    actions: np.ndarray            # (T,)
-    episode: TensorDictBase        # the env.rollout TensorDict [1, T]
+    frames: np.ndarray  # (T + 1, H, W, 3) uint8 agent-view frames
+    path: np.ndarray  # (T + 1, 2) x, y in metres
+    sub_rewards: np.ndarray  # (K,) summed over the episode, r(τ) of Sec. 3.3
+    actions: np.ndarray  # (T,)
+    episode: TensorDictBase  # the env.rollout TensorDict [1, T]
     house: Any
     goal: str | None = None
     info: dict = field(default_factory=dict)
@@ -88,9 +88,15 @@ def load_served_policy(checkpoint: str | None, env_cfg, model_cfg=None) -> Serve
         bundle = load_policy(checkpoint)
         overrides.pop("task", None)  # the checkpoint decides the task
         overrides = merged(display_overrides(bundle.config["env"]), overrides)
-        return ServedPolicy(bundle.actor_critic, bundle.task, tuple(bundle.objectives),
-                            lambda: bundle.make_env(**overrides), checkpoint=str(checkpoint),
-                            sha256=bundle.sha256, step=bundle.step)
+        return ServedPolicy(
+            bundle.actor_critic,
+            bundle.task,
+            tuple(bundle.objectives),
+            lambda: bundle.make_env(**overrides),
+            checkpoint=str(checkpoint),
+            sha256=bundle.sha256,
+            step=bundle.step,
+        )
     from pbrl.training.env_factory import build_actor_critic, make_policy_env
 
     # the same construction as load_policy, without loading weights
@@ -98,8 +104,12 @@ def load_served_policy(checkpoint: str | None, env_cfg, model_cfg=None) -> Serve
     overrides = merged(overrides, display_overrides(overrides))
     ac, objectives = build_actor_critic({"env": overrides, "model": env_overrides(model_cfg or {})})
     ac.eval().requires_grad_(False)
-    return ServedPolicy(ac, overrides.get("task", "objectnav"), tuple(objectives),
-                        lambda: make_policy_env(overrides, ac.recurrent_state_primer()))
+    return ServedPolicy(
+        ac,
+        overrides.get("task", "objectnav"),
+        tuple(objectives),
+        lambda: make_policy_env(overrides, ac.recurrent_state_primer()),
+    )
 
 
 class PolicyRunner:
@@ -152,7 +162,9 @@ class PolicyRunner:
         """One episode of the policy at ``weights`` from the episode drawn by ``episode_seed`` (cached)."""
         w = np.asarray(weights, dtype=np.float64).reshape(-1)
         if w.shape[0] != self.num_objectives or np.any(w < -1e-9) or abs(w.sum() - 1.0) > 1e-6:
-            raise ValueError(f"weights must be {self.num_objectives} non-negative numbers summing to 1, got {w.tolist()}")
+            raise ValueError(
+                f"weights must be {self.num_objectives} non-negative numbers summing to 1, got {w.tolist()}"
+            )
         key = self._key(w, episode_seed)
         with self._cache_lock:
             if key in self._cache:
@@ -178,8 +190,13 @@ class PolicyRunner:
         td["reward_weights"] = torch.as_tensor(w, dtype=torch.float32).reshape(td["reward_weights"].shape)
         torch.manual_seed(episode_seed)
         with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-            ep = env.rollout(int(env.base_env.env.max_episode_steps), self._policy_operator, tensordict=td,
-                             auto_reset=False, break_when_any_done=True)
+            ep = env.rollout(
+                int(env.base_env.env.max_episode_steps),
+                self._policy_operator,
+                tensordict=td,
+                auto_reset=False,
+                break_when_any_done=True,
+            )
         return trajectory_from_episode(ep, env, w, episode_seed)
 
     def close(self):
@@ -204,8 +221,17 @@ def trajectory_from_episode(ep: TensorDictBase, env, weights, episode_seed: int)
     if "goal" in ep0.keys():
         goal = base.target_categories[int(ep0["goal"][0])]
     metrics = {k: float(ep0["next", k][-1]) for k in env.base_env.metric_keys}
-    return Trajectory(weights=np.asarray(weights, dtype=np.float64), episode_seed=int(episode_seed), frames=frames,
-                      path=pose[:, :2].astype(np.float64), sub_rewards=ep0["next", "sub_rewards"].sum(0).double().numpy(),
-                      actions=ep0["action"].reshape(ep0.shape[0], -1).argmax(-1).numpy()
-                      if ep0["action"].ndim > 1 else ep0["action"].numpy(),
-                      episode=ep, house=base.houses[0], goal=goal, info={"metrics": metrics})
+    return Trajectory(
+        weights=np.asarray(weights, dtype=np.float64),
+        episode_seed=int(episode_seed),
+        frames=frames,
+        path=pose[:, :2].astype(np.float64),
+        sub_rewards=ep0["next", "sub_rewards"].sum(0).double().numpy(),
+        actions=ep0["action"].reshape(ep0.shape[0], -1).argmax(-1).numpy()
+        if ep0["action"].ndim > 1
+        else ep0["action"].numpy(),
+        episode=ep,
+        house=base.houses[0],
+        goal=goal,
+        info={"metrics": metrics},
+    )

@@ -54,9 +54,11 @@ def access_token(host: str, allow_remote: bool, token: str | None) -> str | None
     if is_loopback(host):
         return token
     if not allow_remote:
-        raise ServeConfigError(f"host={host} would serve to other machines without authentication; "
-                               "pass allow_remote=true (a token is then required and generated), "
-                               "or use host=127.0.0.1 (with an SSH tunnel for remote use)")
+        raise ServeConfigError(
+            f"host={host} would serve to other machines without authentication; "
+            "pass allow_remote=true (a token is then required and generated), "
+            "or use host=127.0.0.1 (with an SSH tunnel for remote use)"
+        )
     return token or secrets.token_urlsafe(24)
 
 
@@ -108,9 +110,17 @@ def local_names() -> list[str]:
 
 async def _send_json(send, status: int, detail: str, headers: list | None = None) -> None:
     body = json.dumps({"detail": detail}).encode()
-    await send({"type": "http.response.start", "status": status,
-                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                            *(headers or [])]})
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                *(headers or []),
+            ],
+        }
+    )
     await send({"type": "http.response.body", "body": body})
 
 
@@ -143,9 +153,13 @@ class TokenMiddleware:
         from_query = parse_qs(scope.get("query_string", b"").decode("latin-1")).get("token", [])
         given += from_query[:1]
         if not given:
-            return await _send_json(send, 401, "this server needs its access token: open the URL printed at start "
-                                               "(…/?token=…) or send 'Authorization: Bearer <token>'",
-                                    [(b"www-authenticate", b"Bearer")])
+            return await _send_json(
+                send,
+                401,
+                "this server needs its access token: open the URL printed at start "
+                "(…/?token=…) or send 'Authorization: Bearer <token>'",
+                [(b"www-authenticate", b"Bearer")],
+            )
         if not any(self._matches(g) for g in given):
             return await _send_json(send, 403, "wrong access token")
         if not (from_query and self._matches(from_query[0])):

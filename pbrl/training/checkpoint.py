@@ -30,7 +30,7 @@ import torch
 from pbrl.configs import merged
 
 FORMAT = "pbrl-checkpoint"
-VERSION = 2            # 2: RNG states as tensors/ints (loads with weights_only=True)
+VERSION = 2  # 2: RNG states as tensors/ints (loads with weights_only=True)
 LAST = "last.pt"
 
 
@@ -43,11 +43,20 @@ def rng_state() -> dict:
     """The torch, numpy and Python RNG states as tensors and ints (what ``weights_only`` loading accepts)."""
     _, keys, pos, has_gauss, cached = np.random.get_state()
     version, internal, gauss_next = random.getstate()
-    return {"torch": torch.get_rng_state(),
-            "numpy": {"keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos), "has_gauss": int(has_gauss),
-                      "cached_gaussian": float(cached)},
-            "python": {"version": int(version), "internal": torch.tensor(internal, dtype=torch.int64),
-                       "gauss_next": gauss_next}}
+    return {
+        "torch": torch.get_rng_state(),
+        "numpy": {
+            "keys": torch.from_numpy(keys.astype(np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached_gaussian": float(cached),
+        },
+        "python": {
+            "version": int(version),
+            "internal": torch.tensor(internal, dtype=torch.int64),
+            "gauss_next": gauss_next,
+        },
+    }
 
 
 def set_rng_state(state: dict) -> None:
@@ -56,8 +65,9 @@ def set_rng_state(state: dict) -> None:
     n, py = state["numpy"], state["python"]
     if isinstance(n, dict):
         keys = np.asarray(n["keys"].numpy() if torch.is_tensor(n["keys"]) else n["keys"], dtype=np.int64)
-        np.random.set_state(("MT19937", keys.astype(np.uint32), int(n["pos"]), int(n["has_gauss"]),
-                             float(n["cached_gaussian"])))
+        np.random.set_state(
+            ("MT19937", keys.astype(np.uint32), int(n["pos"]), int(n["has_gauss"]), float(n["cached_gaussian"]))
+        )
     else:
         np.random.set_state(tuple(n))
     if isinstance(py, dict):
@@ -73,8 +83,15 @@ def architecture(model: torch.nn.Module) -> dict[str, tuple[int, ...]]:
     return {k: tuple(v.shape) for k, v in model.state_dict().items()}
 
 
-def save_checkpoint(path: str | Path, *, model: torch.nn.Module, optimizer: torch.optim.Optimizer | None,
-                    counters: dict, config: dict, extra: dict | None = None) -> Path:
+def save_checkpoint(
+    path: str | Path,
+    *,
+    model: torch.nn.Module,
+    optimizer: torch.optim.Optimizer | None,
+    counters: dict,
+    config: dict,
+    extra: dict | None = None,
+) -> Path:
     """Write a checkpoint atomically (temporary file + rename) and return its path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -132,10 +149,14 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         if not globals_:  # not a pickle torch can read at all
             raise CheckpointError(f"{path} is not a readable checkpoint (UnpicklingError)") from None
         # weights_only refused a global: the file wants to call code (or holds objects that are not data)
-        raise CheckpointError(f"{path} was refused: it is not plain data and loading it could run code "
-                              f"({globals_[0].split('. ')[0]}); pbrl checkpoints hold only tensors and plain values") from None
+        raise CheckpointError(
+            f"{path} was refused: it is not plain data and loading it could run code "
+            f"({globals_[0].split('. ')[0]}); pbrl checkpoints hold only tensors and plain values"
+        ) from None
     except Exception as e:  # torch raises several types for a corrupt/foreign file
-        raise CheckpointError(f"{path} is not a readable checkpoint ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
+        raise CheckpointError(
+            f"{path} is not a readable checkpoint ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})"
+        ) from None
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a pbrl checkpoint (no '{FORMAT}' header)")
     if state.get("version", 0) > VERSION:
@@ -163,7 +184,9 @@ def check_compatible(state: dict, model: torch.nn.Module, *, task: str | None = 
             parts.append(f"unexpected {unexpected[:4]}{' …' if len(unexpected) > 4 else ''}")
         if shapes:
             parts.append("shape of " + ", ".join(f"{k} {have[k]} vs {want[k]}" for k in shapes[:4]))
-        raise CheckpointError(f"{where} is another architecture (saved model config {saved_model}): " + "; ".join(parts))
+        raise CheckpointError(
+            f"{where} is another architecture (saved model config {saved_model}): " + "; ".join(parts)
+        )
 
 
 def file_sha256(path: str | Path) -> str:
@@ -214,6 +237,12 @@ def load_policy(path: str | Path, map_location: str | torch.device = "cpu") -> P
     check_compatible(state, actor_critic)
     actor_critic.load_state_dict(state["model"])
     actor_critic.eval().requires_grad_(False)
-    return PolicyBundle(actor_critic=actor_critic, config=cfg, task=cfg["env"]["task"], objectives=list(objectives),
-                        step=int(state["counters"].get("frames", 0)), sha256=file_sha256(state["path"]),
-                        path=state["path"])
+    return PolicyBundle(
+        actor_critic=actor_critic,
+        config=cfg,
+        task=cfg["env"]["task"],
+        objectives=list(objectives),
+        step=int(state["counters"].get("frames", 0)),
+        sha256=file_sha256(state["path"]),
+        path=state["path"],
+    )

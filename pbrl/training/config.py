@@ -4,11 +4,37 @@ from __future__ import annotations
 
 from pbrl.configs import to_plain
 
-__all__ = ["ALGO_KEYS", "BASELINES", "to_plain", "check_train_config", "check_clip_weights", "spiked_weights", "apply_baseline"]
+__all__ = [
+    "ALGO_KEYS",
+    "BASELINES",
+    "to_plain",
+    "check_train_config",
+    "check_clip_weights",
+    "spiked_weights",
+    "apply_baseline",
+]
 
-ALGO_KEYS = {"lr", "lr_schedule", "clip_epsilon", "value_coef", "clip_value", "entropy_coef", "epochs", "minibatches",
-             "max_grad_norm", "gamma", "lmbda", "normalize_advantage", "rollout_length", "rollout_schedule",
-             "value_loss", "reward_scale", "objective_scales", "entropy_coef_final", "relabel_fraction"}
+ALGO_KEYS = {
+    "lr",
+    "lr_schedule",
+    "clip_epsilon",
+    "value_coef",
+    "clip_value",
+    "entropy_coef",
+    "epochs",
+    "minibatches",
+    "max_grad_norm",
+    "gamma",
+    "lmbda",
+    "normalize_advantage",
+    "rollout_length",
+    "rollout_schedule",
+    "value_loss",
+    "reward_scale",
+    "objective_scales",
+    "entropy_coef_final",
+    "relabel_fraction",
+}
 BASELINES = ("promptable", "embclip", "prioritized")
 
 
@@ -27,28 +53,36 @@ def check_train_config(c: dict) -> None:
     if a["value_loss"] not in ("l2", "smooth_l1", "l1"):
         raise ValueError(f"algo.value_loss must be l2, smooth_l1 or l1, got {a['value_loss']!r}")
     if a["clip_value"] not in (True, False) and not float(a["clip_value"]) > 0:
-        raise ValueError(f"algo.clip_value must be true (clip at clip_epsilon), false, or a positive number, got {a['clip_value']}")
+        raise ValueError(
+            f"algo.clip_value must be true (clip at clip_epsilon), false, or a positive number, got {a['clip_value']}"
+        )
     if not float(a["reward_scale"]) > 0:
         raise ValueError(f"algo.reward_scale must be > 0, got {a['reward_scale']}")
     if a["lr_schedule"] not in ("constant", "linear"):
         raise ValueError(f"algo.lr_schedule must be 'constant' or 'linear', got {a['lr_schedule']!r}")
     for _frames, length in a["rollout_schedule"]:
         if int(length) % int(a["rollout_length"]):
-            raise ValueError(f"algo.rollout_schedule length {length} is not a multiple of rollout_length {a['rollout_length']}")
+            raise ValueError(
+                f"algo.rollout_schedule length {length} is not a multiple of rollout_length {a['rollout_length']}"
+            )
     col = c["collector"]
     if int(col["num_workers"]) < 1 or int(col["total_frames"]) < 1:
         raise ValueError(f"collector.num_workers and collector.total_frames must be >= 1, got {col}")
     n_envs = int(col["num_workers"]) * int(c["env"].get("num_envs", 1))
     if n_envs % int(a["minibatches"]):
-        raise ValueError(f"algo.minibatches={a['minibatches']} must divide the number of envs ({n_envs}): "
-                         "minibatches split whole sequences along the env dimension")
+        raise ValueError(
+            f"algo.minibatches={a['minibatches']} must divide the number of envs ({n_envs}): "
+            "minibatches split whole sequences along the env dimension"
+        )
     if c["baseline"]["name"] not in BASELINES:
         raise ValueError(f"unknown baseline {c['baseline']['name']!r}; known: {BASELINES}")
     if not 0.0 <= float(a["relabel_fraction"]) <= 1.0:
         raise ValueError(f"algo.relabel_fraction must lie in [0, 1], got {a['relabel_fraction']}")
     if float(a["relabel_fraction"]) > 0 and c["baseline"]["name"] != "promptable":
-        raise ValueError(f"algo.relabel_fraction needs a prompt-conditioned policy; baseline={c['baseline']['name']} "
-                         "trains on one fixed w: set algo.relabel_fraction=0")
+        raise ValueError(
+            f"algo.relabel_fraction needs a prompt-conditioned policy; baseline={c['baseline']['name']} "
+            "trains on one fixed w: set algo.relabel_fraction=0"
+        )
     if c["device"] not in ("auto", "cpu", "cuda") and not str(c["device"]).startswith("cuda:"):
         raise ValueError(f"device must be auto, cpu or cuda[:i], got {c['device']!r}")
     check_clip_weights(c)
@@ -65,14 +99,18 @@ def check_clip_weights(c: dict) -> None:
         return
     w = ve.get("weights")
     if w is None or str(w).strip() in ("", "???"):
-        raise ValueError("model.visual_encoder.weights is required for clip_rn50: give a local RN50 file "
-                         "(model.visual_encoder.weights=/path/to/RN50.pt, OpenAI's or open_clip's), open_clip:<tag>, "
-                         "or model.visual_encoder.weights=random to train on a randomly initialised CLIP trunk "
-                         "(not the paper's setting)")
+        raise ValueError(
+            "model.visual_encoder.weights is required for clip_rn50: give a local RN50 file "
+            "(model.visual_encoder.weights=/path/to/RN50.pt, OpenAI's or open_clip's), open_clip:<tag>, "
+            "or model.visual_encoder.weights=random to train on a randomly initialised CLIP trunk "
+            "(not the paper's setting)"
+        )
     if str(w) == "random":
-        warnings.warn("model.visual_encoder.weights=random: the CLIP RN50 trunk is randomly initialised "
-                      "(and frozen unless model.visual_encoder.frozen=false), not the paper's pretrained CLIP",
-                      stacklevel=2)
+        warnings.warn(
+            "model.visual_encoder.weights=random: the CLIP RN50 trunk is randomly initialised "
+            "(and frozen unless model.visual_encoder.frozen=false), not the paper's pretrained CLIP",
+            stacklevel=2,
+        )
         ve["weights"] = None
 
 

@@ -31,8 +31,9 @@ def make_policy_env(env_cfg: dict, primer=None) -> EnvBase:
     return with_recurrent_state(make_env(env_cfg), primer)
 
 
-def untrained_policy(env: EnvBase, model_cfg: dict | None, num_objectives: int, *,
-                     seed: int | None = None) -> tuple[EnvBase, PromptableActorCritic]:
+def untrained_policy(
+    env: EnvBase, model_cfg: dict | None, num_objectives: int, *, seed: int | None = None
+) -> tuple[EnvBase, PromptableActorCritic]:
     """A randomly initialised actor-critic (eval mode, no grad) for ``env`` (one without reward weights),
     and ``env`` with its recurrent state: the whole pipeline before any checkpoint exists.
     ``seed`` seeds torch's global RNG first, so the same seed gives the same weights."""

@@ -56,8 +56,11 @@ def train(cfg) -> dict:
     if c.get("torch_threads"):
         torch.set_num_threads(int(c["torch_threads"]))
     a, col = c["algo"], c["collector"]
-    device = torch.device("cuda" if (c["device"] == "auto" and torch.cuda.is_available()) else
-                          ("cpu" if c["device"] == "auto" else c["device"]))
+    device = torch.device(
+        "cuda"
+        if (c["device"] == "auto" and torch.cuda.is_available())
+        else ("cpu" if c["device"] == "auto" else c["device"])
+    )
     ctx = DistributedContext.from_environment(device)
     if device.type == "cuda" and ctx.enabled:
         device = torch.device("cuda", ctx.local_rank)
@@ -68,13 +71,22 @@ def train(cfg) -> dict:
     state = None
     if ckpt_path.exists():
         if not c["resume"]:
-            raise SystemExit(f"pbrl train: {run_dir} already holds a checkpoint; pass resume=true to continue it, "
-                             "or choose another name/run_dir")
+            raise SystemExit(
+                f"pbrl train: {run_dir} already holds a checkpoint; pass resume=true to continue it, "
+                "or choose another name/run_dir"
+            )
         state = load_checkpoint(ckpt_path)
     counters = dict(state["counters"]) if state else {"frames": 0, "updates": 0, "episodes": 0}
     if state and counters["frames"] >= int(col["total_frames"]):  # resuming a finished run: nothing to do
-        summary = {"run_dir": str(run_dir), "checkpoint": str(ckpt_path), "interrupted": False, **counters,
-                   "objectives": state["extra"].get("objectives"), "world_size": ctx.world_size, "already_done": True}
+        summary = {
+            "run_dir": str(run_dir),
+            "checkpoint": str(ckpt_path),
+            "interrupted": False,
+            **counters,
+            "objectives": state["extra"].get("objectives"),
+            "world_size": ctx.world_size,
+            "already_done": True,
+        }
         _write_summary(run_dir, summary, ctx)
         ctx.close()
         return summary
@@ -96,10 +108,16 @@ def train(cfg) -> dict:
     # The loss sees the heads only: each minibatch runs the shared trunk (encoders + GRU) once and both
     # heads read its output, instead of the actor and the critic each running the whole trunk.
     trunk = model.trunk
-    loss_module = ClipPPOLoss(model.get_policy_head(), model.get_value_head(), clip_epsilon=a["clip_epsilon"], entropy_coeff=a["entropy_coef"],
-                              critic_coeff=a["value_coef"], loss_critic_type=a["value_loss"],
-                              clip_value=a["clip_value"] if a["clip_value"] not in (True, False) else bool(a["clip_value"]),
-                              normalize_advantage=adv_norm == "minibatch")
+    loss_module = ClipPPOLoss(
+        model.get_policy_head(),
+        model.get_value_head(),
+        clip_epsilon=a["clip_epsilon"],
+        entropy_coeff=a["entropy_coef"],
+        critic_coeff=a["value_coef"],
+        loss_critic_type=a["value_loss"],
+        clip_value=a["clip_value"] if a["clip_value"] not in (True, False) else bool(a["clip_value"]),
+        normalize_advantage=adv_norm == "minibatch",
+    )
     scales = objective_scales(a["objective_scales"], objectives, device)
     gae = GAE(gamma=a["gamma"], lmbda=a["lmbda"], value_network=value, shifted=True)
     params = [p for p in model.parameters() if p.requires_grad]
@@ -124,16 +142,30 @@ def train(cfg) -> dict:
     run_dir.mkdir(parents=True, exist_ok=True)
     if ctx.is_main:
         (run_dir / "config.json").write_text(json.dumps(c, indent=1, default=str))
-    logger = RunLogger(run_dir, c, total_frames=total, start_frames=counters["frames"], enabled=ctx.is_main,
-                       use_wandb=c["logging"]["wandb"], wandb_project=c["logging"]["wandb_project"],
-                       jsonl=c["logging"]["jsonl"], progress=c["logging"]["progress"])
+    logger = RunLogger(
+        run_dir,
+        c,
+        total_frames=total,
+        start_frames=counters["frames"],
+        enabled=ctx.is_main,
+        use_wandb=c["logging"]["wandb"],
+        wandb_project=c["logging"]["wandb_project"],
+        jsonl=c["logging"]["jsonl"],
+        progress=c["logging"]["progress"],
+    )
     window = EpisodeWindow(objectives, int(c["logging"]["episode_window"]), n_envs)
 
     def checkpoint() -> Path | None:
         if not ctx.is_main:
             return None
-        return save_checkpoint(ckpt_path, model=model, optimizer=optim, counters=counters, config=c,
-                               extra={"world_size": ctx.world_size, "objectives": objectives})
+        return save_checkpoint(
+            ckpt_path,
+            model=model,
+            optimizer=optim,
+            counters=counters,
+            config=c,
+            extra={"world_size": ctx.world_size, "objectives": objectives},
+        )
 
     previous_sigterm = _raise_on_sigterm()
     interrupted = False
@@ -175,8 +207,17 @@ def train(cfg) -> dict:
                         ctx.average_gradients(params)
                         grad_norm = torch.nn.utils.clip_grad_norm_(params, a["max_grad_norm"])
                         optim.step()
-                        losses.append(torch.stack([out["loss_objective"], out["loss_critic"], out["loss_entropy"],
-                                                   out["entropy"], grad_norm]).detach())
+                        losses.append(
+                            torch.stack(
+                                [
+                                    out["loss_objective"],
+                                    out["loss_critic"],
+                                    out["loss_entropy"],
+                                    out["entropy"],
+                                    grad_norm,
+                                ]
+                            ).detach()
+                        )
             collector.update_policy_weights_()
 
             new_frames = int(ctx.sum(data.numel()))
@@ -185,10 +226,18 @@ def train(cfg) -> dict:
             counters["episodes"] = window.episodes_total + state_episodes(state)
             dt = time.perf_counter() - t0
             lv = torch.stack(losses).mean(0).tolist()
-            metrics = {"perf/fps": new_frames / dt, "perf/collect_fraction": t_collect / dt,
-                       "loss/objective": lv[0], "loss/critic": lv[1], "loss/entropy": lv[2], "train/entropy": lv[3],
-                       "train/grad_norm": lv[4], "train/lr": optim.param_groups[0]["lr"],
-                       "train/rollout_length": m * base_len, **window.summary()}
+            metrics = {
+                "perf/fps": new_frames / dt,
+                "perf/collect_fraction": t_collect / dt,
+                "loss/objective": lv[0],
+                "loss/critic": lv[1],
+                "loss/entropy": lv[2],
+                "train/entropy": lv[3],
+                "train/grad_norm": lv[4],
+                "train/lr": optim.param_groups[0]["lr"],
+                "train/rollout_length": m * base_len,
+                **window.summary(),
+            }
             logger.log(counters["frames"], metrics, new_frames)
             if counters["frames"] - last_saved >= int(c["checkpoint"]["every_frames"]):
                 checkpoint()
@@ -205,9 +254,16 @@ def train(cfg) -> dict:
     checksum = float(sum(p.detach().double().sum() for p in model.parameters()).item())
     checksums = ctx.gather_floats(checksum)
     ctx.close()
-    summary = {"run_dir": str(run_dir), "checkpoint": str(saved or ckpt_path), "interrupted": interrupted,
-               **counters, "objectives": objectives, "world_size": ctx.world_size, "rank_param_checksums": checksums,
-               "last": window.summary()}
+    summary = {
+        "run_dir": str(run_dir),
+        "checkpoint": str(saved or ckpt_path),
+        "interrupted": interrupted,
+        **counters,
+        "objectives": objectives,
+        "world_size": ctx.world_size,
+        "rank_param_checksums": checksums,
+        "last": window.summary(),
+    }
     _write_summary(run_dir, summary, ctx)
     if interrupted:
         raise KeyboardInterrupt(f"training interrupted; checkpoint saved at {saved}")
@@ -328,8 +384,14 @@ class EpisodeWindow:
             self.ret += rew[:, t]
             ended = done[:, t].nonzero().flatten()
             for i in ended.tolist():
-                self.rows.append({"w": w[i, t], "sub": self.sub[i].clone(), "return": float(self.ret[i]),
-                                  **{m: float(v[i, t]) for m, v in metrics.items()}})
+                self.rows.append(
+                    {
+                        "w": w[i, t],
+                        "sub": self.sub[i].clone(),
+                        "return": float(self.ret[i]),
+                        **{m: float(v[i, t]) for m, v in metrics.items()},
+                    }
+                )
             self.sub[ended] = 0
             self.ret[ended] = 0
             self.episodes_total += len(ended)

@@ -25,8 +25,19 @@ from tqdm.auto import tqdm
 
 
 class RunLogger:
-    def __init__(self, run_dir: Path, config: dict, *, total_frames: int, start_frames: int, enabled: bool = True,
-                 use_wandb: bool = True, wandb_project: str = "pbrl", jsonl: bool = True, progress: bool = True):
+    def __init__(
+        self,
+        run_dir: Path,
+        config: dict,
+        *,
+        total_frames: int,
+        start_frames: int,
+        enabled: bool = True,
+        use_wandb: bool = True,
+        wandb_project: str = "pbrl",
+        jsonl: bool = True,
+        progress: bool = True,
+    ):
         self.enabled = enabled
         self.run_dir = Path(run_dir)
         self._jsonl = None
@@ -50,13 +61,29 @@ class RunLogger:
                 run_id = uuid.uuid4().hex[:12]
                 _write_text(self._step_file, str(int(start_frames)))
             _write_text(id_file, run_id)
-            self._wandb = wandb.init(project=wandb_project, id=run_id, resume="allow", dir=str(self.run_dir),
-                                     config=config, name=config.get("name"), reinit="finish_previous")
+            self._wandb = wandb.init(
+                project=wandb_project,
+                id=run_id,
+                resume="allow",
+                dir=str(self.run_dir),
+                config=config,
+                name=config.get("name"),
+                reinit="finish_previous",
+            )
             self._wandb.define_metric("frames")
             self._wandb.define_metric("*", step_metric="frames")
-        self._bar = (tqdm(total=total_frames, initial=start_frames, unit="frame", unit_scale=True,
-                          dynamic_ncols=True, desc=config.get("name", "train"))
-                     if (enabled and progress) else None)
+        self._bar = (
+            tqdm(
+                total=total_frames,
+                initial=start_frames,
+                unit="frame",
+                unit_scale=True,
+                dynamic_ncols=True,
+                desc=config.get("name", "train"),
+            )
+            if (enabled and progress)
+            else None
+        )
         self._t0 = time.time()
 
     def log(self, frames: int, metrics: dict, new_frames: int = 0) -> None:
@@ -71,8 +98,11 @@ class RunLogger:
             _write_text(self._step_file, str(int(frames)))
         if self._bar is not None:
             self._bar.update(new_frames)
-            shown = {k.split("/")[-1]: f"{v:.3g}" for k, v in metrics.items()
-                     if k in ("perf/fps", "train/success", "train/return", "loss/objective")}
+            shown = {
+                k.split("/")[-1]: f"{v:.3g}"
+                for k, v in metrics.items()
+                if k in ("perf/fps", "train/success", "train/return", "loss/objective")
+            }
             self._bar.set_postfix(shown, refresh=False)
 
     def close(self) -> None:

@@ -9,8 +9,16 @@ OBJECTNAV = ["time_efficiency", "path_efficiency", "house_exploration", "object_
 FLEENAV = ["time_efficiency", "house_exploration", "safety"]
 
 
-def synthetic_episode(steps: int, k: int = 5, *, seed: int = 0, resolution: int = 16, smooth: bool = False,
-                      weight_change_at: int | None = None, terminated: bool = True) -> TensorDict:
+def synthetic_episode(
+    steps: int,
+    k: int = 5,
+    *,
+    seed: int = 0,
+    resolution: int = 16,
+    smooth: bool = False,
+    weight_change_at: int | None = None,
+    terminated: bool = True,
+) -> TensorDict:
     """A ``[T]`` episode in the keys of ``env.rollout`` with random values (smooth images for JPEG)."""
     g = torch.Generator().manual_seed(seed)
     if smooth:  # gradients + a soft blob: what JPEG is meant for
@@ -30,13 +38,32 @@ def synthetic_episode(steps: int, k: int = 5, *, seed: int = 0, resolution: int 
     sub = torch.randn(steps, k, generator=g) * 0.1
     task = torch.zeros(steps, 1)
     task[-1] = 10.0 if terminated else 0.0
-    nxt = {"rgb": rgb[1:], "pose": pose[1:], "reward_weights": weights.clone(), "sub_rewards": sub, "task_reward": task,
-           "reward": (weights * sub).sum(-1, keepdim=True) + task, "done": end, "terminated": end & terminated,
-           "truncated": end & (not terminated), "success": end.float() * float(terminated),
-           "spl": end.float() * 0.75, "episode_length": end.float() * steps}
-    return TensorDict({"rgb": rgb[:-1], "pose": pose[:-1], "reward_weights": weights, "goal": torch.full((steps,), 4),
-                       "action": torch.randint(0, 6, (steps,), generator=g), "logits": torch.randn(steps, 6, generator=g),
-                       "next": TensorDict(nxt, [steps])}, [steps])
+    nxt = {
+        "rgb": rgb[1:],
+        "pose": pose[1:],
+        "reward_weights": weights.clone(),
+        "sub_rewards": sub,
+        "task_reward": task,
+        "reward": (weights * sub).sum(-1, keepdim=True) + task,
+        "done": end,
+        "terminated": end & terminated,
+        "truncated": end & (not terminated),
+        "success": end.float() * float(terminated),
+        "spl": end.float() * 0.75,
+        "episode_length": end.float() * steps,
+    }
+    return TensorDict(
+        {
+            "rgb": rgb[:-1],
+            "pose": pose[:-1],
+            "reward_weights": weights,
+            "goal": torch.full((steps,), 4),
+            "action": torch.randint(0, 6, (steps,), generator=g),
+            "logits": torch.randn(steps, 6, generator=g),
+            "next": TensorDict(nxt, [steps]),
+        },
+        [steps],
+    )
 
 
 def real_rollouts(episodes: int = 2, max_steps: int = 10, resolution: int = 32):
@@ -49,8 +76,16 @@ def real_rollouts(episodes: int = 2, max_steps: int = 10, resolution: int = 32):
     from pbrl.modules.actor_critic import make_actor_critic
 
     torch.manual_seed(0)
-    env = make_env({"task": "objectnav", "resolution": resolution, "max_steps": max_steps, "seed": 3,
-                    "house": {"preset": "small"}, "reward_weights": {"mode": "dirichlet", "seed": 1}})
+    env = make_env(
+        {
+            "task": "objectnav",
+            "resolution": resolution,
+            "max_steps": max_steps,
+            "seed": 3,
+            "house": {"preset": "small"},
+            "reward_weights": {"mode": "dirichlet", "seed": 1},
+        }
+    )
     ac = make_actor_critic(None, env.observation_spec, env.action_spec).eval()
     env.append_transform(InitTracker())
     env.append_transform(ac.recurrent_state_primer())

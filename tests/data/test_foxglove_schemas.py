@@ -13,11 +13,22 @@ from PIL import Image
 
 from pbrl.data import EpisodeRecorder
 
-FOXGLOVE = {"/camera/rgb": "foxglove.CompressedImage", "/camera/calibration": "foxglove.CameraCalibration",
-            "/agent/pose": "foxglove.PoseInFrame",
-            "/tf": "foxglove.FrameTransform", "/map": "foxglove.Grid"}
-JSON_TOPICS = ["/episode/start", "/reward_weights", "/action", "/policy/log_probs", "/sub_rewards", "/task_reward",
-               "/episode/end"]
+FOXGLOVE = {
+    "/camera/rgb": "foxglove.CompressedImage",
+    "/camera/calibration": "foxglove.CameraCalibration",
+    "/agent/pose": "foxglove.PoseInFrame",
+    "/tf": "foxglove.FrameTransform",
+    "/map": "foxglove.Grid",
+}
+JSON_TOPICS = [
+    "/episode/start",
+    "/reward_weights",
+    "/action",
+    "/policy/log_probs",
+    "/sub_rewards",
+    "/task_reward",
+    "/episode/end",
+]
 TYPES = {"object": dict, "number": (int, float), "integer": int, "string": str, "boolean": bool, "null": type(None)}
 
 
@@ -26,8 +37,9 @@ def conforms(schema: dict, value) -> bool:
     types = schema.get("type")
     if types is not None:
         types = [types] if isinstance(types, str) else types
-        if not any(isinstance(value, TYPES[t]) and not (t in ("number", "integer") and isinstance(value, bool))
-                   for t in types):
+        if not any(
+            isinstance(value, TYPES[t]) and not (t in ("number", "integer") and isinstance(value, bool)) for t in types
+        ):
             return False
     if "enum" in schema and value not in schema["enum"]:
         return False
@@ -45,9 +57,14 @@ def conforms(schema: dict, value) -> bool:
 def test_standard_decoders_read_every_message(tmp_path, rollouts, compression):
     td, house, categories = rollouts[0]
     path = tmp_path / "fox.mcap"
-    with EpisodeRecorder(path, task="objectnav", objectives=["time_efficiency", "path_efficiency", "house_exploration",
-                                                             "object_exploration", "safety"],
-                         target_categories=categories, image_format="png", compression=compression) as rec:
+    with EpisodeRecorder(
+        path,
+        task="objectnav",
+        objectives=["time_efficiency", "path_efficiency", "house_exploration", "object_exploration", "safety"],
+        target_categories=categories,
+        image_format="png",
+        compression=compression,
+    ) as rec:
         rec.write_episode(td, house=house)
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -72,14 +89,18 @@ def test_standard_decoders_read_every_message(tmp_path, rollouts, compression):
     assert len(decoded["/camera/rgb"]) == len(decoded["/camera/calibration"]) == len(decoded["/agent/pose"]) == t + 1
     assert len(decoded["/tf"]) == 3 * (t + 1)
     first = decoded["/camera/rgb"][0][1]
-    assert first.format == "png" and np.array_equal(np.asarray(Image.open(io.BytesIO(first.data))), td["rgb"][0].numpy())
+    assert first.format == "png" and np.array_equal(
+        np.asarray(Image.open(io.BytesIO(first.data))), td["rgb"][0].numpy()
+    )
     pose = decoded["/agent/pose"][1][1]
     assert pose.frame_id == "world" and pose.pose.position.x == pytest.approx(float(td["pose"][1, 0]))
-    assert 2 * math.atan2(pose.pose.orientation.z, pose.pose.orientation.w) == pytest.approx(float(td["pose"][1, 2]), abs=1e-6)
+    assert 2 * math.atan2(pose.pose.orientation.z, pose.pose.orientation.w) == pytest.approx(
+        float(td["pose"][1, 2]), abs=1e-6
+    )
     frames = {(m.parent_frame_id, m.child_frame_id) for _, m in decoded["/tf"]}
     assert frames == {("world", "base_link"), ("base_link", "camera"), ("camera", "camera_optical")}
     assert {m.frame_id for _, m in decoded["/camera/rgb"] + decoded["/camera/calibration"]} == {"camera_optical"}
-    (_, grid), = decoded["/map"]
+    ((_, grid),) = decoded["/map"]
     assert grid.column_count == house.grid.shape[1] and grid.cell_size.x == pytest.approx(house.grid.resolution)
     cells = np.frombuffer(grid.data, np.uint8).reshape(*house.grid.shape, 2)
     assert np.array_equal(cells[..., 0].astype(bool), house.grid.reachable)
@@ -88,8 +109,14 @@ def test_standard_decoders_read_every_message(tmp_path, rollouts, compression):
     assert times == sorted(times) and len(set(times)) == t + 1  # one time per step, in order
     assert [len(jsons[k]) for k in ("/action", "/sub_rewards", "/task_reward", "/policy/log_probs")] == [t] * 4
     assert jsons["/episode/start"][0]["house"]["seed"] == house.seed
-    assert set(jsons["/policy/log_probs"][0]["log_probs"]) == {"MoveAhead", "RotateRight", "RotateLeft", "Done",
-                                                               "LookUp", "LookDown"}
+    assert set(jsons["/policy/log_probs"][0]["log_probs"]) == {
+        "MoveAhead",
+        "RotateRight",
+        "RotateLeft",
+        "Done",
+        "LookUp",
+        "LookDown",
+    }
     assert names == ["pbrl.dataset", "pbrl.episode"]
 
 
@@ -116,12 +143,17 @@ def test_the_3d_panel_can_project_the_image(tmp_path, heading, horizon):
     td = synthetic_episode(2, resolution=32)
     td["pose"][:] = torch.tensor([1.5, 2.5, heading, horizon])
     path = tmp_path / "proj.mcap"
-    with EpisodeRecorder(path, task="objectnav", objectives=["a", "b", "c", "d", "e"], camera_height=0.87,
-                         camera_fov_degrees=63.453) as rec:
+    with EpisodeRecorder(
+        path, task="objectnav", objectives=["a", "b", "c", "d", "e"], camera_height=0.87, camera_fov_degrees=63.453
+    ) as rec:
         rec.write_episode(td)
     with open(path, "rb") as f:
-        msgs = [(c.topic, m.log_time, p) for _, c, m, p in make_reader(f, decoder_factories=[DecoderFactory()])
-                .iter_decoded_messages(topics=["/tf", "/camera/calibration"])]
+        msgs = [
+            (c.topic, m.log_time, p)
+            for _, c, m, p in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/tf", "/camera/calibration"]
+            )
+        ]
     t0 = min(t for _, t, _ in msgs)
     tfs = {p.child_frame_id: p for topic, t, p in msgs if topic == "/tf" and t == t0}
     (cal,) = [p for topic, t, p in msgs if topic == "/camera/calibration" and t == t0]
@@ -144,7 +176,7 @@ def test_the_3d_panel_can_project_the_image(tmp_path, heading, horizon):
         return lens + 2 * np.array([math.cos(heading) * math.cos(a), math.sin(heading) * math.cos(a), math.sin(a)])
 
     np.testing.assert_allclose(pixel(ahead(0.0)), [15.5, 15.5], atol=1e-4)  # float32 poses
-    np.testing.assert_allclose(pixel(ahead(half)), [15.5, -0.5], atol=1e-4)   # the top edge of row 0
+    np.testing.assert_allclose(pixel(ahead(half)), [15.5, -0.5], atol=1e-4)  # the top edge of row 0
     left = lens + 2 * np.array([math.cos(heading + 0.3), math.sin(heading + 0.3), 0.0]) if horizon == 0 else None
     if left is not None:
         assert pixel(left)[0] < 15.5, "a point to the agent's left is on the image's left (x right)"

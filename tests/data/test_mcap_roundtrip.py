@@ -8,9 +8,24 @@ import torch
 from pbrl.data import EpisodeDataset, EpisodeRecorder
 from tests.data.episodes import OBJECTNAV, synthetic_episode
 
-ROLLOUT_KEYS = ["pose", "reward_weights", "action", "goal", "done", "terminated", "truncated",
-                ("next", "pose"), ("next", "reward_weights"), ("next", "sub_rewards"), ("next", "task_reward"),
-                ("next", "reward"), ("next", "done"), ("next", "terminated"), ("next", "truncated"), ("next", "goal")]
+ROLLOUT_KEYS = [
+    "pose",
+    "reward_weights",
+    "action",
+    "goal",
+    "done",
+    "terminated",
+    "truncated",
+    ("next", "pose"),
+    ("next", "reward_weights"),
+    ("next", "sub_rewards"),
+    ("next", "task_reward"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+    ("next", "truncated"),
+    ("next", "goal"),
+]
 
 
 def _write(path, episodes, **kw):
@@ -23,8 +38,9 @@ def _write(path, episodes, **kw):
 def test_real_rollouts_round_trip_exactly_with_png(tmp_path, rollouts):
     categories = rollouts[0][2]
     path = tmp_path / "real.mcap"
-    with EpisodeRecorder(path, task="objectnav", objectives=OBJECTNAV, target_categories=categories,
-                         image_format="png") as rec:
+    with EpisodeRecorder(
+        path, task="objectnav", objectives=OBJECTNAV, target_categories=categories, image_format="png"
+    ) as rec:
         for i, (td, house, _) in enumerate(rollouts):
             assert rec.write_episode(td, house=house, metadata={"policy": "untrained", "seed": 3, "i": i}) == i
     back = list(EpisodeDataset(path, task="objectnav", num_objectives=5))
@@ -117,7 +133,8 @@ def test_dataloader_workers_split_the_files(tmp_path):
 
     for name, seed in (("a", 0), ("b", 1), ("c", 2)):
         _write(tmp_path / f"{name}.mcap", [(synthetic_episode(3, seed=seed), None, {"file": name})])
-    loader = DataLoader(EpisodeDataset(tmp_path), batch_size=None, num_workers=2, collate_fn=_identity,
-                        multiprocessing_context="fork")
+    loader = DataLoader(
+        EpisodeDataset(tmp_path), batch_size=None, num_workers=2, collate_fn=_identity, multiprocessing_context="fork"
+    )
     got = sorted(ep.get_non_tensor("episode_info")["metadata"]["file"] for ep in loader)
     assert got == ["a", "b", "c"]

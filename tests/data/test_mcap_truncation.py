@@ -24,8 +24,11 @@ def recorded(tmp_path_factory):
     chunks = sorted((c.chunk_start_offset, c.chunk_start_offset + c.chunk_length) for c in summary.chunk_indexes)
     records = [m.offset + m.length for m in summary.metadata_indexes if m.name == "pbrl.episode"]
     # the chunk holding an episode's end is the last one before its summary record
-    last_chunk_end = [max(end for start, end in chunks if start < m.offset)
-                      for m in summary.metadata_indexes if m.name == "pbrl.episode"]
+    last_chunk_end = [
+        max(end for start, end in chunks if start < m.offset)
+        for m in summary.metadata_indexes
+        if m.name == "pbrl.episode"
+    ]
     assert len(chunks) > 2 * len(eps)
     return path, eps, chunks, records, last_chunk_end
 
@@ -47,8 +50,20 @@ def test_complete_file_reads_without_warning(recorded):
 def test_cut_files_read_to_their_last_whole_chunk(recorded, tmp_path):
     path, eps, chunks, records, last_chunk_end = recorded
     data = path.read_bytes()
-    cuts = sorted({9, 100, *(len(data) * i // 7 for i in range(1, 7)), chunks[3][1], chunks[3][1] + 5,
-                   (chunks[5][0] + chunks[5][1]) // 2, records[1] - 1, records[1], len(data) - 30, len(data) - 1})
+    cuts = sorted(
+        {
+            9,
+            100,
+            *(len(data) * i // 7 for i in range(1, 7)),
+            chunks[3][1],
+            chunks[3][1] + 5,
+            (chunks[5][0] + chunks[5][1]) // 2,
+            records[1] - 1,
+            records[1],
+            len(data) - 30,
+            len(data) - 1,
+        }
+    )
     for cut in cuts:
         cut_path = tmp_path / f"cut_{cut}.mcap"
         cut_path.write_bytes(data[:cut])
@@ -89,8 +104,10 @@ def _same(a, b):
     assert set(a.keys(True, True)) == set(b.keys(True, True))
     for k in a.keys(True, True):
         assert torch.equal(a[k], b[k]), k
+
     def info(td):
         return {k: v for k, v in td.get_non_tensor("episode_info").items() if k != "file"}
+
     assert info(a) == info(b)
 
 
@@ -105,9 +122,9 @@ def test_one_episode_by_index(recorded, tmp_path):
     with pytest.raises(KeyError, match="no complete episode 4"):
         ds.episode(4)
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(path.read_bytes()[:last_chunk_end[2] + 10])
+    cut.write_bytes(path.read_bytes()[: last_chunk_end[2] + 10])
     streamed, warned = _read(cut)
-    assert warned and len(streamed) == 3          # episode 2's last chunk is whole: it is complete
+    assert warned and len(streamed) == 3  # episode 2's last chunk is whole: it is complete
     ds = EpisodeDataset(cut)
     for i in (2, 0, 1):
         _same(ds.episode(i), whole[i])

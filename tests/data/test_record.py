@@ -44,8 +44,16 @@ def test_record_config_errors(tmp_path):
     with pytest.raises(ValueError, match="unknown policy"):
         main(["record", "policy=greedy", f"out={tmp_path / 'a.mcap'}"])
     with pytest.raises(ValueError, match="must sum to 1"):
-        main(["record", "policy=random", "reward_weights.mode=fixed", "reward_weights.weights=[0.5,0.5,0.5,0,0]",
-              f"out={tmp_path / 'a.mcap'}", *SMALL])
+        main(
+            [
+                "record",
+                "policy=random",
+                "reward_weights.mode=fixed",
+                "reward_weights.weights=[0.5,0.5,0.5,0,0]",
+                f"out={tmp_path / 'a.mcap'}",
+                *SMALL,
+            ]
+        )
     assert not (tmp_path / "a.mcap").exists()
 
 
@@ -59,8 +67,21 @@ def test_record_from_checkpoint(tmp_path, capsys):
     ckpt = save_checkpoint(tmp_path / "last.pt", model=model, optimizer=None, counters={"frames": 640}, config=cfg)
     out = tmp_path / "ckpt.mcap"
     w = "[0.6,0.2,0.2]"
-    assert main(["record", f"checkpoint={ckpt}", "episodes=1", "reward_weights.mode=fixed",
-                 f"reward_weights.weights={w}", f"out={out}", "env.house.preset=small", "env.max_steps=12"]) == 0
+    assert (
+        main(
+            [
+                "record",
+                f"checkpoint={ckpt}",
+                "episodes=1",
+                "reward_weights.mode=fixed",
+                f"reward_weights.weights={w}",
+                f"out={out}",
+                "env.house.preset=small",
+                "env.max_steps=12",
+            ]
+        )
+        == 0
+    )
     info = read_dataset_info(out)
     assert info.task == "fleenav" and info.objectives == ["time_efficiency", "house_exploration", "safety"]
     assert json.loads(info.extra["checkpoint"]) == {"path": str(ckpt), "sha256": file_sha256(ckpt), "step": 640}

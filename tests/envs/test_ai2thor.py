@@ -33,10 +33,15 @@ SCENE = "./2/ProcTHOR-Train-293.scene_instance.json"  # the first train scene of
 RES = 0.05
 # house-frame boxes (x0, y0, z0, x1, y1, z1) of the stage
 FLOORS = [(0.27, 0.27, -0.02, 3.27, 3.27, 0.0), (3.27, 0.27, -0.02, 6.27, 3.27, 0.0)]
-WALLS = [(0.27, 0.27, 0.0, 6.27, 0.37, 2.5), (0.27, 3.17, 0.0, 6.27, 3.27, 2.5),  # south, north
-         (0.27, 0.27, 0.0, 0.37, 3.27, 2.5), (6.17, 0.27, 0.0, 6.27, 3.27, 2.5),  # west, east
-         (3.22, 0.27, 0.0, 3.32, 1.27, 2.5), (3.22, 2.27, 0.0, 3.32, 3.27, 2.5),  # partition
-         (3.22, 1.27, 2.1, 3.32, 2.27, 2.5)]  # lintel over the door gap
+WALLS = [
+    (0.27, 0.27, 0.0, 6.27, 0.37, 2.5),
+    (0.27, 3.17, 0.0, 6.27, 3.27, 2.5),  # south, north
+    (0.27, 0.27, 0.0, 0.37, 3.27, 2.5),
+    (6.17, 0.27, 0.0, 6.27, 3.27, 2.5),  # west, east
+    (3.22, 0.27, 0.0, 3.32, 1.27, 2.5),
+    (3.22, 2.27, 0.0, 3.32, 3.27, 2.5),  # partition
+    (3.22, 1.27, 2.1, 3.32, 2.27, 2.5),
+]  # lintel over the door gap
 CEILING = (0.27, 0.27, 2.5, 6.27, 3.27, 2.52)
 # objects: (template, type, house-frame centre of the world AABB, local Y-up extents, yaw about up)
 OBJECTS = [
@@ -50,8 +55,17 @@ OBJECTS = [
     ("objects/Fridge_1", "Fridge", (2.6, 2.85, 0.9), (0.6, 1.8, 0.5), 0.0),  # closed box: x 2.3..2.9, y 2.6..3.1
     ("objects/Mug_1", "Mug", (2.6, 2.85, 0.85), (0.1, 0.1, 0.1), 0.0),  # inside the fridge
 ]
-SEMANTIC_IDS = {"CounterTop": 11, "Apple": 12, "GarbageCan": 13, "Bed": 14, "Doorway": 15, "Painting": 16, "Vase": 17,
-                "Fridge": 18, "Mug": 19}
+SEMANTIC_IDS = {
+    "CounterTop": 11,
+    "Apple": 12,
+    "GarbageCan": 13,
+    "Bed": 14,
+    "Doorway": 15,
+    "Painting": 16,
+    "Vase": 17,
+    "Fridge": 18,
+    "Mug": 19,
+}
 _X90 = transforms3d.quaternions.axangle2quat([1, 0, 0], math.radians(90))
 
 
@@ -61,7 +75,14 @@ def _box(lo, hi):
 
 
 def _world(box):
-    return (box[0] + ORIGIN[0], box[1] + ORIGIN[1], box[2] + ORIGIN[2], box[3] + ORIGIN[0], box[4] + ORIGIN[1], box[5] + ORIGIN[2])
+    return (
+        box[0] + ORIGIN[0],
+        box[1] + ORIGIN[1],
+        box[2] + ORIGIN[2],
+        box[3] + ORIGIN[0],
+        box[4] + ORIGIN[1],
+        box[5] + ORIGIN[2],
+    )
 
 
 def _homogeneous(rot: np.ndarray) -> np.ndarray:
@@ -93,9 +114,13 @@ def write_tiny_assets(asset_dir: Path) -> AI2THORLayout:
         q = transforms3d.quaternions.axangle2quat([0, 1, 0], math.radians(yaw))
         if typ == "Doorway":  # two posts and a lintel around the gap, given in the world frame about the centre
             centre = (3.27, 1.77, 1.05)
-            mesh = trimesh.util.concatenate([_box((-0.05, -0.55, -1.05), (0.05, -0.5, 1.05)),
-                                             _box((-0.05, 0.5, -1.05), (0.05, 0.55, 1.05)),
-                                             _box((-0.05, -0.55, 0.95), (0.05, 0.55, 1.05))])
+            mesh = trimesh.util.concatenate(
+                [
+                    _box((-0.05, -0.55, -1.05), (0.05, -0.5, 1.05)),
+                    _box((-0.05, 0.5, -1.05), (0.05, 0.55, 1.05)),
+                    _box((-0.05, -0.55, 0.95), (0.05, 0.55, 1.05)),
+                ]
+            )
             rot = transforms3d.quaternions.quat2mat(transforms3d.quaternions.qmult(_X90, q))
             mesh.apply_transform(_homogeneous(rot.T))  # to the object's local Y-up frame
         else:
@@ -107,8 +132,14 @@ def write_tiny_assets(asset_dir: Path) -> AI2THORLayout:
         cfg.parent.mkdir(parents=True, exist_ok=True)
         cfg.write_text(json.dumps({"render_asset": f"../assets/{template}.glb", "semantic_id": SEMANTIC_IDS[typ]}))
         cx, cy, cz = centre[0] + ORIGIN[0], centre[1] + ORIGIN[1], centre[2] + ORIGIN[2]
-        instances.append({"template_name": template, "translation": [cx, cz, -cy], "rotation": [float(v) for v in q],
-                          "motion_type": "STATIC"})
+        instances.append(
+            {
+                "template_name": template,
+                "translation": [cx, cz, -cy],
+                "rotation": [float(v) for v in q],
+                "motion_type": "STATIC",
+            }
+        )
     scene = {"stage_instance": {"template_name": "stages/ProcTHOR-Train-293"}, "object_instances": instances}
     path = layout.scenes("ProcTHOR") / SCENE
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -295,10 +326,15 @@ def test_env_builds_through_maniskills_ai2thor_builder(tiny):
     proc = subprocess.run([sys.executable, "-c", ENV_SCRIPT], env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT")][-1]
-    out = json.loads(line[len("RESULT"):])
+    out = json.loads(line[len("RESULT") :])
     assert out["is_ai2thor"]
-    assert [n.split("/")[-1] for n in out["names"]] == ["CounterTop_1_0", "Apple_1_1", "GarbageCan_1_2", "Bed_1_3",
-                                                          "Fridge_1_7"]
+    assert [n.split("/")[-1] for n in out["names"]] == [
+        "CounterTop_1_0",
+        "Apple_1_1",
+        "GarbageCan_1_2",
+        "Bed_1_3",
+        "Fridge_1_7",
+    ]
     assert out["lut_ok"]
     assert out["bed_pixels"] > 0
     assert out["visible"]["Bed"] and not out["visible"]["GarbageCan"]

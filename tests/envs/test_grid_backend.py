@@ -53,7 +53,9 @@ def test_same_actions_same_episode_as_sapien(task, env_id):
             assert torch.equal(sapien_env.rules.horizon, grid.rules.horizon), where
             assert int(info["collisions"][0]) == int(td["collisions"][0, 0]), f"collisions differ at {where}"
             s, g = info["sub_rewards"][0], td["sub_rewards"][0]
-            assert torch.allclose(s[exact], g[exact], atol=1e-6), f"{where}: {dict(zip(names, s.tolist()))} vs {g.tolist()}"
+            assert torch.allclose(s[exact], g[exact], atol=1e-6), (
+                f"{where}: {dict(zip(names, s.tolist()))} vs {g.tolist()}"
+            )
             if "object_exploration" in names:
                 k = names.index("object_exploration")
                 sums["sapien"] += float(s[k])
@@ -67,8 +69,17 @@ def test_same_actions_same_episode_as_sapien(task, env_id):
 
 def test_batched_envs_change_houses_independently_and_reproducibly():
     def run():
-        env = make_env({"task": "objectnav", "backend": "grid", "obs_mode": "state", "num_envs": 8, "max_steps": 30,
-                        "house": {"preset": "small", "pool": 20, "change_every": 2}, "seed": 5})
+        env = make_env(
+            {
+                "task": "objectnav",
+                "backend": "grid",
+                "obs_mode": "state",
+                "num_envs": 8,
+                "max_steps": 30,
+                "house": {"preset": "small", "pool": 20, "change_every": 2},
+                "seed": 5,
+            }
+        )
         td = env.reset()
         g = torch.Generator().manual_seed(0)
         houses, states = [], []
@@ -95,11 +106,14 @@ def test_grid_backend_bad_config():
         make_env({"task": "objectnav", "backend": "sapien", "obs_mode": "state", "house": {"pool": 5}})
 
 
-@pytest.mark.parametrize("cfg", [
-    {"task": "objectnav", "backend": "grid", "obs_mode": "state", "house": {"preset": "small"}},
-    {"task": "fleenav", "backend": "grid", "obs_mode": "state", "house": {"preset": "small"}},
-    {"task": "objectnav", "obs_mode": "rgb+state", "resolution": 32, "house": {"preset": "small"}},
-])
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        {"task": "objectnav", "backend": "grid", "obs_mode": "state", "house": {"preset": "small"}},
+        {"task": "fleenav", "backend": "grid", "obs_mode": "state", "house": {"preset": "small"}},
+        {"task": "objectnav", "obs_mode": "rgb+state", "resolution": 32, "house": {"preset": "small"}},
+    ],
+)
 def test_specs_from_the_config_match_the_env(cfg):
     from pbrl.envs.torchrl_env import navigation_specs
 
@@ -124,6 +138,10 @@ def test_load_policy_builds_no_env(tmp_path, monkeypatch):
 
     monkeypatch.setattr(HouseNavigationEnv, "__init__", refuse)
     monkeypatch.setattr(GridNavigationEnv, "__init__", refuse)
-    model, objectives = build_actor_critic({"env": {"task": "objectnav", "obs_mode": "rgb", "resolution": 64},
-                                            "model": {"visual_encoder": {"name": "small_cnn"}}})
+    model, objectives = build_actor_critic(
+        {
+            "env": {"task": "objectnav", "obs_mode": "rgb", "resolution": 64},
+            "model": {"visual_encoder": {"name": "small_cnn"}},
+        }
+    )
     assert len(objectives) == 5 and model.config["resolved"]["num_goals"] == 16

@@ -29,8 +29,12 @@ def test_window_count_matches_hand_count():
     # next to the west wall, the six columns west of the agent are beyond the wall or in its clearance
     from pbrl.envs.houses.house import House, Room, Wall
 
-    walls = [Wall(0, 0, 0, 4, 0.05, 0, 2.5, (1, 1, 1)), Wall(0, 0, 3.95, 4, 4, 0, 2.5, (1, 1, 1)),
-             Wall(0, 0, 0, 0.05, 4, 0, 2.5, (1, 1, 1)), Wall(0, 3.95, 0, 4, 4, 0, 2.5, (1, 1, 1))]
+    walls = [
+        Wall(0, 0, 0, 4, 0.05, 0, 2.5, (1, 1, 1)),
+        Wall(0, 0, 3.95, 4, 4, 0, 2.5, (1, 1, 1)),
+        Wall(0, 0, 0, 0.05, 4, 0, 2.5, (1, 1, 1)),
+        Wall(0, 3.95, 0, 4, 4, 0, 2.5, (1, 1, 1)),
+    ]
     h = House(0, "procthor", 4.0, 4.0, [Room(0, "living_room", 0, 0, 4, 4, (1, 1, 1), (1, 1, 1))], walls, [], [], [])
     c = unreachable_in_window(h.grid, np.array([[2.025, 2.025], [0.275, 2.025]]))
     assert c[0] == 0
@@ -63,9 +67,11 @@ def test_rooms_doors_and_clear_floor(preset):
         for r in h.rooms:
             short, long_ = sorted((r.x1 - r.x0, r.y1 - r.y0))
             assert short >= (2.0 if r.room_type == "bathroom" else 3.5) - 1e-6, (s, r)
-            assert long_ <= (4.0 if r.room_type == "bathroom" else 8.5 if r.room_type == "living_room" else 6.5) + 1e-6, (s, r)
+            assert (
+                long_ <= (4.0 if r.room_type == "bathroom" else 8.5 if r.room_type == "living_room" else 6.5) + 1e-6
+            ), (s, r)
         assert all(d.width >= 0.9 - 1e-6 for d in h.doors), s
         if p.area is not None:
             assert p.area[0] - 3 <= h.width * h.depth <= p.area[1] + 3, (s, h.width * h.depth)  # snapped to 0.25 m
-        clear.append(h.grid.reachable.sum() * h.grid.resolution ** 2 / (h.width * h.depth))
+        clear.append(h.grid.reachable.sum() * h.grid.resolution**2 / (h.width * h.depth))
     assert np.mean(clear) >= 0.7, clear

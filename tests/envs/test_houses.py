@@ -1,6 +1,5 @@
 """The procedural generator: determinism, JSON round trip, connectivity and valid targets."""
 
-
 import numpy as np
 import pytest
 
@@ -80,8 +79,11 @@ def test_free_space_keeps_largest_region():
 @pytest.mark.parametrize("preset", ["procthor", "robothor"])
 def test_200_seeds_connected_and_targets_valid(preset):
     p = get_preset(preset)
-    seeds = list(p.seeds("train"))[:100] + list(p.seeds("val"))[:100] if preset == "procthor" else \
-        [s for split in ("train", "val") for s in p.seeds(split)]
+    seeds = (
+        list(p.seeds("train"))[:100] + list(p.seeds("val"))[:100]
+        if preset == "procthor"
+        else [s for split in ("train", "val") for s in p.seeds(split)]
+    )
     seeds = (seeds * 3)[:200] if len(seeds) < 200 else seeds
     for s in sorted(set(seeds)):
         h = generate_house(s, preset)
@@ -89,7 +91,9 @@ def test_200_seeds_connected_and_targets_valid(preset):
         n = len(h.rooms)
         assert p.num_rooms[0] <= n <= p.num_rooms[1]
         for r in h.rooms:  # every room has reachable floor (reachable = one connected region)
-            sub = g.reachable[int(r.y0 / g.resolution): int(r.y1 / g.resolution), int(r.x0 / g.resolution): int(r.x1 / g.resolution)]
+            sub = g.reachable[
+                int(r.y0 / g.resolution) : int(r.y1 / g.resolution), int(r.x0 / g.resolution) : int(r.x1 / g.resolution)
+            ]
             assert sub.any(), (s, r)
         for d in h.doors:
             assert g.is_reachable(np.array([d.x, d.y])), (s, d)

@@ -248,7 +248,9 @@ def test_spiked_fraction_mixes_prioritised_weights_into_dirichlet_draws():
     assert torch.equal(plain, none)  # off: exactly the Dirichlet(1) stream
     mixed = RewardWeightTransform("dirichlet", num_objectives=5, seed=3, spiked_fraction=0.5, spiked_nu=4).draw(400)
     assert torch.allclose(mixed.sum(-1), torch.ones(400))
-    spiked = torch.isclose(mixed.max(-1).values, torch.tensor(0.5)) & torch.isclose(mixed.min(-1).values, torch.tensor(0.125))
+    spiked = torch.isclose(mixed.max(-1).values, torch.tensor(0.5)) & torch.isclose(
+        mixed.min(-1).values, torch.tensor(0.125)
+    )
     assert 150 < int(spiked.sum()) < 250  # about half are (4, 1, 1, 1, 1) / 8, on every objective
     assert set(mixed[spiked].argmax(-1).tolist()) == set(range(5))
     with pytest.raises(ValueError, match="spiked_fraction"):
@@ -264,7 +266,7 @@ def test_dirichlet_concentration_alpha():
         w = RewardWeightTransform(alpha=alpha, num_objectives=k, seed=0).draw(n).double()
         assert torch.allclose(w.sum(-1), torch.ones(n, dtype=torch.float64), atol=1e-6) and (w >= 0).all()
         second_moment = (alpha + 1) / (k * (k * alpha + 1))
-        assert (w ** 2).mean().item() == pytest.approx(second_moment, rel=0.03)
+        assert (w**2).mean().item() == pytest.approx(second_moment, rel=0.03)
     default = RewardWeightTransform(num_objectives=k, seed=4).draw(8)
     assert torch.equal(RewardWeightTransform(alpha=1.0, num_objectives=k, seed=4).draw(8), default)
     torch.manual_seed(123)

@@ -49,8 +49,11 @@ def test_same_seed_same_rollout(task, k):
 
 def test_objective_names():
     e = gym.make("PBRL-ObjectNav-v0", house_preset="small").unwrapped
-    assert e.OBJECTIVES == OBJECTNAV_OBJECTIVES == ("time_efficiency", "path_efficiency", "house_exploration",
-                                                    "object_exploration", "safety")
+    assert (
+        e.OBJECTIVES
+        == OBJECTNAV_OBJECTIVES
+        == ("time_efficiency", "path_efficiency", "house_exploration", "object_exploration", "safety")
+    )
     e.close()
     f = gym.make("PBRL-FleeNav-v0", house_preset="small").unwrapped
     assert f.OBJECTIVES == FLEENAV_OBJECTIVES
@@ -109,7 +112,7 @@ def test_state_observation_layout():
     # the reachable patch's centre cell is the agent's own (reachable) cell
     w = env.obj_cfg.safety_window
     base = 6 + env.STATE_TASK_DIM
-    patch = obs["state"][0, base: base + w * w].reshape(w, w)
+    patch = obs["state"][0, base : base + w * w].reshape(w, w)
     assert patch[w // 2, w // 2].item() == 1.0
     env.close()
 

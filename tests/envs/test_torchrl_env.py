@@ -9,8 +9,15 @@ from pbrl.envs.torchrl_env import make_env
 
 @pytest.mark.parametrize("task,k", [("objectnav", 5), ("fleenav", 3)])
 def test_check_env_specs_with_transform(task, k):
-    env = make_env({"task": task, "obs_mode": "rgb+state", "house": {"preset": "small"}, "seed": 0,
-                    "reward_weights": {"mode": "dirichlet", "seed": 1}})
+    env = make_env(
+        {
+            "task": task,
+            "obs_mode": "rgb+state",
+            "house": {"preset": "small"},
+            "seed": 0,
+            "reward_weights": {"mode": "dirichlet", "seed": 1},
+        }
+    )
     check_env_specs(env)
     td = env.rollout(12, break_when_any_done=False)
     w = td["reward_weights"]

@@ -36,9 +36,16 @@ def sapien_view(env, pose=None, **reset) -> dict:
     """
     if reset:
         env.reset(**reset)
-    out = {"house": env.houses[0], "ht": env.ht,
-           "params": dict(camera_height=env.camera_height, fov_degrees=env.fov_degrees,
-                          visibility_distance=env.visibility_distance, visible_fraction=env.visible_pixel_fraction)}
+    out = {
+        "house": env.houses[0],
+        "ht": env.ht,
+        "params": dict(
+            camera_height=env.camera_height,
+            fov_degrees=env.fov_degrees,
+            visibility_distance=env.visibility_distance,
+            visible_fraction=env.visible_pixel_fraction,
+        ),
+    }
     if pose is not None:
         xy, heading_idx, horizon = pose
         env.pos[:] = torch.as_tensor(np.asarray(xy, np.float32), device=env.pos.device)
@@ -55,13 +62,23 @@ def geometric(house, ht, pos, heading, horizon, params) -> torch.Tensor:
     times: one batched call), with the drawn parts of the house's objects as their shapes."""
     p = pos.shape[0]
     dev = ht.obj_lo.device
-    batch = dataclasses.replace(ht, **{f.name: getattr(ht, f.name)[:1].expand(p, *getattr(ht, f.name).shape[1:])
-                                       for f in dataclasses.fields(ht) if isinstance(getattr(ht, f.name), torch.Tensor)})
+    batch = dataclasses.replace(
+        ht,
+        **{
+            f.name: getattr(ht, f.name)[:1].expand(p, *getattr(ht, f.name).shape[1:])
+            for f in dataclasses.fields(ht)
+            if isinstance(getattr(ht, f.name), torch.Tensor)
+        },
+    )
     lo, hi, valid = object_visual_parts(house)
     o = ht.obj_valid.shape[1]
-    parts = [torch.zeros(o, *lo.shape[1:]), torch.zeros(o, *hi.shape[1:]), torch.zeros(o, valid.shape[1], dtype=torch.bool)]
+    parts = [
+        torch.zeros(o, *lo.shape[1:]),
+        torch.zeros(o, *hi.shape[1:]),
+        torch.zeros(o, valid.shape[1], dtype=torch.bool),
+    ]
     for t, v in zip(parts, (lo, hi, valid)):
-        t[:len(v)] = torch.as_tensor(v)
+        t[: len(v)] = torch.as_tensor(v)
     parts = tuple(t.to(dev)[None].expand(p, *t.shape) for t in parts)
     return geometric_visibility(batch, pos.to(dev), heading.to(dev), horizon.to(dev), parts=parts, **params).cpu()
 
@@ -80,8 +97,9 @@ def test_geometric_and_segmentation_visibility_agree():
     import pbrl.envs  # noqa: F401
 
     t0 = time.perf_counter()
-    env = gym.make("PBRL-ObjectNav-v0", obs_mode="rgb+state", house_preset="procthor", house_split="val",
-                   resolution=64).unwrapped
+    env = gym.make(
+        "PBRL-ObjectNav-v0", obs_mode="rgb+state", house_preset="procthor", house_split="val", resolution=64
+    ).unwrapped
     rng = np.random.default_rng(12)
     seeds = list(env.preset.seeds("val"))[:HOUSES]
     pairs = agree = either = agree_either = 0
@@ -91,10 +109,14 @@ def test_geometric_and_segmentation_visibility_agree():
     for s in seeds:
         view = sapien_view(env, seed=0, options={"house_seed": int(s)})
         house, ht, valid = view["house"], view["ht"], view["ht"].obj_valid[0].cpu()
-        views = [sapien_view(env, (random_reachable_xy(house, rng), int(rng.integers(12)), float(rng.choice(HORIZONS))))
-                 for _ in range(POSES_PER_HOUSE)]
+        views = [
+            sapien_view(env, (random_reachable_xy(house, rng), int(rng.integers(12)), float(rng.choice(HORIZONS))))
+            for _ in range(POSES_PER_HOUSE)
+        ]
         seg = torch.cat([v["visible"] for v in views])
-        geo = geometric(house, ht, *(torch.cat([v[k] for v in views]) for k in ("pos", "heading", "horizon")), view["params"])
+        geo = geometric(
+            house, ht, *(torch.cat([v[k] for v in views]) for k in ("pos", "heading", "horizon")), view["params"]
+        )
         poses += len(views)
         pairs += int(valid.sum()) * len(views)
         agree += int(((seg == geo) & valid).sum())
@@ -106,10 +128,12 @@ def test_geometric_and_segmentation_visibility_agree():
             d[house.objects[j].category] = d.get(house.objects[j].category, 0) + 1
     env.close()
     overall, on_either = agree / pairs, agree_either / max(either, 1)
-    print(f"\nvisibility agreement over {len(seeds)} houses, {poses} poses: {overall:.4f} of {pairs} (pose, instance) "
-          f"pairs; {on_either:.4f} of the {either} pairs either method calls visible "
-          f"(segmentation only: {sum(seg_only.values())} {dict(sorted(seg_only.items()))}; "
-          f"geometric only: {sum(geo_only.values())} {dict(sorted(geo_only.items()))}); {time.perf_counter() - t0:.1f} s")
+    print(
+        f"\nvisibility agreement over {len(seeds)} houses, {poses} poses: {overall:.4f} of {pairs} (pose, instance) "
+        f"pairs; {on_either:.4f} of the {either} pairs either method calls visible "
+        f"(segmentation only: {sum(seg_only.values())} {dict(sorted(seg_only.items()))}; "
+        f"geometric only: {sum(geo_only.values())} {dict(sorted(geo_only.items()))}); {time.perf_counter() - t0:.1f} s"
+    )
     assert len(seeds) >= 20 and poses >= 2000
     assert overall >= 0.95
     assert either >= 200  # enough informative pairs for the next bound to mean something
@@ -129,8 +153,9 @@ def test_wall_hides_an_object_from_both_methods():
     import pbrl.envs  # noqa: F401
 
     open_house, walled = _tiny(False), _tiny(True)
-    env = gym.make("PBRL-ObjectNav-v0", obs_mode="rgb+state", house_preset="procthor", houses=[open_house, walled],
-                   resolution=64).unwrapped
+    env = gym.make(
+        "PBRL-ObjectNav-v0", obs_mode="rgb+state", house_preset="procthor", houses=[open_house, walled], resolution=64
+    ).unwrapped
     opts = {"goal_category": "BasketBall", "start_position": (1.025, 1.525), "start_heading": 0}
     pose = ((2.6, 1.5), 0, 30.0)  # 0.88 m west of the ball, facing it, looking down 30 degrees
     got = {}
@@ -159,10 +184,14 @@ def test_batched_call_equals_one_call_per_env_and_candidates_restrict():
     params = dict(camera_height=0.87, fov_degrees=63.453, visibility_distance=1.0)
 
     def parts_of(hs, o):
-        out = [torch.zeros(len(hs), o, 6, 3), torch.zeros(len(hs), o, 6, 3), torch.zeros(len(hs), o, 6, dtype=torch.bool)]
+        out = [
+            torch.zeros(len(hs), o, 6, 3),
+            torch.zeros(len(hs), o, 6, 3),
+            torch.zeros(len(hs), o, 6, dtype=torch.bool),
+        ]
         for i, h in enumerate(hs):
             for t, v in zip(out, object_visual_parts(h, max_parts=6)):
-                t[i, :len(v)] = torch.as_tensor(v)
+                t[i, : len(v)] = torch.as_tensor(v)
         return tuple(out)
 
     seen = 0
@@ -182,13 +211,21 @@ def test_batched_call_equals_one_call_per_env_and_candidates_restrict():
         both = geometric_visibility(ht, pos, heading, horizon, parts=parts_of(houses, o), **params)
         for i, h in enumerate(houses):
             one = HouseTensors.build([h], None, list(preset.target_categories), "cpu")
-            alone = geometric_visibility(one, pos[i:i + 1], heading[i:i + 1], horizon[i:i + 1],
-                                         parts=parts_of([h], one.obj_valid.shape[1]), **params)
+            alone = geometric_visibility(
+                one,
+                pos[i : i + 1],
+                heading[i : i + 1],
+                horizon[i : i + 1],
+                parts=parts_of([h], one.obj_valid.shape[1]),
+                **params,
+            )
             k = len(h.objects)
             assert torch.equal(both[i, :k], alone[0, :k])
             assert not both[i, k:].any()
         cand = torch.rand(both.shape, generator=torch.Generator().manual_seed(seen)) < 0.5
-        restricted = geometric_visibility(ht, pos, heading, horizon, parts=parts_of(houses, o), candidates=cand, **params)
+        restricted = geometric_visibility(
+            ht, pos, heading, horizon, parts=parts_of(houses, o), candidates=cand, **params
+        )
         assert torch.equal(restricted, both & cand)
         seen += int(both.sum())
     assert seen > 0

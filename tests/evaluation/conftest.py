@@ -8,7 +8,14 @@ def live_render_device():
     lavapipe's slow first frame (~10 s on a loaded CPU)."""
     from pbrl.envs.torchrl_env import make_env
 
-    env = make_env({"task": "fleenav", "resolution": 32, "max_steps": 2, "house": {"preset": "small"},
-                    "reward_weights": {"mode": "none"}})
+    env = make_env(
+        {
+            "task": "fleenav",
+            "resolution": 32,
+            "max_steps": 2,
+            "house": {"preset": "small"},
+            "reward_weights": {"mode": "none"},
+        }
+    )
     yield env
     env.close()

@@ -12,15 +12,33 @@ SMALL = ["env.house.preset=small", "env.resolution=32", "env.max_steps=12"]
 
 def test_scripted_end_to_end_writes_table_episodes_and_paths(tmp_path, capsys):
     out = tmp_path / "eval"
-    assert main(["eval", "policy=scripted", "episodes=2", *SMALL, f"out_dir={out}", "plots=[paths]",
-                 "paths.video_format=gif"]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "policy=scripted",
+                "episodes=2",
+                *SMALL,
+                f"out_dir={out}",
+                "plots=[paths]",
+                "paths.video_format=gif",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     md = (out / "table.md").read_text()
     assert md in printed  # the Markdown table is printed
     assert len([line for line in md.splitlines() if line.startswith("| ")]) == 1 + 6  # header + K+1 rows
     rows = list(csv.DictReader((out / "table.csv").open()))
-    assert [r["prioritized"] for r in rows] == ["", "time_efficiency", "path_efficiency", "house_exploration",
-                                                "object_exploration", "safety"]
+    assert [r["prioritized"] for r in rows] == [
+        "",
+        "time_efficiency",
+        "path_efficiency",
+        "house_exploration",
+        "object_exploration",
+        "safety",
+    ]
     assert rows[1]["reward_weights"] == "0.5 0.125 0.125 0.125 0.125"  # ν = 4 (ObjectNav default)
     episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
     assert len(episodes) == 12 and not (out / "episodes.jsonl.partial").exists()
@@ -29,28 +47,38 @@ def test_scripted_end_to_end_writes_table_episodes_and_paths(tmp_path, capsys):
         by_row.setdefault(e["prioritized"], []).append((e["seed"], e["house"]["seed"], e["goal"]))
     assert len(set(map(tuple, by_row.values()))) == 1  # every row ran the same episodes
     # the scripted agent ignores w: identical rows, so no objective is "best when prioritised"
-    result = json.loads(printed[printed.index("{\n"):])
+    result = json.loads(printed[printed.index("{\n") :])
     assert result["promptability"] == {"scripted": "0/5"}
     assert (out / "paths.png").stat().st_size > 0 and (out / "paths_safety.gif").stat().st_size > 0
 
 
-@pytest.mark.parametrize("args,message", [
-    (["policy=scripted", "nu=0"], "nu .* must be a finite number > 0"),
-    (["policy=scripted", "nu=-3"], "nu .* must be a finite number > 0"),
-    (["policy=scripted", "plots=[pareto]", "pareto.pairs=[[time_efficiency,speed]]"], "unknown objective 'speed' in Pareto pair"),
-    (["policy=scripted", "task=fleenav", "plots=[sweep]", "sweep.objectives=[path_efficiency]"],
-     "unknown objective 'path_efficiency' in sweep.objectives"),
-    (["policy=ours"], "policy=ours needs checkpoint=PATH"),
-    (["policy=scripted", "plots=[heatmap]"], r"unknown plot\(s\) \['heatmap'\]"),
-    (["checkpoint=/nonexistent/last.pt"], "checkpoint /nonexistent/last.pt does not exist"),
-])
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["policy=scripted", "nu=0"], "nu .* must be a finite number > 0"),
+        (["policy=scripted", "nu=-3"], "nu .* must be a finite number > 0"),
+        (
+            ["policy=scripted", "plots=[pareto]", "pareto.pairs=[[time_efficiency,speed]]"],
+            "unknown objective 'speed' in Pareto pair",
+        ),
+        (
+            ["policy=scripted", "task=fleenav", "plots=[sweep]", "sweep.objectives=[path_efficiency]"],
+            "unknown objective 'path_efficiency' in sweep.objectives",
+        ),
+        (["policy=ours"], "policy=ours needs checkpoint=PATH"),
+        (["policy=scripted", "plots=[heatmap]"], r"unknown plot\(s\) \['heatmap'\]"),
+        (["checkpoint=/nonexistent/last.pt"], "checkpoint /nonexistent/last.pt does not exist"),
+    ],
+)
 def test_bad_input_is_a_clear_error_and_keeps_old_results(tmp_path, args, message):
     out = tmp_path / "eval"
     out.mkdir()
     (out / "table.md").write_text("an earlier table")
     with pytest.raises((ValueError, FileNotFoundError), match=message):
         main(["eval", *args, *SMALL, f"out_dir={out}"])
-    assert sorted(p.name for p in out.iterdir()) == ["table.md"] and (out / "table.md").read_text() == "an earlier table"
+    assert (
+        sorted(p.name for p in out.iterdir()) == ["table.md"] and (out / "table.md").read_text() == "an earlier table"
+    )
 
 
 def _checkpoint(path, task, baseline=None, objective=0, model=None):
@@ -60,8 +88,12 @@ def _checkpoint(path, task, baseline=None, objective=0, model=None):
     from pbrl.training.config import apply_baseline
     from pbrl.training.env_factory import build_actor_critic
 
-    config = {"env": {"task": task, "resolution": 32, "max_steps": 12, "house": {"preset": "small"}}, "model": {},
-              "baseline": {"name": baseline or "promptable", "objective": objective}, "nu": 3}
+    config = {
+        "env": {"task": task, "resolution": 32, "max_steps": 12, "house": {"preset": "small"}},
+        "model": {},
+        "baseline": {"name": baseline or "promptable", "objective": objective},
+        "nu": 3,
+    }
     config = apply_baseline(config, 5 if task == "objectnav" else 3)
     model = model if model is not None else build_actor_critic(config)[0]
     return save_checkpoint(path, model=model, optimizer=None, counters={"frames": 0}, config=config), model
@@ -82,18 +114,36 @@ def test_checkpoints_with_baselines_end_to_end(tmp_path, capsys):
     embclip, model = _checkpoint(tmp_path / "embclip.pt", "fleenav", "embclip")
     prio = [_checkpoint(tmp_path / f"prio{i}.pt", "fleenav", "prioritized", i, model)[0] for i in (2, 0, 1)]
     out = tmp_path / "eval"
-    assert main(["eval", f"checkpoint={ours}", f"baselines.embclip={embclip}", f"baselines.prioritized=[{','.join(map(str, prio))}]",
-                 "episodes=1", "env.max_steps=6", "deterministic=true", f"out_dir={out}"]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                f"checkpoint={ours}",
+                f"baselines.embclip={embclip}",
+                f"baselines.prioritized=[{','.join(map(str, prio))}]",
+                "episodes=1",
+                "env.max_steps=6",
+                "deterministic=true",
+                f"out_dir={out}",
+            ]
+        )
+        == 0
+    )
     rows = list(csv.DictReader((out / "table.csv").open()))
     assert [(r["method"], r["prioritized"]) for r in rows] == [
-        ("Promptable Behaviors", ""), ("Promptable Behaviors", "time_efficiency"),
-        ("Promptable Behaviors", "house_exploration"), ("Promptable Behaviors", "safety"), ("EmbCLIP", ""),
-        ("Prioritized EmbCLIP", "time_efficiency"), ("Prioritized EmbCLIP", "house_exploration"),
-        ("Prioritized EmbCLIP", "safety")]
+        ("Promptable Behaviors", ""),
+        ("Promptable Behaviors", "time_efficiency"),
+        ("Promptable Behaviors", "house_exploration"),
+        ("Promptable Behaviors", "safety"),
+        ("EmbCLIP", ""),
+        ("Prioritized EmbCLIP", "time_efficiency"),
+        ("Prioritized EmbCLIP", "house_exploration"),
+        ("Prioritized EmbCLIP", "safety"),
+    ]
     assert rows[1]["reward_weights"] == "0.6 0.2 0.2"  # ν = 3 (FleeNav default)
     assert rows[4]["reward_weights"] == "0.3333 0.3333 0.3333" and rows[7]["reward_weights"] == "0.2 0.2 0.6"
     assert "PLOPL" in (out / "table.md").read_text()
     printed = capsys.readouterr().out
-    result = json.loads(printed[printed.index("{\n"):])
+    result = json.loads(printed[printed.index("{\n") :])
     assert set(result["promptability"]) == {"Promptable Behaviors", "Prioritized EmbCLIP"}
     assert result["checkpoints"][0]["sha256"] and len(result["checkpoints"][2]["checkpoints"]) == 3

@@ -16,8 +16,15 @@ SAFETY = [0.1, 0.1, 0.1, 0.1, 0.6]
 
 @pytest.fixture(scope="module")
 def env():
-    e = make_env({"task": "objectnav", "resolution": 32, "max_steps": 15, "house": {"preset": "small", "split": "val"},
-                  "reward_weights": {"mode": "none"}})
+    e = make_env(
+        {
+            "task": "objectnav",
+            "resolution": 32,
+            "max_steps": 15,
+            "house": {"preset": "small", "split": "val"},
+            "reward_weights": {"mode": "none"},
+        }
+    )
     yield e
     e.close()
 
@@ -42,8 +49,11 @@ def test_sums_equal_hand_stepped_loop(env):
             total += td["next", "sub_rewards"].reshape(5)
             task += float(td["next", "task_reward"])
             steps += 1
-            assert torch.allclose(td["next", "reward"], (td["next", "sub_rewards"] * torch.tensor(SAFETY)).sum(-1, keepdim=True)
-                                  + td["next", "task_reward"], atol=1e-6)
+            assert torch.allclose(
+                td["next", "reward"],
+                (td["next", "sub_rewards"] * torch.tensor(SAFETY)).sum(-1, keepdim=True) + td["next", "task_reward"],
+                atol=1e-6,
+            )
             if td["next", "done"].any():
                 break
             td = step_mdp(td)
@@ -103,20 +113,33 @@ def test_batched_episodes_in_parallel_workers():
 
     from pbrl.envs.tasks import EPISODE_METRICS
 
-    cfg = {"task": "objectnav", "resolution": 32, "max_steps": 10, "house": {"preset": "small", "split": "val"},
-           "reward_weights": {"mode": "none"}}
+    cfg = {
+        "task": "objectnav",
+        "resolution": 32,
+        "max_steps": 10,
+        "house": {"preset": "small", "split": "val"},
+        "reward_weights": {"mode": "none"},
+    }
     penv = ParallelEnv(2, EnvCreator(functools.partial(make_env, cfg)))
     try:
         objectives = ("time_efficiency", "path_efficiency", "house_exploration", "object_exploration", "safety")
-        runner = EpisodeRunner(penv, RandomPolicy(penv.action_spec), objectives, metric_keys=EPISODE_METRICS["objectnav"],
-                               max_steps=10, keep_trajectory=True)
+        runner = EpisodeRunner(
+            penv,
+            RandomPolicy(penv.action_spec),
+            objectives,
+            metric_keys=EPISODE_METRICS["objectnav"],
+            max_steps=10,
+            keep_trajectory=True,
+        )
         a, b = runner.run(UNIFORM, 3, seed=4), runner.run(UNIFORM, 3, seed=4)
         assert [(r.seed, r.index) for r in a] == [(4, 0), (4, 1), (5, 0)]
         for x, y in zip(a, b):
             assert (x.steps, x.sub_rewards, x.metrics) == (y.steps, y.sub_rewards, y.metrics)
             assert x.metrics["episode_length"] == x.steps == x.trajectory.shape[0]
             assert x.trajectory["next", "done"][-1].all() and not x.trajectory["next", "done"][:-1].any()
-            assert torch.allclose(x.trajectory["next", "sub_rewards"].sum(0), torch.tensor(list(x.sub_rewards.values())), atol=1e-5)
+            assert torch.allclose(
+                x.trajectory["next", "sub_rewards"].sum(0), torch.tensor(list(x.sub_rewards.values())), atol=1e-5
+            )
     finally:
         penv.close()
 
@@ -127,9 +150,20 @@ def test_untrained_policy_is_seeded_and_runs_in_its_env():
     from pbrl.envs.torchrl_env import make_env
     from pbrl.training.env_factory import untrained_policy
 
-    cfg = {"task": "objectnav", "backend": "grid", "obs_mode": "state", "num_envs": 2, "max_steps": 8,
-           "house": {"preset": "small", "split": "val"}, "reward_weights": {"mode": "none"}}
-    model = {"visual_encoder": {"name": "state_mlp"}, "weight_encoder": {"name": "raw"}, "recurrent": {"hidden_size": 16}}
+    cfg = {
+        "task": "objectnav",
+        "backend": "grid",
+        "obs_mode": "state",
+        "num_envs": 2,
+        "max_steps": 8,
+        "house": {"preset": "small", "split": "val"},
+        "reward_weights": {"mode": "none"},
+    }
+    model = {
+        "visual_encoder": {"name": "state_mlp"},
+        "weight_encoder": {"name": "raw"},
+        "recurrent": {"hidden_size": 16},
+    }
     env_a, ac_a = untrained_policy(make_env(cfg), model, 5, seed=3)
     env_b, ac_b = untrained_policy(make_env(cfg), model, 5, seed=3)
     for (k, a), b in zip(ac_a.state_dict().items(), ac_b.state_dict().values()):

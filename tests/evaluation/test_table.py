@@ -25,15 +25,25 @@ OBJ = ("time_efficiency", "safety")
 
 
 def _row(method, prio, te, sa, success=0.5):
-    return TableRow(method, prio, {"success": success, "spl": 0.4, "distance_to_goal": 1.0, "episode_length": 50.0},
-                    {"time_efficiency": te, "safety": sa}, episodes=2)
+    return TableRow(
+        method,
+        prio,
+        {"success": success, "spl": 0.4, "distance_to_goal": 1.0, "episode_length": 50.0},
+        {"time_efficiency": te, "safety": sa},
+        episodes=2,
+    )
 
 
 def hand_table():
     # ours: uniform [1, 4], time-prioritised [3, 2], safety-prioritised [2, 6]  -> 2/2
     # base: time-prioritised [1, 5], safety-prioritised [0, 3]                  -> 1/2 (its safety row is not its best safety)
-    return [_row("ours", None, 1, 4), _row("ours", "time_efficiency", 3, 2, success=0.9),
-            _row("ours", "safety", 2, 6), _row("base", "time_efficiency", 1, 5), _row("base", "safety", 0, 3)]
+    return [
+        _row("ours", None, 1, 4),
+        _row("ours", "time_efficiency", 3, 2, success=0.9),
+        _row("ours", "safety", 2, 6),
+        _row("base", "time_efficiency", 1, 5),
+        _row("base", "safety", 0, 3),
+    ]
 
 
 def test_prioritized_weights_hand():
@@ -99,16 +109,42 @@ def test_markdown_and_csv():
     assert float(parsed[2]["safety"]) == pytest.approx(2 / math.sqrt(2), abs=1e-5)
     assert float(parsed[2]["safety_raw"]) == 6.0
     assert "safety" in parsed[2]["best"].split(";")
-    fleenav = build_table([TableRow("x", None, {"success": 1, "plopl": 1, "distance_to_furthest": 2, "episode_length": 3},
-                                    {"time_efficiency": 0, "safety": 0})], "fleenav", OBJ)
+    fleenav = build_table(
+        [
+            TableRow(
+                "x",
+                None,
+                {"success": 1, "plopl": 1, "distance_to_furthest": 2, "episode_length": 3},
+                {"time_efficiency": 0, "safety": 0},
+            )
+        ],
+        "fleenav",
+        OBJ,
+    )
     assert "PLOPL ↑" in fleenav.to_markdown() and "Distance to Furthest ↓" in fleenav.to_markdown()
 
 
 def test_rows_from_episodes_and_bad_rows():
-    eps = [EpisodeResult(0, 0, [0.5, 0.5], {"time_efficiency": -1.0, "safety": 2.0}, 0.0,
-                         {"success": 1.0, "spl": 0.5, "distance_to_goal": 0.0, "episode_length": 10}, 10),
-           EpisodeResult(1, 0, [0.5, 0.5], {"time_efficiency": -3.0, "safety": 0.0}, 0.0,
-                         {"success": 0.0, "spl": 0.0, "distance_to_goal": 2.0, "episode_length": 30}, 30)]
+    eps = [
+        EpisodeResult(
+            0,
+            0,
+            [0.5, 0.5],
+            {"time_efficiency": -1.0, "safety": 2.0},
+            0.0,
+            {"success": 1.0, "spl": 0.5, "distance_to_goal": 0.0, "episode_length": 10},
+            10,
+        ),
+        EpisodeResult(
+            1,
+            0,
+            [0.5, 0.5],
+            {"time_efficiency": -3.0, "safety": 0.0},
+            0.0,
+            {"success": 0.0, "spl": 0.0, "distance_to_goal": 2.0, "episode_length": 30},
+            30,
+        ),
+    ]
     row = row_from_episodes("m", None, eps)
     assert row.sub_rewards == {"time_efficiency": -2.0, "safety": 1.0} and row.metrics["episode_length"] == 20
     with pytest.raises(ValueError, match="prioritises unknown objective 'speed'"):

@@ -55,7 +55,9 @@ def test_keys_and_shapes(small_model):
 def test_intermediate_features_are_dropped_by_default():
     model = make_actor_critic(None, num_objectives=K, num_actions=A, num_goals=G)
     out = model.get_policy_operator()(obs([2]))
-    assert {"action", "action_log_prob", "logits", "recurrent_output", ("next", "recurrent_state")} <= set(out.keys(True, True))
+    assert {"action", "action_log_prob", "logits", "recurrent_output", ("next", "recurrent_state")} <= set(
+        out.keys(True, True)
+    )
     assert not {"visual_features", "visual_embedding", "weight_embedding", "policy_input"} & set(out.keys())
 
 
@@ -123,9 +125,15 @@ def test_sizes_from_specs_objectnav_and_fleenav():
         reward_weights=Bounded(0.0, 1.0, shape=(4, K)),
         shape=(4,),
     )
-    objectnav = make_actor_critic(OmegaConf.create({"weight_encoder": {"name": "lookup"}}), spec, OneHot(A, shape=(4, A)))
+    objectnav = make_actor_critic(
+        OmegaConf.create({"weight_encoder": {"name": "lookup"}}), spec, OneHot(A, shape=(4, A))
+    )
     assert objectnav.config["resolved"] == {
-        "num_objectives": K, "num_actions": A, "num_goals": G, "visual_embedding": 1568, "weight_embedding": K * 12,
+        "num_objectives": K,
+        "num_actions": A,
+        "num_goals": G,
+        "visual_embedding": 1568,
+        "weight_embedding": K * 12,
     }
     fleenav_spec = spec.clone()
     del fleenav_spec["goal"]
@@ -140,8 +148,14 @@ def test_sizes_from_specs_objectnav_and_fleenav():
 @pytest.mark.parametrize(
     "cfg, match",
     [
-        ({"visual_encoder": {"name": "vit_b16"}}, "unknown visual encoder 'vit_b16'; valid names: clip_rn50, small_cnn, state_mlp"),
-        ({"weight_encoder": {"name": "film"}}, "unknown weight encoder 'film'; valid names: codebook, lookup, none, raw"),
+        (
+            {"visual_encoder": {"name": "vit_b16"}},
+            "unknown visual encoder 'vit_b16'; valid names: clip_rn50, small_cnn, state_mlp",
+        ),
+        (
+            {"weight_encoder": {"name": "film"}},
+            "unknown weight encoder 'film'; valid names: codebook, lookup, none, raw",
+        ),
         ({"policy": {}}, "unknown model config entries"),
         ({"recurrent": {"hidden": 256}}, "unknown entries"),
         ({"weight_encoder": {"name": "codebook", "n_codes": 3}}, "no option"),
@@ -163,7 +177,10 @@ def test_missing_sizes_are_errors():
 def test_clip_rn50_policy_at_224():
     torch.manual_seed(0)
     model = make_actor_critic(
-        {"visual_encoder": {"name": "clip_rn50"}, "keep_intermediate": True}, num_objectives=K, num_actions=A, num_goals=G
+        {"visual_encoder": {"name": "clip_rn50"}, "keep_intermediate": True},
+        num_objectives=K,
+        num_actions=A,
+        num_goals=G,
     )
     out = model.get_policy_operator()(obs([1], size=224))
     assert out["visual_features"].shape == (1, 2048, 7, 7)
@@ -190,7 +207,11 @@ def test_rollout_on_mo_gymnasium_with_transform_and_primer():
     )
     torch.manual_seed(0)
     model = make_actor_critic(
-        {"visual_encoder": {"name": "state_mlp", "hidden": [64]}, "keys": {"state": "observation"}, "recurrent": {"hidden_size": 64}},
+        {
+            "visual_encoder": {"name": "state_mlp", "hidden": [64]},
+            "keys": {"state": "observation"},
+            "recurrent": {"hidden_size": 64},
+        },
         env.observation_spec,
         env.action_spec,
     )
@@ -220,7 +241,11 @@ def test_ppo_loss_on_collected_mo_gymnasium_batch():
     )
     torch.manual_seed(0)
     model = make_actor_critic(
-        {"visual_encoder": {"name": "state_mlp", "hidden": [32]}, "keys": {"state": "observation"}, "recurrent": {"hidden_size": 32}},
+        {
+            "visual_encoder": {"name": "state_mlp", "hidden": [32]},
+            "keys": {"state": "observation"},
+            "recurrent": {"hidden_size": 32},
+        },
         env.observation_spec,
         env.action_spec,
     )

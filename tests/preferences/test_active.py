@@ -18,17 +18,21 @@ from pbrl.preferences.synthetic import objectnav_model
 
 def two_clusters(n=400):
     rng = np.random.default_rng(0)
-    a = rng.dirichlet([40, 5, 5], n // 2)     # near e1
-    b = rng.dirichlet([5, 40, 5], n // 2)     # near e2
+    a = rng.dirichlet([40, 5, 5], n // 2)  # near e1
+    b = rng.dirichlet([5, 40, 5], n // 2)  # near e2
     return np.vstack([a, b])
 
 
 def test_bald_prefers_the_pair_that_separates_the_hypotheses():
     samples = two_clusters()
-    candidates = np.array([[4.0, 0.0, 0.0],    # good for cluster a
-                           [0.0, 4.0, 0.0],    # good for cluster b
-                           [0.0, 0.0, 4.0],    # bad for both
-                           [0.0, 0.0, 4.01]])
+    candidates = np.array(
+        [
+            [4.0, 0.0, 0.0],  # good for cluster a
+            [0.0, 4.0, 0.0],  # good for cluster b
+            [0.0, 0.0, 4.0],  # bad for both
+            [0.0, 0.0, 4.01],
+        ]
+    )
     i, j, score = select_pairwise_query(samples, candidates)
     assert {i, j} == {0, 1} and score > 0.3
     # identical trajectories carry no information
@@ -55,9 +59,16 @@ def test_active_pairwise_session_learns():
     sc = load_scenarios()[0]
     rng = np.random.default_rng(0)
     user = SimulatedUser(sc.expert_weights, seed=0)
-    res = run_pairwise_session(PairwiseLearner(estimator="posterior_mean", num_particles=1000),
-                               lambda w: model.sample(w, rng), user, 60, checkpoints=[10, 60], active=True,
-                               seed=0, objectives=model.objectives)
+    res = run_pairwise_session(
+        PairwiseLearner(estimator="posterior_mean", num_particles=1000),
+        lambda w: model.sample(w, rng),
+        user,
+        60,
+        checkpoints=[10, 60],
+        active=True,
+        seed=0,
+        objectives=model.objectives,
+    )
     assert set(res.estimates) == {10, 60} and len(res.data) == 60
     assert cosine_similarity(res.estimates[60].weights, sc.expert_weights) > 0.85
     assert res.estimates[60].std.sum() < res.estimates[10].std.sum()

@@ -25,8 +25,12 @@ def w_sensitive_policy(seed=0, actor_gain=3.0, weight_input_scale=10.0, **model)
     """Small random policy whose actions depend on w: raw weight encoder, the GRU's w inputs scaled
     ×10 and the actor's gain 3 (the default init, gain 0.01, is near-uniform and w-blind)."""
     torch.manual_seed(seed)
-    cfg = {"visual_encoder": {"name": "state_mlp"}, "weight_encoder": {"name": "raw"},
-           "recurrent": {"hidden_size": HIDDEN}, **model}
+    cfg = {
+        "visual_encoder": {"name": "state_mlp"},
+        "weight_encoder": {"name": "raw"},
+        "recurrent": {"hidden_size": HIDDEN},
+        **model,
+    }
     ac = make_actor_critic(cfg, num_objectives=K, num_actions=A, state_dim=S)
     with torch.no_grad():
         torch.nn.init.orthogonal_(ac.module[1].module[0].module.weight, gain=actor_gain)
@@ -37,8 +41,10 @@ def w_sensitive_policy(seed=0, actor_gain=3.0, weight_input_scale=10.0, **model)
 def sample_demonstrations(ac, w_star, num=16, steps=20, seed=1):
     """Demonstrations of ``ac`` sampling under w*: observation sequences, actions ~ π(·|s_1:t; w*)."""
     g = torch.Generator().manual_seed(seed)
-    td = TensorDict({"state": torch.randn(num, steps, S, generator=g),
-                     "is_init": torch.zeros(num, steps, 1, dtype=torch.bool)}, [num, steps])
+    td = TensorDict(
+        {"state": torch.randn(num, steps, S, generator=g), "is_init": torch.zeros(num, steps, 1, dtype=torch.bool)},
+        [num, steps],
+    )
     td["is_init"][:, 0] = True
     td["reward_weights"] = torch.as_tensor(w_star, dtype=torch.float32).expand(num, steps, K)
     with torch.no_grad(), set_recurrent_mode(True):
@@ -88,8 +94,15 @@ def test_loss_is_eq1_by_hand(policy):
     for b in range(2):
         hidden = torch.zeros(1, 1, HIDDEN)
         for t in range(7):
-            step = TensorDict({"state": demos["state"][b, t][None], "is_init": demos["is_init"][b, t][None],
-                               "reward_weights": torch.tensor([w]), "recurrent_state": hidden}, [1])
+            step = TensorDict(
+                {
+                    "state": demos["state"][b, t][None],
+                    "is_init": demos["is_init"][b, t][None],
+                    "reward_weights": torch.tensor([w]),
+                    "recurrent_state": hidden,
+                },
+                [1],
+            )
             dist = op.get_dist(step)
             out = op(step.clone())
             hidden = out["next", "recurrent_state"]
@@ -100,15 +113,20 @@ def test_loss_is_eq1_by_hand(policy):
 @pytest.mark.parametrize("encoder", ["state_mlp", "small_cnn"])
 def test_precomputed_features_give_the_same_loss(encoder):
     torch.manual_seed(0)
-    ac = make_actor_critic({"visual_encoder": {"name": encoder}, "recurrent": {"hidden_size": 32}},
-                           num_objectives=K, num_actions=A, num_goals=4, state_dim=S).eval()
+    ac = make_actor_critic(
+        {"visual_encoder": {"name": encoder}, "recurrent": {"hidden_size": 32}},
+        num_objectives=K,
+        num_actions=A,
+        num_goals=4,
+        state_dim=S,
+    ).eval()
     n, t = 3, 6
     td = TensorDict({"goal": torch.randint(0, 4, (n, t)), "action": torch.randint(0, A, (n, t))}, [n, t])
     if encoder == "state_mlp":
         td["state"] = torch.randn(n, t, S)
     else:
         td["rgb"] = torch.randint(0, 256, (n, t, 64, 64, 3), dtype=torch.uint8)
-    episodes = [td[0], td[1, :4], td[2]]           # unequal lengths: padding must not count
+    episodes = [td[0], td[1, :4], td[2]]  # unequal lengths: padding must not count
     w = torch.tensor([[0.2] * 5, [0.5, 0.1, 0.1, 0.1, 0.2]])
     fast = DemonstrationLearner(ac, progress=False)
     slow = DemonstrationLearner(ac, precompute_visual=False, progress=False)
@@ -120,8 +138,14 @@ def test_precomputed_features_give_the_same_loss(encoder):
 
 
 def test_is_init_from_done_and_first_step():
-    td = TensorDict({"state": torch.randn(5, S), "action": torch.zeros(5, dtype=torch.long),
-                     ("next", "done"): torch.tensor([[False], [True], [False], [False], [False]])}, [5])
+    td = TensorDict(
+        {
+            "state": torch.randn(5, S),
+            "action": torch.zeros(5, dtype=torch.long),
+            ("next", "done"): torch.tensor([[False], [True], [False], [False], [False]]),
+        },
+        [5],
+    )
     (ep,) = demonstration_episodes(td)
     assert ep["is_init"].reshape(-1).tolist() == [True, False, True, False, False]
 
@@ -149,10 +173,17 @@ def test_bad_input(policy):
 
 def test_objectnav_demonstration_for_a_fleenav_policy_and_back():
     torch.manual_seed(0)
-    with_goal = make_actor_critic({"visual_encoder": {"name": "state_mlp"}}, num_objectives=K, num_actions=A,
-                                  num_goals=4, state_dim=S)
-    flee_demo = TensorDict({"state": torch.randn(3, S), "action": torch.zeros(3, dtype=torch.long),
-                            "reward_weights": torch.full((3, 3), 1 / 3)}, [3])
+    with_goal = make_actor_critic(
+        {"visual_encoder": {"name": "state_mlp"}}, num_objectives=K, num_actions=A, num_goals=4, state_dim=S
+    )
+    flee_demo = TensorDict(
+        {
+            "state": torch.randn(3, S),
+            "action": torch.zeros(3, dtype=torch.long),
+            "reward_weights": torch.full((3, 3), 1 / 3),
+        },
+        [3],
+    )
     with pytest.raises(ValueError, match=r"lacks \['goal'\]"):
         DemonstrationLearner(with_goal, progress=False).fit(flee_demo)
 

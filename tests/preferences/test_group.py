@@ -30,10 +30,10 @@ def test_theorem1_formula_and_edge_cases():
     a, d = 0.8, 0.01
     expected = (-math.log(d) - 0.5) / (a * 1.7 - 1 - (1 - a) * math.log(1 - a))
     assert group_size_bound(a, d) == pytest.approx(expected)
-    assert group_size_bound(2 / 3, 0.01) > group_size_bound(2 / 3, 0.05)      # stricter δ needs larger M
+    assert group_size_bound(2 / 3, 0.01) > group_size_bound(2 / 3, 0.05)  # stricter δ needs larger M
     assert group_size_bound(1.0, 0.05) == pytest.approx((-math.log(0.05) - 0.5) / 0.7)
-    assert group_size_bound(0.51, 0.05, c=0.1) == math.inf                   # denominator ≤ 0
-    assert group_size_bound(2 / 3, 0.7) == 0.0                               # δ > e^{-1/2}
+    assert group_size_bound(0.51, 0.05, c=0.1) == math.inf  # denominator ≤ 0
+    assert group_size_bound(2 / 3, 0.7) == 0.0  # δ > e^{-1/2}
     with pytest.raises(ValueError, match="α"):
         group_size_bound(0.5, 0.05)
     with pytest.raises(ValueError, match="δ"):
@@ -49,7 +49,7 @@ def test_alpha_rule_probabilities_match_enumeration():
     r1, r2 = rng.normal(size=(1, m, k)), rng.normal(size=(1, m, k))
     w = np.array([0.5, 0.3, 0.2])
     p = 1 / (1 + np.exp(-(r1[0] - r2[0]) @ w))
-    need = required_count(m, 2 / 3)            # 3 of 4
+    need = required_count(m, 2 / 3)  # 3 of 4
     pf = ps = 0.0
     for wins in itertools.product([0, 1], repeat=m):
         prob = np.prod([pj if x else 1 - pj for pj, x in zip(p, wins)])
@@ -115,7 +115,7 @@ def test_query_generator_groups_lie_on_both_sides_of_the_hyperplane():
     gen = GroupQueryGenerator(5, 4, gap=0.1, seed=0)
     q = gen.propose()
     assert q.b_high - q.b_low == pytest.approx(0.5)
-    assert q.normal.sum() == pytest.approx(0.0, abs=1e-12)       # direction inside the simplex's plane
+    assert q.normal.sum() == pytest.approx(0.0, abs=1e-12)  # direction inside the simplex's plane
     assert np.all(q.weights_first @ q.normal >= q.b_high - 1e-9)
     assert np.all(q.weights_second @ q.normal <= q.b_low + 1e-9)
     np.testing.assert_allclose(q.weights_first.sum(1), 1)
@@ -124,7 +124,7 @@ def test_query_generator_groups_lie_on_both_sides_of_the_hyperplane():
 
 def test_query_generator_respects_the_feasible_set():
     hs = group_constraint(np.array([[1.0, 0, 0, 0, 0]]), np.zeros((1, 5)), PREFER_FIRST, margin=-0.4)
-    cs = ConstraintSet(5, [hs])                     # w1 >= 0.4
+    cs = ConstraintSet(5, [hs])  # w1 >= 0.4
     q = GroupQueryGenerator(5, 3, seed=1).propose(cs)
     assert np.all(q.weights_first[:, 0] >= 0.4 - 1e-9) and np.all(q.weights_second[:, 0] >= 0.4 - 1e-9)
 
@@ -135,15 +135,18 @@ def _session(sc, m, n, seed, **learner_kw):
     rng = np.random.default_rng(100 + seed)
     user = SimulatedUser(sc.expert_weights, rationality=1.0, seed=seed)
     learner = GroupComparisonLearner(**learner_kw)
-    res = run_group_session(learner, lambda w: model.sample(w, rng), user, n, m, seed=seed,
-                            objectives=model.objectives)
+    res = run_group_session(learner, lambda w: model.sample(w, rng), user, n, m, seed=seed, objectives=model.objectives)
     return res.estimates[n], res
 
 
 def test_group_m2_n25_recovers_weights():
     """Tolerance: M=2, N=25, posterior mean: mean cosine over the five scenarios ≥ 0.85."""
-    sims = [cosine_similarity(_session(sc, 2, 25, i, estimator="posterior_mean", num_particles=1000)[0].weights,
-                              sc.expert_weights) for i, sc in enumerate(load_scenarios())]
+    sims = [
+        cosine_similarity(
+            _session(sc, 2, 25, i, estimator="posterior_mean", num_particles=1000)[0].weights, sc.expert_weights
+        )
+        for i, sc in enumerate(load_scenarios())
+    ]
     assert np.mean(sims) >= 0.85, sims
 
 
@@ -165,7 +168,7 @@ def test_group_m5_n10_adds_constraints_and_recovers_weights():
 def test_bad_inputs_raise_clear_errors():
     with pytest.raises(ValueError, match="empty dataset"):
         GroupComparisonLearner().fit(GroupComparisons.empty(5, 2))
-    with pytest.raises(ValueError, match="skipped"):         # the paper's MLE drops skipped queries
+    with pytest.raises(ValueError, match="skipped"):  # the paper's MLE drops skipped queries
         GroupComparisonLearner(estimator="mle").fit(GroupComparisons(np.zeros((1, 2, 3)), np.ones((1, 2, 3)), [SKIP]))
     with pytest.raises(ValueError, match="non-finite"):
         GroupComparisons(np.full((1, 2, 3), np.inf), np.ones((1, 2, 3)), [1])
@@ -177,8 +180,9 @@ def test_bad_inputs_raise_clear_errors():
         GroupComparisonLearner(likelihood="mean")
 
 
-@pytest.mark.parametrize("m, kw", [(2, {}), (5, {"use_constraints": False}), (3, {"likelihood": "pairs"}),
-                                   (3, {"informative_skips": True})])
+@pytest.mark.parametrize(
+    "m, kw", [(2, {}), (5, {"use_constraints": False}), (3, {"likelihood": "pairs"}), (3, {"informative_skips": True})]
+)
 def test_mle_is_the_maximum_of_the_likelihood(m, kw):
     """The constrained-MLE solver must beat every random point of Δ_K (no stuck optimiser)."""
     rng = np.random.default_rng(7)

@@ -18,7 +18,7 @@ def run(tmp_path, capsys, *overrides):
     out = tmp_path / "w.json"
     assert main(["infer", f"out={out}", *overrides]) == 0
     text = capsys.readouterr().out
-    printed = json.loads(text[text.index("{\n"):])   # after any log lines
+    printed = json.loads(text[text.index("{\n") :])  # after any log lines
     saved = json.loads(out.read_text())
     assert printed["w"] == saved["w"] and printed["written_to"] == str(out)
     w = np.array(saved["w"])
@@ -28,8 +28,15 @@ def run(tmp_path, capsys, *overrides):
 
 
 def test_pairwise_on_policy_rollouts(tmp_path, capsys):
-    saved = run(tmp_path, capsys, "method=pairwise", "scenario=urgent", "comparisons.num_queries=4",
-                "comparisons.episode_steps=4", "comparisons.estimator=posterior_mean")
+    saved = run(
+        tmp_path,
+        capsys,
+        "method=pairwise",
+        "scenario=urgent",
+        "comparisons.num_queries=4",
+        "comparisons.episode_steps=4",
+        "comparisons.estimator=posterior_mean",
+    )
     assert saved["method"] == "pairwise" and len(saved["w"]) == 5
     assert saved["metadata"]["policy"].startswith("random-init")
     assert "episodes of the policy" in saved["metadata"]["trajectories"]
@@ -39,8 +46,13 @@ def test_pairwise_on_policy_rollouts(tmp_path, capsys):
 
 
 def test_language_offline(tmp_path, capsys):
-    saved = run(tmp_path, capsys, "method=language", "instruction='Find the mug quickly, I am in a hurry'",
-                "language.variant=plain")
+    saved = run(
+        tmp_path,
+        capsys,
+        "method=language",
+        "instruction='Find the mug quickly, I am in a hurry'",
+        "language.variant=plain",
+    )
     assert saved["method"] == "language" and saved["metadata"]["backend"].startswith("offline")
     assert saved["metadata"]["instruction"] == "Find the mug quickly, I am in a hurry"
     from pbrl.preferences.embedding_backend import EmbeddingBackend
@@ -63,8 +75,14 @@ def test_demonstrations_from_a_pt_file(tmp_path, capsys):
     assert isinstance(demo, TensorDict)
     path = tmp_path / "demos.pt"
     torch.save([demo, demo], path)
-    saved = run(tmp_path, capsys, "method=demonstration", f"demonstrations={path}", "demonstration.num_starts=2",
-                "demonstration.max_steps=5")
+    saved = run(
+        tmp_path,
+        capsys,
+        "method=demonstration",
+        f"demonstrations={path}",
+        "demonstration.num_starts=2",
+        "demonstration.max_steps=5",
+    )
     assert len(saved["uncertainty"]["std"]) == 5 and saved["metadata"]["num_queries"] == 2
     assert saved["metadata"]["data"] == str(path)
 
@@ -75,7 +93,15 @@ def test_bad_input(tmp_path, capsys):
     with pytest.raises(ValueError, match=r"give scenario=<urgent\|"):
         main(["infer", "method=group", "comparisons.rollouts=synthetic", f"out={tmp_path / 'a.json'}"])
     with pytest.raises(ValueError, match="unknown scenario 'late'"):
-        main(["infer", "method=pairwise", "scenario=late", "comparisons.rollouts=synthetic", f"out={tmp_path / 'a.json'}"])
+        main(
+            [
+                "infer",
+                "method=pairwise",
+                "scenario=late",
+                "comparisons.rollouts=synthetic",
+                f"out={tmp_path / 'a.json'}",
+            ]
+        )
     with pytest.raises(ValueError, match="needs instruction"):
         main(["infer", "method=language", f"out={tmp_path / 'a.json'}"])
     with pytest.raises(SystemExit, match="bad override"):
@@ -87,7 +113,7 @@ def test_bad_input(tmp_path, capsys):
     torch.save({"state": 1}, tmp_path / "x.pt")
     with pytest.raises(ValueError, match="not a TensorDict"):
         load_demonstrations(tmp_path / "x.pt")
-    assert not (tmp_path / "a.json").exists()     # nothing half-written
+    assert not (tmp_path / "a.json").exists()  # nothing half-written
 
 
 def test_a_checkpoint_of_another_architecture(tmp_path):
@@ -95,15 +121,19 @@ def test_a_checkpoint_of_another_architecture(tmp_path):
     from pbrl.modules import make_actor_critic
 
     model = make_actor_critic({"visual_encoder": {"name": "state_mlp"}}, num_objectives=5, num_actions=6, state_dim=3)
-    cfg = {"env": {"task": "objectnav", "obs_mode": "state", "house": {"preset": "small"}},
-           "model": {"visual_encoder": {"name": "state_mlp"}}}
-    path = checkpoint.save_checkpoint(tmp_path / "c.pt", model=model, optimizer=None, counters={"frames": 0}, config=cfg)
+    cfg = {
+        "env": {"task": "objectnav", "obs_mode": "state", "house": {"preset": "small"}},
+        "model": {"visual_encoder": {"name": "state_mlp"}},
+    }
+    path = checkpoint.save_checkpoint(
+        tmp_path / "c.pt", model=model, optimizer=None, counters={"frames": 0}, config=cfg
+    )
     with pytest.raises(checkpoint.CheckpointError, match="another architecture"):
         main(["infer", "method=demonstration", f"checkpoint={path}", "scenario=urgent", f"out={tmp_path / 'a.json'}"])
     assert not (tmp_path / "a.json").exists()
 
 
-@pytest.mark.slow   # an rgb env and the small CNN: ~15 s on an idle 2-core machine
+@pytest.mark.slow  # an rgb env and the small CNN: ~15 s on an idle 2-core machine
 def test_demonstrations_round_trip_through_mcap(tmp_path):
     """Episodes recorded to MCAP (pbrl.data) are demonstrations: same Eq. 1 loss as the in-memory ones."""
     from pbrl.cli import load_config
@@ -111,8 +141,14 @@ def test_demonstrations_round_trip_through_mcap(tmp_path):
     from pbrl.preferences.demonstration import DemonstrationLearner
     from pbrl.preferences.infer import Policy
 
-    cfg = load_config("infer", ["random_policy.env.obs_mode=rgb", "random_policy.model.visual_encoder.name=small_cnn",
-                                "random_policy.model.recurrent.hidden_size=16"])
+    cfg = load_config(
+        "infer",
+        [
+            "random_policy.env.obs_mode=rgb",
+            "random_policy.model.visual_encoder.name=small_cnn",
+            "random_policy.model.recurrent.hidden_size=16",
+        ],
+    )
     policy = Policy(cfg, lazy=True)
     runner = policy.runner(6)
     episodes = [r.trajectory for r in runner.run(np.full(5, 0.2), 2, seed=0)]
@@ -145,11 +181,11 @@ def test_a_malicious_pt_demonstration_is_refused_and_does_not_run(tmp_path, caps
     marker = tmp_path / "pwned"
     evil = tmp_path / "evil_demo.pt"
     torch.save([_Evil(marker)], evil)
-    torch.load(evil, weights_only=False)      # the probe: an unsafe load does run it ...
+    torch.load(evil, weights_only=False)  # the probe: an unsafe load does run it ...
     assert marker.exists()
     marker.unlink()
     out = tmp_path / "w.json"
-    with pytest.raises(SystemExit) as e:      # ... pbrl infer refuses the file before building anything
+    with pytest.raises(SystemExit) as e:  # ... pbrl infer refuses the file before building anything
         main(["infer", "method=demonstration", f"demonstrations={evil}", f"out={out}"])
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()

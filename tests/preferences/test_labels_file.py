@@ -26,8 +26,20 @@ EPISODES = 6
 def recorded(tmp_path_factory):
     """``pbrl record``: 6 episodes of the random policy, small houses, ≤ 6 steps, 16² images."""
     out = tmp_path_factory.mktemp("rec") / "episodes.mcap"
-    assert main(["record", "policy=random", f"episodes={EPISODES}", "env.house.preset=small", "env.resolution=16",
-                 "env.max_steps=6", f"out={out}"]) == 0
+    assert (
+        main(
+            [
+                "record",
+                "policy=random",
+                f"episodes={EPISODES}",
+                "env.house.preset=small",
+                "env.resolution=16",
+                "env.max_steps=6",
+                f"out={out}",
+            ]
+        )
+        == 0
+    )
     return out
 
 
@@ -45,8 +57,18 @@ def synthetic(tmp_path_factory):
 
 
 def _labels(path, queries, *, task="objectnav", objectives=OBJECTNAV, **extra):
-    path.write_text(json.dumps({"format": "pbrl-labels", "version": 1, "task": task, "objectives": list(objectives),
-                                "queries": queries, **extra}))
+    path.write_text(
+        json.dumps(
+            {
+                "format": "pbrl-labels",
+                "version": 1,
+                "task": task,
+                "objectives": list(objectives),
+                "queries": queries,
+                **extra,
+            }
+        )
+    )
     return path
 
 
@@ -87,33 +109,54 @@ def test_round_trip_record_labels_infer(recorded, tmp_path, capsys):
             continue
         queries.append({"first": [a, b], "second": [c, d], "label": {1: "first", 0: "second", -1: "skip"}[label]})
         r1.append(g1), r2.append(g2), y.append(label)
-    labels = write_labels_file(tmp_path / "labels.json", task="objectnav", objectives=OBJECTNAV, queries=queries,
-                               dataset=ds)
+    labels = write_labels_file(
+        tmp_path / "labels.json", task="objectnav", objectives=OBJECTNAV, queries=queries, dataset=ds
+    )
     assert read_labels_file(labels).dataset["fingerprint"].startswith("sha256:")
-    saved = _infer(tmp_path, capsys, "method=group", f"dataset={recorded}", f"labels={labels}",
-                   "comparisons.num_particles=500")
+    saved = _infer(
+        tmp_path, capsys, "method=group", f"dataset={recorded}", f"labels={labels}", "comparisons.num_particles=500"
+    )
     direct = GroupComparisonLearner(num_particles=500, seed=0).fit(
-        GroupComparisons(np.stack(r1), np.stack(r2), np.array(y), None, OBJECTNAV))
+        GroupComparisons(np.stack(r1), np.stack(r2), np.array(y), None, OBJECTNAV)
+    )
     np.testing.assert_allclose(saved["w"], direct.weights, atol=1e-12)
     np.testing.assert_allclose(saved["uncertainty"]["std"], direct.std, atol=1e-12)
     assert saved["metadata"]["estimator"] == "posterior_mean" and saved["metadata"]["group_size"] == 2
-    assert saved["metadata"]["labels"]["queries"] == len(queries) and saved["metadata"]["dataset"]["episodes"] == EPISODES
+    assert (
+        saved["metadata"]["labels"]["queries"] == len(queries) and saved["metadata"]["dataset"]["episodes"] == EPISODES
+    )
     assert saved["metadata"]["dataset"]["policy"] == "random" and "labellers" not in saved
 
     # the same labels as a .jsonl file (header line + one query per line) give the same estimate
-    jsonl = write_labels_file(tmp_path / "labels.jsonl", task="objectnav", objectives=OBJECTNAV, queries=queries,
-                              dataset=ds)
+    jsonl = write_labels_file(
+        tmp_path / "labels.jsonl", task="objectnav", objectives=OBJECTNAV, queries=queries, dataset=ds
+    )
     assert len(jsonl.read_text().splitlines()) == len(queries) + 1
-    again = _infer(tmp_path, capsys, "method=group", f"dataset={recorded}", f"labels={jsonl}",
-                   "comparisons.num_particles=500", "overwrite=true")
+    again = _infer(
+        tmp_path,
+        capsys,
+        "method=group",
+        f"dataset={recorded}",
+        f"labels={jsonl}",
+        "comparisons.num_particles=500",
+        "overwrite=true",
+    )
     assert again["w"] == saved["w"]
 
     # the paper's MLE on request, on the same file
-    mle = _infer(tmp_path, capsys, "method=group", f"dataset={recorded}", f"labels={labels}",
-                 "comparisons.estimator=mle", "overwrite=true")
+    mle = _infer(
+        tmp_path,
+        capsys,
+        "method=group",
+        f"dataset={recorded}",
+        f"labels={labels}",
+        "comparisons.estimator=mle",
+        "overwrite=true",
+    )
     if any(v != SKIP for v in y):
         direct_mle = GroupComparisonLearner(estimator="mle", seed=0).fit(
-            GroupComparisons(np.stack(r1), np.stack(r2), np.array(y), None, OBJECTNAV))
+            GroupComparisons(np.stack(r1), np.stack(r2), np.array(y), None, OBJECTNAV)
+        )
         np.testing.assert_allclose(mle["w"], direct_mle.weights, atol=1e-9)
         assert mle["uncertainty"] is None and mle["metadata"]["estimator"] == "mle"
 
@@ -121,24 +164,37 @@ def test_round_trip_record_labels_infer(recorded, tmp_path, capsys):
 def test_pairwise_labels_several_labellers(synthetic, tmp_path, capsys):
     ds = DatasetEpisodes.read(synthetic)
     r = [ds.sub_rewards[f"syn.mcap:{i}"] for i in range(6)]
-    queries = [{"first": 0, "second": 1, "label": "first", "labeller": "ana", "time": "2026-12-15T07:00:00Z"},
-               {"first": [2], "second": [3], "label": "second", "labeller": "ana"},
-               {"first": "syn.mcap:4", "second": 5, "label": "skip", "labeller": "ana"},
-               {"first": 0, "second": 1, "label": "second", "labeller": "bo"},   # same query, other labeller
-               {"first": 3, "second": 4, "label": "first", "labeller": "bo"}]
+    queries = [
+        {"first": 0, "second": 1, "label": "first", "labeller": "ana", "time": "2026-12-15T07:00:00Z"},
+        {"first": [2], "second": [3], "label": "second", "labeller": "ana"},
+        {"first": "syn.mcap:4", "second": 5, "label": "skip", "labeller": "ana"},
+        {"first": 0, "second": 1, "label": "second", "labeller": "bo"},  # same query, other labeller
+        {"first": 3, "second": 4, "label": "first", "labeller": "bo"},
+    ]
     labels = _labels(tmp_path / "l.json", queries)
-    saved = _infer(tmp_path, capsys, "method=pairwise", f"dataset={synthetic}", f"labels={labels}",
-                   "comparisons.num_particles=500", "scenario=urgent")
+    saved = _infer(
+        tmp_path,
+        capsys,
+        "method=pairwise",
+        f"dataset={synthetic}",
+        f"labels={labels}",
+        "comparisons.num_particles=500",
+        "scenario=urgent",
+    )
     assert set(saved["labellers"]) == {"ana", "bo"}
     label = {"first": 1, "second": 0, "skip": -1}
     idx = lambda x: int(str(x[0] if isinstance(x, list) else x).rpartition(":")[2])  # noqa: E731
 
     def direct(qs):
-        d = PairwiseComparisons(np.stack([r[idx(q["first"])] for q in qs]), np.stack([r[idx(q["second"])] for q in qs]),
-                                np.array([label[q["label"]] for q in qs]), OBJECTNAV)
+        d = PairwiseComparisons(
+            np.stack([r[idx(q["first"])] for q in qs]),
+            np.stack([r[idx(q["second"])] for q in qs]),
+            np.array([label[q["label"]] for q in qs]),
+            OBJECTNAV,
+        )
         return PairwiseLearner(num_particles=500, seed=0).fit(d).weights
 
-    np.testing.assert_allclose(saved["w"], direct(queries), atol=1e-12)            # pooled
+    np.testing.assert_allclose(saved["w"], direct(queries), atol=1e-12)  # pooled
     np.testing.assert_allclose(saved["labellers"]["ana"]["w"], direct(queries[:3]), atol=1e-12)
     np.testing.assert_allclose(saved["labellers"]["bo"]["w"], direct(queries[3:]), atol=1e-12)
     assert saved["labellers"]["ana"]["num_queries"] == 3 and saved["labellers"]["ana"]["num_labelled"] == 2
@@ -149,16 +205,22 @@ def test_each_bad_labels_file_is_refused_with_one_line(synthetic, tmp_path, caps
     ok = {"first": [0], "second": [1], "label": "first"}
     ds = [f"dataset={synthetic}"]
     cases = {
-        "episode 9 is not in dataset syn.mcap (6 complete episode(s)":
-            _labels(tmp_path / "a.json", [ok, {"first": [2], "second": [9], "label": "second"}]),
-        "is for task 'objectnav' but dataset syn.mcap records 'fleenav'": None,   # below: other dataset task
+        "episode 9 is not in dataset syn.mcap (6 complete episode(s)": _labels(
+            tmp_path / "a.json", [ok, {"first": [2], "second": [9], "label": "second"}]
+        ),
+        "is for task 'objectnav' but dataset syn.mcap records 'fleenav'": None,  # below: other dataset task
         "has K=3 objectives": _labels(tmp_path / "b.json", [ok], objectives=OBJECTNAV[:3]),
-        "query 2 repeats query 0": _labels(tmp_path / "c.json", [ok, {"first": 2, "second": 3, "label": "skip"},
-                                                                 {"first": [1], "second": [0], "label": "second"}]),
-        "query 1: unknown label 'left'; use one of first, second, skip":
-            _labels(tmp_path / "d.json", [ok, {"first": 2, "second": 3, "label": "left"}]),
+        "query 2 repeats query 0": _labels(
+            tmp_path / "c.json",
+            [ok, {"first": 2, "second": 3, "label": "skip"}, {"first": [1], "second": [0], "label": "second"}],
+        ),
+        "query 1: unknown label 'left'; use one of first, second, skip": _labels(
+            tmp_path / "d.json", [ok, {"first": 2, "second": 3, "label": "left"}]
+        ),
         "has labels format version 2": _labels(tmp_path / "e.json", [ok]),
-        "query 0: episode 1 is on both sides": _labels(tmp_path / "f.json", [{"first": 1, "second": [1], "label": "skip"}]),
+        "query 0: episode 1 is on both sides": _labels(
+            tmp_path / "f.json", [{"first": 1, "second": [1], "label": "skip"}]
+        ),
         "is not a pbrl labels file": tmp_path / "g.json",
     }
     raw = json.loads((tmp_path / "e.json").read_text())
@@ -169,12 +231,25 @@ def test_each_bad_labels_file_is_refused_with_one_line(synthetic, tmp_path, caps
             continue
         _refused(tmp_path, capsys, match, "method=pairwise", *ds, f"labels={path}")
     # task: a FleeNav labels file on an ObjectNav dataset
-    flee = _labels(tmp_path / "h.json", [ok], task="fleenav", objectives=("time_efficiency", "house_exploration", "safety"))
-    _refused(tmp_path, capsys, "is for task 'fleenav' but dataset syn.mcap records 'objectnav'",
-             "method=pairwise", *ds, f"labels={flee}")
+    flee = _labels(
+        tmp_path / "h.json", [ok], task="fleenav", objectives=("time_efficiency", "house_exploration", "safety")
+    )
+    _refused(
+        tmp_path,
+        capsys,
+        "is for task 'fleenav' but dataset syn.mcap records 'objectnav'",
+        "method=pairwise",
+        *ds,
+        f"labels={flee}",
+    )
     # a labels file of another dataset: its fingerprint does not match these episodes' sub-rewards
-    made = write_labels_file(tmp_path / "i.json", task="objectnav", objectives=OBJECTNAV, queries=[ok],
-                             dataset=DatasetEpisodes.read(synthetic))
+    made = write_labels_file(
+        tmp_path / "i.json",
+        task="objectnav",
+        objectives=OBJECTNAV,
+        queries=[ok],
+        dataset=DatasetEpisodes.read(synthetic),
+    )
     rec = json.loads(made.read_text())
     rec["dataset"]["fingerprint"] = "sha256:" + "0" * 64
     made.write_text(json.dumps(rec))
@@ -198,14 +273,26 @@ def test_truncated_dataset_uses_its_complete_episodes(synthetic, tmp_path, capsy
     assert 0 < n < 6 and ds.warnings and str(cut) in ds.warnings[0]
     good = _labels(tmp_path / "ok.json", [{"first": 0, "second": 1, "label": "first"}])
     out = tmp_path / "w.json"
-    assert main(["infer", "method=pairwise", f"dataset={cut}", f"labels={good}", f"out={out}",
-                 "comparisons.num_particles=300"]) == 0
+    assert (
+        main(
+            [
+                "infer",
+                "method=pairwise",
+                f"dataset={cut}",
+                f"labels={good}",
+                f"out={out}",
+                "comparisons.num_particles=300",
+            ]
+        )
+        == 0
+    )
     err = capsys.readouterr().err
     assert f"WARNING pbrl.preferences.infer: {cut}" in err and "truncated" in err
     assert json.loads(out.read_text())["metadata"]["dataset"]["warnings"]
     lost = _labels(tmp_path / "lost.json", [{"first": 0, "second": 5, "label": "first"}])
-    line = _refused(tmp_path, capsys, "episode 5 is not in dataset cut.mcap", "method=pairwise", f"dataset={cut}",
-                    f"labels={lost}")
+    line = _refused(
+        tmp_path, capsys, "episode 5 is not in dataset cut.mcap", "method=pairwise", f"dataset={cut}", f"labels={lost}"
+    )
     assert "truncated" in line
 
 
@@ -216,25 +303,50 @@ def test_existing_out_is_not_overwritten(synthetic, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["infer", "method=pairwise", f"dataset={synthetic}", f"labels={labels}", f"out={out}"])
     assert e.value.code == 2
-    assert capsys.readouterr().err.strip() == f"pbrl infer: {out} exists; pass overwrite=true to replace it, or " \
-                                              "choose another out="
+    assert (
+        capsys.readouterr().err.strip() == f"pbrl infer: {out} exists; pass overwrite=true to replace it, or "
+        "choose another out="
+    )
     assert out.read_text() == "keep me"
-    assert main(["infer", "method=pairwise", f"dataset={synthetic}", f"labels={labels}", f"out={out}",
-                 "overwrite=true", "comparisons.num_particles=300"]) == 0
+    assert (
+        main(
+            [
+                "infer",
+                "method=pairwise",
+                f"dataset={synthetic}",
+                f"labels={labels}",
+                f"out={out}",
+                "overwrite=true",
+                "comparisons.num_particles=300",
+            ]
+        )
+        == 0
+    )
     assert "w" in json.loads(out.read_text())
 
 
 def test_write_labels_file_refuses_what_it_could_not_read(tmp_path):
     with pytest.raises(LabelsFileError, match="unknown label 'maybe'"):
-        write_labels_file(tmp_path / "x.json", task="objectnav", objectives=OBJECTNAV,
-                          queries=[{"first": 0, "second": 1, "label": "maybe"}])
+        write_labels_file(
+            tmp_path / "x.json",
+            task="objectnav",
+            objectives=OBJECTNAV,
+            queries=[{"first": 0, "second": 1, "label": "maybe"}],
+        )
     with pytest.raises(LabelsFileError, match="mixes group sizes"):
-        write_labels_file(tmp_path / "x.json", task="objectnav", objectives=OBJECTNAV,
-                          queries=[{"first": 0, "second": 1, "label": "skip"},
-                                   {"first": [2, 3], "second": [4, 5], "label": "skip"}])
+        write_labels_file(
+            tmp_path / "x.json",
+            task="objectnav",
+            objectives=OBJECTNAV,
+            queries=[{"first": 0, "second": 1, "label": "skip"}, {"first": [2, 3], "second": [4, 5], "label": "skip"}],
+        )
     with pytest.raises(LabelsFileError, match="is not an ISO 8601"):
-        write_labels_file(tmp_path / "x.json", task="objectnav", objectives=OBJECTNAV,
-                          queries=[{"first": 0, "second": 1, "label": "skip", "time": "yesterday"}])
+        write_labels_file(
+            tmp_path / "x.json",
+            task="objectnav",
+            objectives=OBJECTNAV,
+            queries=[{"first": 0, "second": 1, "label": "skip", "time": "yesterday"}],
+        )
     assert not (tmp_path / "x.json").exists()
 
 
@@ -246,12 +358,26 @@ def test_a_fleenav_dataset_needs_task_fleenav(tmp_path, capsys):
     with EpisodeRecorder(path, task="fleenav", objectives=FLEENAV) as rec:
         for i in range(3):
             rec.write_episode(synthetic_episode(4, k=3, seed=i, resolution=8))
-    labels = _labels(tmp_path / "l.json", [{"first": 0, "second": 2, "label": "second"}], task="fleenav",
-                     objectives=FLEENAV)
-    _refused(tmp_path, capsys, "records task 'fleenav' but task=objectnav (pass task=fleenav)", "method=pairwise",
-             f"dataset={path}", f"labels={labels}")
-    saved = _infer(tmp_path, capsys, "method=pairwise", "task=fleenav", f"dataset={path}", f"labels={labels}",
-                   "comparisons.num_particles=300")
+    labels = _labels(
+        tmp_path / "l.json", [{"first": 0, "second": 2, "label": "second"}], task="fleenav", objectives=FLEENAV
+    )
+    _refused(
+        tmp_path,
+        capsys,
+        "records task 'fleenav' but task=objectnav (pass task=fleenav)",
+        "method=pairwise",
+        f"dataset={path}",
+        f"labels={labels}",
+    )
+    saved = _infer(
+        tmp_path,
+        capsys,
+        "method=pairwise",
+        "task=fleenav",
+        f"dataset={path}",
+        f"labels={labels}",
+        "comparisons.num_particles=300",
+    )
     assert saved["objectives"] == FLEENAV and len(saved["w"]) == 3
 
 
@@ -262,8 +388,15 @@ def test_suggested_next_queries_are_new_and_most_informative(synthetic, tmp_path
 
     asked = [{"first": 0, "second": 1, "label": "first"}, {"first": 2, "second": 3, "label": "second"}]
     labels = _labels(tmp_path / "l.json", asked)
-    saved = _infer(tmp_path, capsys, "method=pairwise", f"dataset={synthetic}", f"labels={labels}", "suggest=3",
-                   "comparisons.num_particles=300")
+    saved = _infer(
+        tmp_path,
+        capsys,
+        "method=pairwise",
+        f"dataset={synthetic}",
+        f"labels={labels}",
+        "suggest=3",
+        "comparisons.num_particles=300",
+    )
     sugg = saved["suggested_queries"]
     assert len(sugg) == 3 and all(len(q["first"]) == len(q["second"]) == 1 for q in sugg)
     pairs = [frozenset((q["first"][0], q["second"][0])) for q in sugg]
@@ -274,8 +407,12 @@ def test_suggested_next_queries_are_new_and_most_informative(synthetic, tmp_path
     ds, lab = DatasetEpisodes.read(synthetic), read_labels_file(labels)
     samples = _posterior_samples(ds, lab, "pairwise", PairwiseLearner(), np.random.default_rng(0))
     r = [ds.sub_rewards[f"syn.mcap:{i}"] for i in range(6)]
-    scores = {frozenset((i, j)): float(pairwise_information(samples, r[i][None], r[j][None])[0])
-              for i in range(6) for j in range(i + 1, 6) if frozenset((i, j)) not in (frozenset((0, 1)), frozenset((2, 3)))}
+    scores = {
+        frozenset((i, j)): float(pairwise_information(samples, r[i][None], r[j][None])[0])
+        for i in range(6)
+        for j in range(i + 1, 6)
+        if frozenset((i, j)) not in (frozenset((0, 1)), frozenset((2, 3)))
+    }
     assert pairs[0] == max(scores, key=scores.get)
     # group queries: M distinct episodes per side, never a query already in the file
     grp = read_labels_file(_labels(tmp_path / "g.json", [{"first": [0, 1], "second": [2, 3], "label": "skip"}]))

@@ -22,8 +22,13 @@ def rule_based_reply(prompt: str) -> str:
     """A tiny "LLM": reads the objective list and the instruction from the prompt it was sent."""
     names = re.findall(r"^\d+\. ([A-Za-z ]+):", prompt.split("Here are some examples.")[0], flags=re.M)
     instruction = re.findall(r"^(?:Scenario|Instruction): (.*)$", prompt, flags=re.M)[-1].lower()
-    want = "Safety" if any(x in instruction for x in ("midnight", "asleep", "noise")) else \
-        "Time Efficiency" if any(x in instruction for x in ("late", "hurry", "quickly")) else None
+    want = (
+        "Safety"
+        if any(x in instruction for x in ("midnight", "asleep", "noise"))
+        else "Time Efficiency"
+        if any(x in instruction for x in ("late", "hurry", "quickly"))
+        else None
+    )
     w = [0.6 if n == want else 0.4 / (len(names) - 1) for n in names] if want else [1 / len(names)] * len(names)
     return f"Rationale: the instruction stresses {want}.\nAnswer: [{', '.join(f'{x:.3f}' for x in w)}]"
 
@@ -31,7 +36,7 @@ def rule_based_reply(prompt: str) -> str:
 class ChatServer:
     def __init__(self):
         self.requests = []
-        self.script = []          # queued (status, body) responses; empty -> rule-based reply
+        self.script = []  # queued (status, body) responses; empty -> rule-based reply
         server = self
 
         class Handler(BaseHTTPRequestHandler):
@@ -46,9 +51,20 @@ class ChatServer:
                 else:
                     status, payload = 200, rule_based_reply(body["messages"][-1]["content"])
                 if status == 200 and isinstance(payload, str):
-                    payload = json.dumps({"id": "x", "object": "chat.completion", "model": body["model"],
-                                          "choices": [{"index": 0, "finish_reason": "stop",
-                                                       "message": {"role": "assistant", "content": payload}}]})
+                    payload = json.dumps(
+                        {
+                            "id": "x",
+                            "object": "chat.completion",
+                            "model": body["model"],
+                            "choices": [
+                                {
+                                    "index": 0,
+                                    "finish_reason": "stop",
+                                    "message": {"role": "assistant", "content": payload},
+                                }
+                            ],
+                        }
+                    )
                 raw = payload.encode() if isinstance(payload, str) else payload
                 self.send_response(status)
                 self.send_header("Content-Type", "application/json")
@@ -74,8 +90,7 @@ def server():
 
 
 def backend(server, **kw):
-    return ChatCompletionsBackend(base_url=server.base_url, model="test-model", api_key=SECRET,
-                                  backoff=0.01, **kw)
+    return ChatCompletionsBackend(base_url=server.base_url, model="test-model", api_key=SECRET, backoff=0.01, **kw)
 
 
 # ---- prompts ---------------------------------------------------------------------------------
@@ -100,11 +115,12 @@ def test_prompt_variants_reproduce_the_template():
 
 
 def test_parse_weight_answer():
-    np.testing.assert_allclose(parse_weight_answer("Rationale: (1-0.6)/4=0.1\nAnswer: [0.1,0.1,0.1,0.1,0.6]", 5),
-                               [0.1, 0.1, 0.1, 0.1, 0.6])
+    np.testing.assert_allclose(
+        parse_weight_answer("Rationale: (1-0.6)/4=0.1\nAnswer: [0.1,0.1,0.1,0.1,0.6]", 5), [0.1, 0.1, 0.1, 0.1, 0.6]
+    )
     np.testing.assert_allclose(parse_weight_answer("Answer: [60, 10, 10, 10, 10]", 5), [0.6, 0.1, 0.1, 0.1, 0.1])
     np.testing.assert_allclose(parse_weight_answer("weights 0.5 0.3 0.2", 3), [0.5, 0.3, 0.2])
-    w = parse_weight_answer("Answer: [0.9, -0.2, 0.3]", 3)                 # projected onto Δ_K
+    w = parse_weight_answer("Answer: [0.9, -0.2, 0.3]", 3)  # projected onto Δ_K
     assert np.all(w >= 0) and w.sum() == pytest.approx(1) and np.argmax(w) == 0
     with pytest.raises(AnswerParseError, match=r"K=5 .*found lists of \[4\] numbers"):
         parse_weight_answer("Answer: [0.25, 0.25, 0.25, 0.25]", 5)
@@ -115,7 +131,7 @@ def test_parse_weight_answer():
 # ---- chat-completions endpoint ----------------------------------------------------------------
 def test_llm_end_to_end_maps_prompt_order_to_sub_reward_order(server):
     learner = LanguageLearner(backend(server), variant="icl+cot")
-    instr = load_scenarios()[4].instruction                   # quiet operation
+    instr = load_scenarios()[4].instruction  # quiet operation
     est = learner.fit(instr)
     # the server answers in the prompt's order (Safety 4th); pbrl's order has safety 5th
     assert est.objectives[int(np.argmax(est.weights))] == "safety"
@@ -165,7 +181,7 @@ def test_server_errors_are_retried_then_succeed(server):
 
 
 def test_client_error_is_reported_without_the_key(server):
-    server.script = [(401, f'{{"error": "bad key {SECRET}"}}'.encode())]      # a server echoing the key
+    server.script = [(401, f'{{"error": "bad key {SECRET}"}}'.encode())]  # a server echoing the key
     with pytest.raises(RuntimeError, match="HTTP 401") as info:
         LanguageLearner(backend(server)).fit("I am in a hurry.")
     assert SECRET not in str(info.value) and len(server.requests) == 1
@@ -181,8 +197,9 @@ def test_unreachable_endpoint_is_a_clear_error():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    b = ChatCompletionsBackend(base_url=f"http://127.0.0.1:{port}/v1", api_key=SECRET, max_retries=1,
-                               backoff=0.01, timeout=2)
+    b = ChatCompletionsBackend(
+        base_url=f"http://127.0.0.1:{port}/v1", api_key=SECRET, max_retries=1, backoff=0.01, timeout=2
+    )
     with pytest.raises(RuntimeError, match="could not reach chat-completions endpoint") as info:
         LanguageLearner(b).fit("I am in a hurry.")
     assert SECRET not in str(info.value)
@@ -208,10 +225,11 @@ def test_offline_backend_all_variants(offline):
         learner = LanguageLearner(offline, variant=variant)
         est = learner.fit(scenarios["urgent"].instruction)
         assert est.weights.sum() == pytest.approx(1) and np.all(est.weights >= 0)
-        np.testing.assert_allclose(est.weights, offline.weights(learner.template, variant,
-                                                                scenarios["urgent"].instruction), atol=1e-4)
+        np.testing.assert_allclose(
+            est.weights, offline.weights(learner.template, variant, scenarios["urgent"].instruction), atol=1e-4
+        )
         assert est.objectives[int(np.argmax(est.weights))] == "time_efficiency"
-    for variant in ("icl", "icl+cot"):     # the sleeping-child example carries the safety answer
+    for variant in ("icl", "icl+cot"):  # the sleeping-child example carries the safety answer
         est = LanguageLearner(offline, variant=variant).fit(scenarios["quiet_operation"].instruction)
         assert est.objectives[int(np.argmax(est.weights))] == "safety"
     # an instruction copied from an ICL example gets (nearly) that example's answer

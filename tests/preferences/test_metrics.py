@@ -41,7 +41,7 @@ def test_cosine_similarity_hand_examples():
 
 
 def test_win_rate_definition():
-    h = np.array([[0, 1, 1], [0, 0, 1], [1, 0, 0]])   # diagonal ignored
+    h = np.array([[0, 1, 1], [0, 0, 1], [1, 0, 0]])  # diagonal ignored
     assert win_rate(h) == pytest.approx(4 / 6)
     h2 = h.astype(float)
     np.fill_diagonal(h2, 1.0)
@@ -54,7 +54,7 @@ def test_win_rate_definition():
 
 def test_scenario_judgements_simulated_judge():
     w = np.array([[1.0, 0.0], [0.0, 1.0]])
-    r = np.array([[5.0, 0.0], [0.0, 5.0]])        # each trajectory excels where its scenario wants
+    r = np.array([[5.0, 0.0], [0.0, 5.0]])  # each trajectory excels where its scenario wants
     h = scenario_judgements(w, r)
     assert win_rate(h) == 1.0
     assert win_rate(scenario_judgements(w, r[::-1])) == 0.0

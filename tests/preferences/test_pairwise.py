@@ -38,7 +38,7 @@ def test_recovers_expert_weights_with_500_comparisons(estimator, worst):
 
 
 def test_more_data_helps():
-    w_star = load_scenarios()[4].expert_weights     # quiet operation
+    w_star = load_scenarios()[4].expert_weights  # quiet operation
     few = [cosine_similarity(PairwiseLearner().fit(make_data(w_star, 10, s)).weights, w_star) for s in range(5)]
     many = [cosine_similarity(PairwiseLearner().fit(make_data(w_star, 300, s)).weights, w_star) for s in range(5)]
     assert np.mean(many) > np.mean(few) + 0.05
@@ -54,7 +54,7 @@ def test_separable_labels_push_the_mle_to_a_vertex_but_not_the_posterior_mean():
     mle = PairwiseLearner(estimator="mle").fit(data)
     np.testing.assert_allclose(mle.weights, [1, 0, 0, 0, 0], atol=1e-6)
     assert gini_index(mle.weights) == pytest.approx(0.8, abs=1e-6)
-    post = PairwiseLearner().fit(data)                       # the default: the posterior mean
+    post = PairwiseLearner().fit(data)  # the default: the posterior mean
     assert post.method == "posterior_mean" and np.argmax(post.weights) == 0
     assert np.all(post.weights > 0.005) and gini_index(post.weights) < 0.75
     assert post.std is not None and post.covariance.shape == (5, 5) and post.samples.shape[1] == 5
@@ -67,8 +67,9 @@ def test_skipped_queries_are_ignored():
     est = PairwiseLearner().fit(data)
     assert est.num_skipped == np.sum(data.labels == SKIP)
     keep = data.labels != SKIP
-    est2 = PairwiseLearner().fit(PairwiseComparisons(data.sub_rewards_first[keep], data.sub_rewards_second[keep],
-                                                     data.labels[keep]))
+    est2 = PairwiseLearner().fit(
+        PairwiseComparisons(data.sub_rewards_first[keep], data.sub_rewards_second[keep], data.labels[keep])
+    )
     np.testing.assert_allclose(est.weights, est2.weights, atol=1e-6)
 
 
@@ -104,8 +105,10 @@ def test_query_generator():
 
 def test_mle_is_the_maximum_of_the_likelihood():
     from pbrl.preferences.bradley_terry import pairwise_log_likelihood, signed_pairwise_differences
+
     data = make_data(load_scenarios()[1].expert_weights, 60, seed=5)
     est = PairwiseLearner(estimator="mle").fit(data)
-    others = pairwise_log_likelihood(np.random.default_rng(0).dirichlet(np.ones(5), 2000),
-                                     signed_pairwise_differences(data)).numpy()
+    others = pairwise_log_likelihood(
+        np.random.default_rng(0).dirichlet(np.ones(5), 2000), signed_pairwise_differences(data)
+    ).numpy()
     assert est.log_likelihood >= others.max() - 1e-6

@@ -6,8 +6,7 @@ from pbrl.preferences.posterior import sample_posterior
 
 
 def test_no_data_returns_the_dirichlet_prior():
-    post = sample_posterior(lambda w: np.zeros(len(w)), 4, prior_concentration=[4, 2, 1, 1],
-                            num_particles=4000, rng=0)
+    post = sample_posterior(lambda w: np.zeros(len(w)), 4, prior_concentration=[4, 2, 1, 1], num_particles=4000, rng=0)
     np.testing.assert_allclose(post.mean, [0.5, 0.25, 0.125, 0.125], atol=0.015)
 
 
@@ -24,7 +23,7 @@ def test_conjugate_likelihood_gives_the_dirichlet_posterior():
 
 
 def test_constraints_truncate_the_posterior():
-    cs = ConstraintSet(3, [HalfSpace(np.array([1.0, -1.0, 0.0]), 0.0)])    # w1 >= w2
+    cs = ConstraintSet(3, [HalfSpace(np.array([1.0, -1.0, 0.0]), 0.0)])  # w1 >= w2
     post = sample_posterior(lambda w: np.zeros(len(w)), 3, constraints=cs, num_particles=3000, rng=2)
     assert np.all(post.samples[:, 0] >= post.samples[:, 1] - 1e-9)
     # uniform on {w1 >= w2}: E[w3] = 1/3 by symmetry, E[w1] = 1/3 + 1/6 = 1/2 (mirror argument)

@@ -24,13 +24,26 @@ def _cosines(method: str, concentration: float, n: int = 10):
     for u, w_star in enumerate(w_stars):
         rng = np.random.default_rng(1000 + u)
         user = SimulatedUser(w_star, seed=2000 + u)
-        if method == "pairwise":     # the session's own fit at N is the paper's MLE
-            sess = run_pairwise_session(PairwiseLearner(estimator="mle"), lambda w: model.sample(w, rng), user, n,
-                                        seed=3000 + u, objectives=model.objectives)
+        if method == "pairwise":  # the session's own fit at N is the paper's MLE
+            sess = run_pairwise_session(
+                PairwiseLearner(estimator="mle"),
+                lambda w: model.sample(w, rng),
+                user,
+                n,
+                seed=3000 + u,
+                objectives=model.objectives,
+            )
             fit = lambda **kw: PairwiseLearner(**kw).fit(sess.data).weights  # noqa: E731
         else:
-            sess = run_group_session(GroupComparisonLearner(estimator="mle"), lambda w: model.sample(w, rng), user,
-                                     n, 2, seed=3000 + u, objectives=model.objectives)
+            sess = run_group_session(
+                GroupComparisonLearner(estimator="mle"),
+                lambda w: model.sample(w, rng),
+                user,
+                n,
+                2,
+                seed=3000 + u,
+                objectives=model.objectives,
+            )
             fit = lambda **kw: GroupComparisonLearner(**kw).fit(sess.data).weights  # noqa: E731
         post.append(cosine_similarity(fit(num_particles=500), w_star))
         # every query skipped: the paper's estimator has nothing to learn from and keeps the uniform w
@@ -41,8 +54,9 @@ def _cosines(method: str, concentration: float, n: int = 10):
     return np.mean(post), np.mean(mle), np.mean(uni)
 
 
-@pytest.mark.parametrize("method, concentration, margin", [("group", 1.0, 0.05), ("group", 0.3, 0.08),
-                                                          ("pairwise", 1.0, 0.05)])
+@pytest.mark.parametrize(
+    "method, concentration, margin", [("group", 1.0, 0.05), ("group", 0.3, 0.08), ("pairwise", 1.0, 0.05)]
+)
 def test_posterior_mean_beats_the_uniform_guess_at_n10(method, concentration, margin):
     """Measured with these seeds (posterior / MLE / uniform): group α=1 0.863 / 0.784 / 0.761, group α=0.3
     0.786 / 0.671 / 0.653, pairwise α=1 0.858 / 0.778 / 0.761. (Pairwise at α=0.3 the MLE's pull to a vertex

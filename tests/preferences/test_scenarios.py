@@ -6,8 +6,13 @@ from pbrl.preferences.scenarios import load_scenarios
 
 def test_five_objectnav_scenarios():
     sc = load_scenarios("objectnav")
-    assert [s.name for s in sc] == ["Urgent", "Energy Conservation", "New Home", "Post-Rearrangement",
-                                    "Quiet Operation"]
+    assert [s.name for s in sc] == [
+        "Urgent",
+        "Energy Conservation",
+        "New Home",
+        "Post-Rearrangement",
+        "Quiet Operation",
+    ]
     for s in sc:
         assert s.expert_weights.shape == (5,) and np.isclose(s.expert_weights.sum(), 1)
         assert s.description and s.instruction

@@ -18,7 +18,7 @@ def test_pairwise_labels_follow_bradley_terry():
 
 def test_near_ties_are_skipped():
     user = SimulatedUser([1.0, 0.0], skip_margin=0.5, seed=0)
-    assert user.label_pair([0.2, 9.0], [0.0, -9.0]) == SKIP     # utility gap 0.2 < 0.5
+    assert user.label_pair([0.2, 9.0], [0.0, -9.0]) == SKIP  # utility gap 0.2 < 0.5
     assert user.label_pair([3.0, 0.0], [0.0, 0.0]) != SKIP
 
 
@@ -27,7 +27,7 @@ def test_group_labels_follow_the_alpha_rule():
     good, bad = np.tile([1.0, 0.0], (5, 1)), np.zeros((5, 2))
     assert rational.label_groups(good, bad) == PREFER_FIRST
     assert rational.label_groups(bad, good) == PREFER_SECOND
-    mixed_first = np.array([[1.0, 0], [1, 0], [1, 0], [-1, 0], [-1, 0]])   # 3 of 5 wins < 2/3·5
+    mixed_first = np.array([[1.0, 0], [1, 0], [1, 0], [-1, 0], [-1, 0]])  # 3 of 5 wins < 2/3·5
     assert rational.label_groups(mixed_first, bad) == SKIP
     four_of_five = np.array([[1.0, 0], [1, 0], [1, 0], [1, 0], [-1, 0]])
     assert rational.label_groups(four_of_five, bad) == PREFER_FIRST
@@ -38,7 +38,7 @@ def test_group_label_rate_matches_binomial_tail():
     g1, g2 = np.tile([0.5, 0.0], (2, 1)), np.zeros((2, 2))
     p = 1 / (1 + np.exp(-0.5))
     labels = np.array([user.label_groups(g1, g2) for _ in range(6000)])
-    assert np.mean(labels == PREFER_FIRST) == pytest.approx(p**2, abs=0.02)          # both pairs won
+    assert np.mean(labels == PREFER_FIRST) == pytest.approx(p**2, abs=0.02)  # both pairs won
     assert np.mean(labels == PREFER_SECOND) == pytest.approx((1 - p) ** 2, abs=0.02)
 
 

@@ -12,7 +12,7 @@ def test_prioritising_an_objective_raises_its_return(make):
     base = model.expected(uniform)
     for j in range(k):
         peaked = np.full(k, 1.0)
-        peaked[j] = 4.0                       # the paper's ν = 4 prioritisation
+        peaked[j] = 4.0  # the paper's ν = 4 prioritisation
         peaked /= peaked.sum()
         assert model.expected(peaked)[j] > base[j]
 

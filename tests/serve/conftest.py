@@ -12,9 +12,16 @@ import pytest
 from pbrl.cli import load_config
 
 SERVE_OVERRIDES = [
-    "env.resolution=32", "env.max_steps=10", "compare.group_size=1", "compare.num_queries=2",
-    "compare.active=false", "compare.stop_std=1.0", "compare.num_particles=500", "behaviour.episodes=1",
-    "demonstration.max_steps=15", "demonstration.num_starts=2",
+    "env.resolution=32",
+    "env.max_steps=10",
+    "compare.group_size=1",
+    "compare.num_queries=2",
+    "compare.active=false",
+    "compare.stop_std=1.0",
+    "compare.num_particles=500",
+    "behaviour.episodes=1",
+    "demonstration.max_steps=15",
+    "demonstration.num_starts=2",
 ]
 
 

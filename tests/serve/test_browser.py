@@ -10,8 +10,9 @@ from pbrl.envs.tasks.navigation import ACTIONS
 from tests.serve.conftest import chromium_path
 
 CHROMIUM = chromium_path()
-pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed "
-                                "(apt-get install -y chromium, or scripts/setup.sh)")
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install -y chromium, or scripts/setup.sh)"
+)
 
 
 @pytest.fixture(scope="module")
@@ -47,9 +48,9 @@ def test_demonstrate_with_the_keyboard(page, server):
     for i, key in enumerate(keys, 1):
         page.keyboard.press(key)
         page.wait_for_selector(f"#demo-info[data-steps='{i}']")
-    assert page.get_attribute("#demo-frame", "src") != first_frame   # the camera view updated
+    assert page.get_attribute("#demo-frame", "src") != first_frame  # the camera view updated
     points = page.get_attribute("#demo-map svg polyline", "points").split()
-    assert len(points) == len(keys) + 1                               # the map path grew with each step
+    assert len(points) == len(keys) + 1  # the map path grew with each step
     page.click("#demo-finish")
     page.wait_for_selector("#demo-estimate table.weights tr >> nth=4")
     w = _weights(page, "#demo-estimate")
@@ -69,7 +70,7 @@ def test_compare_two_groups(page, server):
     page.uncheck("#cmp-active")
     page.click("#cmp-start")
     page.wait_for_selector("#ans-left:enabled")
-    for side in ("left", "right"):                       # videos and top-down paths on both sides
+    for side in ("left", "right"):  # videos and top-down paths on both sides
         assert page.locator(f"#cmp-{side} img.video").count() == 1
         assert page.locator(f"#cmp-{side} svg polyline").count() == 1
     page.click("#ans-left")
@@ -90,7 +91,7 @@ def test_instruct_then_behaviour_save_and_reload(page, server):
     page.click("#instr-go")
     page.wait_for_selector("#instr-estimate table.weights tr >> nth=4")
     w = _weights(page, "#instr-estimate")
-    assert abs(sum(w) - 1) < 0.01 and int(np.argmax(w)) == 4          # safety
+    assert abs(sum(w) - 1) < 0.01 and int(np.argmax(w)) == 4  # safety
     assert "offline" in page.locator("#instr-rationale").text_content()
 
     page.click("#tab-results")
@@ -121,6 +122,6 @@ def test_user_text_is_never_html(page):
     page.fill("#load-path", evil)
     page.click("#load-session")
     page.wait_for_selector("#message.error")
-    assert evil in page.locator("#message").text_content()   # shown as text
+    assert evil in page.locator("#message").text_content()  # shown as text
     assert page.locator("#message img").count() == 0
     assert page.evaluate("window.__pwned") is None

@@ -17,8 +17,9 @@ from pbrl.serve.evaluation import SimulatedJudge
 from tests.serve.conftest import _free_port, chromium_path
 
 CHROMIUM = chromium_path()
-pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed "
-                                "(apt-get install -y chromium, or scripts/setup.sh)")
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install -y chromium, or scripts/setup.sh)"
+)
 
 
 @pytest.fixture(scope="module")
@@ -29,10 +30,23 @@ def dataset_server(tmp_path_factory, recorded_dataset):
 
     tmp = tmp_path_factory.mktemp("dataset-browser")
     port = _free_port()
-    cfg = load_config("serve", [f"data_dir={tmp / 'data'}", f"dataset={recorded_dataset}", f"port={port}",
-                                "labeller=bo", "env.resolution=32", "env.max_steps=6", "compare.group_size=1",
-                                "compare.num_queries=2", "compare.active=false", "compare.num_particles=300",
-                                "evaluate.questions=2", "+evaluate.weights.quick=[0.6,0.1,0.1,0.1,0.1]"])
+    cfg = load_config(
+        "serve",
+        [
+            f"data_dir={tmp / 'data'}",
+            f"dataset={recorded_dataset}",
+            f"port={port}",
+            "labeller=bo",
+            "env.resolution=32",
+            "env.max_steps=6",
+            "compare.group_size=1",
+            "compare.num_queries=2",
+            "compare.active=false",
+            "compare.num_particles=300",
+            "evaluate.questions=2",
+            "+evaluate.weights.quick=[0.6,0.1,0.1,0.1,0.1]",
+        ],
+    )
     app = create_app(cfg)
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
@@ -68,7 +82,7 @@ def test_label_dataset_episodes_in_the_browser(page, dataset_server, tmp_path):
     page.click("#cmp-start")
     for i, answer in enumerate(["#ans-left", "#ans-right"]):
         page.wait_for_selector("#ans-left:enabled")
-        for side in ("left", "right"):           # the recorded camera frames and the path on the house map
+        for side in ("left", "right"):  # the recorded camera frames and the path on the house map
             assert page.locator(f"#cmp-{side} img.video").count() == 1
             assert page.locator(f"#cmp-{side} .map img").count() == 1
             assert page.locator(f"#cmp-{side} svg polyline").count() == 1
@@ -82,9 +96,21 @@ def test_label_dataset_episodes_in_the_browser(page, dataset_server, tmp_path):
     rec = json.loads(labels.read_text())
     assert [q["label"] for q in rec["queries"]] == ["first", "second"] and rec["queries"][0]["labeller"] == "bo"
     out = tmp_path / "w.json"
-    assert pbrl(["infer", "method=pairwise", f"dataset={dataset}", f"labels={labels}", f"out={out}",
-                 "comparisons.num_particles=300", "seed=0"]) == 0
-    np.testing.assert_allclose(json.loads(out.read_text())["w"], shown, atol=6e-4)   # the page shows 3 decimals
+    assert (
+        pbrl(
+            [
+                "infer",
+                "method=pairwise",
+                f"dataset={dataset}",
+                f"labels={labels}",
+                f"out={out}",
+                "comparisons.num_particles=300",
+                "seed=0",
+            ]
+        )
+        == 0
+    )
+    np.testing.assert_allclose(json.loads(out.read_text())["w"], shown, atol=6e-4)  # the page shows 3 decimals
 
 
 def test_evaluate_tab_with_the_simulated_judge(page, dataset_server):
@@ -107,7 +133,7 @@ def test_evaluate_tab_with_the_simulated_judge(page, dataset_server):
             assert page.locator("#eval-options .option").count() == len(methods)
             assert page.locator("#eval-options img.video").count() == len(methods)
             text = page.locator("#eval-options").text_content()
-            assert not any(m in text for m in methods)                     # method names hidden
+            assert not any(m in text for m in methods)  # method names hidden
             pick = judge.choose(c.get("/api/evaluate/state").json()["question"])
             page.click(f"#eval-options button.pick[data-option='{pick}']")
         page.wait_for_selector("#eval-status[data-status='done']")

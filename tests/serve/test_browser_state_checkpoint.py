@@ -11,8 +11,9 @@ from pbrl.cli import main as pbrl
 from tests.serve.conftest import _free_port, chromium_path
 
 CHROMIUM = chromium_path()
-pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed "
-                                "(apt-get install -y chromium, or scripts/setup.sh)")
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install -y chromium, or scripts/setup.sh)"
+)
 
 
 @pytest.fixture(scope="module")
@@ -23,15 +24,36 @@ def state_server(tmp_path_factory):
     from pbrl.training.checkpoint import load_checkpoint
 
     tmp = tmp_path_factory.mktemp("state-browser")
-    pbrl(["train", "experiment=smoke", f"hydra.run.dir={tmp / 'run'}", "collector.total_frames=32",
-          "logging.progress=false", "logging.wandb=false"])
+    pbrl(
+        [
+            "train",
+            "experiment=smoke",
+            f"hydra.run.dir={tmp / 'run'}",
+            "collector.total_frames=32",
+            "logging.progress=false",
+            "logging.wandb=false",
+        ]
+    )
     ckpt = tmp / "run" / "checkpoints" / "last.pt"
     assert load_checkpoint(ckpt)["config"]["env"]["obs_mode"] == "state"
     port = _free_port()
-    cfg = load_config("serve", [f"data_dir={tmp / 'data'}", f"checkpoint={ckpt}", f"port={port}",
-                                "env.resolution=32", "env.max_steps=8", "compare.group_size=1",
-                                "compare.num_queries=1", "compare.active=false", "compare.num_particles=200",
-                                "behaviour.episodes=1", "demonstration.max_steps=5", "demonstration.num_starts=1"])
+    cfg = load_config(
+        "serve",
+        [
+            f"data_dir={tmp / 'data'}",
+            f"checkpoint={ckpt}",
+            f"port={port}",
+            "env.resolution=32",
+            "env.max_steps=8",
+            "compare.group_size=1",
+            "compare.num_queries=1",
+            "compare.active=false",
+            "compare.num_particles=200",
+            "behaviour.episodes=1",
+            "demonstration.max_steps=5",
+            "demonstration.num_starts=1",
+        ],
+    )
     app = create_app(cfg)
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
@@ -55,7 +77,7 @@ def test_state_checkpoint_in_the_browser(state_server):
         page.set_default_timeout(120_000)
         page.goto(state_server[0] + "/")
         page.wait_for_selector("body[data-ready='1']")
-        assert not page.locator("#warning").is_visible()        # a checkpoint, not a random policy
+        assert not page.locator("#warning").is_visible()  # a checkpoint, not a random policy
         # demonstrate with the keyboard: the camera view updates
         page.click("#tab-demonstrate")
         page.click("#demo-start")

@@ -16,10 +16,16 @@ def test_checkpoint_policy_is_served(tmp_path):
     with torch.no_grad():
         for p in untrained.actor_critic.parameters():
             p.add_(0.5)
-    path = save_checkpoint(tmp_path / "ckpt.pt", model=untrained.actor_critic, optimizer=None,
-                           counters={"frames": 1234}, config={"env": env, "model": {}})
-    cfg = load_config("serve", [f"data_dir={tmp_path / 'data'}", f"checkpoint={path}", "env.resolution=32",
-                                "env.max_steps=5"])
+    path = save_checkpoint(
+        tmp_path / "ckpt.pt",
+        model=untrained.actor_critic,
+        optimizer=None,
+        counters={"frames": 1234},
+        config={"env": env, "model": {}},
+    )
+    cfg = load_config(
+        "serve", [f"data_dir={tmp_path / 'data'}", f"checkpoint={path}", "env.resolution=32", "env.max_steps=5"]
+    )
     app = create_app(cfg)
     served = app.state.pbrl.policy
     assert not served.randomly_initialised and served.task == "fleenav"

@@ -18,8 +18,17 @@ SAFE = "[0.05,0.05,0.05,0.05,0.8]"
 
 
 def _app(data_dir, *extra):
-    cfg = load_config("serve", [f"data_dir={data_dir}", "env.resolution=32", "env.max_steps=6",
-                                f"+evaluate.weights.quick={QUICK}", f"+evaluate.weights.safe={SAFE}", *extra])
+    cfg = load_config(
+        "serve",
+        [
+            f"data_dir={data_dir}",
+            "env.resolution=32",
+            "env.max_steps=6",
+            f"+evaluate.weights.quick={QUICK}",
+            f"+evaluate.weights.safe={SAFE}",
+            *extra,
+        ],
+    )
     return create_app(cfg)
 
 
@@ -55,8 +64,8 @@ def run_judged(c, scenario, methods, questions):
         assert v["status"] == "waiting", v
         q = v["question"]
         text = json.dumps(q)
-        assert not any(f'"{m}"' in text for m in methods) and "weights" not in text   # blinded
-        assert [o["label"] for o in q["options"]] == ["A", "B", "C"][:len(methods)]
+        assert not any(f'"{m}"' in text for m in methods) and "weights" not in text  # blinded
+        assert [o["label"] for o in q["options"]] == ["A", "B", "C"][: len(methods)]
         picks.append((judge.choose(q), judge.scores(q["options"])))
         r = c.post("/api/evaluate/answer", json={"question": i, "option": picks[-1][0]})
         assert r.status_code == 200, r.text
@@ -64,7 +73,7 @@ def run_judged(c, scenario, methods, questions):
     assert v["status"] == "done"
     for (pick, scores), a in zip(picks, v["answers"]):
         assert a["position"] == pick and a["shown"].split(";")[pick] == a["chosen"]
-        assert scores[pick] == max(scores)           # the judge's rule: best w*·r(τ)
+        assert scores[pick] == max(scores)  # the judge's rule: best w*·r(τ)
     return v
 
 
@@ -86,12 +95,13 @@ def test_simulated_judge_runs_the_flow_and_win_rates_match_a_hand_count(tmp_path
                 assert table[scenario, m]["win_rate"] == round(wins / n, 4)
         assert sum(w for w, _ in counts.values()) == 3
         r = c.post("/api/evaluate/answer", json={"question": 2, "option": 0})
-        assert r.status_code == 409                                         # answered once, kept
+        assert r.status_code == 409  # answered once, kept
         # the CSV files say the same
         with open(tmp_path / "data" / "evaluations" / "win_rates.csv", newline="") as f:
             rows = {(r["scenario"], r["method"]): r for r in csv.DictReader(f)}
-        assert {k: (int(r["wins"]), int(r["questions"])) for k, r in rows.items() if k[0] == "urgent"} == \
-            {("urgent", m): tuple(x) for m, x in counts.items()}
+        assert {k: (int(r["wins"]), int(r["questions"])) for k, r in rows.items() if k[0] == "urgent"} == {
+            ("urgent", m): tuple(x) for m, x in counts.items()
+        }
         # a second scenario in the same server: earlier answers stay, pooled rows add up
         v2 = run_judged(c, "quiet_operation", ["uniform", "safe"], 2)
         table = {(r["scenario"], r["method"]): r for r in v2["win_rates"]}
@@ -130,12 +140,23 @@ def test_bad_evaluation_requests(tmp_path):
 
 
 def test_win_rates_by_hand():
-    rows = [{"scenario": "a", "shown": "x;y;z", "chosen": "x"}, {"scenario": "a", "shown": "z;x;y", "chosen": "x"},
-            {"scenario": "a", "shown": "y;x;z", "chosen": "z"}, {"scenario": "b", "shown": "x;y", "chosen": "y"}]
+    rows = [
+        {"scenario": "a", "shown": "x;y;z", "chosen": "x"},
+        {"scenario": "a", "shown": "z;x;y", "chosen": "x"},
+        {"scenario": "a", "shown": "y;x;z", "chosen": "z"},
+        {"scenario": "b", "shown": "x;y", "chosen": "y"},
+    ]
     got = {(r["scenario"], r["method"]): (r["wins"], r["questions"], r["win_rate"]) for r in win_rates(rows)}
-    assert got == {("a", "x"): (2, 3, 0.6667), ("a", "y"): (0, 3, 0.0), ("a", "z"): (1, 3, 0.3333),
-                   ("b", "x"): (0, 1, 0.0), ("b", "y"): (1, 1, 1.0),
-                   ("(all)", "x"): (2, 4, 0.5), ("(all)", "y"): (1, 4, 0.25), ("(all)", "z"): (1, 3, 0.3333)}
+    assert got == {
+        ("a", "x"): (2, 3, 0.6667),
+        ("a", "y"): (0, 3, 0.0),
+        ("a", "z"): (1, 3, 0.3333),
+        ("b", "x"): (0, 1, 0.0),
+        ("b", "y"): (1, 1, 1.0),
+        ("(all)", "x"): (2, 4, 0.5),
+        ("(all)", "y"): (1, 4, 0.25),
+        ("(all)", "z"): (1, 3, 0.3333),
+    }
 
 
 def test_a_foreign_answers_file_is_refused_and_kept(tmp_path, capsys):
@@ -160,7 +181,9 @@ def test_weights_from_a_file_and_bad_weights(tmp_path, capsys):
     f = tmp_path / "methods.json"
     f.write_text(json.dumps({"expert": {"safety": 1.0}, "fast": [1, 0, 0, 0, 0]}))
     app = _app(tmp_path / "data", f"evaluate.weights_file={f}")
-    names = {m["name"] for m in TestClient(app, base_url="http://127.0.0.1").get("/api/evaluate/setup").json()["methods"]}
+    names = {
+        m["name"] for m in TestClient(app, base_url="http://127.0.0.1").get("/api/evaluate/setup").json()["methods"]
+    }
     assert {"expert", "fast", "quick", "safe"} <= names
     app.state.pbrl.runner.close()
     f.write_text(json.dumps({"bad": [0.5, 0.5, 0.5, 0, 0]}))

@@ -65,10 +65,16 @@ def test_active_queries_stop_early_when_confident(client):
 
 def test_session_from_another_task_is_refused_and_nothing_changes(client, server):
     before = _answered_session(client, 1)
-    other = {"format": "pbrl-serve-session", "version": 1, "task": "fleenav",
-             "objectives": ["time_efficiency", "house_exploration", "safety"], "group_size": 1,
-             "comparisons": [{"label": "left", "sub_rewards_first": [[0, 0, 0]], "sub_rewards_second": [[1, 1, 1]]}],
-             "instructions": [], "demonstrations": []}
+    other = {
+        "format": "pbrl-serve-session",
+        "version": 1,
+        "task": "fleenav",
+        "objectives": ["time_efficiency", "house_exploration", "safety"],
+        "group_size": 1,
+        "comparisons": [{"label": "left", "sub_rewards_first": [[0, 0, 0]], "sub_rewards_second": [[1, 1, 1]]}],
+        "instructions": [],
+        "demonstrations": [],
+    }
     (server[1] / "foreign.json").write_text(json.dumps(other))
     r = client.post("/api/load/session", json={"path": "foreign.json"})
     assert r.status_code == 400
@@ -84,8 +90,13 @@ def test_paths_outside_the_data_folder_are_refused(client, server, tmp_path):
     outside = tmp_path / "secret.json"
     outside.write_text("{}")
     (server[1] / "link.json").symlink_to(outside)
-    for path, why in (("../secret.json", "'..'"), (str(outside), "absolute"), ("link.json", "outside the data folder"),
-                      ("a/../../b.json", "'..'"), (".hidden", "plain file name")):
+    for path, why in (
+        ("../secret.json", "'..'"),
+        (str(outside), "absolute"),
+        ("link.json", "outside the data folder"),
+        ("a/../../b.json", "'..'"),
+        (".hidden", "plain file name"),
+    ):
         r = client.post("/api/load/session", json={"path": path})
         assert r.status_code == 400, (path, r.text)
         assert why in r.json()["detail"], (path, r.json())
@@ -116,8 +127,10 @@ def test_session_save_and_reload_round_trip(client, server):
     # the MCAP file holds the 2 × 2M answered trajectories with the sub-rewards the labels were given on
     from pbrl.data.mcap_reader import EpisodeDataset
 
-    sums = [ep["next", "sub_rewards"].sum(0).double().numpy()
-            for ep in EpisodeDataset(server[1] / files["trajectories"], task="objectnav", decode_images=False)]
+    sums = [
+        ep["next", "sub_rewards"].sum(0).double().numpy()
+        for ep in EpisodeDataset(server[1] / files["trajectories"], task="objectnav", decode_images=False)
+    ]
     rec = json.loads((server[1] / files["labels"]).read_text())
     expected = [np.asarray(c[k][0]) for c in rec["comparisons"] for k in ("sub_rewards_first", "sub_rewards_second")]
     np.testing.assert_allclose(np.stack(sums), np.stack(expected), atol=1e-5)

@@ -48,19 +48,28 @@ def test_non_loopback_host_needs_allow_remote_and_then_a_token(tmp_path):
 
 
 def test_pbrl_serve_on_all_interfaces_is_refused_in_one_line(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "pbrl.cli", "serve", "host=0.0.0.0", f"data_dir={tmp_path / 'd'}"],
-                       capture_output=True, text=True, timeout=120, env={**os.environ, "PBRL_DEBUG": ""})
+    r = subprocess.run(
+        [sys.executable, "-m", "pbrl.cli", "serve", "host=0.0.0.0", f"data_dir={tmp_path / 'd'}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PBRL_DEBUG": ""},
+    )
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("pbrl serve: host=0.0.0.0 would serve") and "allow_remote" in lines[0]
+    assert (
+        len(lines) == 1 and lines[0].startswith("pbrl serve: host=0.0.0.0 would serve") and "allow_remote" in lines[0]
+    )
     assert not (tmp_path / "d").exists()
 
 
 @pytest.fixture()
 def token_app(server, tmp_path):
     """A second app on the test server's runner, with an access token, driven in-process."""
-    cfg = load_config("serve", [f"data_dir={tmp_path / 'data'}", "host=0.0.0.0", "allow_remote=true",
-                                f"token={TOKEN}", *SERVE_OVERRIDES])
+    cfg = load_config(
+        "serve",
+        [f"data_dir={tmp_path / 'data'}", "host=0.0.0.0", "allow_remote=true", f"token={TOKEN}", *SERVE_OVERRIDES],
+    )
     app = create_app(cfg, runner=server[2].state.pbrl.runner)
     assert app.state.token == TOKEN
     yield app
@@ -183,13 +192,13 @@ def test_rollout_cache_is_a_bounded_lru():
     for seed in range(5):
         runner.rollout(w, seed)
     assert runner.cached() == 3 and calls == [0, 1, 2, 3, 4]
-    runner.rollout(w, 2)              # a hit: now most recently used
-    runner.rollout(w, 5)              # evicts 3, the least recently used
+    runner.rollout(w, 2)  # a hit: now most recently used
+    runner.rollout(w, 5)  # evicts 3, the least recently used
     assert calls == [0, 1, 2, 3, 4, 5]
     runner.rollout(w, 3)
     assert calls[-1] == 3 and runner.cached() == 3
     runner.rollout(w, 2)
-    assert calls[-1] == 3             # 2 was kept
+    assert calls[-1] == 3  # 2 was kept
     runner._executor.shutdown()
 
 
@@ -253,17 +262,22 @@ def test_twenty_concurrent_saves_leave_one_intact_session(server, client):
     episodes = list(EpisodeDataset(folder / "comparisons.mcap", task="objectnav", decode_images=True))
     assert len(episodes) == 4  # 2 answers x 2 groups x M=1, every one readable to its end
     sums = np.stack([ep["next", "sub_rewards"].sum(0).double().numpy() for ep in episodes])
-    expected = np.stack([np.asarray(c[k][0]) for c in rec["comparisons"]
-                         for k in ("sub_rewards_first", "sub_rewards_second")])
+    expected = np.stack(
+        [np.asarray(c[k][0]) for c in rec["comparisons"] for k in ("sub_rewards_first", "sub_rewards_second")]
+    )
     np.testing.assert_allclose(sums, expected, atol=1e-5)
 
 
 def test_serve_config_is_checked_before_anything_is_built(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    for override, message in ((f"data_dir={blocker / 'sub'}", "not writable"), ("port=99999", "port"),
-                              ("max_body_bytes=10", "max_body_bytes"), ("jobs.max_pending=0", "jobs.max_pending"),
-                              (f"checkpoint={tmp_path / 'missing.pt'}", "does not exist")):
+    for override, message in (
+        (f"data_dir={blocker / 'sub'}", "not writable"),
+        ("port=99999", "port"),
+        ("max_body_bytes=10", "max_body_bytes"),
+        ("jobs.max_pending=0", "jobs.max_pending"),
+        (f"checkpoint={tmp_path / 'missing.pt'}", "does not exist"),
+    ):
         cfg = load_config("serve", [f"data_dir={tmp_path / 'd'}", override])
         with pytest.raises((ValueError, OSError), match=message):
             check_serve_config(cfg)
@@ -282,8 +296,17 @@ def test_remote_bind_answers_other_addresses_only_with_the_token(server, tmp_pat
     if not addresses:
         pytest.skip("this machine has no non-loopback IPv4 address")
     port = _free_port()
-    cfg = load_config("serve", [f"data_dir={tmp_path / 'data'}", "host=0.0.0.0", "allow_remote=true",
-                                f"token={TOKEN}", f"port={port}", *SERVE_OVERRIDES])
+    cfg = load_config(
+        "serve",
+        [
+            f"data_dir={tmp_path / 'data'}",
+            "host=0.0.0.0",
+            "allow_remote=true",
+            f"token={TOKEN}",
+            f"port={port}",
+            *SERVE_OVERRIDES,
+        ],
+    )
     app = create_app(cfg, runner=server[2].state.pbrl.runner)
     srv = uvicorn.Server(uvicorn.Config(app, host="0.0.0.0", port=port, log_level="warning"))
     thread = threading.Thread(target=srv.run, daemon=True)
@@ -295,8 +318,10 @@ def test_remote_bind_answers_other_addresses_only_with_the_token(server, tmp_pat
         url = f"http://{addresses[0]}:{port}/api/status"
         assert httpx.get(url, timeout=30).status_code == 401
         assert httpx.get(url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=30).status_code == 200
-        assert httpx.get(url, headers={"Authorization": f"Bearer {TOKEN}", "Host": "evil.example"},
-                         timeout=30).status_code == 400
+        assert (
+            httpx.get(url, headers={"Authorization": f"Bearer {TOKEN}", "Host": "evil.example"}, timeout=30).status_code
+            == 400
+        )
     finally:
         srv.should_exit = True
         thread.join(10)
@@ -326,13 +351,14 @@ def test_a_replaced_comparison_stops_rolling_out(server):
             gate.wait(30)
             return SimpleNamespace(sub_rewards=np.zeros(3))
 
-    session = ComparisonSession(SlowRunner(), server[2].state.pbrl.group_learner(), group_size=4, num_queries=2,
-                                active=False)
+    session = ComparisonSession(
+        SlowRunner(), server[2].state.pbrl.group_learner(), group_size=4, num_queries=2, active=False
+    )
     session.start()
     deadline = time.time() + 10
     while not calls and time.time() < deadline:
         time.sleep(0.01)
-    session.cancel()     # what /api/compare/start does to the session it replaces
+    session.cancel()  # what /api/compare/start does to the session it replaces
     gate.set()
     session.wait(10)
     assert not session._thread.is_alive()

@@ -12,8 +12,14 @@ from pbrl.serve import create_app
 from pbrl.serve.policy_runner import display_overrides
 from pbrl.training.checkpoint import save_checkpoint
 
-ENV = {"task": "objectnav", "obs_mode": "state", "resolution": 32, "max_steps": 6,
-       "house": {"preset": "small", "seeds": [0]}, "seed": 0}
+ENV = {
+    "task": "objectnav",
+    "obs_mode": "state",
+    "resolution": 32,
+    "max_steps": 6,
+    "house": {"preset": "small", "seeds": [0]},
+    "seed": 0,
+}
 MODEL = {"visual_encoder": {"name": "state_mlp"}, "recurrent": {"hidden_size": 16}}
 
 
@@ -42,12 +48,25 @@ def app(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("state-ckpt")
     model, _ = build_actor_critic({"env": ENV, "model": MODEL})
-    path = save_checkpoint(tmp / "ckpt.pt", model=model, optimizer=None, counters={"frames": 64},
-                           config={"env": ENV, "model": MODEL})
-    cfg = load_config("serve", [f"data_dir={tmp / 'data'}", f"checkpoint={path}", "env.resolution=32",
-                                "env.max_steps=6", "compare.group_size=1", "compare.num_queries=1",
-                                "compare.active=false", "compare.num_particles=200", "behaviour.episodes=1",
-                                "demonstration.max_steps=5", "demonstration.num_starts=1"])
+    path = save_checkpoint(
+        tmp / "ckpt.pt", model=model, optimizer=None, counters={"frames": 64}, config={"env": ENV, "model": MODEL}
+    )
+    cfg = load_config(
+        "serve",
+        [
+            f"data_dir={tmp / 'data'}",
+            f"checkpoint={path}",
+            "env.resolution=32",
+            "env.max_steps=6",
+            "compare.group_size=1",
+            "compare.num_queries=1",
+            "compare.active=false",
+            "compare.num_particles=200",
+            "behaviour.episodes=1",
+            "demonstration.max_steps=5",
+            "demonstration.num_starts=1",
+        ],
+    )
     app = create_app(cfg)
     yield app
     app.state.pbrl.jobs.close()

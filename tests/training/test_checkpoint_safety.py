@@ -32,9 +32,20 @@ class _Payload:
 
 
 def _evil_checkpoint(path: Path, marker: Path) -> Path:
-    torch.save({"format": ck.FORMAT, "version": ck.VERSION, "model": {}, "architecture": {}, "optimizer": None,
-                "counters": {"frames": 0}, "rng": None, "config": {"env": {"task": "objectnav"}},
-                "extra": {"payload": _Payload(marker)}}, path)
+    torch.save(
+        {
+            "format": ck.FORMAT,
+            "version": ck.VERSION,
+            "model": {},
+            "architecture": {},
+            "optimizer": None,
+            "counters": {"frames": 0},
+            "rng": None,
+            "config": {"env": {"task": "objectnav"}},
+            "extra": {"payload": _Payload(marker)},
+        },
+        path,
+    )
     return path
 
 
@@ -59,8 +70,11 @@ def test_commands_refuse_a_malicious_checkpoint_in_one_line(tmp_path, cmd, monke
     monkeypatch.delenv("PBRL_DEBUG", raising=False)
     marker = tmp_path / "pwned.txt"
     evil = _evil_checkpoint(tmp_path / "evil.pt", marker)
-    extra = {"record": [f"out={tmp_path / 'x.mcap'}"], "eval": [f"out_dir={tmp_path / 'eval'}"],
-             "serve": [f"data_dir={tmp_path / 'serve'}"]}[cmd[0]]
+    extra = {
+        "record": [f"out={tmp_path / 'x.mcap'}"],
+        "eval": [f"out_dir={tmp_path / 'eval'}"],
+        "serve": [f"data_dir={tmp_path / 'serve'}"],
+    }[cmd[0]]
     assert command_line([*cmd, f"checkpoint={evil}", *extra]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"pbrl {cmd[0]}: ") and "could run code" in lines[0], lines
@@ -74,7 +88,7 @@ def test_rng_state_is_plain_data_and_restores_every_generator(tmp_path):
     want = (torch.rand(3), np.random.standard_normal(3), [random.random() for _ in range(3)])
     path = tmp_path / "c.pt"
     torch.save({"rng": state}, path)
-    loaded = torch.load(path, weights_only=True)["rng"]   # no allowlist needed: tensors and ints only
+    loaded = torch.load(path, weights_only=True)["rng"]  # no allowlist needed: tensors and ints only
     torch.manual_seed(9), np.random.seed(9), random.seed(9)
     set_rng_state(loaded)
     got = (torch.rand(3), np.random.standard_normal(3), [random.random() for _ in range(3)])
@@ -87,8 +101,20 @@ def test_format_1_checkpoint_with_numpy_rng_still_loads(tmp_path):
     old_rng = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
     expected = np.random.random(2)
     path = tmp_path / "old.pt"
-    torch.save({"format": ck.FORMAT, "version": 1, "model": model.state_dict(), "architecture": ck.architecture(model),
-                "optimizer": None, "counters": {"frames": 3}, "rng": old_rng, "config": {}, "extra": {}}, path)
+    torch.save(
+        {
+            "format": ck.FORMAT,
+            "version": 1,
+            "model": model.state_dict(),
+            "architecture": ck.architecture(model),
+            "optimizer": None,
+            "counters": {"frames": 3},
+            "rng": old_rng,
+            "config": {},
+            "extra": {},
+        },
+        path,
+    )
     state = load_checkpoint(path)
     assert state["version"] == 1 and state["counters"]["frames"] == 3
     np.random.seed(0)

@@ -7,8 +7,17 @@ from pbrl.training.checkpoint import load_checkpoint
 
 
 def _train(run_dir, *overrides):
-    pbrl(["train", "experiment=smoke_grid", f"hydra.run.dir={run_dir}", "logging.progress=false",
-          "logging.wandb=false", "collector.total_frames=512", *overrides])
+    pbrl(
+        [
+            "train",
+            "experiment=smoke_grid",
+            f"hydra.run.dir={run_dir}",
+            "logging.progress=false",
+            "logging.wandb=false",
+            "collector.total_frames=512",
+            *overrides,
+        ]
+    )
     return load_checkpoint(run_dir / "checkpoints" / "last.pt")["model"]
 
 

@@ -18,8 +18,9 @@ def _free_port() -> int:
 
 
 def _worker(rank: int, world: int, port: int, out):
-    os.environ.update(RANK=str(rank), WORLD_SIZE=str(world), LOCAL_RANK=str(rank), MASTER_ADDR="127.0.0.1",
-                      MASTER_PORT=str(port))
+    os.environ.update(
+        RANK=str(rank), WORLD_SIZE=str(world), LOCAL_RANK=str(rank), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port)
+    )
     torch.manual_seed(rank)
     ctx = DistributedContext.from_environment(torch.device("cpu"))
     model = torch.nn.Linear(3, 2)
@@ -28,8 +29,16 @@ def _worker(rank: int, world: int, port: int, out):
     model.weight.grad = torch.full_like(model.weight, float(rank + 1))
     model.bias.grad = None  # a missing grad counts as zero
     ctx.average_gradients(params)
-    out.put((rank, model.weight.detach().clone(), model.weight.grad.clone(), model.bias.grad.clone(),
-             ctx.sum(rank + 1.5), ctx.gather_floats(float(rank))))
+    out.put(
+        (
+            rank,
+            model.weight.detach().clone(),
+            model.weight.grad.clone(),
+            model.bias.grad.clone(),
+            ctx.sum(rank + 1.5),
+            ctx.gather_floats(float(rank)),
+        )
+    )
     ctx.close()
 
 
@@ -52,8 +61,8 @@ def test_cpu_tensor_collectives_across_two_processes():
     [p.join(30) for p in procs]
     assert all(p.exitcode == 0 for p in procs)
     (_, w0, g0, b0, s0, all0), (_, w1, g1, b1, s1, all1) = results
-    assert torch.equal(w0, w1)                                  # broadcast from rank 0
-    assert torch.allclose(g0, torch.full_like(g0, 1.5)) and torch.equal(g0, g1)   # mean of 1 and 2
+    assert torch.equal(w0, w1)  # broadcast from rank 0
+    assert torch.allclose(g0, torch.full_like(g0, 1.5)) and torch.equal(g0, g1)  # mean of 1 and 2
     assert torch.equal(b0, torch.zeros(2)) and torch.equal(b1, torch.zeros(2))
     assert s0 == s1 == 1.5 + 2.5
     assert all0 == all1 == [0.0, 1.0]

@@ -27,8 +27,15 @@ def test_rollout_length_schedule():
 
 def _batch(sub, done, w, success):
     n, t = done.shape
-    nxt = TensorDict({"sub_rewards": sub, "reward": (sub * w).sum(-1, keepdim=True), "done": done[..., None],
-                      "success": success[..., None]}, batch_size=[n, t])
+    nxt = TensorDict(
+        {
+            "sub_rewards": sub,
+            "reward": (sub * w).sum(-1, keepdim=True),
+            "done": done[..., None],
+            "success": success[..., None],
+        },
+        batch_size=[n, t],
+    )
     return TensorDict({"reward_weights": w, "next": nxt}, batch_size=[n, t])
 
 
@@ -55,9 +62,13 @@ def test_relabelled_prompts_recompute_the_training_reward_under_the_new_w():
     w = torch.full((n, t, k), 1.0 / k)
     sub = torch.arange(n * t * k, dtype=torch.float32).reshape(n, t, k) / 10
     task = torch.ones(n, t, 1)
-    data = TensorDict({"reward_weights": w.clone(),
-                       "next": TensorDict({"reward_weights": w.clone(), "sub_rewards": sub, "task_reward": task}, [n, t])},
-                      [n, t])
+    data = TensorDict(
+        {
+            "reward_weights": w.clone(),
+            "next": TensorDict({"reward_weights": w.clone(), "sub_rewards": sub, "task_reward": task}, [n, t]),
+        },
+        [n, t],
+    )
     torch.manual_seed(3)
     relabel_prompts(data, 0.5)
     new_w = data["reward_weights"]

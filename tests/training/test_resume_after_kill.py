@@ -45,11 +45,11 @@ def _wandb_steps(run: Path) -> dict[str, list[int]]:
             if left < 7:
                 pos += left
                 continue
-            _, length, kind = struct.unpack("<IHB", data[pos:pos + 7])
+            _, length, kind = struct.unpack("<IHB", data[pos : pos + 7])
             if kind == 0 and length == 0:
                 pos += left
                 continue
-            chunk, pos = data[pos + 7:pos + 7 + length], pos + 7 + length
+            chunk, pos = data[pos + 7 : pos + 7 + length], pos + 7 + length
             if kind == 1:
                 records.append(chunk)
             elif kind == 2:
@@ -65,7 +65,9 @@ def _wandb_steps(run: Path) -> dict[str, list[int]]:
             except Exception:  # noqa: BLE001 - the record cut off by the kill
                 continue
             if r.WhichOneof("record_type") == "history":  # the frames step metric of each row
-                frames = [json.loads(i.value_json) for i in r.history.item if (i.key or "/".join(i.nested_key)) == "frames"]
+                frames = [
+                    json.loads(i.value_json) for i in r.history.item if (i.key or "/".join(i.nested_key)) == "frames"
+                ]
                 steps[f.stem.removeprefix("run-")].extend(frames)
     return dict(steps)
 
@@ -84,9 +86,14 @@ def test_resume_after_sigkill_repeats_no_rows(tmp_path):
 
     run = tmp_path / "run"
     env = {**os.environ, "PBRL_DEBUG": ""}
-    proc = subprocess.Popen([sys.executable, "-m", "pbrl.cli", "train", *SMOKE, f"hydra.run.dir={run}",
-                             "collector.total_frames=4096"], cwd=tmp_path, env=env, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pbrl.cli", "train", *SMOKE, f"hydra.run.dir={run}", "collector.total_frames=4096"],
+        cwd=tmp_path,
+        env=env,
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     ckpt = run / "checkpoints" / "last.pt"
     deadline = time.time() + 400
     try:
@@ -107,13 +114,27 @@ def test_resume_after_sigkill_repeats_no_rows(tmp_path):
 
     step = before[0]  # frames per update (32 x envs of the preset)
     total = saved + 2 * step
-    r = subprocess.run([sys.executable, "-m", "pbrl.cli", "train", *SMOKE, f"hydra.run.dir={run}", "resume=true",
-                        f"collector.total_frames={total}"], cwd=tmp_path, env=env, capture_output=True, text=True,
-                       timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pbrl.cli",
+            "train",
+            *SMOKE,
+            f"hydra.run.dir={run}",
+            "resume=true",
+            f"collector.total_frames={total}",
+        ],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     frames = _frames(run)
-    assert frames == sorted(set(frames)), frames                  # no row twice, in order
-    assert frames == list(range(step, total + 1, step))          # and none missing
+    assert frames == sorted(set(frames)), frames  # no row twice, in order
+    assert frames == list(range(step, total + 1, step))  # and none missing
     steps = _wandb_steps(run)
     resumed_id = (run / "wandb_id.txt").read_text().strip()
     # the killed run had logged past the checkpoint: those steps stay in its own wandb run

@@ -70,7 +70,9 @@ def test_checkpoint_of_another_architecture_or_task_is_refused(tmp_path, capsys)
     run = tmp_path / "run"
     _train(run, "collector.total_frames=32")
     err = _fails(capsys, run, "resume=true", "collector.total_frames=64", "model.recurrent.hidden_size=16")
-    assert "CheckpointError" in err and "is another architecture" in err and "gru.weight_hh_l0 (96, 32) vs (48, 16)" in err
+    assert (
+        "CheckpointError" in err and "is another architecture" in err and "gru.weight_hh_l0 (96, 32) vs (48, 16)" in err
+    )
     err = _fails(capsys, run, "resume=true", "collector.total_frames=64", "task=fleenav")
     assert "trained on task 'objectnav', not 'fleenav'" in err
     assert load_checkpoint(run / "checkpoints")["counters"]["frames"] == 32  # nothing lost
@@ -82,7 +84,9 @@ def test_checkpoint_of_another_architecture_or_task_is_refused(tmp_path, capsys)
 
 def test_bad_config_is_named(tmp_path, capsys):
     assert "Key 'lrr' is not in struct" in _fails(capsys, tmp_path / "a", "algo.lrr=1")
-    assert "algo.minibatches=3 must divide the number of envs (1)" in _fails(capsys, tmp_path / "b", "algo.minibatches=3")
+    assert "algo.minibatches=3 must divide the number of envs (1)" in _fails(
+        capsys, tmp_path / "b", "algo.minibatches=3"
+    )
     assert "unknown weight encoder 'bogus'" in _fails(capsys, tmp_path / "c", "model.weight_encoder.name=bogus")
     assert "Could not find 'experiment/nope'" in _fails(capsys, tmp_path / "d", "experiment=nope")
     assert not (tmp_path / "b" / "checkpoints").exists()
@@ -109,9 +113,21 @@ def test_torchrun_two_ranks_on_gloo_end_with_identical_parameters(tmp_path):
     """DD-PPO: two CPU processes (gloo), each collecting its own experience; gradients all-reduced."""
     run = tmp_path / "ddp"
     env = {**os.environ, "WANDB_MODE": "offline", "OMP_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29531",
-           "-m", "pbrl.cli", "train", "experiment=smoke", f"hydra.run.dir={run}", "logging.progress=false",
-           "logging.wandb=false", "collector.total_frames=128"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node=2",
+        "--master_port=29531",
+        "-m",
+        "pbrl.cli",
+        "train",
+        "experiment=smoke",
+        f"hydra.run.dir={run}",
+        "logging.progress=false",
+        "logging.wandb=false",
+        "collector.total_frames=128",
+    ]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((run / "summary.json").read_text())

@@ -7,6 +7,19 @@ from pbrl.envs.houses.house import Door, House, ObjectInstance, Room, Wall
 from pbrl.envs.houses.presets import PRESETS, HousePreset, get_preset
 
 __all__ = [
-    "CATEGORIES", "PROCTHOR_TARGETS", "ROBOTHOR_TARGETS", "ROOM_TYPES", "generate_house", "visible_goal_cells",
-    "NavigationGrid", "Door", "House", "ObjectInstance", "Room", "Wall", "PRESETS", "HousePreset", "get_preset",
+    "CATEGORIES",
+    "PROCTHOR_TARGETS",
+    "ROBOTHOR_TARGETS",
+    "ROOM_TYPES",
+    "generate_house",
+    "visible_goal_cells",
+    "NavigationGrid",
+    "Door",
+    "House",
+    "ObjectInstance",
+    "Room",
+    "Wall",
+    "PRESETS",
+    "HousePreset",
+    "get_preset",
 ]

@@ -44,7 +44,8 @@ def check_ai2thor_assets(dataset: str = "ProcTHOR", root: Path | None = None) ->
         raise FileNotFoundError(
             f"house_source='ai2thor' needs ManiSkill's AI2-THOR scene assets, which are not at {root}. "
             "Download them with `python -m mani_skill.utils.download_asset AI2THOR` (about 10 GB; set "
-            "MS_ASSET_DIR to put them elsewhere), or use house_source='procedural'.")
+            "MS_ASSET_DIR to put them elsewhere), or use house_source='procedural'."
+        )
     return scenes
 
 
@@ -53,8 +54,10 @@ def dataset_for_preset(preset: str, dataset: str | None) -> str:
     if dataset is not None:
         return dataset
     if preset not in PRESET_DATASETS:
-        raise ValueError(f"house preset {preset!r} has no AI2-THOR dataset; use preset procthor or robothor, "
-                         f"or pass ai2thor_dataset (one of {DATASETS})")
+        raise ValueError(
+            f"house preset {preset!r} has no AI2-THOR dataset; use preset procthor or robothor, "
+            f"or pass ai2thor_dataset (one of {DATASETS})"
+        )
     return PRESET_DATASETS[preset]
 
 
@@ -81,8 +84,16 @@ class AI2THORHouseSource:
     """The houses of one AI2-THOR dataset: split lists, extraction (cached), and scene building
     through ManiSkill's builder for that dataset."""
 
-    def __init__(self, dataset: str, target_categories, preset: str, grid_resolution: float = 0.05,
-                 agent_radius: float = 0.18, success_distance: float = SUCCESS_DISTANCE, root: Path | None = None):
+    def __init__(
+        self,
+        dataset: str,
+        target_categories,
+        preset: str,
+        grid_resolution: float = 0.05,
+        agent_radius: float = 0.18,
+        success_distance: float = SUCCESS_DISTANCE,
+        root: Path | None = None,
+    ):
         check_ai2thor_assets(dataset, root)
         self.dataset, self.preset = dataset, preset
         self.layout = AI2THORLayout(Path(root) if root is not None else ai2thor_asset_dir())
@@ -94,8 +105,10 @@ class AI2THORHouseSource:
 
     def split_seeds(self, split: str) -> range:
         if not self.splits.get(split):
-            raise ValueError(f"AI2-THOR dataset {self.dataset} has no {split!r} scenes; splits: "
-                             f"{sorted(s for s, v in self.splits.items() if v)}")
+            raise ValueError(
+                f"AI2-THOR dataset {self.dataset} has no {split!r} scenes; splits: "
+                f"{sorted(s for s, v in self.splits.items() if v)}"
+            )
         return range(len(self.splits[split]))
 
     def house(self, split: str, seed: int) -> AI2THORHouse:
@@ -106,11 +119,21 @@ class AI2THORHouseSource:
             raise ValueError(f"AI2-THOR {self.dataset} {split} has {len(seeds)} scenes; seed {seed} is out of range")
         key = (split, int(seed))
         if key not in self._cache:
-            house = extract_house(self.layout, self.dataset, self.splits[split][seed], self.target_categories,
-                                  preset=self.preset, seed=int(seed), grid_resolution=self.grid_resolution,
-                                  agent_radius=self.agent_radius)
-            house.objects = [o for o in house.objects if o.category not in self.target_categories
-                             or visible_goal_cells(house, o, self.success_distance).any()]
+            house = extract_house(
+                self.layout,
+                self.dataset,
+                self.splits[split][seed],
+                self.target_categories,
+                preset=self.preset,
+                seed=int(seed),
+                grid_resolution=self.grid_resolution,
+                agent_radius=self.agent_radius,
+            )
+            house.objects = [
+                o
+                for o in house.objects
+                if o.category not in self.target_categories or visible_goal_cells(house, o, self.success_distance).any()
+            ]
             house.__dict__.pop("grid", None)  # the grid stays what the house's own geometry gives (as from JSON)
             self._cache[key] = house
         return self._cache[key]
@@ -122,12 +145,16 @@ class AI2THORHouseSource:
         from mani_skill.utils.structs import Actor
 
         if self.layout.root.resolve() != ai2thor_asset_dir().resolve():
-            raise ValueError(f"ManiSkill's builder reads the assets under MS_ASSET_DIR ({ai2thor_asset_dir()}), "
-                             f"not {self.layout.root}; set MS_ASSET_DIR instead of passing another root")
+            raise ValueError(
+                f"ManiSkill's builder reads the assets under MS_ASSET_DIR ({ai2thor_asset_dir()}), "
+                f"not {self.layout.root}; set MS_ASSET_DIR instead of passing another root"
+            )
         bad = [i for i, h in enumerate(houses) if not isinstance(h, AI2THORHouse) or h.dataset != self.dataset]
         if bad:
-            raise ValueError(f"house_source='ai2thor' builds {self.dataset} scenes only; house(s) {bad} are not "
-                             f"AI2THORHouse objects of that dataset")
+            raise ValueError(
+                f"house_source='ai2thor' builds {self.dataset} scenes only; house(s) {bad} are not "
+                f"AI2THORHouse objects of that dataset"
+            )
         builder = getattr(variants, f"{self.dataset}SceneBuilder")(env)
         configs = [c.config_file for c in builder.build_configs]
         builder.build([configs.index(h.scene_file) for h in houses])
@@ -139,7 +166,6 @@ class AI2THORHouseSource:
                 template = scene["object_instances"][o.id]["template_name"]
                 shared = builder.scene_objects[f"env-{i}_{template}_{o.id}"]
                 j = int(np.flatnonzero(shared._scene_idxs.cpu().numpy() == i)[0])
-                actors.append(Actor.create_from_entities([shared._objs[j]], env.scene, shared._scene_idxs[j:j + 1]))
+                actors.append(Actor.create_from_entities([shared._objs[j]], env.scene, shared._scene_idxs[j : j + 1]))
             built.append(BuiltHouse(house, actors))
         return built
-

@@ -41,14 +41,50 @@ from pbrl.envs.houses.house import Door, House, ObjectInstance, Room, Wall
 DOOR_TYPES = ("Doorway", "Doorframe", "Door")
 # AI2-THOR object types -> pbrl category. The paper's targets are AI2-THOR type names already;
 # every other type keeps its own name (furniture, not a target).
-TYPE_TO_CATEGORY: dict[str, str] = {c: c for c in (
-    "AlarmClock", "Apple", "BaseballBat", "BasketBall", "Bed", "Bowl", "Chair", "GarbageCan", "HousePlant",
-    "Laptop", "Mug", "Sofa", "SprayBottle", "Television", "Toilet", "Vase")}
+TYPE_TO_CATEGORY: dict[str, str] = {
+    c: c
+    for c in (
+        "AlarmClock",
+        "Apple",
+        "BaseballBat",
+        "BasketBall",
+        "Bed",
+        "Bowl",
+        "Chair",
+        "GarbageCan",
+        "HousePlant",
+        "Laptop",
+        "Mug",
+        "Sofa",
+        "SprayBottle",
+        "Television",
+        "Toilet",
+        "Vase",
+    )
+}
 # Furniture that tells a room's type (ProcTHOR has exactly these four room types).
 ROOM_TYPE_VOTES: dict[str, tuple[str, ...]] = {
-    "kitchen": ("Fridge", "CounterTop", "StoveBurner", "StoveKnob", "Microwave", "Toaster", "CoffeeMachine", "DiningTable"),
-    "bathroom": ("Toilet", "ShowerHead", "ShowerDoor", "ShowerCurtain", "Bathtub", "BathtubBasin", "ToiletPaperHanger",
-                 "TowelHolder", "HandTowelHolder"),
+    "kitchen": (
+        "Fridge",
+        "CounterTop",
+        "StoveBurner",
+        "StoveKnob",
+        "Microwave",
+        "Toaster",
+        "CoffeeMachine",
+        "DiningTable",
+    ),
+    "bathroom": (
+        "Toilet",
+        "ShowerHead",
+        "ShowerDoor",
+        "ShowerCurtain",
+        "Bathtub",
+        "BathtubBasin",
+        "ToiletPaperHanger",
+        "TowelHolder",
+        "HandTowelHolder",
+    ),
     "bedroom": ("Bed", "Dresser"),
     "living_room": ("Sofa", "Television", "TVStand", "ArmChair", "CoffeeTable"),
 }
@@ -149,7 +185,7 @@ class _Raster:
         return r[ok], c[ok]
 
     def centres(self) -> tuple[np.ndarray, np.ndarray]:
-        rr, cc = np.mgrid[0:self.shape[0], 0:self.shape[1]]
+        rr, cc = np.mgrid[0 : self.shape[0], 0 : self.shape[1]]
         return self.x0 + (cc + 0.5) * self.res, self.y0 + (rr + 0.5) * self.res
 
     def fill_triangles(self, tris: np.ndarray) -> np.ndarray:
@@ -245,8 +281,9 @@ def extract_house(
         stage = scene["stage_instance"]["template_name"]
         instances = scene["object_instances"]
     except (KeyError, TypeError) as e:
-        raise ValueError(f"AI2-THOR scene {path} lacks {e}; expected 'stage_instance.template_name' and "
-                         "'object_instances'") from e
+        raise ValueError(
+            f"AI2-THOR scene {path} lacks {e}; expected 'stage_instance.template_name' and 'object_instances'"
+        ) from e
     res = grid_resolution
 
     # ---- stage: floor level, floor and wall rasters
@@ -263,7 +300,10 @@ def extract_house(
     pts = np.concatenate([t.reshape(-1, 3) for t in floor_tris])[:, :2]
     x0 = math.floor((pts[:, 0].min() - margin) / res) * res
     y0 = math.floor((pts[:, 1].min() - margin) / res) * res
-    shape = (int(math.ceil((pts[:, 1].max() + margin - y0) / res)), int(math.ceil((pts[:, 0].max() + margin - x0) / res)))
+    shape = (
+        int(math.ceil((pts[:, 1].max() + margin - y0) / res)),
+        int(math.ceil((pts[:, 0].max() + margin - x0) / res)),
+    )
     raster = _Raster(x0, y0, shape, res)
     floor_id = np.zeros(shape, np.int64)  # 0: no floor; k: floor mesh k
     for k, t in enumerate(floor_tris, 1):
@@ -307,9 +347,17 @@ def extract_house(
         if lo[2] > agent_height and not is_target:
             continue
         colors = CATEGORIES[category].colors if category in CATEGORIES else (NEUTRAL_COLOR,)
-        objects.append(ObjectInstance(
-            id=k, category=category, room_id=-1, position=tuple(float(x) for x in ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2])),
-            yaw=0.0, size=tuple(float(x) for x in hi - lo), color=tuple(colors[0])))
+        objects.append(
+            ObjectInstance(
+                id=k,
+                category=category,
+                room_id=-1,
+                position=tuple(float(x) for x in ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2])),
+                yaw=0.0,
+                size=tuple(float(x) for x in hi - lo),
+                color=tuple(colors[0]),
+            )
+        )
     _assign_parents(objects)
 
     # ---- door openings cut walls out of nothing, but split rooms; rooms from the floor regions
@@ -317,7 +365,7 @@ def extract_house(
     for lo, hi in doors_raw:
         c0, c1 = int(np.floor(lo[0] / res)), int(np.ceil(hi[0] / res))
         r0, r1 = int(np.floor(lo[1] / res)), int(np.ceil(hi[1] / res))
-        door_mask[max(r0, 0):max(r1, 0), max(c0, 0):max(c1, 0)] = True
+        door_mask[max(r0, 0) : max(r1, 0), max(c0, 0) : max(c1, 0)] = True
     rooms, room_label = _rooms(floor_id, blocking, door_mask, objects, res)
     for o in objects:
         o.room_id = _room_at(room_label, o.position[0], o.position[1], res)
@@ -331,10 +379,22 @@ def extract_house(
     walls += _cell_walls(off_floor, res, float(max(ceiling, agent_height)), (0.3, 0.3, 0.3), -1)
 
     return AI2THORHouse(
-        seed=seed, preset=preset, width=shape[1] * res, depth=shape[0] * res, rooms=rooms, walls=walls, doors=doors,
-        objects=objects, target_categories=list(target_categories), wall_height=float(max(ceiling, agent_height)),
-        grid_resolution=res, agent_radius=agent_radius, dataset=dataset, scene_file=scene_file,
-        origin=(float(x0), float(y0), float(floor_z)))
+        seed=seed,
+        preset=preset,
+        width=shape[1] * res,
+        depth=shape[0] * res,
+        rooms=rooms,
+        walls=walls,
+        doors=doors,
+        objects=objects,
+        target_categories=list(target_categories),
+        wall_height=float(max(ceiling, agent_height)),
+        grid_resolution=res,
+        agent_radius=agent_radius,
+        dataset=dataset,
+        scene_file=scene_file,
+        origin=(float(x0), float(y0), float(floor_z)),
+    )
 
 
 _VERTEX_CACHE: dict[str, list] = {}
@@ -399,9 +459,18 @@ def _rooms(floor_id, blocking, door_mask, objects, res):
             rid = len(rooms)
             label[cells] = rid + 1
             rr, cc = np.nonzero(cells)
-            rooms.append(Room(id=rid, room_type="", x0=float(cc.min() * res), y0=float(rr.min() * res),
-                              x1=float((cc.max() + 1) * res), y1=float((rr.max() + 1) * res),
-                              floor_color=NEUTRAL_COLOR, wall_color=(0.75, 0.75, 0.72)))
+            rooms.append(
+                Room(
+                    id=rid,
+                    room_type="",
+                    x0=float(cc.min() * res),
+                    y0=float(rr.min() * res),
+                    x1=float((cc.max() + 1) * res),
+                    y1=float((rr.max() + 1) * res),
+                    floor_color=NEUTRAL_COLOR,
+                    wall_color=(0.75, 0.75, 0.72),
+                )
+            )
     for room in rooms:
         votes = {t: 0 for t in ROOM_TYPE_VOTES}
         for o in objects:
@@ -430,5 +499,7 @@ def _door(lo, hi, label, res) -> Door:
 
 
 def _cell_walls(mask, res, top, color, room_id) -> list[Wall]:
-    return [Wall(room_id=room_id, x0=c0 * res, y0=r0 * res, x1=c1 * res, y1=r1 * res, z0=0.0, z1=top, color=color)
-            for r0, r1, c0, c1 in _boxes_from_mask(mask)]
+    return [
+        Wall(room_id=room_id, x0=c0 * res, y0=r0 * res, x1=c1 * res, y1=r1 * res, z0=0.0, z1=top, color=color)
+        for r0, r1, c0, c1 in _boxes_from_mask(mask)
+    ]

@@ -11,12 +11,24 @@ from dataclasses import dataclass
 
 # The paper's ObjectNav target categories (ProcTHOR: 16; RoboTHOR: the same minus four).
 PROCTHOR_TARGETS: tuple[str, ...] = (
-    "AlarmClock", "Apple", "BaseballBat", "BasketBall", "Bed", "Bowl", "Chair", "GarbageCan",
-    "HousePlant", "Laptop", "Mug", "Sofa", "SprayBottle", "Television", "Toilet", "Vase",
+    "AlarmClock",
+    "Apple",
+    "BaseballBat",
+    "BasketBall",
+    "Bed",
+    "Bowl",
+    "Chair",
+    "GarbageCan",
+    "HousePlant",
+    "Laptop",
+    "Mug",
+    "Sofa",
+    "SprayBottle",
+    "Television",
+    "Toilet",
+    "Vase",
 )
-ROBOTHOR_TARGETS: tuple[str, ...] = tuple(
-    c for c in PROCTHOR_TARGETS if c not in ("Bed", "Chair", "Sofa", "Toilet")
-)
+ROBOTHOR_TARGETS: tuple[str, ...] = tuple(c for c in PROCTHOR_TARGETS if c not in ("Bed", "Chair", "Sofa", "Toilet"))
 ROOM_TYPES: tuple[str, ...] = ("kitchen", "living_room", "bedroom", "bathroom")
 
 
@@ -57,9 +69,13 @@ CATEGORIES: dict[str, CategorySpec] = {
     # --- furniture (not targets) -----------------------------------------------------------------
     "Counter": CategorySpec((1.80, 0.60, 0.90), ((0.85, 0.82, 0.75), (0.35, 0.3, 0.28)), receptacle=True),
     "Fridge": CategorySpec((0.75, 0.70, 1.80), ((0.9, 0.9, 0.92), (0.6, 0.62, 0.65))),
-    "DiningTable": CategorySpec((1.20, 0.80, 0.75), ((0.55, 0.38, 0.2), (0.75, 0.6, 0.4)), receptacle=True, against_wall=False),
+    "DiningTable": CategorySpec(
+        (1.20, 0.80, 0.75), ((0.55, 0.38, 0.2), (0.75, 0.6, 0.4)), receptacle=True, against_wall=False
+    ),
     "TVStand": CategorySpec((1.20, 0.40, 0.50), ((0.3, 0.2, 0.12), (0.2, 0.2, 0.2)), receptacle=True),
-    "CoffeeTable": CategorySpec((1.00, 0.55, 0.42), ((0.5, 0.33, 0.18), (0.8, 0.8, 0.78)), receptacle=True, against_wall=False),
+    "CoffeeTable": CategorySpec(
+        (1.00, 0.55, 0.42), ((0.5, 0.33, 0.18), (0.8, 0.8, 0.78)), receptacle=True, against_wall=False
+    ),
     "Shelf": CategorySpec((0.90, 0.35, 1.00), ((0.6, 0.45, 0.3), (0.9, 0.9, 0.88)), receptacle=True),
     "Desk": CategorySpec((1.20, 0.60, 0.75), ((0.6, 0.45, 0.28), (0.3, 0.3, 0.3)), receptacle=True),
     "Dresser": CategorySpec((1.00, 0.50, 0.90), ((0.5, 0.32, 0.2), (0.85, 0.85, 0.8)), receptacle=True),
@@ -69,26 +85,51 @@ CATEGORIES: dict[str, CategorySpec] = {
 # Furniture per room type: (category, probability, count range). Large targets (Bed, Sofa, Chair,
 # Toilet) are furniture too and come first so that they get wall space.
 ROOM_FURNITURE: dict[str, tuple[tuple[str, float, tuple[int, int]], ...]] = {
-    "kitchen": (("Counter", 1.0, (1, 2)), ("Fridge", 0.9, (1, 1)), ("DiningTable", 0.5, (1, 1)),
-                ("Chair", 0.7, (1, 2)), ("GarbageCan", 0.6, (1, 1)), ("Shelf", 0.15, (1, 1))),
-    "living_room": (("Sofa", 0.95, (1, 1)), ("TVStand", 0.85, (1, 1)), ("CoffeeTable", 0.6, (1, 1)),
-                    ("Shelf", 0.5, (1, 1)), ("HousePlant", 0.6, (1, 2)), ("Chair", 0.3, (1, 1)),
-                    ("GarbageCan", 0.15, (1, 1))),
-    "bedroom": (("Bed", 1.0, (1, 1)), ("Desk", 0.5, (1, 1)), ("Chair", 0.6, (1, 1)),
-                ("Dresser", 0.6, (1, 1)), ("HousePlant", 0.25, (1, 1)), ("GarbageCan", 0.2, (1, 1)),
-                ("Shelf", 0.15, (1, 1))),
-    "bathroom": (("Toilet", 1.0, (1, 1)), ("SinkCounter", 0.95, (1, 1)), ("GarbageCan", 0.5, (1, 1)),
-                 ("HousePlant", 0.1, (1, 1))),
+    "kitchen": (
+        ("Counter", 1.0, (1, 2)),
+        ("Fridge", 0.9, (1, 1)),
+        ("DiningTable", 0.5, (1, 1)),
+        ("Chair", 0.7, (1, 2)),
+        ("GarbageCan", 0.6, (1, 1)),
+        ("Shelf", 0.15, (1, 1)),
+    ),
+    "living_room": (
+        ("Sofa", 0.95, (1, 1)),
+        ("TVStand", 0.85, (1, 1)),
+        ("CoffeeTable", 0.6, (1, 1)),
+        ("Shelf", 0.5, (1, 1)),
+        ("HousePlant", 0.6, (1, 2)),
+        ("Chair", 0.3, (1, 1)),
+        ("GarbageCan", 0.15, (1, 1)),
+    ),
+    "bedroom": (
+        ("Bed", 1.0, (1, 1)),
+        ("Desk", 0.5, (1, 1)),
+        ("Chair", 0.6, (1, 1)),
+        ("Dresser", 0.6, (1, 1)),
+        ("HousePlant", 0.25, (1, 1)),
+        ("GarbageCan", 0.2, (1, 1)),
+        ("Shelf", 0.15, (1, 1)),
+    ),
+    "bathroom": (
+        ("Toilet", 1.0, (1, 1)),
+        ("SinkCounter", 0.95, (1, 1)),
+        ("GarbageCan", 0.5, (1, 1)),
+        ("HousePlant", 0.1, (1, 1)),
+    ),
 }
 
 # Small targets per room type: (category, probability, count range). Every small category may also
 # appear in any other room with OTHER_ROOM_PROBABILITY, so the priors are strong but not absolute.
 ROOM_SMALL_OBJECTS: dict[str, tuple[tuple[str, float, tuple[int, int]], ...]] = {
-    "kitchen": (("Apple", 0.85, (1, 2)), ("Bowl", 0.75, (1, 2)), ("Mug", 0.75, (1, 2)),
-                ("SprayBottle", 0.45, (1, 1))),
+    "kitchen": (("Apple", 0.85, (1, 2)), ("Bowl", 0.75, (1, 2)), ("Mug", 0.75, (1, 2)), ("SprayBottle", 0.45, (1, 1))),
     "living_room": (("Laptop", 0.5, (1, 1)), ("Vase", 0.65, (1, 2)), ("Television", 0.85, (1, 1))),
-    "bedroom": (("AlarmClock", 0.8, (1, 1)), ("Laptop", 0.5, (1, 1)), ("BaseballBat", 0.4, (1, 1)),
-                ("BasketBall", 0.45, (1, 1))),
+    "bedroom": (
+        ("AlarmClock", 0.8, (1, 1)),
+        ("Laptop", 0.5, (1, 1)),
+        ("BaseballBat", 0.4, (1, 1)),
+        ("BasketBall", 0.45, (1, 1)),
+    ),
     "bathroom": (("SprayBottle", 0.6, (1, 1)),),
 }
 OTHER_ROOM_PROBABILITY = 0.06
@@ -101,8 +142,13 @@ FLOOR_COLORS: dict[str, tuple[tuple[float, float, float], ...]] = {
     "bathroom": ((0.86, 0.88, 0.90), (0.70, 0.78, 0.82), (0.80, 0.80, 0.76)),
 }
 WALL_COLORS: tuple[tuple[float, float, float], ...] = (
-    (0.92, 0.90, 0.85), (0.85, 0.88, 0.92), (0.88, 0.84, 0.78), (0.80, 0.86, 0.80),
-    (0.93, 0.86, 0.86), (0.78, 0.78, 0.80), (0.95, 0.93, 0.80),
+    (0.92, 0.90, 0.85),
+    (0.85, 0.88, 0.92),
+    (0.88, 0.84, 0.78),
+    (0.80, 0.86, 0.80),
+    (0.93, 0.86, 0.86),
+    (0.78, 0.78, 0.80),
+    (0.95, 0.93, 0.80),
 )
 
 
@@ -111,5 +157,4 @@ def check_categories(names, allowed=None) -> None:
     allowed = set(CATEGORIES) if allowed is None else set(allowed)
     bad = [n for n in names if n not in allowed]
     if bad:
-        raise ValueError(f"unknown object categor{'y' if len(bad) == 1 else 'ies'} {bad}; "
-                         f"known: {sorted(allowed)}")
+        raise ValueError(f"unknown object categor{'y' if len(bad) == 1 else 'ies'} {bad}; known: {sorted(allowed)}")

@@ -112,7 +112,7 @@ def _partition(rng, rect, rooms, out):
         k = int(np.argmin(np.abs(areas[:-1] - areas[-1] / 2))) + 1
         frac = areas[k - 1] / areas[-1]
         # across the longer side first; when a room would come out too narrow or too long, the other way
-        for vertical in ((True, False) if (x1 - x0) >= (y1 - y0) else (False, True)):
+        for vertical in (True, False) if (x1 - x0) >= (y1 - y0) else (False, True):
             del out[start:]
             lo, hi = (x0, x1) if vertical else (y0, y1)
             cut = _snap(lo + frac * (hi - lo))
@@ -274,8 +274,14 @@ class _Placer:
         self.keepout = []
         for d in doors:
             r = d.width / 2 + 0.1
-            self.keepout.append((d.x - r - (0.55 if d.axis == "y" else 0), d.y - r - (0.55 if d.axis == "x" else 0),
-                                 d.x + r + (0.55 if d.axis == "y" else 0), d.y + r + (0.55 if d.axis == "x" else 0)))
+            self.keepout.append(
+                (
+                    d.x - r - (0.55 if d.axis == "y" else 0),
+                    d.y - r - (0.55 if d.axis == "x" else 0),
+                    d.x + r + (0.55 if d.axis == "y" else 0),
+                    d.y + r + (0.55 if d.axis == "x" else 0),
+                )
+            )
 
     def free(self, box, walkway=None, companion_of: int | None = None, margin=0.05) -> bool:
         """``box`` touches no footprint, door clearance or other piece's walkway; its own
@@ -319,7 +325,12 @@ def _inner(room: Room, pad: float = 0.0):
 
 
 def _inside(box, bounds) -> bool:
-    return box[0] >= bounds[0] - 1e-6 and box[1] >= bounds[1] - 1e-6 and box[2] <= bounds[2] + 1e-6 and box[3] <= bounds[3] + 1e-6
+    return (
+        box[0] >= bounds[0] - 1e-6
+        and box[1] >= bounds[1] - 1e-6
+        and box[2] <= bounds[2] + 1e-6
+        and box[3] <= bounds[3] + 1e-6
+    )
 
 
 def _along_wall(rng, lo: float, hi: float, length: float, taken: list[tuple[float, float]]) -> float:
@@ -345,15 +356,23 @@ def _wall_piece(rng, room: Room, size, placer: _Placer, walkway: float):
     fx, fy, _ = _footprint(size, yaw)
     if side < 2:
         cy = y0 + fy / 2 if side == 0 else y1 - fy / 2
-        taken = [(b[0], b[2]) for b in placer.boxes if abs((b[1] if side == 0 else b[3]) - (y0 if side == 0 else y1)) < 0.03]
+        taken = [
+            (b[0], b[2]) for b in placer.boxes if abs((b[1] if side == 0 else b[3]) - (y0 if side == 0 else y1)) < 0.03
+        ]
         cx = _along_wall(rng, x0, x1, fx, taken)
     else:
         cx = x0 + fx / 2 if side == 2 else x1 - fx / 2
-        taken = [(b[1], b[3]) for b in placer.boxes if abs((b[0] if side == 2 else b[2]) - (x0 if side == 2 else x1)) < 0.03]
+        taken = [
+            (b[1], b[3]) for b in placer.boxes if abs((b[0] if side == 2 else b[2]) - (x0 if side == 2 else x1)) < 0.03
+        ]
         cy = _along_wall(rng, y0, y1, fy, taken)
     box = (cx - fx / 2, cy - fy / 2, cx + fx / 2, cy + fy / 2)
-    zone = [(box[0], box[3], box[2], box[3] + walkway), (box[0], box[1] - walkway, box[2], box[1]),
-            (box[2], box[1], box[2] + walkway, box[3]), (box[0] - walkway, box[1], box[0], box[3])][side]
+    zone = [
+        (box[0], box[3], box[2], box[3] + walkway),
+        (box[0], box[1] - walkway, box[2], box[1]),
+        (box[2], box[1], box[2] + walkway, box[3]),
+        (box[0] - walkway, box[1], box[0], box[3]),
+    ][side]
     if walkway and not _inside(zone, (x0, y0, x1, y1)):
         return None  # less than a walkway to the opposite wall
     return box, yaw, ([zone] if walkway else [])
@@ -362,8 +381,12 @@ def _wall_piece(rng, room: Room, size, placer: _Placer, walkway: float):
 def _ring(box, width: float):
     """The four strips of ``width`` around ``box``: south, north, west, east."""
     x0, y0, x1, y1 = box
-    return [(x0 - width, y0 - width, x1 + width, y0), (x0 - width, y1, x1 + width, y1 + width),
-            (x0 - width, y0, x0, y1), (x1, y0, x1 + width, y1)]
+    return [
+        (x0 - width, y0 - width, x1 + width, y0),
+        (x0 - width, y1, x1 + width, y1 + width),
+        (x0 - width, y0, x0, y1),
+        (x1, y0, x1 + width, y1),
+    ]
 
 
 def _place_furniture(rng, room: Room, category: str, placer: _Placer, objects, near=None):
@@ -385,13 +408,20 @@ def _place_furniture(rng, room: Room, category: str, placer: _Placer, objects, n
             yaw = [math.pi / 2, -math.pi / 2, math.pi, 0.0][side]  # facing the piece it belongs to
             fx, fy, _ = _footprint(size, yaw)
             gap = 0.45 if category == "CoffeeTable" else 0.05
-            cx = [lo[0] - fx / 2 - gap, hi[0] + fx / 2 + gap, rng.uniform(lo[0], hi[0]), rng.uniform(lo[0], hi[0])][side]
-            cy = [rng.uniform(lo[1], hi[1]), rng.uniform(lo[1], hi[1]), lo[1] - fy / 2 - gap, hi[1] + fy / 2 + gap][side]
+            cx = [lo[0] - fx / 2 - gap, hi[0] + fx / 2 + gap, rng.uniform(lo[0], hi[0]), rng.uniform(lo[0], hi[0])][
+                side
+            ]
+            cy = [rng.uniform(lo[1], hi[1]), rng.uniform(lo[1], hi[1]), lo[1] - fy / 2 - gap, hi[1] + fy / 2 + gap][
+                side
+            ]
             if category == "CoffeeTable":
                 cx, cy = (cx, (lo[1] + hi[1]) / 2) if side < 2 else ((lo[0] + hi[0]) / 2, cy)
             box = (cx - fx / 2, cy - fy / 2, cx + fx / 2, cy + fy / 2)
-            zones = [z for k, z in enumerate(_ring(box, WALKWAY)) if k != {0: 3, 1: 2, 2: 1, 3: 0}[side]] \
-                if category == "CoffeeTable" else []
+            zones = (
+                [z for k, z in enumerate(_ring(box, WALKWAY)) if k != {0: 3, 1: 2, 2: 1, 3: 0}[side]]
+                if category == "CoffeeTable"
+                else []
+            )
             companion_of = idx
         elif spec.against_wall or category == "Chair":  # a lone chair: an armchair against a wall
             placed = _wall_piece(rng, room, size, placer, WALKWAY + (0.5 if category == "Desk" else 0.0))
@@ -413,8 +443,15 @@ def _place_furniture(rng, room: Room, category: str, placer: _Placer, objects, n
         if placer.free(box, zones, companion_of):
             idx = placer.add(box, zones)
             cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
-            obj = ObjectInstance(len(objects), category, room.id, (round(cx, 3), round(cy, 3), 0.0), yaw,
-                                 _footprint(size, yaw), _color(rng, category))
+            obj = ObjectInstance(
+                len(objects),
+                category,
+                room.id,
+                (round(cx, 3), round(cy, 3), 0.0),
+                yaw,
+                _footprint(size, yaw),
+                _color(rng, category),
+            )
             objects.append(obj)
             return obj, idx
     return None
@@ -441,7 +478,9 @@ def _place_small(rng, room: Room, category: str, placer: _Placer, objects, surfa
     if candidates and rng.random() >= on_floor_p:
         for _ in range(15):
             parent = candidates[rng.integers(len(candidates))]
-            yaw = parent.yaw if category == "Television" else float(rng.choice([0.0, math.pi / 2, math.pi, -math.pi / 2]))
+            yaw = (
+                parent.yaw if category == "Television" else float(rng.choice([0.0, math.pi / 2, math.pi, -math.pi / 2]))
+            )
             fx, fy, fz = _footprint(size, yaw)
             lo, hi = parent.bbox_min, parent.bbox_max
             if hi[0] - lo[0] < fx + 0.04 or hi[1] - lo[1] < fy + 0.04:
@@ -451,12 +490,26 @@ def _place_small(rng, room: Room, category: str, placer: _Placer, objects, surfa
             if category == "Television":
                 cx, cy = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2
             box = (cx - fx / 2, cy - fy / 2, cx + fx / 2, cy + fy / 2)
-            clash = any(o.parent == parent.id and box[0] < o.bbox_max[0] and o.bbox_min[0] < box[2]
-                        and box[1] < o.bbox_max[1] and o.bbox_min[1] < box[3] for o in objects)
+            clash = any(
+                o.parent == parent.id
+                and box[0] < o.bbox_max[0]
+                and o.bbox_min[0] < box[2]
+                and box[1] < o.bbox_max[1]
+                and o.bbox_min[1] < box[3]
+                for o in objects
+            )
             if clash:
                 continue
-            obj = ObjectInstance(len(objects), category, room.id, (round(cx, 3), round(cy, 3), round(float(hi[2]), 3)),
-                                 yaw, (fx, fy, fz), _color(rng, category), parent=parent.id)
+            obj = ObjectInstance(
+                len(objects),
+                category,
+                room.id,
+                (round(cx, 3), round(cy, 3), round(float(hi[2]), 3)),
+                yaw,
+                (fx, fy, fz),
+                _color(rng, category),
+                parent=parent.id,
+            )
             objects.append(obj)
             return obj
         return None
@@ -478,8 +531,15 @@ def _place_free_floor(rng, room, category, size, placer, objects):
         if placer.free(box):
             placer.add(box)
             cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
-            obj = ObjectInstance(len(objects), category, room.id, (round(cx, 3), round(cy, 3), 0.0), yaw,
-                                 _footprint(size, yaw), _color(rng, category))
+            obj = ObjectInstance(
+                len(objects),
+                category,
+                room.id,
+                (round(cx, 3), round(cy, 3), 0.0),
+                yaw,
+                _footprint(size, yaw),
+                _color(rng, category),
+            )
             objects.append(obj)
             return obj
     return None
@@ -540,10 +600,28 @@ def _generate(rng, seed: int, p: HousePreset, n: int) -> House:
             for _ in range(int(rng.integers(lo, hi + 1))):
                 _place_small(rng, room, cat, placer, objects, surfaces)
 
-    house = House(seed, p.name, width, depth, rooms, walls, doors, objects, list(p.target_categories),
-                  wall_height=p.wall_height, grid_resolution=p.grid_resolution, agent_radius=p.agent_radius,
-                  lights=[{"type": "point", "position": [(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, p.wall_height - 0.2],
-                           "color": [0.9, 0.88, 0.82]} for r in rooms])
+    house = House(
+        seed,
+        p.name,
+        width,
+        depth,
+        rooms,
+        walls,
+        doors,
+        objects,
+        list(p.target_categories),
+        wall_height=p.wall_height,
+        grid_resolution=p.grid_resolution,
+        agent_radius=p.agent_radius,
+        lights=[
+            {
+                "type": "point",
+                "position": [(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, p.wall_height - 0.2],
+                "color": [0.9, 0.88, 0.82],
+            }
+            for r in rooms
+        ],
+    )
     _keep_doors_passable(house)
     _drop_unreachable_targets(house)
     if not house.targets():

@@ -57,7 +57,9 @@ class NavigationGrid:
     def world_to_cell(self, xy: np.ndarray) -> np.ndarray:
         """[..., 2] world (x, y) -> [..., 2] integer (row, col); may lie outside the grid."""
         xy = np.asarray(xy, np.float64)
-        return np.stack([np.floor(xy[..., 1] / self.resolution), np.floor(xy[..., 0] / self.resolution)], -1).astype(np.int64)
+        return np.stack([np.floor(xy[..., 1] / self.resolution), np.floor(xy[..., 0] / self.resolution)], -1).astype(
+            np.int64
+        )
 
     def cell_to_world(self, rc: np.ndarray) -> np.ndarray:
         rc = np.asarray(rc, np.float64)
@@ -91,7 +93,9 @@ class NavigationGrid:
                 costs.append(np.full(keep.sum(), self.resolution * (np.sqrt(2.0) if dr and dc else 1.0)))
             r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(costs)
             n = len(cells)
-            self._graph = csr_matrix((np.concatenate([v, v]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n))
+            self._graph = csr_matrix(
+                (np.concatenate([v, v]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n)
+            )
             self._index = idx
         return self._graph, self._index
 
@@ -126,8 +130,9 @@ class NavigationGrid:
         mask[r0:r1, c0:c1] = (np.hypot(dx, dy) <= radius) & self.reachable[r0:r1, c0:c1]
         return mask
 
-    def line_of_sight(self, cells: np.ndarray, target: np.ndarray, ignore: np.ndarray,
-                      eye_height: float = CAMERA_HEIGHT) -> np.ndarray:
+    def line_of_sight(
+        self, cells: np.ndarray, target: np.ndarray, ignore: np.ndarray, eye_height: float = CAMERA_HEIGHT
+    ) -> np.ndarray:
         """2.5-D visibility of a 3-D point from the camera above each cell.
 
         A ray is blocked where an obstacle (wall or furniture, from ``heights``) rises above it;

@@ -153,8 +153,9 @@ class House:
         d = dict(d)
         version = d.pop("format_version", HOUSE_FORMAT_VERSION)
         if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= HOUSE_FORMAT_VERSION:
-            raise ValueError(f"house JSON: format_version {version!r} is not one this pbrl reads "
-                             f"(1..{HOUSE_FORMAT_VERSION})")
+            raise ValueError(
+                f"house JSON: format_version {version!r} is not one this pbrl reads (1..{HOUSE_FORMAT_VERSION})"
+            )
         _require(d, cls, "house")
         for key, klass in (("rooms", Room), ("walls", Wall), ("doors", Door), ("objects", ObjectInstance)):
             if not isinstance(d[key], list):
@@ -166,9 +167,11 @@ class House:
         for name in ("width", "depth", "wall_height", "grid_resolution", "agent_radius"):
             if not getattr(house, name) > 0:
                 raise ValueError(f"house JSON: {name} must be > 0, got {getattr(house, name)}")
-        if house.width * house.depth / house.grid_resolution ** 2 > 1e8:
-            raise ValueError(f"house JSON: a {house.width} x {house.depth} m house at grid_resolution "
-                             f"{house.grid_resolution} m would need over 1e8 grid cells")
+        if house.width * house.depth / house.grid_resolution**2 > 1e8:
+            raise ValueError(
+                f"house JSON: a {house.width} x {house.depth} m house at grid_resolution "
+                f"{house.grid_resolution} m would need over 1e8 grid cells"
+            )
         for i, door in enumerate(house.doors):
             if door.axis not in ("x", "y"):
                 raise ValueError(f"house JSON: doors[{i}].axis must be 'x' or 'y', got {door.axis!r}")
@@ -253,5 +256,8 @@ def _check_value(annotation: str, v, where: str):
 
 def _checked_fields(klass, d: dict, where: str, skip=()) -> dict:
     """The known fields of ``d`` checked against ``klass``'s annotations (unknown keys are ignored)."""
-    return {f.name: _check_value(str(f.type), d[f.name], f"{where}.{f.name}" if where != "house" else f.name)
-            for f in fields(klass) if f.name in d and f.name not in skip}
+    return {
+        f.name: _check_value(str(f.type), d[f.name], f"{where}.{f.name}" if where != "house" else f.name)
+        for f in fields(klass)
+        if f.name in d and f.name not in skip
+    }

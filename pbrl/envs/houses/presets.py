@@ -33,16 +33,22 @@ class HousePreset:
 
 PRESETS: dict[str, HousePreset] = {
     "procthor": HousePreset(
-        "procthor", PROCTHOR_TARGETS, (1, 8),
+        "procthor",
+        PROCTHOR_TARGETS,
+        (1, 8),
         {"train": range(0, 10_000), "val": range(1_000_000, 1_001_000), "test": range(2_000_000, 2_001_000)},
     ),
     "robothor": HousePreset(
-        "robothor", ROBOTHOR_TARGETS, (3, 5),
+        "robothor",
+        ROBOTHOR_TARGETS,
+        (3, 5),
         {"train": range(3_000_000, 3_000_060), "val": range(3_100_000, 3_100_015)},
     ),
     # Small houses for fast CPU experiments and CI: 1-3 rooms, the ProcTHOR categories, 62-72 m^2 (smaller fire the safety term too often).
     "small": HousePreset(
-        "small", PROCTHOR_TARGETS, (1, 3),
+        "small",
+        PROCTHOR_TARGETS,
+        (1, 3),
         {"train": range(0, 10_000), "val": range(1_000_000, 1_001_000), "test": range(2_000_000, 2_001_000)},
         area=(62.0, 72.0),
     ),

@@ -44,9 +44,15 @@ def object_parts(obj: ObjectInstance) -> list[tuple]:
     if cat == "AlarmClock":
         box((hx, hy, hz * 0.8), (0, 0, hz * 0.8), c)
         box((hx * 0.75, 0.004, hz * 0.55), (0, -hy - 0.004, hz * 0.85), (0.95, 0.95, 0.9))
-        parts += [("sphere", hz * 0.35, (-hx * 0.6, 0, sz * 0.85), dark), ("sphere", hz * 0.35, (hx * 0.6, 0, sz * 0.85), dark)]
+        parts += [
+            ("sphere", hz * 0.35, (-hx * 0.6, 0, sz * 0.85), dark),
+            ("sphere", hz * 0.35, (hx * 0.6, 0, sz * 0.85), dark),
+        ]
     elif cat == "Apple":
-        parts += [("sphere", hx, (0, 0, hx), c), ("cylinder_z", (0.006, 0.012), (0, 0, 2 * hx + 0.01), (0.35, 0.2, 0.05))]
+        parts += [
+            ("sphere", hx, (0, 0, hx), c),
+            ("cylinder_z", (0.006, 0.012), (0, 0, 2 * hx + 0.01), (0.35, 0.2, 0.05)),
+        ]
     elif cat == "BaseballBat":
         long_x = sx >= sy
         r = min(hx, hy)
@@ -61,7 +67,10 @@ def object_parts(obj: ObjectInstance) -> list[tuple]:
         box((hx * 0.35, 0.1, 0.06), (hx * 0.45, hy * 0.8, 0.55), (0.98, 0.98, 0.98))
         box((hx, 0.04, hz), (0, hy - 0.04, hz), _shade(c, 0.45))
     elif cat == "Bowl":
-        parts += [("cylinder_z", (hx, hz), (0, 0, hz), c), ("cylinder_z", (hx * 0.8, hz * 0.3), (0, 0, sz), (0.3, 0.15, 0.05))]
+        parts += [
+            ("cylinder_z", (hx, hz), (0, 0, hz), c),
+            ("cylinder_z", (hx * 0.8, hz * 0.3), (0, 0, sz), (0.3, 0.15, 0.05)),
+        ]
     elif cat == "Chair":
         box((hx, hy, 0.03), (0, 0, 0.45), c)
         box((hx, 0.03, 0.22), (0, hy - 0.03, 0.7), c)
@@ -71,14 +80,20 @@ def object_parts(obj: ObjectInstance) -> list[tuple]:
     elif cat == "GarbageCan":
         parts += [("cylinder_z", (hx, hz), (0, 0, hz), c), ("cylinder_z", (hx * 1.05, 0.015), (0, 0, sz), dark)]
     elif cat == "HousePlant":
-        parts += [("cylinder_z", (hx * 0.55, sz * 0.18), (0, 0, sz * 0.18), (0.55, 0.3, 0.15)),
-                  ("sphere", hx * 0.9, (0, 0, sz * 0.6), c), ("sphere", hx * 0.6, (0, 0, sz * 0.9), light)]
+        parts += [
+            ("cylinder_z", (hx * 0.55, sz * 0.18), (0, 0, sz * 0.18), (0.55, 0.3, 0.15)),
+            ("sphere", hx * 0.9, (0, 0, sz * 0.6), c),
+            ("sphere", hx * 0.6, (0, 0, sz * 0.9), light),
+        ]
     elif cat == "Laptop":
         box((hx, hy, 0.012), (0, 0, 0.012), c)
         box((hx, 0.008, hy * 0.85), (0, hy - 0.01, hy * 0.85 + 0.02), c)
         box((hx * 0.9, 0.002, hy * 0.75), (0, hy - 0.02, hy * 0.85 + 0.02), (0.2, 0.45, 0.85))
     elif cat == "Mug":
-        parts += [("cylinder_z", (min(hx, hy), hz), (0, 0, hz), c), ("box", (0.012, 0.008, hz * 0.5), (min(hx, hy) + 0.01, 0, hz), c)]
+        parts += [
+            ("cylinder_z", (min(hx, hy), hz), (0, 0, hz), c),
+            ("box", (0.012, 0.008, hz * 0.5), (min(hx, hy) + 0.01, 0, hz), c),
+        ]
     elif cat == "Sofa":
         box((hx, hy, 0.2), (0, 0, 0.22), c)
         box((hx, 0.12, hz * 0.5), (0, hy - 0.12, hz * 0.5 + 0.2), _shade(c, 0.8))
@@ -87,20 +102,28 @@ def object_parts(obj: ObjectInstance) -> list[tuple]:
         box((hx * 0.45, hy * 0.8, 0.06), (-hx * 0.48, -0.05, 0.47), light)
         box((hx * 0.45, hy * 0.8, 0.06), (hx * 0.48, -0.05, 0.47), light)
     elif cat == "SprayBottle":
-        parts += [("cylinder_z", (hx, hz * 0.7), (0, 0, hz * 0.7), c), ("cylinder_z", (hx * 0.4, hz * 0.2), (0, 0, sz * 0.8), (0.95, 0.95, 0.95)),
-                  ("box", (hx * 0.5, hx * 0.9, 0.02), (0, -hx * 0.6, sz * 0.97), (0.95, 0.95, 0.95))]
+        parts += [
+            ("cylinder_z", (hx, hz * 0.7), (0, 0, hz * 0.7), c),
+            ("cylinder_z", (hx * 0.4, hz * 0.2), (0, 0, sz * 0.8), (0.95, 0.95, 0.95)),
+            ("box", (hx * 0.5, hx * 0.9, 0.02), (0, -hx * 0.6, sz * 0.97), (0.95, 0.95, 0.95)),
+        ]
     elif cat == "Television":
         box((hx * 0.3, hy, 0.03), (0, 0, 0.03), dark)
         box((0.03, 0.03, 0.06), (0, 0, 0.09), dark)
         box((hx, 0.03, hz * 0.8), (0, 0, hz * 0.8 + 0.12), c)
         box((hx * 0.93, 0.005, hz * 0.72), (0, -0.035, hz * 0.8 + 0.12), (0.1, 0.2, 0.45))
     elif cat == "Toilet":
-        parts += [("cylinder_z", (min(hx, hy) * 0.8, 0.2), (0, -hy * 0.2, 0.2), c),
-                  ("cylinder_z", (min(hx, hy) * 0.95, 0.03), (0, -hy * 0.2, 0.42), _shade(c, 0.9))]
+        parts += [
+            ("cylinder_z", (min(hx, hy) * 0.8, 0.2), (0, -hy * 0.2, 0.2), c),
+            ("cylinder_z", (min(hx, hy) * 0.95, 0.03), (0, -hy * 0.2, 0.42), _shade(c, 0.9)),
+        ]
         box((hx, 0.1, 0.2), (0, hy - 0.1, 0.55), c)
     elif cat == "Vase":
-        parts += [("cylinder_z", (hx * 0.8, hz * 0.6), (0, 0, hz * 0.6), c), ("sphere", hx, (0, 0, hz * 1.1), c),
-                  ("cylinder_z", (hx * 0.35, hz * 0.3), (0, 0, sz * 0.85), light)]
+        parts += [
+            ("cylinder_z", (hx * 0.8, hz * 0.6), (0, 0, hz * 0.6), c),
+            ("sphere", hx, (0, 0, hz * 1.1), c),
+            ("cylinder_z", (hx * 0.35, hz * 0.3), (0, 0, sz * 0.85), light),
+        ]
     elif cat in ("Counter", "SinkCounter", "Dresser", "TVStand"):
         box((hx, hy, hz - 0.02), (0, 0, hz - 0.02), dark if cat != "TVStand" else c)
         box((hx, hy, 0.02), (0, 0, sz - 0.02), c)
@@ -165,21 +188,34 @@ class HouseSceneBuilder:
         built = []
         for i, house in enumerate(houses):
             jitter = rng is not None and self.randomize_materials > 0 and rng.random() < self.randomize_materials
-            tint = (lambda c: tuple(float(v) for v in np.clip(np.asarray(c) * rng.uniform(0.8, 1.2, 3), 0, 1))) if jitter else (lambda c: c)
+            tint = (
+                (lambda c: tuple(float(v) for v in np.clip(np.asarray(c) * rng.uniform(0.8, 1.2, 3), 0, 1)))
+                if jitter
+                else (lambda c: c)
+            )
             b = scene.create_actor_builder()
             b.set_scene_idxs([i])
             for r in house.rooms:
-                b.add_box_visual(pose=sapien.Pose([(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, -0.01]),
-                                 half_size=[(r.x1 - r.x0) / 2, (r.y1 - r.y0) / 2, 0.01], material=_mat(tint(r.floor_color), 0.5))
-            b.add_box_visual(pose=sapien.Pose([house.width / 2, house.depth / 2, house.wall_height + 0.01]),
-                             half_size=[house.width / 2 + 0.1, house.depth / 2 + 0.1, 0.01], material=_mat((0.95, 0.95, 0.93)))
+                b.add_box_visual(
+                    pose=sapien.Pose([(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, -0.01]),
+                    half_size=[(r.x1 - r.x0) / 2, (r.y1 - r.y0) / 2, 0.01],
+                    material=_mat(tint(r.floor_color), 0.5),
+                )
+            b.add_box_visual(
+                pose=sapien.Pose([house.width / 2, house.depth / 2, house.wall_height + 0.01]),
+                half_size=[house.width / 2 + 0.1, house.depth / 2 + 0.1, 0.01],
+                material=_mat((0.95, 0.95, 0.93)),
+            )
             b.initial_pose = sapien.Pose()
             b.build_static(name=f"house{i}_floor")
             b = scene.create_actor_builder()
             b.set_scene_idxs([i])
             for w in house.walls:
-                b.add_box_visual(pose=sapien.Pose([(w.x0 + w.x1) / 2, (w.y0 + w.y1) / 2, (w.z0 + w.z1) / 2]),
-                                 half_size=[(w.x1 - w.x0) / 2, (w.y1 - w.y0) / 2, (w.z1 - w.z0) / 2], material=_mat(tint(w.color)))
+                b.add_box_visual(
+                    pose=sapien.Pose([(w.x0 + w.x1) / 2, (w.y0 + w.y1) / 2, (w.z0 + w.z1) / 2]),
+                    half_size=[(w.x1 - w.x0) / 2, (w.y1 - w.y0) / 2, (w.z1 - w.z0) / 2],
+                    material=_mat(tint(w.color)),
+                )
             b.initial_pose = sapien.Pose()
             b.build_static(name=f"house{i}_walls")
             actors = []

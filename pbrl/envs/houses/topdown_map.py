@@ -9,12 +9,21 @@ import numpy as np
 from pbrl.envs.houses.categories import CATEGORIES, PROCTHOR_TARGETS
 from pbrl.envs.houses.house import House
 
-ROOM_TINT = {"kitchen": (1.0, 0.93, 0.80), "living_room": (0.86, 0.93, 1.0),
-             "bedroom": (0.93, 0.88, 1.0), "bathroom": (0.82, 1.0, 0.95)}
+ROOM_TINT = {
+    "kitchen": (1.0, 0.93, 0.80),
+    "living_room": (0.86, 0.93, 1.0),
+    "bedroom": (0.93, 0.88, 1.0),
+    "bathroom": (0.82, 1.0, 0.95),
+}
 
 
-def draw_top_down(house: House, paths: dict[str, np.ndarray] | None = None, ax=None, title: str | None = None,
-                  highlight: str | None = None):
+def draw_top_down(
+    house: House,
+    paths: dict[str, np.ndarray] | None = None,
+    ax=None,
+    title: str | None = None,
+    highlight: str | None = None,
+):
     """Draw ``house`` on a matplotlib axis; ``paths`` maps a label to an [T, 2] array of (x, y)."""
     import matplotlib
 
@@ -29,11 +38,28 @@ def draw_top_down(house: House, paths: dict[str, np.ndarray] | None = None, ax=N
     grid = house.grid
     for r in house.rooms:
         ax.add_patch(Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, color=ROOM_TINT[r.room_type], zorder=0))
-        ax.text((r.x0 + r.x1) / 2, r.y1 - 0.25, r.room_type.replace("_", " "), ha="center", va="top",
-                fontsize=7, color="0.35", zorder=5)
+        ax.text(
+            (r.x0 + r.x1) / 2,
+            r.y1 - 0.25,
+            r.room_type.replace("_", " "),
+            ha="center",
+            va="top",
+            fontsize=7,
+            color="0.35",
+            zorder=5,
+        )
     reach = np.ma.masked_where(~grid.reachable, np.ones(grid.shape))
-    ax.imshow(reach, origin="lower", extent=(0, grid.shape[1] * grid.resolution, 0, grid.shape[0] * grid.resolution),
-              cmap="Greens", alpha=0.18, vmin=0, vmax=1.5, zorder=1, interpolation="nearest")
+    ax.imshow(
+        reach,
+        origin="lower",
+        extent=(0, grid.shape[1] * grid.resolution, 0, grid.shape[0] * grid.resolution),
+        cmap="Greens",
+        alpha=0.18,
+        vmin=0,
+        vmax=1.5,
+        zorder=1,
+        interpolation="nearest",
+    )
     for w in house.walls:
         if w.z0 > 0:
             continue
@@ -52,18 +78,46 @@ def draw_top_down(house: House, paths: dict[str, np.ndarray] | None = None, ax=N
             lbl = o.category if o.category not in shown else None
             shown.add(o.category)
             lw = 2.5 if highlight == o.category else 0.8
-            ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], facecolor=col, edgecolor="k",
-                                   lw=lw, zorder=7 if o.parent >= 0 else 6, label=lbl))
+            ax.add_patch(
+                Rectangle(
+                    (lo[0], lo[1]),
+                    hi[0] - lo[0],
+                    hi[1] - lo[1],
+                    facecolor=col,
+                    edgecolor="k",
+                    lw=lw,
+                    zorder=7 if o.parent >= 0 else 6,
+                    label=lbl,
+                )
+            )
         else:
-            ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], facecolor=_furniture_colour(o.category),
-                                   edgecolor="0.3", lw=0.5, alpha=0.6, zorder=5))
+            ax.add_patch(
+                Rectangle(
+                    (lo[0], lo[1]),
+                    hi[0] - lo[0],
+                    hi[1] - lo[1],
+                    facecolor=_furniture_colour(o.category),
+                    edgecolor="0.3",
+                    lw=0.5,
+                    alpha=0.6,
+                    zorder=5,
+                )
+            )
     for i, (label, xy) in enumerate((paths or {}).items()):
         xy = np.asarray(xy)
         if len(xy) == 0:
             continue
         ax.plot(xy[:, 0], xy[:, 1], lw=1.8, zorder=9, label=label, color=matplotlib.colormaps["Set1"](i % 9))
         ax.scatter(xy[:1, 0], xy[:1, 1], marker="o", s=40, color="k", zorder=10)
-        ax.scatter(xy[-1:, 0], xy[-1:, 1], marker="*", s=80, color=matplotlib.colormaps["Set1"](i % 9), edgecolor="k", zorder=10)
+        ax.scatter(
+            xy[-1:, 0],
+            xy[-1:, 1],
+            marker="*",
+            s=80,
+            color=matplotlib.colormaps["Set1"](i % 9),
+            edgecolor="k",
+            zorder=10,
+        )
     ax.set_xlim(-0.2, house.width + 0.2)
     ax.set_ylim(-0.2, house.depth + 0.2)
     ax.set_aspect("equal")

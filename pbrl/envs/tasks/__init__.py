@@ -12,5 +12,14 @@ EPISODE_METRICS = {task: rules.METRICS for task, rules in RULES.items()}
 #: every task's episode metrics, each once (for code that reads whichever a step has)
 ALL_EPISODE_METRICS = tuple(dict.fromkeys(m for metrics in EPISODE_METRICS.values() for m in metrics))
 
-__all__ = ["ACTIONS", "HouseNavigationEnv", "ObjectNavEnv", "FleeNavEnv", "OBJECTNAV_OBJECTIVES", "FLEENAV_OBJECTIVES",
-           "RULES", "EPISODE_METRICS", "ALL_EPISODE_METRICS"]
+__all__ = [
+    "ACTIONS",
+    "HouseNavigationEnv",
+    "ObjectNavEnv",
+    "FleeNavEnv",
+    "OBJECTNAV_OBJECTIVES",
+    "FLEENAV_OBJECTIVES",
+    "RULES",
+    "EPISODE_METRICS",
+    "ALL_EPISODE_METRICS",
+]

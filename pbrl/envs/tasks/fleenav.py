@@ -112,8 +112,11 @@ class FleeNavRules(NavigationRules):
         far_term = far_term + (a == DONE).float() * DONE_DISTANCE_SCALE * d0
         self.record = torch.maximum(self.record, d0)
         self.far_best = torch.minimum(self.far_best, dfar)
-        subs = [O.time_efficiency(cfg, n, self.device), O.house_exploration(cfg, newly_visited),
-                O.safety(cfg, self.unreachable_in_window())]
+        subs = [
+            O.time_efficiency(cfg, n, self.device),
+            O.house_exploration(cfg, newly_visited),
+            O.safety(cfg, self.unreachable_in_window()),
+        ]
         if self.weighted_distance:
             subs.append(far_term)
             task = torch.zeros(n, device=self.device)
@@ -123,8 +126,11 @@ class FleeNavRules(NavigationRules):
         return torch.stack(subs, -1), task, success
 
     def _episode_metrics(self, success):
-        plopl = torch.where(self.optimal > 0, torch.minimum(self.path_length, self.optimal) / self.optimal.clamp(min=1e-6),
-                            (self.path_length == 0).float())
+        plopl = torch.where(
+            self.optimal > 0,
+            torch.minimum(self.path_length, self.optimal) / self.optimal.clamp(min=1e-6),
+            (self.path_length == 0).float(),
+        )
         return {"plopl": plopl, "distance_to_furthest": self._to_far(), "episode_length": self.elapsed.float()}
 
     def _state_task_part(self):

@@ -49,18 +49,33 @@ class HouseTensors:
     @classmethod
     def empty(cls, n: int, resolution: float, target_categories, device) -> HouseTensors:
         z = lambda *s, dtype=torch.float32, fill=0: torch.full(s, fill, dtype=dtype, device=device)  # noqa: E731
-        return cls(resolution, z(n, 1, 1, dtype=torch.bool), z(n, 1, 1), z(n, 2, dtype=torch.long), z(n, 1, 3),
-                   z(n, 1, 3), z(n, 1, dtype=torch.long, fill=-1), z(n, 1, dtype=torch.long, fill=-1),
-                   z(n, 1, dtype=torch.bool), z(n, 1, dtype=torch.long, fill=-1), z(n, 1, 1, 3), z(n, 1, 1, 3),
-                   z(n, 1, 1, dtype=torch.bool), tuple(target_categories))
+        return cls(
+            resolution,
+            z(n, 1, 1, dtype=torch.bool),
+            z(n, 1, 1),
+            z(n, 2, dtype=torch.long),
+            z(n, 1, 3),
+            z(n, 1, 3),
+            z(n, 1, dtype=torch.long, fill=-1),
+            z(n, 1, dtype=torch.long, fill=-1),
+            z(n, 1, dtype=torch.bool),
+            z(n, 1, dtype=torch.long, fill=-1),
+            z(n, 1, 1, 3),
+            z(n, 1, 1, 3),
+            z(n, 1, 1, dtype=torch.bool),
+            tuple(target_categories),
+        )
 
     @classmethod
-    def build(cls, houses: list[House], object_actors: list[list] | None, target_categories: list[str],
-              device) -> HouseTensors:
+    def build(
+        cls, houses: list[House], object_actors: list[list] | None, target_categories: list[str], device
+    ) -> HouseTensors:
         """All slots at once (the SAPIEN backend: its envs change house together)."""
         ht = cls.empty(len(houses), houses[0].grid_resolution, target_categories, device)
         for i, house in enumerate(houses):
-            ht.set_house(i, house, None if object_actors is None else [int(a.per_scene_id[0]) for a in object_actors[i]])
+            ht.set_house(
+                i, house, None if object_actors is None else [int(a.per_scene_id[0]) for a in object_actors[i]]
+            )
         return ht
 
     @property
@@ -70,8 +85,10 @@ class HouseTensors:
     def set_house(self, i: int, house: House, seg_ids: list[int] | None = None) -> bool:
         """Write ``house`` into slot ``i``; returns True when the padded raster size grew."""
         if house.grid_resolution != self.resolution:
-            raise ValueError(f"house {house.preset}/{house.seed} has grid resolution {house.grid_resolution}, "
-                             f"the env's others {self.resolution}")
+            raise ValueError(
+                f"house {house.preset}/{house.seed} has grid resolution {house.grid_resolution}, "
+                f"the env's others {self.resolution}"
+            )
         g = house.grid
         h, w = g.shape
         o = max(len(house.objects), 1)
@@ -132,7 +149,9 @@ class HouseTensors:
     # ------------------------------------------------------------------ lookups
     def cell(self, xy: torch.Tensor) -> torch.Tensor:
         """[N, ..., 2] world xy -> [N, ..., 2] (row, col), unclipped."""
-        return torch.stack([torch.floor(xy[..., 1] / self.resolution), torch.floor(xy[..., 0] / self.resolution)], -1).long()
+        return torch.stack(
+            [torch.floor(xy[..., 1] / self.resolution), torch.floor(xy[..., 0] / self.resolution)], -1
+        ).long()
 
     def lookup(self, raster: torch.Tensor, xy: torch.Tensor, outside) -> torch.Tensor:
         """Sample a per-env raster [N, H, W] at points xy [N, P, 2]; ``outside`` beyond the house."""

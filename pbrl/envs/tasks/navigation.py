@@ -41,8 +41,17 @@ from pbrl.envs.tasks.rules import (
 
 OBS_MODES = ("rgb", "rgbd", "state", "rgb+state", "rgbd+state")
 HOUSE_SOURCES = ("procedural", "ai2thor")
-__all__ = ["ACTIONS", "DONE", "LOOK_DOWN", "LOOK_UP", "MOVE_AHEAD", "ROTATE_LEFT", "ROTATE_RIGHT", "OBS_MODES",
-           "HouseNavigationEnv"]
+__all__ = [
+    "ACTIONS",
+    "DONE",
+    "LOOK_DOWN",
+    "LOOK_UP",
+    "MOVE_AHEAD",
+    "ROTATE_LEFT",
+    "ROTATE_RIGHT",
+    "OBS_MODES",
+    "HouseNavigationEnv",
+]
 
 
 class _NoFullCollect:
@@ -111,11 +120,22 @@ class HouseNavigationEnv(BaseEnv):
         self.randomize_materials = randomize_materials
         self.target_categories = list(self.preset.target_categories)
         self._rule_kwargs = dict(
-            target_categories=self.target_categories, max_steps=max_steps, step_size=step_size,
-            rotate_degrees=rotate_degrees, look_degrees=look_degrees, horizon_limits=horizon_limits,
-            start_horizon=start_horizon, camera_height=camera_height, fov_degrees=fov_degrees,
-            visibility_distance=visibility_distance, success_distance=success_distance, objectives=objectives,
-            mirror_probability=mirror_probability, grid_resolution=self.preset.grid_resolution, **self._task_kwargs)
+            target_categories=self.target_categories,
+            max_steps=max_steps,
+            step_size=step_size,
+            rotate_degrees=rotate_degrees,
+            look_degrees=look_degrees,
+            horizon_limits=horizon_limits,
+            start_horizon=start_horizon,
+            camera_height=camera_height,
+            fov_degrees=fov_degrees,
+            visibility_distance=visibility_distance,
+            success_distance=success_distance,
+            objectives=objectives,
+            mirror_probability=mirror_probability,
+            grid_resolution=self.preset.grid_resolution,
+            **self._task_kwargs,
+        )
         self.rules: NavigationRules | None = None
         self._explicit_houses = [h if isinstance(h, House) else House.from_json(h) for h in (houses or [])]
         self._house_seeds = list(house_seeds) if house_seeds is not None else None
@@ -123,9 +143,14 @@ class HouseNavigationEnv(BaseEnv):
         if house_source == "ai2thor":
             from pbrl.envs.houses.ai2thor import AI2THORHouseSource, dataset_for_preset
 
-            self._ai2thor = AI2THORHouseSource(dataset_for_preset(house_preset, ai2thor_dataset), self.target_categories,
-                                               self.preset.name, self.preset.grid_resolution, self.preset.agent_radius,
-                                               success_distance)
+            self._ai2thor = AI2THORHouseSource(
+                dataset_for_preset(house_preset, ai2thor_dataset),
+                self.target_categories,
+                self.preset.name,
+                self.preset.grid_resolution,
+                self.preset.agent_radius,
+                success_distance,
+            )
             self._ai2thor.split_seeds(house_split)
         self._house_cursor = 0
         self.houses: list[House] = []
@@ -133,10 +158,18 @@ class HouseNavigationEnv(BaseEnv):
         if render_backend is None:
             render_backend = "gpu" if torch.cuda.is_available() else "cpu"
         ms_obs = "rgb+depth+segmentation" if "rgbd" in obs_mode else "rgb+segmentation"
-        super().__init__(*args, obs_mode=ms_obs, robot_uids="none", render_backend=render_backend,
-                         reconfiguration_freq=house_change_every, **kwargs)
+        super().__init__(
+            *args,
+            obs_mode=ms_obs,
+            robot_uids="none",
+            render_backend=render_backend,
+            reconfiguration_freq=house_change_every,
+            **kwargs,
+        )
         self.single_action_space = gym.spaces.Discrete(len(ACTIONS))
-        self.action_space = self.single_action_space if self.num_envs == 1 else gym.spaces.MultiDiscrete([len(ACTIONS)] * self.num_envs)
+        self.action_space = (
+            self.single_action_space if self.num_envs == 1 else gym.spaces.MultiDiscrete([len(ACTIONS)] * self.num_envs)
+        )
 
     def __getattr__(self, name: str):
         rules = self.__dict__.get("rules")
@@ -158,8 +191,18 @@ class HouseNavigationEnv(BaseEnv):
     # ================================================================== scene
     @property
     def _default_sensor_configs(self):
-        return [CameraConfig("agent_view", pose=sapien.Pose(), width=self.resolution, height=self.resolution,
-                             fov=math.radians(self.fov_degrees), near=0.02, far=30.0, mount=self.agent_mount)]
+        return [
+            CameraConfig(
+                "agent_view",
+                pose=sapien.Pose(),
+                width=self.resolution,
+                height=self.resolution,
+                fov=math.radians(self.fov_degrees),
+                near=0.02,
+                far=30.0,
+                mount=self.agent_mount,
+            )
+        ]
 
     @property
     def _default_human_render_camera_configs(self):
@@ -167,7 +210,10 @@ class HouseNavigationEnv(BaseEnv):
 
     def _next_houses(self) -> list[House]:
         if self._explicit_houses:
-            out = [self._explicit_houses[(self._house_cursor + i) % len(self._explicit_houses)] for i in range(self.num_envs)]
+            out = [
+                self._explicit_houses[(self._house_cursor + i) % len(self._explicit_houses)]
+                for i in range(self.num_envs)
+            ]
             self._house_cursor += self.num_envs
             return out
         if self._forced_seed is not None:
@@ -176,7 +222,9 @@ class HouseNavigationEnv(BaseEnv):
             seeds = [self._house_seeds[(self._house_cursor + i) % len(self._house_seeds)] for i in range(self.num_envs)]
             self._house_cursor += self.num_envs
         else:
-            split = self._ai2thor.split_seeds(self.house_split) if self._ai2thor else self.preset.seeds(self.house_split)
+            split = (
+                self._ai2thor.split_seeds(self.house_split) if self._ai2thor else self.preset.seeds(self.house_split)
+            )
             seeds = [int(split[int(self._batched_episode_rng[i].randint(len(split)))]) for i in range(self.num_envs)]
         if self._ai2thor is not None:
             return [self._ai2thor.house(self.house_split, s) for s in seeds]
@@ -261,7 +309,9 @@ class HouseNavigationEnv(BaseEnv):
         obs, info = super().reset(seed=seed, options=options)
         if seed is not None:
             self._np_random, _ = gym.utils.seeding.np_random(int(np.atleast_1d(seed)[0]))
-        idx = torch.as_tensor(options.get("env_idx", torch.arange(self.num_envs, device=self.device)), device=self.device)
+        idx = torch.as_tensor(
+            options.get("env_idx", torch.arange(self.num_envs, device=self.device)), device=self.device
+        )
         self.rules.observe_reset(idx, self.rules.visible)
         if "state" in obs:  # the state's seen-object patch includes what the first view pre-marked
             obs["state"] = self.rules.state_obs()
@@ -274,7 +324,10 @@ class HouseNavigationEnv(BaseEnv):
         a, b = torch.cos(yaw / 2), torch.sin(yaw / 2)
         c, d = torch.cos(pitch / 2), torch.sin(pitch / 2)
         q = torch.stack([a * c, -b * d, a * d, b * c], -1)
-        p = torch.cat([r.pos, torch.full((self.num_envs, 1), self.camera_height, device=self.device)], -1) + self._world_origin
+        p = (
+            torch.cat([r.pos, torch.full((self.num_envs, 1), self.camera_height, device=self.device)], -1)
+            + self._world_origin
+        )
         self.agent_mount.set_pose(Pose.create_from_pq(p, q))
 
     # ================================================================== observation
@@ -349,8 +402,10 @@ class HouseNavigationEnv(BaseEnv):
         self._elapsed_steps += 1
         self._update_mount()
         sensor = self._render()
-        self._step_result = {**self.rules.step_rewards(a, self._compute_visibility(sensor["segmentation"])),
-                             "collided": blocked}
+        self._step_result = {
+            **self.rules.step_rewards(a, self._compute_visibility(sensor["segmentation"])),
+            "collided": blocked,
+        }
         info = self.get_info()
         obs = self._obs_from(sensor)
         reward = self.get_reward(obs=obs, action=a, info=info)
@@ -361,8 +416,10 @@ class HouseNavigationEnv(BaseEnv):
         counters of the last step; at a reset, zero rewards and the new episodes' counters."""
         out = self._step_result
         if out is None:
-            out = {"sub_rewards": torch.zeros(self.num_envs, len(self.OBJECTIVES), device=self.device),
-                   "task_reward": torch.zeros(self.num_envs, device=self.device)}
+            out = {
+                "sub_rewards": torch.zeros(self.num_envs, len(self.OBJECTIVES), device=self.device),
+                "task_reward": torch.zeros(self.num_envs, device=self.device),
+            }
         return {**out, **self._counters(), "episode_done": self.rules.episode_done.clone()}
 
     def compute_dense_reward(self, obs, action, info):
@@ -374,7 +431,11 @@ class HouseNavigationEnv(BaseEnv):
 
     def _counters(self) -> dict:
         r = self.rules
-        return {"elapsed_steps": r.elapsed.clone(), "collisions": r.collisions.clone(), "path_length": r.path_length.clone()}
+        return {
+            "elapsed_steps": r.elapsed.clone(),
+            "collisions": r.collisions.clone(),
+            "path_length": r.path_length.clone(),
+        }
 
     # ================================================================== ManiSkill hooks without a role here
     def _get_obs_agent(self):

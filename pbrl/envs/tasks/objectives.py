@@ -40,7 +40,9 @@ def time_efficiency(cfg: ObjectiveConfig, n: int, device) -> torch.Tensor:
     return torch.full((n,), cfg.time_penalty, device=device)
 
 
-def path_efficiency(cfg: ObjectiveConfig, d_prev_best: torch.Tensor, d_prev: torch.Tensor, d_now: torch.Tensor) -> torch.Tensor:
+def path_efficiency(
+    cfg: ObjectiveConfig, d_prev_best: torch.Tensor, d_prev: torch.Tensor, d_now: torch.Tensor
+) -> torch.Tensor:
     """max(d*_{t-1} - d_t, 0) with d* the running minimum (release), or d_{t-1} - d_t (signed)."""
     if cfg.path_progress == "signed":
         r = d_prev - d_now
@@ -49,7 +51,9 @@ def path_efficiency(cfg: ObjectiveConfig, d_prev_best: torch.Tensor, d_prev: tor
     return torch.where(torch.isfinite(r), r, torch.zeros_like(r))
 
 
-def house_exploration(cfg: ObjectiveConfig, newly_visited: torch.Tensor, stop: torch.Tensor | None = None) -> torch.Tensor:
+def house_exploration(
+    cfg: ObjectiveConfig, newly_visited: torch.Tensor, stop: torch.Tensor | None = None
+) -> torch.Tensor:
     r = newly_visited.float() * cfg.house_explore_reward
     if stop is not None and cfg.stop_when_target_seen:
         r = torch.where(stop, torch.zeros_like(r), r)
@@ -61,8 +65,11 @@ def object_exploration(cfg: ObjectiveConfig, n_new_visible: torch.Tensor, n_tota
 
 
 def safety(cfg: ObjectiveConfig, n_unreachable: torch.Tensor, active: torch.Tensor | None = None) -> torch.Tensor:
-    r = torch.where(n_unreachable > cfg.safety_threshold, -cfg.safety_scale * n_unreachable.float(),
-                    torch.zeros_like(n_unreachable, dtype=torch.float32))
+    r = torch.where(
+        n_unreachable > cfg.safety_threshold,
+        -cfg.safety_scale * n_unreachable.float(),
+        torch.zeros_like(n_unreachable, dtype=torch.float32),
+    )
     if active is not None:
         r = torch.where(active, r, torch.zeros_like(r))
     return r

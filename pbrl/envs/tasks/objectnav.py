@@ -41,7 +41,9 @@ class ObjectNavRules(NavigationRules):
     METRICS = ("success", "spl", "distance_to_goal", "episode_length", "collisions")
     STATE_TASK_DIM = 7
 
-    def __init__(self, *args, goal_categories: list[str] | None = None, least_sampled_probability: float = 0.8, **kwargs):
+    def __init__(
+        self, *args, goal_categories: list[str] | None = None, least_sampled_probability: float = 0.8, **kwargs
+    ):
         super().__init__(*args, **kwargs)
         if goal_categories is not None:
             check_categories(goal_categories, self.target_categories)
@@ -65,11 +67,15 @@ class ObjectNavRules(NavigationRules):
         if "goal_category" in options:
             check_categories([options["goal_category"]], self.target_categories)
             if options["goal_category"] not in present:
-                raise ValueError(f"goal category {options['goal_category']!r} has no reachable instance in house "
-                                 f"{house.preset}/{house.seed}; present: {present}")
+                raise ValueError(
+                    f"goal category {options['goal_category']!r} has no reachable instance in house "
+                    f"{house.preset}/{house.seed}; present: {present}"
+                )
             category = options["goal_category"]
         elif not present:
-            raise ValueError(f"house {house.preset}/{house.seed} has no instance of the goal categories {self.goal_filter}")
+            raise ValueError(
+                f"house {house.preset}/{house.seed} has no instance of the goal categories {self.goal_filter}"
+            )
         elif rng.rand() < self.least_sampled_probability:
             least = min(self.category_counts.get(c, 0) for c in present)
             ties = [c for c in present if self.category_counts.get(c, 0) == least]
@@ -143,8 +149,12 @@ class ObjectNavRules(NavigationRules):
         d_end = self.ht.lookup(self.goal_field, self.pos[:, None], float("inf"))[:, 0]
         lmin = self.shortest_path
         spl = success.float() * lmin / torch.maximum(self.path_length, lmin).clamp(min=1e-6)
-        return {"spl": spl, "distance_to_goal": d_end, "episode_length": self.elapsed.float(),
-                "shortest_path_length": lmin}
+        return {
+            "spl": spl,
+            "distance_to_goal": d_end,
+            "episode_length": self.elapsed.float(),
+            "shortest_path_length": lmin,
+        }
 
     # ------------------------------------------------------------------ observations
     def task_obs(self):
@@ -162,15 +172,27 @@ class ObjectNavRules(NavigationRules):
         d = self.ht.lookup(self.goal_field, self.pos[:, None], float("inf"))[:, 0]
         d = torch.where(torch.isfinite(d), d, torch.full_like(d, 50.0))
         centre = (self.ht.obj_lo[..., :2] + self.ht.obj_hi[..., :2]) / 2
-        dist = torch.where(self.ht.is_target & ~self.seen, self.ht.box_distance(self.pos), torch.full_like(self.seen, 1e3, dtype=torch.float32))
+        dist = torch.where(
+            self.ht.is_target & ~self.seen,
+            self.ht.box_distance(self.pos),
+            torch.full_like(self.seen, 1e3, dtype=torch.float32),
+        )
         near = dist.argmin(-1)
         v = centre[torch.arange(self.num_envs, device=self.device), near] - self.pos
         dn = dist.gather(1, near[:, None])[:, 0]
         any_left = dn < 1e3
         v = torch.where(any_left[:, None], v / v.norm(dim=-1, keepdim=True).clamp(min=1e-6), torch.zeros_like(v))
         dn = torch.where(any_left, dn, torch.zeros_like(dn))
-        return torch.cat([(d / 10)[:, None], self._to_agent_frame(world), self.goal_visible().float()[:, None],
-                          self._to_agent_frame(v), (dn / 10)[:, None]], -1)
+        return torch.cat(
+            [
+                (d / 10)[:, None],
+                self._to_agent_frame(world),
+                self.goal_visible().float()[:, None],
+                self._to_agent_frame(v),
+                (dn / 10)[:, None],
+            ],
+            -1,
+        )
 
     def _to_agent_frame(self, v: torch.Tensor) -> torch.Tensor:
         h = self.heading()
@@ -188,7 +210,9 @@ class ObjectNavEnv(HouseNavigationEnv):
     RULES = ObjectNavRules
     OBJECTIVES = ObjectNavRules.OBJECTIVES
 
-    def __init__(self, *args, goal_categories: list[str] | None = None, least_sampled_probability: float = 0.8, **kwargs):
+    def __init__(
+        self, *args, goal_categories: list[str] | None = None, least_sampled_probability: float = 0.8, **kwargs
+    ):
         self._task_kwargs = dict(goal_categories=goal_categories, least_sampled_probability=least_sampled_probability)
         super().__init__(*args, **kwargs)
 

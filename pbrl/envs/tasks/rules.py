@@ -43,12 +43,26 @@ class NavigationRules:
     METRICS: tuple[str, ...] = ()
     STATE_TASK_DIM = 0
 
-    def __init__(self, num_envs: int, device, *, target_categories, max_steps: int = 500, step_size: float = 0.25,
-                 rotate_degrees: float = 30.0, look_degrees: float = 30.0,
-                 horizon_limits: tuple[float, float] = (-30.0, 60.0), start_horizon: float = 30.0,
-                 camera_height: float = 0.87, fov_degrees: float = 63.453, visibility_distance: float = 1.0,
-                 success_distance: float = 1.0, objectives: O.ObjectiveConfig | dict | None = None,
-                 mirror_probability: float = 0.0, grid_resolution: float = 0.05):
+    def __init__(
+        self,
+        num_envs: int,
+        device,
+        *,
+        target_categories,
+        max_steps: int = 500,
+        step_size: float = 0.25,
+        rotate_degrees: float = 30.0,
+        look_degrees: float = 30.0,
+        horizon_limits: tuple[float, float] = (-30.0, 60.0),
+        start_horizon: float = 30.0,
+        camera_height: float = 0.87,
+        fov_degrees: float = 63.453,
+        visibility_distance: float = 1.0,
+        success_distance: float = 1.0,
+        objectives: O.ObjectiveConfig | dict | None = None,
+        mirror_probability: float = 0.0,
+        grid_resolution: float = 0.05,
+    ):
         self.num_envs, self.device = int(num_envs), torch.device(device)
         self.target_categories = list(target_categories)
         self.max_episode_steps = int(max_steps)
@@ -56,7 +70,9 @@ class NavigationRules:
         self.horizon_limits, self.start_horizon = tuple(horizon_limits), start_horizon
         self.camera_height, self.fov_degrees = camera_height, fov_degrees
         self.visibility_distance, self.success_distance = visibility_distance, success_distance
-        self.obj_cfg = objectives if isinstance(objectives, O.ObjectiveConfig) else O.ObjectiveConfig(**(objectives or {}))
+        self.obj_cfg = (
+            objectives if isinstance(objectives, O.ObjectiveConfig) else O.ObjectiveConfig(**(objectives or {}))
+        )
         self.obj_cfg.validate()
         self.mirror_probability = mirror_probability
         self.field_cache = DistanceFieldCache()
@@ -106,8 +122,9 @@ class NavigationRules:
         self.visited_extent[i] = torch.tensor([vh, vw], device=self.device)
         self.target_cells = pad_to(self.target_cells, shape, -1)
         self.target_cells[i] = -1
-        self.target_cells[i, :vh, :vw] = torch.as_tensor(_target_raster(house, self.target_categories, res, vh, vw),
-                                                         device=self.device)
+        self.target_cells[i, :vh, :vw] = torch.as_tensor(
+            _target_raster(house, self.target_categories, res, vh, vw), device=self.device
+        )
         o = self.ht.obj_valid.shape[1]
         self.seen, self.visible = pad_to(self.seen, (n, o), False), pad_to(self.visible, (n, o), False)
         self.n_total_targets[i] = int((self.ht.is_target[i]).sum())
@@ -212,8 +229,13 @@ class NavigationRules:
         terminated = a == DONE
         truncated = (self.elapsed >= self.max_episode_steps) & ~terminated
         self.episode_done = terminated | truncated
-        out = {"sub_rewards": sub, "task_reward": task_reward, "success": success, "terminated": terminated,
-               "truncated": truncated}
+        out = {
+            "sub_rewards": sub,
+            "task_reward": task_reward,
+            "success": success,
+            "terminated": terminated,
+            "truncated": truncated,
+        }
         out.update(self._episode_metrics(success))
         out["collisions"] = self.collisions.clone()
         return out
@@ -252,15 +274,24 @@ class NavigationRules:
         slot = torch.where(inside, self.target_cells[env, r, c], -1)
         seen_slot = self.seen.gather(1, slot.clamp(min=0))
         unseen, seen = ((slot >= 0) & ~seen_slot).float(), ((slot >= 0) & seen_slot).float()
-        base = torch.stack([self.pos[:, 0] / 10, self.pos[:, 1] / 10, torch.cos(h), torch.sin(h), self.horizon / 60,
-                            self.elapsed.float() / self.max_episode_steps], -1)
+        base = torch.stack(
+            [
+                self.pos[:, 0] / 10,
+                self.pos[:, 1] / 10,
+                torch.cos(h),
+                torch.sin(h),
+                self.horizon / 60,
+                self.elapsed.float() / self.max_episode_steps,
+            ],
+            -1,
+        )
         return torch.cat([base, self._state_task_part(), reach, vis, unseen, seen], -1)
 
     def _state_task_part(self) -> torch.Tensor:
         return torch.zeros(self.num_envs, 0, device=self.device)
 
     def state_dim(self) -> int:
-        return 6 + self.STATE_TASK_DIM + 4 * self.obj_cfg.safety_window ** 2
+        return 6 + self.STATE_TASK_DIM + 4 * self.obj_cfg.safety_window**2
 
 
 def _target_raster(house: House, target_categories, res: float, h: int, w: int) -> np.ndarray:

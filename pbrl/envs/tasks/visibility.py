@@ -178,8 +178,14 @@ def _corners(t: torch.Tensor) -> torch.Tensor:
     return torch.stack([t[..., :-1, :-1], t[..., 1:, :-1], t[..., 1:, 1:], t[..., :-1, 1:]], -1)
 
 
-def _occluded(ht: HouseTensors, env: torch.Tensor, cam: torch.Tensor, pts: torch.Tensor,
-              ign_lo: torch.Tensor, ign_hi: torch.Tensor) -> torch.Tensor:
+def _occluded(
+    ht: HouseTensors,
+    env: torch.Tensor,
+    cam: torch.Tensor,
+    pts: torch.Tensor,
+    ign_lo: torch.Tensor,
+    ign_hi: torch.Tensor,
+) -> torch.Tensor:
     """bool [R]: the ray cam [R, 3] -> pts [R, 3] of env ``env`` [R] passes below an obstacle top.
 
     The ray is sampled every half cell along its 2-D length (the end point excluded); cells whose
@@ -217,10 +223,19 @@ def _occluded(ht: HouseTensors, env: torch.Tensor, cam: torch.Tensor, pts: torch
     return hits > 0
 
 
-def geometric_visibility(ht: HouseTensors, pos: torch.Tensor, heading: torch.Tensor, horizon: torch.Tensor, *,
-                         camera_height: float, fov_degrees: float, visibility_distance: float,
-                         candidates: torch.Tensor | None = None, visible_fraction: float = 0.001,
-                         **kwargs) -> torch.Tensor:
+def geometric_visibility(
+    ht: HouseTensors,
+    pos: torch.Tensor,
+    heading: torch.Tensor,
+    horizon: torch.Tensor,
+    *,
+    camera_height: float,
+    fov_degrees: float,
+    visibility_distance: float,
+    candidates: torch.Tensor | None = None,
+    visible_fraction: float = 0.001,
+    **kwargs,
+) -> torch.Tensor:
     """bool [N, O]: objects that cover at least ``visible_fraction`` of the camera image, unoccluded,
     within ``visibility_distance`` (2-D, agent -> footprint) and valid (see the module docstring).
 
@@ -228,16 +243,36 @@ def geometric_visibility(ht: HouseTensors, pos: torch.Tensor, heading: torch.Ten
     pitch (degrees, positive down); ``candidates`` bool [N, O] restricts the pairs tested; other
     keyword arguments go to :func:`visible_image_fraction`.
     """
-    frac = visible_image_fraction(ht, pos, heading, horizon, camera_height=camera_height, fov_degrees=fov_degrees,
-                                  visibility_distance=visibility_distance, candidates=candidates, **kwargs)
+    frac = visible_image_fraction(
+        ht,
+        pos,
+        heading,
+        horizon,
+        camera_height=camera_height,
+        fov_degrees=fov_degrees,
+        visibility_distance=visibility_distance,
+        candidates=candidates,
+        **kwargs,
+    )
     return (frac >= visible_fraction) & (frac > 0)
 
 
-def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.Tensor, horizon: torch.Tensor, *,
-                           camera_height: float, fov_degrees: float, visibility_distance: float,
-                           candidates: torch.Tensor | None = None, visual_top: torch.Tensor | None = None,
-                           parts: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
-                           patches: int = 4, occlusion_patches: int = 1, ignore_receptacle: bool = False) -> torch.Tensor:
+def visible_image_fraction(
+    ht: HouseTensors,
+    pos: torch.Tensor,
+    heading: torch.Tensor,
+    horizon: torch.Tensor,
+    *,
+    camera_height: float,
+    fov_degrees: float,
+    visibility_distance: float,
+    candidates: torch.Tensor | None = None,
+    visual_top: torch.Tensor | None = None,
+    parts: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+    patches: int = 4,
+    occlusion_patches: int = 1,
+    ignore_receptacle: bool = False,
+) -> torch.Tensor:
     """float [N, O]: the fraction of the camera image that each object's unoccluded shape covers; 0
     for pairs beyond ``visibility_distance``, invalid slots and non-``candidates``.
 
@@ -271,7 +306,10 @@ def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.T
     if parts is not None:  # one row per (pair, part)
         plo, phi, pval = parts
         box_pair, part = pval[env, obj].nonzero().unbind(1)
-        lo, hi = plo[env[box_pair], obj[box_pair], part].to(olo.dtype), phi[env[box_pair], obj[box_pair], part].to(olo.dtype)
+        lo, hi = (
+            plo[env[box_pair], obj[box_pair], part].to(olo.dtype),
+            phi[env[box_pair], obj[box_pair], part].to(olo.dtype),
+        )
     else:
         box_pair = torch.arange(m_pairs, device=dev)
         lo, hi = olo, ohi
@@ -290,8 +328,13 @@ def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.T
     box_c = torch.where(sel[None], hi[:, None], lo[:, None]) - cam[:, None]  # [M, 8, 3]
     bc = box_c @ rot.transpose(1, 2)  # camera coords (x forward, y left, z up)
     x = bc[..., 0]
-    keep = ~((x <= NEAR).all(-1) | (bc[..., 1] > tan * x).all(-1) | (bc[..., 1] < -tan * x).all(-1)
-             | (bc[..., 2] > tan * x).all(-1) | (bc[..., 2] < -tan * x).all(-1))
+    keep = ~(
+        (x <= NEAR).all(-1)
+        | (bc[..., 1] > tan * x).all(-1)
+        | (bc[..., 1] < -tan * x).all(-1)
+        | (bc[..., 2] > tan * x).all(-1)
+        | (bc[..., 2] < -tan * x).all(-1)
+    )
     if not keep.all():
         box_pair, benv, lo, hi, cam, rot = box_pair[keep], benv[keep], lo[keep], hi[keep], cam[keep], rot[keep]
     m = box_pair.shape[0]
@@ -308,7 +351,9 @@ def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.T
     quad = 0.5 * (iu * iv.roll(-1, -1) - iu.roll(-1, -1) * iv).sum(-1).abs()  # projected area (shoelace)
     u0, u1 = iu.amin(-1), iu.amax(-1)
     v0, v1 = iv.amin(-1), iv.amax(-1)
-    clipped = (u1.clamp(max=tan) - u0.clamp(min=-tan)).clamp(min=0) * (v1.clamp(max=tan) - v0.clamp(min=-tan)).clamp(min=0)
+    clipped = (u1.clamp(max=tan) - u0.clamp(min=-tan)).clamp(min=0) * (v1.clamp(max=tan) - v0.clamp(min=-tan)).clamp(
+        min=0
+    )
     frac = clipped / ((u1 - u0) * (v1 - v0)).clamp(min=1e-12)
     area = torch.where(front, quad * frac.clamp(max=1.0), torch.zeros_like(quad))  # [M, 3, kf, kf]
     centre = (grid[:, :, :-1, :-1] + grid[:, :, 1:, 1:]) / 2  # [M, 3, kf, kf, 3]
@@ -317,7 +362,9 @@ def visible_image_fraction(ht: HouseTensors, pos: torch.Tensor, heading: torch.T
     r = kf // kc
     blk_area = area.reshape(m, 3, kc, r, kc, r)
     blk_w = blk_area.sum((3, 5))  # [M, 3, kc, kc]
-    blk_c = (centre.reshape(m, 3, kc, r, kc, r, 3) * blk_area[..., None]).sum((3, 5)) / blk_w.clamp(min=1e-12)[..., None]
+    blk_c = (centre.reshape(m, 3, kc, r, kc, r, 3) * blk_area[..., None]).sum((3, 5)) / blk_w.clamp(min=1e-12)[
+        ..., None
+    ]
     blk_w = blk_w.reshape(m, -1)
     blk_c = blk_c.reshape(m, -1, 3)
     live = (blk_w > 0).nonzero()
