@@ -34,34 +34,14 @@ import transforms3d
 from scipy import ndimage
 from tqdm import tqdm
 
-from pbrl.envs.houses.categories import CATEGORIES
+from pbrl.envs.houses.categories import CATEGORIES, PROCTHOR_TARGETS
 from pbrl.envs.houses.house import Door, House, ObjectInstance, Room, Wall
 
 # AI2-THOR object types that are door openings (never obstacles).
 DOOR_TYPES = ("Doorway", "Doorframe", "Door")
 # AI2-THOR object types -> pbrl category. The paper's targets are AI2-THOR type names already;
 # every other type keeps its own name (furniture, not a target).
-TYPE_TO_CATEGORY: dict[str, str] = {
-    c: c
-    for c in (
-        "AlarmClock",
-        "Apple",
-        "BaseballBat",
-        "BasketBall",
-        "Bed",
-        "Bowl",
-        "Chair",
-        "GarbageCan",
-        "HousePlant",
-        "Laptop",
-        "Mug",
-        "Sofa",
-        "SprayBottle",
-        "Television",
-        "Toilet",
-        "Vase",
-    )
-}
+TYPE_TO_CATEGORY: dict[str, str] = {c: c for c in PROCTHOR_TARGETS}
 # Furniture that tells a room's type (ProcTHOR has exactly these four room types).
 ROOM_TYPE_VOTES: dict[str, tuple[str, ...]] = {
     "kitchen": (
