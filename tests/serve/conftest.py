@@ -1,6 +1,7 @@
 """One real ``pbrl serve`` app for the serve tests: uvicorn on a free port in a thread, a tiny env
 (small house preset, 32x32 camera, 10-step episodes), a randomly initialised policy, M=1, N=2."""
 
+import contextlib
 import shutil
 import socket
 import threading
@@ -34,14 +35,22 @@ def _free_port() -> int:
 @pytest.fixture(scope="session")
 def server(tmp_path_factory):
     """(base URL, data folder path, app) of a running server; stopped at the end of the session."""
-    import uvicorn
-
     from pbrl.serve import create_app
 
     data_dir = tmp_path_factory.mktemp("serve-data")
     port = _free_port()
     cfg = load_config("serve", [f"data_dir={data_dir}", f"port={port}", *SERVE_OVERRIDES])
     app = create_app(cfg)
+    with running(app, port) as url:
+        yield url, data_dir, app
+
+
+@contextlib.contextmanager
+def running(app, port: int):
+    """Serve ``app`` with uvicorn on 127.0.0.1:``port`` in a thread; yields the base URL. On exit the
+    server stops and the app's job queue and policy runner are closed."""
+    import uvicorn
+
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
@@ -50,10 +59,30 @@ def server(tmp_path_factory):
         if time.time() > deadline or not thread.is_alive():
             raise RuntimeError("the test server did not start")
         time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}", data_dir, app
-    server.should_exit = True
-    thread.join(10)
-    app.state.pbrl.runner.close()
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        server.should_exit = True
+        thread.join(10)
+        app.state.pbrl.jobs.close()
+        app.state.pbrl.runner.close()
+
+
+@contextlib.contextmanager
+def chromium_page(url: str):
+    """A headless Chromium page on ``url``, once the app says it is ready (``body[data-ready='1']``)."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium_path(), headless=True)
+        try:
+            pg = browser.new_page()
+            pg.set_default_timeout(120_000)
+            pg.goto(url + "/")
+            pg.wait_for_selector("body[data-ready='1']")
+            yield pg
+        finally:
+            browser.close()
 
 
 @pytest.fixture()
@@ -62,14 +91,19 @@ def client(server):
         yield c
 
 
-def wait_compare(client, until=lambda v: v["status"] != "generating", timeout=120):
+def wait_state(client, path: str, until=lambda v: v["status"] != "generating", timeout=120, poll=0.2):
+    """Poll the JSON state at ``path`` until ``until`` holds; fail the test after ``timeout`` seconds."""
     deadline = time.time() + timeout
     while time.time() < deadline:
-        v = client.get("/api/compare/state").json()
+        v = client.get(path).json()
         if until(v):
             return v
-        time.sleep(0.2)
-    raise AssertionError(f"comparison state did not settle: {v}")
+        time.sleep(poll)
+    raise AssertionError(f"{path} did not settle: {v}")
+
+
+def wait_compare(client, until=lambda v: v["status"] != "generating", timeout=120):
+    return wait_state(client, "/api/compare/state", until, timeout)
 
 
 def chromium_path() -> str | None:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pbrl.envs.tasks.navigation import ACTIONS
-from tests.serve.conftest import chromium_path
+from tests.serve.conftest import chromium_page, chromium_path
 
 CHROMIUM = chromium_path()
 pytestmark = pytest.mark.skipif(
@@ -17,16 +17,8 @@ pytestmark = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def page(server):
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True)
-        pg = browser.new_page()
-        pg.set_default_timeout(120_000)
-        pg.goto(server[0] + "/")
-        pg.wait_for_selector("body[data-ready='1']")
+    with chromium_page(server[0]) as pg:
         yield pg
-        browser.close()
 
 
 def _weights(pg, selector):

@@ -3,8 +3,6 @@ episodes in the Compare tab (the autosaved labels file gives ``pbrl infer`` the 
 the Evaluate tab answered by the simulated judge, its win-rate table checked against a hand count."""
 
 import json
-import threading
-import time
 
 import httpx
 import numpy as np
@@ -14,7 +12,7 @@ from pbrl.cli import load_config
 from pbrl.cli import main as pbrl
 from pbrl.preferences.scenarios import load_scenarios
 from pbrl.serve.evaluation import SimulatedJudge
-from tests.serve.conftest import _free_port, chromium_path
+from tests.serve.conftest import _free_port, chromium_page, chromium_path, running
 
 CHROMIUM = chromium_path()
 pytestmark = pytest.mark.skipif(
@@ -24,8 +22,6 @@ pytestmark = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def dataset_server(tmp_path_factory, recorded_dataset):
-    import uvicorn
-
     from pbrl.serve import create_app
 
     tmp = tmp_path_factory.mktemp("dataset-browser")
@@ -48,31 +44,14 @@ def dataset_server(tmp_path_factory, recorded_dataset):
         ],
     )
     app = create_app(cfg)
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.time() + 60
-    while not server.started and time.time() < deadline:
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}", tmp / "data", recorded_dataset
-    server.should_exit = True
-    thread.join(10)
-    app.state.pbrl.jobs.close()
-    app.state.pbrl.runner.close()
+    with running(app, port) as url:
+        yield url, tmp / "data", recorded_dataset
 
 
 @pytest.fixture(scope="module")
 def page(dataset_server):
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True)
-        pg = browser.new_page()
-        pg.set_default_timeout(120_000)
-        pg.goto(dataset_server[0] + "/")
-        pg.wait_for_selector("body[data-ready='1']")
+    with chromium_page(dataset_server[0]) as pg:
         yield pg
-        browser.close()
 
 
 def test_label_dataset_episodes_in_the_browser(page, dataset_server, tmp_path):

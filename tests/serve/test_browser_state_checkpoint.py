@@ -1,14 +1,11 @@
 """Chromium drives Demonstrate, Compare and Instruct on a checkpoint that ``pbrl train`` made for a
 policy observing only ``state`` (the smoke preset): the page still gets camera frames and GIFs."""
 
-import threading
-import time
-
 import pytest
 
 from pbrl.cli import load_config
 from pbrl.cli import main as pbrl
-from tests.serve.conftest import _free_port, chromium_path
+from tests.serve.conftest import _free_port, chromium_page, chromium_path, running
 
 CHROMIUM = chromium_path()
 pytestmark = pytest.mark.skipif(
@@ -18,8 +15,6 @@ pytestmark = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def state_server(tmp_path_factory):
-    import uvicorn
-
     from pbrl.serve import create_app
     from pbrl.training.checkpoint import load_checkpoint
 
@@ -55,28 +50,12 @@ def state_server(tmp_path_factory):
         ],
     )
     app = create_app(cfg)
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.time() + 60
-    while not server.started and time.time() < deadline:
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}", tmp / "data"
-    server.should_exit = True
-    thread.join(10)
-    app.state.pbrl.jobs.close()
-    app.state.pbrl.runner.close()
+    with running(app, port) as url:
+        yield url, tmp / "data"
 
 
 def test_state_checkpoint_in_the_browser(state_server):
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True)
-        page = browser.new_page()
-        page.set_default_timeout(120_000)
-        page.goto(state_server[0] + "/")
-        page.wait_for_selector("body[data-ready='1']")
+    with chromium_page(state_server[0]) as page:
         assert not page.locator("#warning").is_visible()  # a checkpoint, not a random policy
         # demonstrate with the keyboard: the camera view updates
         page.click("#tab-demonstrate")
@@ -106,5 +85,4 @@ def test_state_checkpoint_in_the_browser(state_server):
         page.fill("#instr-text", "Be quick, time matters most.")
         page.click("#instr-go")
         page.wait_for_selector("#instr-estimate table.weights tr >> nth=4")
-        browser.close()
     assert (state_server[1] / "demonstrations" / "demo-000.mcap").is_file()

@@ -2,7 +2,6 @@
 autosaved labels file is what ``pbrl infer dataset=… labels=…`` reads, and gives the same estimate."""
 
 import json
-import time
 
 import numpy as np
 from fastapi.testclient import TestClient
@@ -11,6 +10,7 @@ from pbrl.cli import command_line, load_config
 from pbrl.cli import main as pbrl
 from pbrl.preferences.labels_file import read_labels_file
 from pbrl.serve import create_app
+from tests.serve.conftest import wait_state
 
 LEARNER = ["compare.num_particles=400", "compare.seed=3", "compare.alpha=0.6666666666666666"]
 INFER_LEARNER = ["comparisons.num_particles=400", "seed=3", "user.alpha=0.6666666666666666"]
@@ -32,13 +32,7 @@ def _app(tmp_path, dataset, *extra):
 
 
 def _settle(c, timeout=60):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        v = c.get("/api/compare/state").json()
-        if v["status"] != "generating":
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"labelling did not settle: {v}")
+    return wait_state(c, "/api/compare/state", timeout=timeout, poll=0.05)
 
 
 def _label(c, choices, **start):

@@ -3,7 +3,6 @@ win rates against a hand count, answers kept across runs and servers, bad answer
 
 import csv
 import json
-import time
 
 import pytest
 from fastapi.testclient import TestClient
@@ -12,6 +11,7 @@ from pbrl.cli import command_line, load_config
 from pbrl.preferences.scenarios import load_scenarios
 from pbrl.serve import create_app
 from pbrl.serve.evaluation import ANSWER_COLUMNS, AnswersBoard, EvaluationFileError, SimulatedJudge, win_rates
+from tests.serve.conftest import wait_state
 
 QUICK = "[0.6,0.1,0.1,0.1,0.1]"
 SAFE = "[0.05,0.05,0.05,0.05,0.8]"
@@ -33,13 +33,7 @@ def _app(data_dir, *extra):
 
 
 def _settle(c, timeout=120):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        v = c.get("/api/evaluate/state").json()
-        if v["status"] != "generating":
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"evaluation did not settle: {v}")
+    return wait_state(c, "/api/evaluate/state", timeout=timeout, poll=0.05)
 
 
 def hand_count(answers) -> dict:
