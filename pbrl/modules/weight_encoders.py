@@ -45,6 +45,7 @@ class _WeightEncoder(nn.Module):
             raise ValueError(f"num_objectives must be >= 1, got {num_objectives}")
         self.num_objectives = int(num_objectives)
         self.validate = bool(validate)
+        self.standardize = False  # codebook and raw take it as an option
 
     def _checked(self, weights: torch.Tensor) -> torch.Tensor:
         if self.validate:
@@ -54,7 +55,7 @@ class _WeightEncoder(nn.Module):
     def _input(self, weights: torch.Tensor) -> torch.Tensor:
         """The checked weights, standardised when ``self.standardize`` (see the module docstring)."""
         weights = self._checked(weights)
-        if not getattr(self, "standardize", False):
+        if not self.standardize:
             return weights
         k = self.num_objectives
         std = ((k - 1) / (k * k * (k + 1))) ** 0.5 if k > 1 else 1.0
