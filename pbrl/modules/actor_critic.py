@@ -12,7 +12,7 @@ Data flow, as TensorDict keys (defaults; observation keys are configurable under
     policy_input, recurrent_state, is_init
         → GRU (TorchRL GRUModule, 512)         → recurrent_output [..., 512], ("next", recurrent_state)
     recurrent_output → actor head → logits [..., A] → action (+ action log-prob)
-    recurrent_output → critic head          → state_value [..., 1]
+    recurrent_output → critic head          → state_value [..., 1] (or [..., 1 + K]: per objective)
 
 Trunk, actor and critic form a TorchRL :class:`~torchrl.modules.ActorValueOperator` (the trunk is
 shared, as in the paper's AllenAct actor-critic): ``get_policy_operator()`` is the policy for a
@@ -62,6 +62,10 @@ DEFAULT_MODEL_CONFIG: dict = {
     # embeddings side by side) or "film" (also scale and shift the visual embedding by a linear map
     # of the weight embedding, zero at init, so that w can gate which features the policy acts on).
     "weight_conditioning": "concat",
+    # The critic head: "scalar" (the paper: V(s, w) of the scalarised return) or "per_objective"
+    # (1 + K values, the task reward's and each objective's return under the policy for w, so that
+    # V(s, w) = V_task + Σ_k w_k V_k is exact in w; ``pbrl.training.ppo.objective_rewards``).
+    "critic": "scalar",
     "recurrent": {"hidden_size": 512, "num_layers": 1, "recurrent_backend": "pad"},
     # Write the intermediate features (visual_features, visual_embedding, ...) into the tensordict.
     # Off by default: a rollout would store 2048×7×7 floats per frame for CLIP.
@@ -344,7 +348,10 @@ def make_actor_critic(
             raise ValueError(f"model.initial_action_logits needs {num_actions} numbers (one per action), got {logits}")
         with torch.no_grad():
             actor_linear.bias.copy_(torch.tensor(logits))
-    critic_linear = nn.Linear(rec["hidden_size"], 1)
+    if config["critic"] not in ("scalar", "per_objective"):
+        raise ValueError(f"model.critic must be 'scalar' or 'per_objective', got {config['critic']!r}")
+    value_outputs = 1 if config["critic"] == "scalar" else 1 + num_objectives
+    critic_linear = nn.Linear(rec["hidden_size"], value_outputs)
     nn.init.orthogonal_(critic_linear.weight, gain=1.0)
     nn.init.zeros_(critic_linear.bias)
     actor = ProbabilisticActor(
@@ -364,5 +371,6 @@ def make_actor_critic(
         "num_goals": num_goals if use_goal else None,
         "visual_embedding": fusion.out_features,
         "weight_embedding": weight_encoder.out_features,
+        "value_outputs": value_outputs,
     }
     return PromptableActorCritic(trunk, actor, critic, config)

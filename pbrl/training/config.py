@@ -34,6 +34,7 @@ ALGO_KEYS = {
     "objective_scales",
     "entropy_coef_final",
     "relabel_fraction",
+    "objective_advantage_norm",
 }
 BASELINES = ("promptable", "embclip", "prioritized")
 

@@ -119,7 +119,10 @@ def train(cfg) -> dict:
         normalize_advantage=adv_norm == "minibatch",
     )
     scales = objective_scales(a["objective_scales"], objectives, device)
-    gae = GAE(gamma=a["gamma"], lmbda=a["lmbda"], value_network=value, shifted=True)
+    per_objective = model.config["resolved"]["value_outputs"] > 1
+    if bool(a["objective_advantage_norm"]) and not per_objective:
+        raise ValueError("algo.objective_advantage_norm needs model.critic=per_objective (one advantage per objective)")
+    gae = (ObjectiveGAE if per_objective else GAE)(gamma=a["gamma"], lmbda=a["lmbda"], value_network=value, shifted=True)
     params = [p for p in model.parameters() if p.requires_grad]
     optim = torch.optim.Adam(params, lr=a["lr"])
     if state:
@@ -181,7 +184,10 @@ def train(cfg) -> dict:
             window.add(data)
             if float(a["relabel_fraction"]) > 0:
                 relabel_prompts(data, float(a["relabel_fraction"]))
-            data.set(("next", "reward"), training_reward(data, scales, float(a["reward_scale"])))
+            if per_objective:  # GAE runs on the 1 + K reward columns; the advantages are then combined by w
+                data.set(("next", "reward"), objective_rewards(data, scales, float(a["reward_scale"])))
+            else:
+                data.set(("next", "reward"), training_reward(data, scales, float(a["reward_scale"])))
 
             progress = counters["frames"] / total
             if a["lr_schedule"] == "linear":
@@ -194,6 +200,10 @@ def train(cfg) -> dict:
             with set_recurrent_mode(True):
                 with torch.no_grad():
                     gae(data)
+                if per_objective:
+                    data["advantage"] = combine_advantages(
+                        data["advantage"], data["reward_weights"], bool(a["objective_advantage_norm"])
+                    )
                 if adv_norm == "batch":
                     adv = data["advantage"]
                     data["advantage"] = (adv - adv.mean()) / adv.std().clamp(min=1e-8)
@@ -308,6 +318,41 @@ def training_reward(data, scales: torch.Tensor, reward_scale: float) -> torch.Te
     sub = nxt["sub_rewards"].float()
     task = nxt["task_reward"].float() if "task_reward" in nxt.keys() else torch.zeros_like(sub[..., :1])
     return reward_scale * (task + (w * scales * sub).sum(-1, keepdim=True))
+
+
+def objective_rewards(data, scales: torch.Tensor, reward_scale: float) -> torch.Tensor:
+    """``reward_scale * [task_reward, s_1 r_1, ..., s_K r_K]`` [envs, T, 1 + K]: the columns of the
+    training reward before the prompt weighs them, for the per-objective critic. The training reward
+    of :func:`training_reward` is their dot product with ``[1, w]``."""
+    nxt = data["next"]
+    sub = nxt["sub_rewards"].float()
+    task = nxt["task_reward"].float() if "task_reward" in nxt.keys() else torch.zeros_like(sub[..., :1])
+    return reward_scale * torch.cat([task, scales * sub], -1)
+
+
+class ObjectiveGAE(GAE):
+    """TorchRL's GAE over 1 + K reward and value columns at once: the one done flag per step is
+    broadcast to every column (``_prepare_signals`` is GAE's hook for this)."""
+
+    def _prepare_signals(self, reward, done, terminated, value):
+        return reward, done.expand_as(value), terminated.expand_as(value)
+
+
+def combine_advantages(advantages: torch.Tensor, w: torch.Tensor, normalize: bool = False) -> torch.Tensor:
+    """The policy's advantage ``A_task + Σ_k w_k A_k`` [..., 1] from the per-objective GAE advantages
+    [..., 1 + K] and the prompt ``w`` [..., K] the action was taken under.
+
+    GAE is linear in rewards and values, so with a per-objective critic this equals GAE on the
+    scalarised reward with ``V = V_task + Σ_k w_k V_k``: the same policy gradient, with a critic that
+    does not have to learn how the return depends on w. ``normalize`` divides each column by its std
+    over the batch first (``algo.objective_advantage_norm``), so that a prompt trades the task against
+    each objective in units of that objective's spread of advantages rather than of its reward scale:
+    a deviation from the paper's w·r that replaces hand-set ``objective_scales``."""
+    if normalize:
+        flat = advantages.reshape(-1, advantages.shape[-1])
+        advantages = advantages / flat.std(0).clamp(min=1e-8)
+    coef = torch.cat([torch.ones_like(w[..., :1]), w.to(advantages.dtype)], -1)
+    return (advantages * coef).sum(-1, keepdim=True)
 
 
 def relabel_prompts(data, fraction: float) -> None:
