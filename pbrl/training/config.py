@@ -84,6 +84,10 @@ def check_train_config(c: dict) -> None:
             f"algo.relabel_fraction needs a prompt-conditioned policy; baseline={c['baseline']['name']} "
             "trains on one fixed w: set algo.relabel_fraction=0"
         )
+    if bool(a["objective_advantage_norm"]) and c["model"].get("critic", "scalar") != "per_objective":
+        raise ValueError(
+            "algo.objective_advantage_norm needs model.critic=per_objective (one advantage column per objective)"
+        )
     if c["device"] not in ("auto", "cpu", "cuda") and not str(c["device"]).startswith("cuda:"):
         raise ValueError(f"device must be auto, cpu or cuda[:i], got {c['device']!r}")
     check_clip_weights(c)

@@ -90,3 +90,72 @@ def test_relabelled_prompts_recompute_the_training_reward_under_the_new_w():
     assert torch.equal(again["reward_weights"], new_w)
     with pytest.raises(ValueError, match="relabel_fraction"):
         relabel_prompts(data, 1.5)
+
+
+def _gae_batch(reward, value, next_value, done, truncated=None):
+    n, t = done.shape
+    nxt = TensorDict(
+        {
+            "reward": reward,
+            "done": done[..., None],
+            "terminated": (done & ~truncated)[..., None] if truncated is not None else done[..., None],
+            "truncated": (truncated if truncated is not None else torch.zeros_like(done))[..., None],
+            "state_value": next_value,
+        },
+        batch_size=[n, t],
+    )
+    td = TensorDict({"state_value": value, "next": nxt}, batch_size=[n, t])
+    td.refine_names(None, "time")
+    return td
+
+
+def test_per_objective_advantages_combined_by_w_equal_gae_on_the_scalarised_reward():
+    """GAE is linear: GAE over [task, s ⊙ r] columns with values V_j, then · [1, w], must equal GAE
+    on the scalar training reward with V = V_task + Σ w_k V_k (terminations and truncations included)."""
+    from torchrl.objectives.value import GAE
+
+    from pbrl.training.ppo import ObjectiveGAE, combine_advantages, objective_rewards
+
+    g = torch.Generator().manual_seed(0)
+    n, t, k = 3, 7, 4
+    sub = torch.randn(n, t, k, generator=g)
+    task = (torch.rand(n, t, 1, generator=g) < 0.2).float() * 10
+    done = torch.rand(n, t, generator=g) < 0.25
+    truncated = done & (torch.rand(n, t, generator=g) < 0.5)
+    w = torch.distributions.Dirichlet(torch.ones(k)).sample((n,))[:, None].expand(n, t, k)
+    scales = torch.tensor([2.0, 1.0, 0.5, 3.0])
+    data = TensorDict(
+        {"reward_weights": w, "next": TensorDict({"sub_rewards": sub, "task_reward": task}, [n, t])}, [n, t]
+    )
+    vec_reward = objective_rewards(data, scales, 0.1)
+    assert torch.allclose(vec_reward, 0.1 * torch.cat([task, scales * sub], -1))
+    scalar_reward = training_reward(data, scales, 0.1)
+    coef = torch.cat([torch.ones(n, t, 1), w], -1)
+    assert torch.allclose((vec_reward * coef).sum(-1, keepdim=True), scalar_reward, atol=1e-6)
+
+    v = torch.randn(n, t, k + 1, generator=g)
+    v_next = torch.randn(n, t, k + 1, generator=g)
+    vec = _gae_batch(vec_reward, v, v_next, done, truncated)
+    ObjectiveGAE(gamma=0.9, lmbda=0.8, value_network=None)(vec)
+    scalar = _gae_batch(
+        scalar_reward, (v * coef).sum(-1, keepdim=True), (v_next * coef).sum(-1, keepdim=True), done, truncated
+    )
+    GAE(gamma=0.9, lmbda=0.8, value_network=None)(scalar)
+    assert vec["advantage"].shape == (n, t, k + 1)
+    assert torch.allclose(combine_advantages(vec["advantage"], w), scalar["advantage"], atol=1e-5)
+
+    # normalised: each column divided by its std over the batch before the weighting
+    adv = vec["advantage"]
+    sd = adv.reshape(-1, k + 1).std(0)
+    assert torch.allclose(combine_advantages(adv, w, normalize=True), ((adv / sd) * coef).sum(-1, keepdim=True))
+
+
+def test_per_objective_critic_has_one_value_per_objective_and_the_task():
+    from pbrl.modules.actor_critic import make_actor_critic
+
+    cfg = {"visual_encoder": {"name": "state_mlp"}, "critic": "per_objective", "recurrent": {"hidden_size": 16}}
+    model = make_actor_critic(cfg, num_objectives=5, num_actions=6, state_dim=9)
+    assert model.config["resolved"]["value_outputs"] == 6
+    assert model.get_value_head().module.out_features == 6
+    with pytest.raises(ValueError, match="model.critic"):
+        make_actor_critic({**cfg, "critic": "vector"}, num_objectives=5, num_actions=6, state_dim=9)

@@ -89,7 +89,17 @@ def test_bad_config_is_named(tmp_path, capsys):
     )
     assert "unknown weight encoder 'bogus'" in _fails(capsys, tmp_path / "c", "model.weight_encoder.name=bogus")
     assert "Could not find 'experiment/nope'" in _fails(capsys, tmp_path / "d", "experiment=nope")
+    assert "algo.objective_advantage_norm needs model.critic=per_objective" in _fails(
+        capsys, tmp_path / "e", "algo.objective_advantage_norm=true"
+    )
     assert not (tmp_path / "b" / "checkpoints").exists()
+
+
+def test_per_objective_critic_trains_and_reloads(tmp_path):
+    run = tmp_path / "vec"
+    _train(run, "model.critic=per_objective", "algo.objective_advantage_norm=true", "collector.total_frames=64")
+    bundle = load_policy(run / "checkpoints")
+    assert bundle.actor_critic.get_value_head().module.out_features == 6
 
 
 def test_baselines_fix_weights_and_drop_the_weight_input(tmp_path):

@@ -7,6 +7,7 @@ model:
     name: codebook       # codebook | lookup | raw
     standardize: false   # true: feed (w - 1/K)/sigma_K (docs/training.md)
   weight_conditioning: concat   # concat (the paper) | film
+  critic: scalar             # scalar (the paper) | per_objective (1 + K value columns: docs/training.md)
 env:
   obs_mode: rgb
   resolution: 64

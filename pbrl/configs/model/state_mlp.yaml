@@ -7,5 +7,6 @@ model:
     name: codebook
     standardize: false   # true: feed (w - 1/K)/sigma_K (docs/training.md)
   weight_conditioning: concat   # concat (the paper) | film
+  critic: scalar             # scalar (the paper) | per_objective (1 + K value columns: docs/training.md)
 env:
   obs_mode: state
