@@ -183,6 +183,7 @@ def run_pipeline(cfg) -> dict:
         "promptability": ev.get("promptability") if isinstance(ev, dict) else None,
         "success": _successes(ev),
         "spearman": ev.get("spearman") if isinstance(ev, dict) else None,
+        "effect_size": ev.get("effect_size") if isinstance(ev, dict) else None,
         "transfer": None
         if transfer is None
         else {
@@ -232,6 +233,11 @@ def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
         print(
             "weight sweep, Spearman rho (w_k vs objective k's return): "
             + ", ".join(f"{k} {v:+.2f}" for k, v in summary["spearman"].items())
+        )
+    if summary.get("effect_size"):
+        print(
+            "weight sweep, effect size d (objective k's return at the highest vs lowest w_k, in per-episode stds): "
+            + ", ".join(f"{k} {v:+.2f}" for k, v in summary["effect_size"].items())
         )
     t = summary.get("transfer")
     if t:

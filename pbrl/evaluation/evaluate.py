@@ -381,14 +381,15 @@ def run_eval(cfg) -> dict:
             files.update(P.PLOT_RUNNERS[name](methods[0], objectives, c, out_dir))
     finally:
         pool.close()
-    sweep = json.loads(Path(files["sweep_data"]).read_text()).get("spearman") if "sweep_data" in files else None
+    sweep_data = json.loads(Path(files["sweep_data"]).read_text()) if "sweep_data" in files else {}
     return {
         "task": task,
         "nu": nu,
         "episodes": int(c["episodes"]),
         "promptability": {m: f"{s}/{n}" for m, (s, n) in table.promptability.items()},
         "rows": [{"method": r.method, "prioritized": r.prioritized, "metrics": r.metrics} for r in rows],
-        "spearman": sweep,
+        "spearman": sweep_data.get("spearman"),
+        "effect_size": sweep_data.get("effect_size"),
         "checkpoints": [m.checkpoint for m in methods if m.checkpoint],
         "files": {k: str(v) for k, v in files.items()},
     }

@@ -11,6 +11,7 @@ points of the figure (as the paper's figures and tables).
 from __future__ import annotations
 
 import json
+import math
 import logging
 from collections.abc import Sequence
 from pathlib import Path
@@ -182,28 +183,32 @@ def run_sweep(method, objectives, c: dict, out_dir: Path) -> dict:
 
     values, chosen, n = _sweep_values(c), sweep_objectives(c, objectives), _episodes(c, "sweep")
     sweeps: dict[str, torch.Tensor] = {}
+    ends: dict[str, tuple[list[float], list[float]]] = {}
     with tqdm(total=len(values) * len(chosen) * n, desc="sweep", unit="episode") as bar:
         for o in chosen:
-            rows = [
-                _means(method.runner.run(w, n, seed=int(c["seed"]), progress=bar))
-                for w in sweep_weights(objectives, o, values)
+            runs = [
+                method.runner.run(w, n, seed=int(c["seed"]), progress=bar) for w in sweep_weights(objectives, o, values)
             ]
-            sweeps[o] = torch.tensor(rows, dtype=torch.float64)
+            sweeps[o] = torch.tensor([_means(r) for r in runs], dtype=torch.float64)
+            ends[o] = tuple([float(e.sub_rewards[o]) for e in r] for r in (runs[0], runs[-1]))
     rho = sweep_spearman(values, objectives, sweeps)
+    effect = sweep_effect_size(ends)
     data = {
         "method": method.name,
         "values": values,
         "objectives": list(objectives),
         "sub_rewards": {o: v.tolist() for o, v in sweeps.items()},
         "spearman": rho,
+        "effect_size": effect,
     }
     (out_dir / "sweep.json").write_text(json.dumps(data, indent=1))
     print(
         f"sweep ({method.name}): Spearman rho between w_k and the mean episode return of objective k over "
-        f"{len(values)} weights x {n} episodes:"
+        f"{len(values)} weights x {n} episodes; effect size d = (mean at w_k={values[-1]:.2f} - mean at "
+        f"w_k={values[0]:.2f}) / pooled per-episode std:"
     )
     for o, r in rho.items():
-        print(f"  {o:<20} {r:+.3f}")
+        print(f"  {o:<20} rho {r:+.3f}   d {effect[o]:+.2f}")
     return {
         "sweep": plot_sweep(values, objectives, sweeps, out_dir / "sweep.png"),
         "sweep_data": out_dir / "sweep.json",
@@ -220,6 +225,22 @@ def sweep_spearman(values: Sequence[float], objectives: Sequence[str], sweeps: d
         y = rows[:, list(objectives).index(o)].numpy()
         r = spearmanr(values, y).statistic if np.ptp(y) > 0 else float("nan")
         out[o] = float(r)
+    return out
+
+
+def sweep_effect_size(ends: dict[str, tuple[Sequence[float], Sequence[float]]]) -> dict[str, float]:
+    """Per swept objective: Cohen's d between its per-episode returns at the sweep's last and first
+    weight, ``(mean_high − mean_low) / sqrt((var_low + var_high) / 2)`` (0 when both are constant).
+
+    Spearman's ρ and promptability say whether the means are ordered; d says whether the order is
+    more than episode-to-episode noise: a policy that ignores w can score ρ = 1 on differences of a
+    hundredth of a standard deviation, and d then shows it."""
+    out = {}
+    for o, (low, high) in ends.items():
+        lo, hi = np.asarray(low, np.float64), np.asarray(high, np.float64)
+        sd = math.sqrt((lo.var() + hi.var()) / 2)
+        diff = float(hi.mean() - lo.mean())
+        out[o] = diff / sd if sd > 1e-12 else 0.0
     return out
 
 

@@ -166,3 +166,15 @@ def test_unknown_objective_in_pair():
     with pytest.raises(ValueError, match="two different objectives"):
         pareto_pairs({"pareto": {"pairs": [["safety", "safety"]]}}, objs)
     assert pareto_pairs({"pareto": {"pairs": "auto"}}, objs) == [("time_efficiency", "house_exploration")]
+
+
+def test_sweep_effect_size_is_cohens_d_between_the_sweep_ends():
+    from pbrl.evaluation.plots import sweep_effect_size
+
+    # low: mean 1, population var 1; high: mean 3, var 1 → d = 2 / 1
+    d = sweep_effect_size({"house": ([0.0, 2.0], [2.0, 4.0]), "flat": ([1.0, 1.0], [1.0, 1.0])})
+    assert d["house"] == pytest.approx(2.0)
+    assert d["flat"] == 0.0
+    # a response of a hundredth of the episode spread is d = 0.01, whatever Spearman says
+    low = [0.0, 10.0, 0.0, 10.0]
+    assert sweep_effect_size({"time": (low, [x + 0.05 for x in low])})["time"] == pytest.approx(0.01)
