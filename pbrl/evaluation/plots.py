@@ -11,8 +11,8 @@ points of the figure (as the paper's figures and tables).
 from __future__ import annotations
 
 import json
-import math
 import logging
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
