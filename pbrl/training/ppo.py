@@ -202,7 +202,10 @@ def train(cfg) -> dict:
                     gae(data)
                 if per_objective:
                     data["advantage"] = combine_advantages(
-                        data["advantage"], data["reward_weights"], bool(a["objective_advantage_norm"])
+                        data["advantage"],
+                        data["reward_weights"],
+                        bool(a["objective_advantage_norm"]),
+                        rewards=data["next", "reward"],
                     )
                 if adv_norm == "batch":
                     adv = data["advantage"]
@@ -338,7 +341,9 @@ class ObjectiveGAE(GAE):
         return reward, done.expand_as(value), terminated.expand_as(value)
 
 
-def combine_advantages(advantages: torch.Tensor, w: torch.Tensor, normalize: bool = False) -> torch.Tensor:
+def combine_advantages(
+    advantages: torch.Tensor, w: torch.Tensor, normalize: bool = False, rewards: torch.Tensor | None = None
+) -> torch.Tensor:
     """The policy's advantage ``A_task + Σ_k w_k A_k`` [..., 1] from the per-objective GAE advantages
     [..., 1 + K] and the prompt ``w`` [..., K] the action was taken under.
 
@@ -347,10 +352,16 @@ def combine_advantages(advantages: torch.Tensor, w: torch.Tensor, normalize: boo
     does not have to learn how the return depends on w. ``normalize`` divides each column by its std
     over the batch first (``algo.objective_advantage_norm``), so that a prompt trades the task against
     each objective in units of that objective's spread of advantages rather than of its reward scale:
-    a deviation from the paper's w·r that replaces hand-set ``objective_scales``."""
+    a deviation from the paper's w·r that replaces hand-set ``objective_scales``. With ``rewards`` (the
+    [..., 1 + K] reward columns), a column whose reward is constant over the batch is dropped
+    instead of normalised (its advantages are the critic's error alone)."""
     if normalize:
         flat = advantages.reshape(-1, advantages.shape[-1])
-        advantages = advantages / flat.std(0).clamp(min=1e-8)
+        sd = flat.std(0)
+        if rewards is not None:  # a column whose reward never varies (FleeNav's task) has only critic noise
+            live = rewards.reshape(-1, rewards.shape[-1]).std(0) > 0
+            sd = torch.where(live, sd, torch.full_like(sd, float("inf")))
+        advantages = advantages / sd.clamp(min=1e-8)
     coef = torch.cat([torch.ones_like(w[..., :1]), w.to(advantages.dtype)], -1)
     return (advantages * coef).sum(-1, keepdim=True)
 
