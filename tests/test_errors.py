@@ -78,8 +78,8 @@ def test_user_error_is_one_line_and_nothing_is_written(workdir, args, message, m
     assert len(lines) == 1 and lines[0].startswith(f"pbrl {args[0]}: "), lines
     assert message in lines[0], lines[0]
     new = {p.relative_to(workdir) for p in workdir.rglob("*")} - set(before)
-    if args[0] == "train":  # Hydra makes its run dir (.hydra/, app.log) before the job starts; nothing else
-        new = {p for p in new if not (".hydra" in p.parts or p.name == "app.log" or (workdir / p).is_dir())}
+    if args[0] == "train":  # Hydra makes its run dir (.hydra/, train.log) before the job starts; nothing else
+        new = {p for p in new if not (".hydra" in p.parts or p.name == "train.log" or (workdir / p).is_dir())}
     assert not new, new  # no outputs, no checkpoint, no metrics
 
 

@@ -5,6 +5,7 @@
 defaults:
   - task: null           # task=objectnav | task=fleenav (as pbrl train); unset = the checkpoints' task (objectnav without one)
   - _self_
+  - override hydra/job_logging: pbrl_command   # <job>.log in the run dir; stdout is the result
 
 policy: ours             # ours (needs checkpoint) | random | scripted | untrained (random-init network)
 checkpoint: null         # path, or a list of paths (one K+1 block each)
@@ -46,3 +47,14 @@ paths:                   # Fig. 4b: one episode under uniform and each objective
   video: true
   video_format: mp4      # mp4 | gif
 torch_threads: null       # torch CPU threads of this command; null = every core this process may use
+
+# the Hydra app pbrl.commands.eval: its run dir (.hydra/ with the composed config, eval.log) is where
+# the outputs go; the config is checked before Hydra writes anything there (pbrl.commands.common.CheckFirst)
+hydra:
+  run:
+    dir: ${out_dir}
+  job:
+    chdir: false
+  callbacks:
+    check_first:
+      _target_: pbrl.commands.common.CheckFirst

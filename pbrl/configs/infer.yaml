@@ -6,6 +6,7 @@
 defaults:
   - task: objectnav       # task=objectnav | task=fleenav (the config group of pbrl train; must match the checkpoint)
   - _self_
+  - override hydra/job_logging: pbrl_command   # <job>.log in the run dir; stdout is the result
 method: demonstration     # demonstration | pairwise | group | language
 checkpoint: null          # trained policy (pbrl train); null: a randomly initialised policy (random_policy below)
 task: ${env.task}         # set by the task group
@@ -68,3 +69,14 @@ random_policy:
   env: {obs_mode: state, resolution: 64, house: {preset: small}, seed: 0}
   model: {visual_encoder: {name: state_mlp}, weight_encoder: {name: raw}, recurrent: {hidden_size: 64}}
 torch_threads: null       # torch CPU threads of this command; null = every core this process may use
+
+# the Hydra app pbrl.commands.infer: its run dir (.hydra/ with the composed config, infer.log) is where
+# the outputs go; the config is checked before Hydra writes anything there (pbrl.commands.common.CheckFirst)
+hydra:
+  run:
+    dir: ${pbrl.parent:${out}}
+  job:
+    chdir: false
+  callbacks:
+    check_first:
+      _target_: pbrl.commands.common.CheckFirst

@@ -6,6 +6,7 @@
 defaults:
   - task: null           # task=objectnav | task=fleenav; unset = the checkpoint's task (objectnav without one)
   - _self_
+  - override hydra/job_logging: pbrl_command   # <job>.log in the run dir; stdout is the result
 
 policy: ours             # ours (needs checkpoint) | random | scripted | untrained (random-init network)
 checkpoint: null         # a training checkpoint (pbrl train); its hash and step go into the file
@@ -35,3 +36,14 @@ compression: zstd        # zstd | lz4 | none (per chunk)
 chunk_size: 1048576      # bytes; every episode also closes its chunk
 step_seconds: 0.1        # time between steps on the file's timeline (Foxglove playback rate)
 torch_threads: null       # torch CPU threads of this command; null = every core this process may use
+
+# the Hydra app pbrl.commands.record: its run dir (.hydra/ with the composed config, record.log) is where
+# the outputs go; the config is checked before Hydra writes anything there (pbrl.commands.common.CheckFirst)
+hydra:
+  run:
+    dir: ${pbrl.parent:${out}}
+  job:
+    chdir: false
+  callbacks:
+    check_first:
+      _target_: pbrl.commands.common.CheckFirst

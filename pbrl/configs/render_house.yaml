@@ -1,4 +1,7 @@
 # pbrl render-house: generate a house, roll out an agent, write the top-down map and a video.
+defaults:
+  - _self_
+  - override hydra/job_logging: pbrl_command   # <job>.log in the run dir; stdout is the result
 task: objectnav          # objectnav | fleenav
 house:
   preset: procthor       # procthor | robothor | small
@@ -12,3 +15,14 @@ seed: 0                  # episode seed (start pose, goal)
 video_format: mp4        # mp4 | gif
 out_dir: outputs/render_house
 torch_threads: null       # torch CPU threads of this command; null = every core this process may use
+
+# the Hydra app pbrl.commands.render_house: its run dir (.hydra/ with the composed config, render_house.log) is where
+# the outputs go; the config is checked before Hydra writes anything there (pbrl.commands.common.CheckFirst)
+hydra:
+  run:
+    dir: ${out_dir}
+  job:
+    chdir: false
+  callbacks:
+    check_first:
+      _target_: pbrl.commands.common.CheckFirst

@@ -1,5 +1,8 @@
 # pbrl serve: the web interface where a person teaches the robot their preferences
 # (docs/web_interface.md). `pbrl serve checkpoint=runs/x/checkpoint.pt port=8000 data_dir=outputs/serve`
+defaults:
+  - _self_
+  - override hydra/job_logging: pbrl_command   # <job>.log in the run dir; stdout is the result
 checkpoint: null         # training checkpoint; null = a randomly initialised policy (the page warns)
 host: 127.0.0.1          # bind address; only local by default (any other address needs allow_remote=true)
 port: 8000
@@ -60,3 +63,14 @@ behaviour:
   episodes: 2            # episodes shown under the inferred and under uniform weights
   seed: 100              # first episode seed (the same episodes for both weight vectors)
 torch_threads: null       # torch CPU threads of this command; null = every core this process may use
+
+# the Hydra app pbrl.commands.serve: its run dir (.hydra/ with the composed config, serve.log) is where
+# the outputs go; the config is checked before Hydra writes anything there (pbrl.commands.common.CheckFirst)
+hydra:
+  run:
+    dir: ${data_dir}
+  job:
+    chdir: false
+  callbacks:
+    check_first:
+      _target_: pbrl.commands.common.CheckFirst

@@ -1,4 +1,4 @@
-"""``pbrl record``: roll N episodes of a policy and write them to one MCAP file.
+"""Roll N episodes of a policy and write them to one MCAP file (the work of ``pbrl record``).
 
 The policy is a checkpoint (``checkpoint=PATH``, through ``load_policy``), or, where none exists,
 ``policy=random`` (uniform over the 6 actions), ``policy=scripted`` (the greedy geodesic agent) or
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +30,7 @@ from pbrl.envs.tasks.navigation import ACTIONS, MOVE_AHEAD, ROTATE_LEFT, ROTATE_
 from pbrl.evaluation.rollout import EpisodeResult, EpisodeRunner, RandomPolicy, ScriptedPolicy, navigation_env
 from pbrl.preferences.simplex import sample_dirichlet, validate_weights
 
-__all__ = ["run_record", "UniformLogits", "ScriptedLogits", "episode_weights"]
+__all__ = ["record_episodes", "check_record_config", "UniformLogits", "ScriptedLogits", "episode_weights"]
 
 POLICIES = ("ours", "random", "scripted", "untrained")
 WEIGHT_MODES = ("dirichlet", "fixed", "list")
@@ -97,14 +96,16 @@ def episode_weights(rw: dict, num_objectives: int | None, batches: int) -> list[
     return [rows[i % len(rows)] for i in range(batches)]
 
 
-def _check_config(c: dict) -> None:
+def check_record_config(c: dict) -> None:
+    """Every value of a record config (``pbrl/configs/record.yaml``'s keys), the key named; ``out`` must
+    be writable. Reads and writes nothing but a probe file (removed at once)."""
     if c["policy"] not in POLICIES:
         raise ValueError(f"unknown policy {c['policy']!r}; choose one of {', '.join(POLICIES)}")
     if c["policy"] == "ours" and not c["checkpoint"]:
         raise ValueError("policy=ours needs checkpoint=PATH (or record policy=random|scripted|untrained without one)")
     if c["policy"] != "ours" and c["checkpoint"]:
         raise ValueError(f"policy={c['policy']} runs without a checkpoint; drop checkpoint= or use policy=ours")
-    from pbrl.cli import check_number, check_writable
+    from pbrl.configs.checks import check_number, check_writable
 
     check_number(c, "episodes", int, 1)
     check_number(c, "seed", int, 0)
@@ -157,10 +158,10 @@ def _build_policy(c: dict):
     return env, policy, objectives, task, None
 
 
-def run_record(cfg) -> dict:
-    """``pbrl record``: validate, build the policy, record ``episodes`` episodes, print the output path."""
+def record_episodes(cfg: dict) -> dict:
+    """Check ``cfg``, build the policy, record ``episodes`` episodes to ``out``; returns what was written."""
     c = to_plain(cfg)
-    _check_config(c)
+    check_record_config(c)
     env, policy, objectives, task, ckpt = _build_policy(c)
     nav = navigation_env(env)
     out = Path(c["out"])
@@ -210,7 +211,6 @@ def run_record(cfg) -> dict:
         recorder.close()
         env.close(raise_if_closed=False)
     sizes = out.stat().st_size
-    tqdm.write(f"pbrl record: wrote {written} episodes to {out} ({sizes / 1e6:.2f} MB)", file=sys.stderr)
     return {
         "out": str(out),
         "episodes": written,

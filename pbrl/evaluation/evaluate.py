@@ -355,8 +355,9 @@ def evaluate_methods(methods: list[Method], episodes: int, seed: int, out_dir: P
     return rows
 
 
-def run_eval(cfg) -> dict:
-    """``pbrl eval``: check everything, build, run; write table.md / table.csv / episodes.jsonl (+ plots)."""
+def run_eval(cfg: dict) -> dict:
+    """Check everything, build, run; write table.md / table.csv / episodes.jsonl (+ plots) to ``out_dir``
+    and return the table's rows and the written paths (the work of ``pbrl eval``)."""
     from pbrl.evaluation import plots as P
 
     c = to_plain(cfg)
@@ -376,7 +377,6 @@ def run_eval(cfg) -> dict:
             "table_csv": _write(out_dir / "table.csv", table.to_csv()),
             "episodes": out_dir / "episodes.jsonl",
         }
-        print(table.to_markdown())
         for name in _as_list(c["plots"]):
             files.update(P.PLOT_RUNNERS[name](methods[0], objectives, c, out_dir))
     finally:

@@ -25,9 +25,9 @@ so. The JSON holds ``w``, ``weights`` (by objective name), ``uncertainty``, ``me
 ``metadata`` (checkpoint hash, data, scenario and cosine similarity to its expert weights, timings).
 
 Input errors (a labels file that does not fit its dataset, an existing ``out`` without
-``overwrite=true``, a ``.pt`` file that holds more than tensors) are found before any work and end
-the command with one line ``pbrl infer: <what is wrong>`` on stderr and exit status 2
-(``PBRL_DEBUG=1`` raises them with their traceback instead); nothing is written.
+``overwrite=true``, a ``.pt`` file that holds more than tensors) are found before any work
+(:func:`check_infer_inputs`, :class:`InferInputError`); nothing is written. The ``pbrl infer`` command
+(:mod:`pbrl.commands.infer`) reports them as one line.
 """
 
 from __future__ import annotations
@@ -35,13 +35,11 @@ from __future__ import annotations
 import json
 import logging
 import os
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig
 
 from pbrl.configs import to_plain
 from pbrl.preferences.estimate import WeightEstimate
@@ -51,7 +49,7 @@ log = logging.getLogger(__name__)
 
 
 class InferInputError(ValueError):
-    """Bad input to ``pbrl infer`` found before any work (printed as one line, exit status 2)."""
+    """Bad input to an inference found before any work (``pbrl infer`` prints it as one line, exit status 2)."""
 
 
 # ----------------------------------------------------------------------------- the policy
@@ -60,14 +58,17 @@ class Policy:
 
     ``lazy``: build a random policy with the first rollout env rather than from a probe env."""
 
-    def __init__(self, cfg: DictConfig, *, lazy: bool = False):
-        self.checkpoint = cfg.checkpoint
-        if cfg.checkpoint:
+    def __init__(self, cfg: dict, *, lazy: bool = False):
+        cfg = to_plain(cfg)
+        self.checkpoint = cfg["checkpoint"]
+        if cfg["checkpoint"]:
             from pbrl.training.checkpoint import load_policy
 
-            bundle = load_policy(cfg.checkpoint)
-            if cfg.task and bundle.task != cfg.task:
-                raise ValueError(f"checkpoint {cfg.checkpoint} is a {bundle.task!r} policy, but task={cfg.task!r}")
+            bundle = load_policy(cfg["checkpoint"])
+            if cfg["task"] and bundle.task != cfg["task"]:
+                raise ValueError(
+                    f"checkpoint {cfg['checkpoint']} is a {bundle.task!r} policy, but task={cfg['task']!r}"
+                )
             self.actor_critic, self.task, self.objectives = bundle.actor_critic, bundle.task, tuple(bundle.objectives)
             # one env per rollout (the runner's episodes are one per call): a grid-trained checkpoint's
             # training batch of envs would roll out all of them for each episode
@@ -79,10 +80,10 @@ class Policy:
                 "step": bundle.step,
             }
         else:
-            self.task = cfg.task
-            self._env_cfg = {**to_plain(cfg.random_policy.env), "task": cfg.task}
-            self._model_cfg = to_plain(cfg.random_policy.model)
-            self._seed = int(cfg.seed)
+            self.task = cfg["task"]
+            self._env_cfg = {**to_plain(cfg["random_policy"]["env"]), "task": cfg["task"]}
+            self._model_cfg = to_plain(cfg["random_policy"]["model"])
+            self._seed = int(cfg["seed"])
             self.actor_critic = None  # built on the first env (its specs give the sizes)
             self._make_env = self._random_policy_env
             self.metadata = {
@@ -200,14 +201,14 @@ def _scenario(task: str, key: str | None):
 def _user(cfg, scenario):
     from pbrl.preferences.simulated_users import SimulatedUser
 
-    u = cfg.user
+    u = cfg["user"]
     return SimulatedUser(
         scenario.expert_weights,
-        rationality=u.rationality,
-        skip_margin=u.skip_margin,
-        alpha=u.alpha,
+        rationality=u["rationality"],
+        skip_margin=u["skip_margin"],
+        alpha=u["alpha"],
         objectives=scenario.objectives,
-        seed=int(cfg.seed),
+        seed=int(cfg["seed"]),
     )
 
 
@@ -217,61 +218,65 @@ def _demonstration(cfg, meta) -> WeightEstimate:
 
     policy = Policy(cfg)
     meta.update(policy.metadata)
-    d = cfg.demonstration
-    if cfg.demonstrations:
-        demos = load_demonstrations(cfg.demonstrations, task=policy.task, objectives=policy.objectives)
-        meta["data"] = str(cfg.demonstrations)
+    d = cfg["demonstration"]
+    if cfg["demonstrations"]:
+        demos = load_demonstrations(cfg["demonstrations"], task=policy.task, objectives=policy.objectives)
+        meta["data"] = str(cfg["demonstrations"])
     else:
-        sc = _scenario(policy.task, cfg.scenario)
+        sc = _scenario(policy.task, cfg["scenario"])
         noisy = NoisyPolicy(
             policy.actor_critic.get_policy_operator(),
             policy.actor_critic.config["resolved"]["num_actions"],
-            cfg.user.action_noise,
-            seed=int(cfg.seed),
+            cfg["user"]["action_noise"],
+            seed=int(cfg["seed"]),
         )
-        hook = PolicyDemonstrator(policy.runner(d.episode_steps, noisy), seed=int(cfg.seed))
-        demos = [_user(cfg, sc).demonstrate(hook) for _ in range(int(d.num_demonstrations))]
+        hook = PolicyDemonstrator(policy.runner(d["episode_steps"], noisy), seed=int(cfg["seed"]))
+        demos = [_user(cfg, sc).demonstrate(hook) for _ in range(int(d["num_demonstrations"]))]
         meta["data"] = (
-            f"simulated user {sc.key!r}: {d.num_demonstrations} rollout(s) of the policy at its expert "
-            f"weights, action noise {cfg.user.action_noise}"
+            f"simulated user {sc.key!r}: {d['num_demonstrations']} rollout(s) of the policy at its expert "
+            f"weights, action noise {cfg['user']['action_noise']}"
         )
     learner = DemonstrationLearner(
         policy.actor_critic,
-        num_starts=d.num_starts,
-        max_steps=d.max_steps,
-        lr=d.lr,
+        num_starts=d["num_starts"],
+        max_steps=d["max_steps"],
+        lr=d["lr"],
         objectives=policy.objectives,
-        seed=int(cfg.seed),
+        seed=int(cfg["seed"]),
     )
     return learner.fit(demos)
 
 
 def _comparison_learner(cfg):
-    """The pairwise / group learner of ``cfg.comparisons`` (estimator, likelihood, skips, particles)."""
+    """The pairwise / group learner of ``cfg['comparisons']`` (estimator, likelihood, skips, particles)."""
     from pbrl.preferences.group import GroupComparisonLearner
     from pbrl.preferences.pairwise import PairwiseLearner
 
-    c = cfg.comparisons
+    c = cfg["comparisons"]
     kw = dict(
-        estimator=c.estimator,
-        rationality=cfg.user.rationality,
-        num_particles=int(c.num_particles),
-        prior_concentration=float(c.prior_concentration),
-        seed=int(cfg.seed),
+        estimator=c["estimator"],
+        rationality=cfg["user"]["rationality"],
+        num_particles=int(c["num_particles"]),
+        prior_concentration=float(c["prior_concentration"]),
+        seed=int(cfg["seed"]),
     )
-    if cfg.method == "pairwise":
+    if cfg["method"] == "pairwise":
         return PairwiseLearner(**kw)
     return GroupComparisonLearner(
-        alpha=cfg.user.alpha, delta=c.delta, likelihood=c.likelihood, informative_skips=c.informative_skips, **kw
+        alpha=cfg["user"]["alpha"],
+        delta=c["delta"],
+        likelihood=c["likelihood"],
+        informative_skips=c["informative_skips"],
+        **kw,
     )
 
 
 def _check_comparison_options(cfg) -> None:
-    c = cfg.comparisons
+    c = cfg["comparisons"]
     from pbrl.preferences.pairwise import ESTIMATORS
 
-    if c.estimator not in ESTIMATORS:
-        raise InferInputError(f"comparisons.estimator={c.estimator} is not one of {'|'.join(ESTIMATORS)}")
+    if c["estimator"] not in ESTIMATORS:
+        raise InferInputError(f"comparisons.estimator={c['estimator']} is not one of {'|'.join(ESTIMATORS)}")
     try:
         _comparison_learner(cfg)
     except ValueError as e:
@@ -289,18 +294,20 @@ class _LabelledData:
             read_labels_file,
         )
 
-        if not cfg.dataset or not cfg.labels:
-            raise InferInputError(f"dataset= and labels= go together (got dataset={cfg.dataset}, labels={cfg.labels})")
+        if not cfg["dataset"] or not cfg["labels"]:
+            raise InferInputError(
+                f"dataset= and labels= go together (got dataset={cfg['dataset']}, labels={cfg['labels']})"
+            )
         try:
-            self.labels = read_labels_file(cfg.labels)
-            self.dataset = DatasetEpisodes.read(cfg.dataset)
+            self.labels = read_labels_file(cfg["labels"])
+            self.dataset = DatasetEpisodes.read(cfg["dataset"])
             for w in self.dataset.warnings:
                 log.warning("%s", w)
-            self.pooled = comparisons_from_labels(self.labels, self.dataset, cfg.method)
+            self.pooled = comparisons_from_labels(self.labels, self.dataset, cfg["method"])
             labellers = self.labels.labellers
             self.by_labeller = (
                 {
-                    name: comparisons_from_labels(self.labels, self.dataset, cfg.method, labeller=name)
+                    name: comparisons_from_labels(self.labels, self.dataset, cfg["method"], labeller=name)
                     for name in labellers
                 }
                 if len(labellers) > 1
@@ -308,14 +315,16 @@ class _LabelledData:
             )
         except LabelsFileError as e:
             raise InferInputError(str(e)) from None
-        if cfg.task and self.dataset.task != cfg.task:
+        if cfg["task"] and self.dataset.task != cfg["task"]:
             raise InferInputError(
-                f"dataset {cfg.dataset} records task {self.dataset.task!r} but task={cfg.task} "
+                f"dataset {cfg['dataset']} records task {self.dataset.task!r} but task={cfg['task']} "
                 f"(pass task={self.dataset.task})"
             )
-        if self.pooled.num_labelled == 0 and not (cfg.method == "group" and _comparison_learner(cfg).informative_skips):
+        if self.pooled.num_labelled == 0 and not (
+            cfg["method"] == "group" and _comparison_learner(cfg).informative_skips
+        ):
             raise InferInputError(
-                f"{cfg.labels}: all {len(self.pooled)} queries are skipped: no label to learn from with this estimator"
+                f"{cfg['labels']}: all {len(self.pooled)} queries are skipped: no label to learn from with this estimator"
             )
 
 
@@ -324,9 +333,9 @@ def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
     learner = _comparison_learner(cfg)
     ds, lab = data.dataset, data.labels
     meta.update(
-        data=f"labels {cfg.labels} on the episodes of dataset {cfg.dataset}",
+        data=f"labels {cfg['labels']} on the episodes of dataset {cfg['dataset']}",
         dataset={
-            "path": str(cfg.dataset),
+            "path": str(cfg["dataset"]),
             "files": [str(f) for f in ds.files],
             "task": ds.task,
             "objectives": list(ds.objectives),
@@ -335,7 +344,7 @@ def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
             **{k: v for k, v in ds.info.items() if k in ("policy", "checkpoint")},
         },
         labels={
-            "path": str(cfg.labels),
+            "path": str(cfg["labels"]),
             "queries": len(lab.queries),
             "labelled": int(data.pooled.num_labelled),
             "skipped": len(lab.queries) - int(data.pooled.num_labelled),
@@ -343,7 +352,7 @@ def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
             "labellers": [name for name in lab.labellers],
         },
     )
-    if cfg.method == "group":
+    if cfg["method"] == "group":
         meta["group_size"] = lab.group_size
     if data.by_labeller:
         per = {}
@@ -363,11 +372,11 @@ def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
             }
         meta["labellers"] = per
     meta["labelled"] = int(data.pooled.num_labelled)
-    if int(cfg.suggest) > 0:
+    if int(cfg["suggest"]) > 0:
         from pbrl.preferences.dataset_queries import suggest_queries
 
         meta["suggested_queries"] = suggest_queries(
-            ds, lab, cfg.method, num=int(cfg.suggest), learner=learner, seed=int(cfg.seed)
+            ds, lab, cfg["method"], num=int(cfg["suggest"]), learner=learner, seed=int(cfg["seed"])
         )
     return learner.fit(data.pooled)
 
@@ -377,40 +386,40 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
 
     if labelled is not None:
         return _from_labels(cfg, meta, labelled)
-    c = cfg.comparisons
-    if c.rollouts == "env":
+    c = cfg["comparisons"]
+    if c["rollouts"] == "env":
         from pbrl.preferences.policy_rollouts import PolicyRollouts
 
         policy = Policy(cfg, lazy=True)
         meta.update(policy.metadata)
-        rollout = PolicyRollouts(policy.runner(c.episode_steps), seed=int(cfg.seed), pool_size=c.pool_size)
+        rollout = PolicyRollouts(policy.runner(c["episode_steps"]), seed=int(cfg["seed"]), pool_size=c["pool_size"])
         task, objectives = policy.task, policy.objectives
-        meta["trajectories"] = f"episodes of the policy ({c.episode_steps} steps max)" + (
-            f", nearest of a pool of {c.pool_size}" if c.pool_size else ", one per query weight"
+        meta["trajectories"] = f"episodes of the policy ({c['episode_steps']} steps max)" + (
+            f", nearest of a pool of {c['pool_size']}" if c["pool_size"] else ", one per query weight"
         )
-    elif c.rollouts == "synthetic":
+    elif c["rollouts"] == "synthetic":
         from pbrl.preferences.synthetic import fleenav_model, objectnav_model
 
-        model = {"objectnav": objectnav_model, "fleenav": fleenav_model}[cfg.task]()
-        task, objectives = cfg.task, model.objectives
-        rng = np.random.default_rng(int(cfg.seed))
+        model = {"objectnav": objectnav_model, "fleenav": fleenav_model}[cfg["task"]]()
+        task, objectives = cfg["task"], model.objectives
+        rng = np.random.default_rng(int(cfg["seed"]))
         rollout = lambda w: model.sample(w, rng)  # noqa: E731
         meta["trajectories"] = "synthetic sub-reward vectors (pbrl/preferences/synthetic.py), not policy rollouts"
     else:
-        raise ValueError(f"comparisons.rollouts must be 'env' or 'synthetic', got {c.rollouts!r}")
-    sc = _scenario(task, cfg.scenario)
+        raise ValueError(f"comparisons.rollouts must be 'env' or 'synthetic', got {c['rollouts']!r}")
+    sc = _scenario(task, cfg["scenario"])
     if tuple(sc.objectives) != tuple(objectives):
         raise ValueError(f"scenario objectives {sc.objectives} differ from the policy's {objectives}")
     user = _user(cfg, sc)
     learner = _comparison_learner(cfg)
-    if cfg.method == "pairwise":
+    if cfg["method"] == "pairwise":
         session = run_pairwise_session(
             learner,
             rollout,
             user,
-            int(c.num_queries),
-            active=c.active,
-            seed=int(cfg.seed),
+            int(c["num_queries"]),
+            active=c["active"],
+            seed=int(cfg["seed"]),
             objectives=tuple(objectives),
         )
     else:
@@ -418,40 +427,40 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
             learner,
             rollout,
             user,
-            int(c.num_queries),
-            int(c.group_size),
-            active=c.active,
-            seed=int(cfg.seed),
+            int(c["num_queries"]),
+            int(c["group_size"]),
+            active=c["active"],
+            seed=int(cfg["seed"]),
             objectives=tuple(objectives),
         )
-        meta["group_size"] = int(c.group_size)
-    if int(c.num_queries) not in session.estimates:
-        raise ValueError(f"all {c.num_queries} queries were skipped by the simulated user: no label to learn from")
+        meta["group_size"] = int(c["group_size"])
+    if int(c["num_queries"]) not in session.estimates:
+        raise ValueError(f"all {c['num_queries']} queries were skipped by the simulated user: no label to learn from")
     meta["labelled"] = int(session.data.num_labelled)
-    return session.estimates[int(c.num_queries)]
+    return session.estimates[int(c["num_queries"])]
 
 
 def _language(cfg, meta) -> WeightEstimate:
     from pbrl.preferences.language import LanguageLearner
 
-    lang = cfg.language
-    if not cfg.instruction:
+    lang = cfg["language"]
+    if not cfg["instruction"]:
         raise ValueError('method=language needs instruction="..."')
-    if lang.backend == "offline":
+    if lang["backend"] == "offline":
         from pbrl.preferences.embedding_backend import EmbeddingBackend
 
         backend = EmbeddingBackend()
         meta["backend"] = "offline sentence embedding (all-MiniLM-L6-v2)"
-    elif lang.backend == "chat":
+    elif lang["backend"] == "chat":
         from pbrl.preferences.chat_completions import ChatCompletionsBackend
 
-        backend = ChatCompletionsBackend(base_url=lang.base_url, model=lang.model, timeout=lang.timeout)
+        backend = ChatCompletionsBackend(base_url=lang["base_url"], model=lang["model"], timeout=lang["timeout"])
         meta["backend"] = f"chat completions {backend.base_url} model {backend.model}"  # never the key
     else:
-        raise ValueError(f"language.backend must be 'offline' or 'chat', got {lang.backend!r}")
-    meta["instruction"] = cfg.instruction
-    return LanguageLearner(backend, task=cfg.task, variant=lang.variant, max_attempts=lang.max_attempts).fit(
-        cfg.instruction
+        raise ValueError(f"language.backend must be 'offline' or 'chat', got {lang['backend']!r}")
+    meta["instruction"] = cfg["instruction"]
+    return LanguageLearner(backend, task=cfg["task"], variant=lang["variant"], max_attempts=lang["max_attempts"]).fit(
+        cfg["instruction"]
     )
 
 
@@ -463,68 +472,60 @@ def write_json_atomically(path: Path, payload: dict) -> None:
     os.replace(tmp, path)
 
 
-def infer(cfg: DictConfig) -> dict:
-    """Run one inference (see module docstring), write ``cfg.out`` and return its content.
-
-    Input errors print ``pbrl infer: <message>`` and exit with status 2 (``PBRL_DEBUG=1``: raised)."""
-    try:
-        return run_infer(cfg)
-    except InferInputError as e:
-        if os.environ.get("PBRL_DEBUG") == "1":
-            raise
-        print(f"pbrl infer: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
-
-
-def _check_inputs(cfg) -> _LabelledData | None:
-    """What can be checked before any work: the output path, the comparison options, labels vs dataset."""
-    out = Path(cfg.out)
-    if out.exists() and not cfg.overwrite:
+def check_infer_inputs(cfg: dict) -> _LabelledData | None:
+    """What can be checked before any work: the method, the output path, the comparison options,
+    labels vs dataset (:class:`InferInputError` / ``ValueError``; nothing is written). Returns the
+    labelled data of ``dataset=`` + ``labels=`` (None without them)."""
+    cfg = to_plain(cfg)
+    if cfg["method"] not in METHODS:
+        raise ValueError(f"unknown method {cfg['method']!r}; choose one of {METHODS}")
+    out = Path(cfg["out"])
+    if out.exists() and not cfg["overwrite"]:
         raise InferInputError(f"{out} exists; pass overwrite=true to replace it, or choose another out=")
     if out.is_dir():
         raise InferInputError(f"out={out} is a directory; give a .json file path")
-    if cfg.method in ("pairwise", "group"):
+    if cfg["method"] in ("pairwise", "group"):
         _check_comparison_options(cfg)
-        if int(cfg.suggest) < 0 or (int(cfg.suggest) > 0 and not cfg.labels):
+        if int(cfg["suggest"]) < 0 or (int(cfg["suggest"]) > 0 and not cfg["labels"]):
             raise InferInputError(
-                f"suggest={cfg.suggest}: suggestions of next queries need dataset= and labels= and a count ≥ 0"
+                f"suggest={cfg['suggest']}: suggestions of next queries need dataset= and labels= and a count ≥ 0"
             )
-        if cfg.dataset or cfg.labels:
+        if cfg["dataset"] or cfg["labels"]:
             data = _LabelledData(cfg)
-            if cfg.scenario:
+            if cfg["scenario"]:
                 try:
-                    _scenario(data.dataset.task, cfg.scenario)
+                    _scenario(data.dataset.task, cfg["scenario"])
                 except ValueError as e:
                     raise InferInputError(str(e)) from None
             return data
-    elif cfg.dataset or cfg.labels:
-        raise InferInputError(f"dataset= and labels= are for method=pairwise|group, not method={cfg.method}")
-    if cfg.method == "demonstration" and cfg.demonstrations:
-        p = Path(cfg.demonstrations)
+    elif cfg["dataset"] or cfg["labels"]:
+        raise InferInputError(f"dataset= and labels= are for method=pairwise|group, not method={cfg['method']}")
+    if cfg["method"] == "demonstration" and cfg["demonstrations"]:
+        p = Path(cfg["demonstrations"])
         for f in sorted(p.glob("*.pt")) if p.is_dir() else [p] if p.suffix == ".pt" else []:
             _check_pt(f)
     return None
 
 
-def run_infer(cfg: DictConfig) -> dict:
-    """:func:`infer` raising :class:`InferInputError` instead of exiting."""
-    if cfg.method not in METHODS:
-        raise ValueError(f"unknown method {cfg.method!r}; choose one of {METHODS}")
-    labelled = _check_inputs(cfg)
-    torch.manual_seed(int(cfg.seed))
-    meta: dict = {"task": cfg.task if labelled is None else labelled.dataset.task, "seed": int(cfg.seed)}
+def run_infer(cfg: dict) -> dict:
+    """Run one inference (see module docstring) on a config with the keys of ``pbrl/configs/infer.yaml``,
+    write ``out`` and return its content. Input errors raise :class:`InferInputError` before any work."""
+    cfg = to_plain(cfg)
+    labelled = check_infer_inputs(cfg)
+    torch.manual_seed(int(cfg["seed"]))
+    meta: dict = {"task": cfg["task"] if labelled is None else labelled.dataset.task, "seed": int(cfg["seed"])}
     t = time.perf_counter()
-    if cfg.method in ("pairwise", "group"):
+    if cfg["method"] in ("pairwise", "group"):
         est = _comparisons(cfg, meta, labelled)
     else:
-        est = {"demonstration": _demonstration, "language": _language}[cfg.method](cfg, meta)
+        est = {"demonstration": _demonstration, "language": _language}[cfg["method"]](cfg, meta)
     meta["seconds"] = round(time.perf_counter() - t, 3)
     meta["estimator"] = est.method
     meta["num_queries"] = est.num_queries
-    if cfg.scenario:
+    if cfg["scenario"]:
         from pbrl.preferences.metrics import cosine_similarity
 
-        sc = _scenario(meta.get("task", cfg.task), cfg.scenario)
+        sc = _scenario(meta.get("task", cfg["task"]), cfg["scenario"])
         meta["scenario"] = {
             "key": sc.key,
             "expert_weights": sc.expert_weights.tolist(),
@@ -532,7 +533,7 @@ def run_infer(cfg: DictConfig) -> dict:
         }
     objectives = list(est.objectives) if est.objectives is not None else None
     payload = {
-        "method": cfg.method,
+        "method": cfg["method"],
         "objectives": objectives,
         "w": est.weights.tolist(),
         "weights": est.as_dict() if objectives else None,
@@ -540,14 +541,14 @@ def run_infer(cfg: DictConfig) -> dict:
         if est.std is None
         else {
             "std": est.std.tolist(),
-            "kind": "std over Adam starts" if cfg.method == "demonstration" else "posterior std",
+            "kind": "std over Adam starts" if cfg["method"] == "demonstration" else "posterior std",
         },
         "metadata": meta,
     }
     for key in ("labellers", "suggested_queries"):
         if key in meta:
             payload[key] = meta.pop(key)
-    out = Path(cfg.out)
+    out = Path(cfg["out"])
     write_json_atomically(out, payload)
     payload["written_to"] = str(out)
     return payload

@@ -27,6 +27,7 @@ from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
+from pbrl.configs import to_plain
 from pbrl.envs.tasks.navigation import ACTIONS
 from pbrl.preferences.estimate import WeightEstimate
 from pbrl.preferences.group import GroupComparisonLearner
@@ -67,12 +68,12 @@ def estimate_view(est: WeightEstimate | None, objectives) -> dict | None:
 def labelling_source(cfg):
     """The dataset and labels file of ``pbrl serve dataset=…`` (None without ``dataset=``), checked
     against each other (nothing is written)."""
-    if not cfg.dataset:
-        if cfg.labels:
+    if not cfg["dataset"]:
+        if cfg["labels"]:
             raise ValueError("labels= is the labels file of dataset=: give dataset=<episodes.mcap> with it")
         return None
-    labels = cfg.labels or default_labels_path(cfg.data_dir, cfg.dataset)
-    return open_labelling_source(str(cfg.dataset), labels, cfg.labeller)
+    labels = cfg["labels"] or default_labels_path(cfg["data_dir"], cfg["dataset"])
+    return open_labelling_source(str(cfg["dataset"]), labels, cfg["labeller"])
 
 
 def configured_weights(cfg, objectives) -> dict[str, np.ndarray]:
@@ -80,13 +81,11 @@ def configured_weights(cfg, objectives) -> dict[str, np.ndarray]:
     (JSON data: ``{name: [w_1, …, w_K]}`` or ``{name: {objective: w}}``), each checked to lie on Δ_K."""
     import json
 
-    from omegaconf import OmegaConf
-
     from pbrl.preferences.simplex import validate_weights
 
-    raw = dict(OmegaConf.to_container(cfg.evaluate.weights, resolve=True) or {})
-    if cfg.evaluate.weights_file:
-        path = Path(str(cfg.evaluate.weights_file)).expanduser()
+    raw = dict(to_plain(cfg["evaluate"]["weights"] or {}))
+    if cfg["evaluate"]["weights_file"]:
+        path = Path(str(cfg["evaluate"]["weights_file"])).expanduser()
         if not path.is_file():
             raise FileNotFoundError(f"evaluate.weights_file={path} does not exist")
         try:
@@ -130,14 +129,17 @@ class ServeState:
     """Everything one running app holds: the policy, the data folder and the flows' state."""
 
     def __init__(self, cfg, runner: PolicyRunner | None = None):
+        cfg = to_plain(cfg)  # a copy: the task of a dataset's random policy is set below
         self.cfg = cfg
-        self.folder = DataFolder(cfg.data_dir)
+        self.folder = DataFolder(cfg["data_dir"])
         self.source = labelling_source(cfg)  # dataset mode: Compare labels the dataset's episodes
-        if self.source is not None and not cfg.checkpoint:
-            cfg.env.task = self.source.dataset.task  # the random policy's task follows the dataset
-        self.jobs = JobBoard(max_pending=int(cfg.jobs.max_pending), keep_finished=int(cfg.jobs.keep_finished))
+        if self.source is not None and not cfg["checkpoint"]:
+            cfg["env"]["task"] = self.source.dataset.task  # the random policy's task follows the dataset
+        self.jobs = JobBoard(
+            max_pending=int(cfg["jobs"]["max_pending"]), keep_finished=int(cfg["jobs"]["keep_finished"])
+        )
         self.runner = runner or PolicyRunner(
-            load_served_policy(cfg.checkpoint, cfg.env, cfg.model), cache_size=int(cfg.rollout_cache_size)
+            load_served_policy(cfg["checkpoint"], cfg["env"], cfg["model"]), cache_size=int(cfg["rollout_cache_size"])
         )
         self.policy = self.runner.policy
         self._media_lock = threading.Lock()
@@ -163,13 +165,13 @@ class ServeState:
             ds = self.source.dataset
             if (ds.task, tuple(ds.objectives)) != (self.policy.task, tuple(self.policy.objectives)):
                 raise ValueError(
-                    f"dataset {cfg.dataset} records task {ds.task!r} with objectives "
+                    f"dataset {cfg['dataset']} records task {ds.task!r} with objectives "
                     f"{list(ds.objectives)}, but the checkpoint's policy is {self.policy.task!r} with "
                     f"{list(self.policy.objectives)}"
                 )
             self.episode_views = EpisodeViews(ds, self.folder, self.house_map_of)
         self.eval_weights = configured_weights(cfg, self.policy.objectives)
-        self.eval_board = AnswersBoard(self.folder.resolve(str(cfg.evaluate.dir)))
+        self.eval_board = AnswersBoard(self.folder.resolve(str(cfg["evaluate"]["dir"])))
         self.evaluation: EvaluationSession | None = None
 
     # ------------------------------------------------------------------ media
@@ -214,7 +216,7 @@ class ServeState:
         else:
             save_episode_gif(t.frames, path)
             with self._media_lock:
-                prune_files(path.parent, int(self.cfg.media.max_files))
+                prune_files(path.parent, int(self.cfg["media"]["max_files"]))
         return {
             "gif": f"/data/{name}",
             "path": t.path.tolist(),
@@ -229,13 +231,13 @@ class ServeState:
 
     # ------------------------------------------------------------------ learners
     def group_learner(self) -> GroupComparisonLearner:
-        c = self.cfg.compare
+        c = self.cfg["compare"]
         return GroupComparisonLearner(
-            alpha=float(c.alpha),
-            delta=float(c.delta),
+            alpha=float(c["alpha"]),
+            delta=float(c["delta"]),
             estimator="posterior_mean",
-            num_particles=int(c.num_particles),
-            seed=int(c.seed),
+            num_particles=int(c["num_particles"]),
+            seed=int(c["seed"]),
         )
 
     def learner_for(self, group_size: int):
@@ -243,25 +245,27 @@ class ServeState:
         with the settings of ``compare.*`` (as ``pbrl infer method=pairwise|group`` with the same ones)."""
         from pbrl.preferences.pairwise import PairwiseLearner
 
-        c = self.cfg.compare
+        c = self.cfg["compare"]
         if int(group_size) == 1:
-            return PairwiseLearner(estimator="posterior_mean", num_particles=int(c.num_particles), seed=int(c.seed))
+            return PairwiseLearner(
+                estimator="posterior_mean", num_particles=int(c["num_particles"]), seed=int(c["seed"])
+            )
         return self.group_learner()
 
     def new_labelling(self, group_size=None, num_queries=None, active=None) -> DatasetLabelSession:
-        c = self.cfg.compare
+        c = self.cfg["compare"]
         source = labelling_source(self.cfg)  # what is on disk now (every answer was autosaved there)
         queries = source.queries
-        m = int(group_size or (len(queries[0].first) if queries else c.group_size))
+        m = int(group_size or (len(queries[0].first) if queries else c["group_size"]))
         return DatasetLabelSession(
             source,
             self.learner_for,
             group_size=m,
-            num_queries=int(num_queries or c.num_queries),
-            active=bool(c.active if active is None else active),
-            stop_std=float(c.stop_std),
-            min_information=float(c.min_information),
-            seed=int(c.seed),
+            num_queries=int(num_queries or c["num_queries"]),
+            active=bool(c["active"] if active is None else active),
+            stop_std=float(c["stop_std"]),
+            min_information=float(c["min_information"]),
+            seed=int(c["seed"]),
         )
 
     def labelling_view(self) -> dict:
@@ -306,36 +310,36 @@ class ServeState:
         return view
 
     def new_comparison(self, group_size=None, num_queries=None, active=None) -> ComparisonSession:
-        c = self.cfg.compare
+        c = self.cfg["compare"]
         return ComparisonSession(
             self.runner,
             self.group_learner(),
-            group_size=int(group_size or c.group_size),
-            num_queries=int(num_queries or c.num_queries),
-            active=bool(c.active if active is None else active),
-            num_candidates=int(c.num_candidates),
-            gap=float(c.gap),
-            stop_std=float(c.stop_std),
-            min_information=float(c.min_information),
-            seed=int(c.seed),
+            group_size=int(group_size or c["group_size"]),
+            num_queries=int(num_queries or c["num_queries"]),
+            active=bool(c["active"] if active is None else active),
+            num_candidates=int(c["num_candidates"]),
+            gap=float(c["gap"]),
+            stop_std=float(c["stop_std"]),
+            min_information=float(c["min_information"]),
+            seed=int(c["seed"]),
         )
 
     def language_learner(self):
         if self._language is None:
             from pbrl.preferences.language import LanguageLearner
 
-            c = self.cfg.language
-            if c.backend == "offline":
+            c = self.cfg["language"]
+            if c["backend"] == "offline":
                 from pbrl.preferences.embedding_backend import EmbeddingBackend
 
                 backend = EmbeddingBackend()
-            elif c.backend == "chat":
+            elif c["backend"] == "chat":
                 from pbrl.preferences.chat_completions import ChatCompletionsBackend
 
-                backend = ChatCompletionsBackend(c.base_url, c.model, os.environ.get(c.api_key_env))
+                backend = ChatCompletionsBackend(c["base_url"], c["model"], os.environ.get(c["api_key_env"]))
             else:
-                raise ValueError(f"unknown language backend {c.backend!r}; choose 'offline' or 'chat'")
-            self._language = LanguageLearner(backend, task=self.policy.task, variant=c.variant)
+                raise ValueError(f"unknown language backend {c['backend']!r}; choose 'offline' or 'chat'")
+            self._language = LanguageLearner(backend, task=self.policy.task, variant=c["variant"])
         return self._language
 
     def comparison_view(self) -> dict:
@@ -454,10 +458,11 @@ def check_serve_config(cfg) -> str | None:
     every request must carry (None on loopback without ``token=``)."""
     from pbrl.serve.security import ServeConfigError
 
+    cfg = to_plain(cfg)
     try:
-        port = int(cfg.port)
+        port = int(cfg["port"])
     except (TypeError, ValueError):
-        raise ServeConfigError(f"port must be an integer, got {cfg.port!r}") from None
+        raise ServeConfigError(f"port must be an integer, got {cfg['port']!r}") from None
     if not 0 <= port <= 65535:
         raise ServeConfigError(f"port must be in 0..65535, got {port}")
     for key, low in (
@@ -476,44 +481,45 @@ def check_serve_config(cfg) -> str | None:
             ok = False
         if not ok:
             raise ServeConfigError(f"{key} must be an integer >= {low}, got {node!r}")
-    data_dir = Path(str(cfg.data_dir)).expanduser()
+    data_dir = Path(str(cfg["data_dir"])).expanduser()
     existing = next((p for p in (data_dir, *data_dir.parents) if p.exists()), None)
     if existing is not None and (not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK)):
-        raise ServeConfigError(f"data_dir={cfg.data_dir} is not writable ({existing} is not a writable folder)")
-    if cfg.checkpoint and not Path(str(cfg.checkpoint)).exists():
-        raise FileNotFoundError(f"checkpoint {cfg.checkpoint} does not exist")
+        raise ServeConfigError(f"data_dir={cfg['data_dir']} is not writable ({existing} is not a writable folder)")
+    if cfg["checkpoint"] and not Path(str(cfg["checkpoint"])).exists():
+        raise FileNotFoundError(f"checkpoint {cfg['checkpoint']} does not exist")
     for key in ("evaluate.questions",):
         try:
-            ok = int(cfg.evaluate.questions) >= 1
+            ok = int(cfg["evaluate"]["questions"]) >= 1
         except (TypeError, ValueError):
             ok = False
         if not ok:
-            raise ServeConfigError(f"{key} must be an integer >= 1, got {cfg.evaluate.questions!r}")
-    token = access_token(str(cfg.host), bool(cfg.allow_remote), cfg.token)
+            raise ServeConfigError(f"{key} must be an integer >= 1, got {cfg['evaluate']['questions']!r}")
+    token = access_token(str(cfg["host"]), bool(cfg["allow_remote"]), cfg["token"])
     source = labelling_source(cfg)  # the dataset and its labels file, checked against each other
     if source is not None and source.existing is None:
-        from pbrl.cli import check_writable
+        from pbrl.configs.checks import check_writable
 
         check_writable(source.labels_path, "labels")
     from pbrl.serve.evaluation import read_answers
 
-    read_answers(data_dir / str(cfg.evaluate.dir) / "answers.csv")  # an answers file we can continue
+    read_answers(data_dir / str(cfg["evaluate"]["dir"]) / "answers.csv")  # an answers file we can continue
     return token
 
 
 def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None) -> FastAPI:
     """The app for a composed serve config (``pbrl/configs/serve.yaml``); ``token``: the access token
     every request must carry (default: as :func:`check_serve_config` decides from ``cfg``)."""
+    cfg = to_plain(cfg)
     token = check_serve_config(cfg) if token is None else token
     state = ServeState(cfg, runner)
     app = FastAPI(title="pbrl – Promptable Behaviors", docs_url=None, redoc_url=None)
     app.state.pbrl = state
     app.state.token = token
     # outermost first: Host header, then the token, then the body size
-    app.add_middleware(BodySizeLimitMiddleware, max_bytes=int(cfg.max_body_bytes))
+    app.add_middleware(BodySizeLimitMiddleware, max_bytes=int(cfg["max_body_bytes"]))
     if token is not None:
         app.add_middleware(TokenMiddleware, token=token)
-    app.add_middleware(TrustedHostMiddleware, allowed_hosts=trusted_hosts(str(cfg.host), cfg.trusted_hosts))
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=trusted_hosts(str(cfg["host"]), cfg["trusted_hosts"]))
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError):
@@ -562,11 +568,11 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
             "sha256": p.sha256,
             "step": p.step,
             "compare": {
-                "group_size": int(cfg.compare.group_size),
-                "num_queries": int(cfg.compare.num_queries),
-                "active": bool(cfg.compare.active),
+                "group_size": int(cfg["compare"]["group_size"]),
+                "num_queries": int(cfg["compare"]["num_queries"]),
+                "active": bool(cfg["compare"]["active"]),
             },
-            "language_backend": str(cfg.language.backend),
+            "language_backend": str(cfg["language"]["backend"]),
             "data_dir": str(state.folder.root),
             "dataset": None
             if state.source is None
@@ -584,7 +590,7 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
     # ---------------------------------------------------------------- demonstrate
     @app.post("/api/demo/reset")
     def demo_reset(body: schemas.DemoReset):
-        seed = body.seed if body.seed is not None else int(cfg.env.seed or 0) + len(state.demo_files)
+        seed = body.seed if body.seed is not None else int(cfg["env"]["seed"] or 0) + len(state.demo_files)
         return state.demo_view(state.demo.reset(seed))
 
     @app.post("/api/demo/step")
@@ -618,8 +624,8 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
             job.message = "fitting w to the demonstration (Eq. 1)"
             learner = DemonstrationLearner(
                 state.policy.actor_critic,
-                num_starts=int(cfg.demonstration.num_starts),
-                max_steps=int(cfg.demonstration.max_steps),
+                num_starts=int(cfg["demonstration"]["num_starts"]),
+                max_steps=int(cfg["demonstration"]["max_steps"]),
                 objectives=state.policy.objectives,
             )
             est = learner.fit(episode)
@@ -718,8 +724,8 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
         w = weights_for(body.source, body.weights)
         k = len(state.policy.objectives)
         uniform = np.full(k, 1.0 / k)
-        n = int(body.episodes or cfg.behaviour.episodes)
-        seeds = [int(cfg.behaviour.seed) + i for i in range(n)]
+        n = int(body.episodes or cfg["behaviour"]["episodes"])
+        seeds = [int(cfg["behaviour"]["seed"]) + i for i in range(n)]
 
         def run(job):
             out = {
@@ -830,7 +836,7 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
             {"key": s.key, "name": s.name, "description": s.description} for s in load_scenarios(state.policy.task)
         ]
         methods = [{"name": name, "ready": True} for name in state.evaluation_methods()]
-        return {"scenarios": scenarios, "methods": methods, "questions": int(cfg.evaluate.questions)}
+        return {"scenarios": scenarios, "methods": methods, "questions": int(cfg["evaluate"]["questions"])}
 
     @app.post("/api/evaluate/start")
     def evaluate_start(body: schemas.EvaluateStart):
@@ -864,9 +870,9 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
                 state.eval_board,
                 sc,
                 methods,
-                num_questions=int(body.questions or cfg.evaluate.questions),
-                seed=int(cfg.evaluate.seed),
-                shuffle_seed=int(cfg.evaluate.seed) * 1000 + runs,
+                num_questions=int(body.questions or cfg["evaluate"]["questions"]),
+                seed=int(cfg["evaluate"]["seed"]),
+                shuffle_seed=int(cfg["evaluate"]["seed"]) * 1000 + runs,
                 evaluator=body.evaluator,
                 checkpoint_sha256=state.policy.sha256,
             )
@@ -885,40 +891,3 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
         return state.evaluation_view()
 
     return app
-
-
-def serve(cfg) -> dict:
-    """``pbrl serve``: start the app with uvicorn (127.0.0.1 unless ``host=`` and ``allow_remote=true``)."""
-    import uvicorn
-
-    token = check_serve_config(cfg)  # before the policy or any env is built
-    app = create_app(cfg, token=token)
-    state = app.state.pbrl
-    if state.policy.randomly_initialised:
-        log.warning("%s", RANDOM_POLICY_WARNING)
-    if state.source is not None:
-        for w in state.source.dataset.warnings:
-            log.warning("%s", w)
-        print(
-            f"pbrl serve: labelling {len(state.source.dataset.sub_rewards)} episodes of {state.source.dataset.name}; "
-            f"answers go to {state.source.labels_path}"
-        )
-    url = f"http://{cfg.host}:{cfg.port}/"
-    if token is not None:
-        log.warning(
-            "serving on %s, reachable from other machines; every request needs the access token "
-            "(plain HTTP: use it on a trusted network or behind a TLS proxy)",
-            cfg.host,
-        )
-        url += f"?token={token}"
-        log.info(
-            "accepted Host names: %s (add others with trusted_hosts=[...])",
-            ", ".join(trusted_hosts(str(cfg.host), cfg.trusted_hosts)),
-        )
-    print(f"pbrl serve: {url}  (data folder {state.folder.root})")
-    try:
-        uvicorn.run(app, host=str(cfg.host), port=int(cfg.port), log_level=str(cfg.log_level))
-    finally:
-        state.jobs.close()
-        state.runner.close()
-    return {"stopped": True, "data_dir": str(state.folder.root)}

@@ -122,7 +122,9 @@ def train(cfg) -> dict:
     per_objective = model.config["resolved"]["value_outputs"] > 1
     if bool(a["objective_advantage_norm"]) and not per_objective:
         raise ValueError("algo.objective_advantage_norm needs model.critic=per_objective (one advantage per objective)")
-    gae = (ObjectiveGAE if per_objective else GAE)(gamma=a["gamma"], lmbda=a["lmbda"], value_network=value, shifted=True)
+    gae = (ObjectiveGAE if per_objective else GAE)(
+        gamma=a["gamma"], lmbda=a["lmbda"], value_network=value, shifted=True
+    )
     params = [p for p in model.parameters() if p.requires_grad]
     optim = torch.optim.Adam(params, lr=a["lr"])
     if state:

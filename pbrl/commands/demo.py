@@ -10,7 +10,10 @@
            comparisons of the trained policy's trajectories; Algorithm 1 recovers its w;
 5. infer   ``pbrl infer method=language`` — the same scenario's instruction, offline language backend.
 
-Everything lands in ``out_dir``; the summary printed at the end says where.
+Each stage's config is composed from its command's config file with the stage's overrides
+(:func:`pbrl.commands.common.load_config`) and the stage runs as a Python call (``run`` of
+:mod:`pbrl.commands.train` / ``eval`` / ``record`` / ``infer``). Everything lands in ``out_dir``; the
+summary printed at the end says where.
 """
 
 from __future__ import annotations
@@ -18,6 +21,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import hydra
+from omegaconf import DictConfig
+
+from pbrl.commands import common
 from pbrl.training.checkpoint import LAST
 
 STAGES = ("train", "eval", "transfer", "record", "infer group", "infer language")
@@ -27,22 +34,42 @@ def _stage(i: int, name: str, what: str) -> None:
     print(f"\n[{i}/{len(STAGES)}] {name}: {what}", flush=True)
 
 
-def _compose(name: str, overrides: list[str]):
-    from pbrl.cli import load_config
+def _compose(name: str, overrides: list) -> dict:
+    """A stage's config: ``pbrl/configs/<name>.yaml`` with ``overrides``, as plain dicts."""
+    return common.to_plain(common.load_config(name, [str(o) for o in overrides]))
 
-    return load_config(name, [str(o) for o in overrides])
 
-
-def run_pipeline(cfg) -> dict:
+def _scenario(c: dict):
     from pbrl.preferences.scenarios import load_scenarios
 
-    out = Path(cfg.out_dir)
-    task, seed = str(cfg.env.task), int(cfg.seed)
+    task = str(c["env"]["task"])
     scenarios = {s.key: s for s in load_scenarios(task)}
-    key = cfg.scenario or next(iter(scenarios))
+    key = c["scenario"] or next(iter(scenarios))
     if key not in scenarios:
-        raise SystemExit(f"pbrl demo: unknown scenario {key!r} for {task}; choose one of {sorted(scenarios)}")
-    scenario = scenarios[key]
+        raise ValueError(f"unknown scenario {key!r} for {task}; choose one of {sorted(scenarios)}")
+    return scenarios[key]
+
+
+def check(c: dict) -> None:
+    """The scenario and the output folder, before training starts."""
+    from pbrl.configs.checks import check_writable
+
+    _scenario(c)
+    check_writable(c["out_dir"], "out_dir", directory=True)
+
+
+def run_pipeline(c: dict) -> dict:
+    """All stages on the plain demo config ``c`` (``pbrl/configs/demo.yaml``); returns the summary."""
+    from pbrl.commands import eval as eval_command
+    from pbrl.commands import infer as infer_command
+    from pbrl.commands import record as record_command
+    from pbrl.commands import train as train_command
+    from pbrl.training.checkpoint import load_checkpoint
+
+    out = Path(c["out_dir"])
+    task, seed = str(c["env"]["task"]), int(c["seed"])
+    scenario = _scenario(c)
+    key = scenario.key
 
     # 1. train (or reuse / resume)
     run_dir = out / "train"
@@ -50,44 +77,40 @@ def run_pipeline(cfg) -> dict:
     _stage(
         1,
         "train",
-        f"experiment={cfg.train.experiment} task={task} → {run_dir}"
+        f"experiment={c['train']['experiment']} task={task} → {run_dir}"
         + (" (resuming / reusing the checkpoint there)" if ckpt.exists() else ""),
     )
-    from pbrl.training.app import main as train_main
-
-    train_main(
+    train_cfg = train_command.compose(
         [
-            f"experiment={cfg.train.experiment}",
+            f"experiment={c['train']['experiment']}",
             f"task={task}",
-            f"hydra.run.dir={run_dir}",
             f"seed={seed}",
             *(["resume=true"] if ckpt.exists() else []),
-            *cfg.train.overrides,
-        ]
+            *c["train"]["overrides"],
+        ],
+        run_dir,
     )
-    from pbrl.training.checkpoint import load_checkpoint
-
+    train_command.run(train_cfg)
     trained = load_checkpoint(ckpt)
     env_cfg = trained["config"]["env"]
     max_steps = int(env_cfg["max_steps"])
     preset = env_cfg["house"]["preset"]
-    common = [f"checkpoint={ckpt}", f"env.max_steps={max_steps}", f"env.house.preset={preset}", f"seed={seed}"]
-
+    stage_common = [f"checkpoint={ckpt}", f"env.max_steps={max_steps}", f"env.house.preset={preset}", f"seed={seed}"]
     # 2. the K+1 prioritisation table (+ Fig. 4b pictures)
-    from pbrl.evaluation.evaluate import run_eval
-
     backend = env_cfg.get("backend") or "sapien"
-    _stage(2, "eval", f"{cfg.eval.episodes} episodes × (K+1) weight configurations on validation houses ({backend})")
-    plots = "[" + ",".join(cfg.eval.plots) + "]"
-    ev = run_eval(
+    _stage(
+        2, "eval", f"{c['eval']['episodes']} episodes × (K+1) weight configurations on validation houses ({backend})"
+    )
+    plots = "[" + ",".join(c["eval"]["plots"]) + "]"
+    ev = eval_command.run(
         _compose(
             "eval",
             [
-                *common,
-                f"episodes={cfg.eval.episodes}",
+                *stage_common,
+                f"episodes={c['eval']['episodes']}",
                 f"out_dir={out / 'eval'}",
                 f"plots={plots}",
-                *cfg.eval.overrides,
+                *c["eval"]["overrides"],
             ],
         )
     )
@@ -98,20 +121,20 @@ def run_pipeline(cfg) -> dict:
         _stage(
             3,
             "transfer",
-            f"{cfg.transfer.episodes} episodes × (K+1) in the SAPIEN env (rgb+state, "
+            f"{c['transfer']['episodes']} episodes × (K+1) in the SAPIEN env (rgb+state, "
             "segmentation visibility) + Fig. 4b paths",
         )
-        tplots = "[" + ",".join(cfg.transfer.plots) + "]"
-        transfer = run_eval(
+        tplots = "[" + ",".join(c["transfer"]["plots"]) + "]"
+        transfer = eval_command.run(
             _compose(
                 "eval",
                 [
-                    *common,
+                    *stage_common,
                     "env.backend=sapien",
-                    f"episodes={cfg.transfer.episodes}",
+                    f"episodes={c['transfer']['episodes']}",
                     f"out_dir={out / 'eval_sapien'}",
                     f"plots={tplots}",
-                    *cfg.transfer.overrides,
+                    *c["transfer"]["overrides"],
                 ],
             )
         )
@@ -119,27 +142,25 @@ def run_pipeline(cfg) -> dict:
         _stage(3, "transfer", "skipped: the policy trained in the SAPIEN env (stage 2 is already rendered)")
 
     # 3. MCAP dataset
-    from pbrl.data.record import run_record
-
-    _stage(4, "record", f"{cfg.record.episodes} episodes under Dirichlet-drawn w → MCAP")
-    rec = run_record(
+    _stage(4, "record", f"{c['record']['episodes']} episodes under Dirichlet-drawn w → MCAP")
+    rec = record_command.run(
         _compose(
             "record",
             [
-                *common,
-                f"episodes={cfg.record.episodes}",
+                *stage_common,
+                f"episodes={c['record']['episodes']}",
                 f"out={out / 'record' / 'episodes.mcap'}",
                 "overwrite=true",
-                *cfg.record.overrides,
+                *c["record"]["overrides"],
             ],
         )
     )
 
     # 4-5. weight inference for the scenario's simulated user
-    from pbrl.preferences.infer import infer
-
-    _stage(5, "infer group", f"scenario {key!r}: {cfg.infer.queries} group comparisons (M={cfg.infer.group_size})")
-    group = infer(
+    _stage(
+        5, "infer group", f"scenario {key!r}: {c['infer']['queries']} group comparisons (M={c['infer']['group_size']})"
+    )
+    group = infer_command.run(
         _compose(
             "infer",
             [
@@ -148,13 +169,13 @@ def run_pipeline(cfg) -> dict:
                 f"checkpoint={ckpt}",
                 f"scenario={key}",
                 f"seed={seed}",
-                f"comparisons.num_queries={cfg.infer.queries}",
-                f"comparisons.group_size={cfg.infer.group_size}",
+                f"comparisons.num_queries={c['infer']['queries']}",
+                f"comparisons.group_size={c['infer']['group_size']}",
                 f"comparisons.episode_steps={max_steps}",
-                f"comparisons.pool_size={cfg.infer.pool_size}",
+                f"comparisons.pool_size={c['infer']['pool_size']}",
                 f"out={out / 'infer' / 'group.json'}",
                 "overwrite=true",
-                *cfg.infer.overrides,
+                *c["infer"]["overrides"],
             ],
         )
     )
@@ -173,8 +194,8 @@ def run_pipeline(cfg) -> dict:
                 "overwrite=true",
             ],
         )
-        lang_cfg.instruction = scenario.instruction  # set after composing: free text needs no override quoting
-        language = infer(lang_cfg)
+        lang_cfg["instruction"] = scenario.instruction  # set after composing: free text needs no override quoting
+        language = infer_command.run(lang_cfg)
     else:  # the paper gives FleeNav scenarios weights, not instructions
         _stage(6, "infer language", f"skipped: scenario {key!r} of {task} has no instruction")
 
@@ -249,3 +270,12 @@ def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
     for k, v in summary["outputs"].items():
         print(f"  {k:<10} {v}")
     print(f"  summary    {out / 'summary.json'}")
+
+
+@hydra.main(version_base="1.3", config_path="pkg://pbrl.configs", config_name="demo")
+def app(cfg: DictConfig) -> None:
+    common.print_result(run_pipeline(common.start(cfg)))
+
+
+def main(argv: list[str]) -> int:
+    return common.run_app(app, "demo", argv)

@@ -1,0 +1,48 @@
+"""``pbrl eval``: the paper's K+1 prioritisation table (+ plots) of a policy, written to ``out_dir``.
+
+pbrl eval checkpoint=runs/x/last.pt episodes=50
+pbrl eval policy=scripted task=fleenav episodes=5 env.house.preset=small plots=[sweep,pareto,paths]
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+from pbrl.commands import common
+
+
+def check(c: dict) -> None:
+    """Everything that can be known before an env is built: the values, the checkpoints, the house preset."""
+    from pbrl.configs.checks import check_writable
+    from pbrl.envs.houses.presets import get_preset
+    from pbrl.evaluation.evaluate import check_eval_config
+
+    check_eval_config(c)
+    common.check_checkpoint_files(
+        [*common.as_list(c["checkpoint"]), *common.as_list(c["baselines"]["embclip"])]
+        + common.as_list(c["baselines"]["prioritized"])
+    )
+    if c["env"]["house"].get("preset") is not None:
+        get_preset(str(c["env"]["house"]["preset"]))
+    check_writable(c["out_dir"], "out_dir", directory=True)
+
+
+def run(c: dict) -> dict:
+    """Evaluate, print the table, return the result (also the demo's eval stage)."""
+    from pbrl.evaluation.evaluate import run_eval
+
+    result = run_eval(c)
+    print(Path(result["files"]["table_md"]).read_text(), flush=True)
+    return result
+
+
+@hydra.main(version_base="1.3", config_path="pkg://pbrl.configs", config_name="eval")
+def app(cfg: DictConfig) -> None:
+    common.print_result(run(common.start(cfg)))
+
+
+def main(argv: list[str]) -> int:
+    return common.run_app(app, "eval", argv)
