@@ -28,7 +28,7 @@ from pbrl.data.mcap_writer import EpisodeRecorder
 from pbrl.envs.scripted import GreedyGeodesicAgent
 from pbrl.envs.tasks.navigation import ACTIONS, MOVE_AHEAD, ROTATE_LEFT, ROTATE_RIGHT
 from pbrl.evaluation.rollout import EpisodeResult, EpisodeRunner, RandomPolicy, ScriptedPolicy, navigation_env
-from pbrl.preferences.simplex import sample_dirichlet, validate_weights
+from pbrl.modules.simplex import sample_dirichlet, validate_weights
 
 __all__ = ["record_episodes", "check_record_config", "UniformLogits", "ScriptedLogits", "episode_weights"]
 

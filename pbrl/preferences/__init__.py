@@ -6,6 +6,7 @@ synthetic sub-reward data live in the modules named after them; this package imp
 outside itself.
 """
 
+from pbrl.modules.simplex import project_to_simplex, sample_dirichlet, validate_weights
 from pbrl.preferences.comparisons import (
     PREFER_FIRST,
     PREFER_SECOND,
@@ -20,7 +21,6 @@ from pbrl.preferences.group_guarantee import group_size_bound, guarantee_holds
 from pbrl.preferences.language import LanguageLearner
 from pbrl.preferences.metrics import cosine_similarity, ggi, gini_index, win_rate
 from pbrl.preferences.pairwise import PairwiseLearner, PairwiseQueryGenerator
-from pbrl.preferences.simplex import project_to_simplex, sample_dirichlet, validate_weights
 from pbrl.preferences.simulated_users import SimulatedUser
 
 __all__ = [

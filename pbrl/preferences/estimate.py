@@ -12,7 +12,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from pbrl.preferences.simplex import validate_weights
+from pbrl.modules.simplex import validate_weights
 
 
 @dataclass(frozen=True)

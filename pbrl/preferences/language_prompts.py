@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from pbrl.preferences.simplex import project_to_simplex
+from pbrl.modules.simplex import project_to_simplex
 
 VARIANTS = ("plain", "icl", "cot", "icl+cot")
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "language"

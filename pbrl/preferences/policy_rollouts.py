@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from tqdm.auto import tqdm
 
-from pbrl.preferences.simplex import sample_dirichlet
+from pbrl.modules.simplex import sample_dirichlet
 
 
 class PolicyRollouts:

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from pbrl.preferences.simplex import validate_weights
+from pbrl.modules.simplex import validate_weights
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 

@@ -16,8 +16,8 @@ import numpy as np
 import torch
 from scipy.optimize import minimize
 
+from pbrl.modules.simplex import project_to_simplex, uniform_weights
 from pbrl.preferences.constraints import ConstraintSet
-from pbrl.preferences.simplex import project_to_simplex, uniform_weights
 
 
 def maximize_on_simplex(

@@ -17,9 +17,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from pbrl.modules.simplex import validate_weights
 from pbrl.preferences.bradley_terry import required_count
 from pbrl.preferences.comparisons import PREFER_FIRST, PREFER_SECOND, SKIP, validate_sub_rewards
-from pbrl.preferences.simplex import validate_weights
 
 
 class DemonstrationHook(Protocol):

@@ -81,7 +81,7 @@ def configured_weights(cfg, objectives) -> dict[str, np.ndarray]:
     (JSON data: ``{name: [w_1, …, w_K]}`` or ``{name: {objective: w}}``), each checked to lie on Δ_K."""
     import json
 
-    from pbrl.preferences.simplex import validate_weights
+    from pbrl.modules.simplex import validate_weights
 
     raw = dict(to_plain(cfg["evaluate"]["weights"] or {}))
     if cfg["evaluate"]["weights_file"]:

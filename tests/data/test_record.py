@@ -8,7 +8,7 @@ import torch
 
 from pbrl.cli import main
 from pbrl.data import EpisodeDataset, read_dataset_info
-from pbrl.preferences.simplex import sample_dirichlet
+from pbrl.modules.simplex import sample_dirichlet
 
 SMALL = ["env.house.preset=small", "env.resolution=32", "env.max_steps=12"]
 

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
+from pbrl.modules.simplex import project_to_simplex, sample_dirichlet, uniform_weights, validate_weights
 from pbrl.preferences.constraints import ConstraintSet, HalfSpace
-from pbrl.preferences.simplex import project_to_simplex, sample_dirichlet, uniform_weights, validate_weights
 
 
 @pytest.mark.parametrize(
