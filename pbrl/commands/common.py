@@ -10,6 +10,7 @@ import os
 import sys
 from pathlib import Path
 
+from hydra.errors import ConfigCompositionException
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict
 
@@ -187,6 +188,10 @@ def run_app(app, name: str, argv: list[str], *, raise_errors: bool = True) -> in
             app()
     except _CheckFailed as e:
         failed = e.error
+    except ConfigCompositionException as e:  # as load_config says it: a message naming the override
+        if not raise_errors:
+            raise
+        failed = SystemExit(f"pbrl: bad override for '{name}': {one_line(str(e.__cause__ or e))}")
     finally:
         sys.argv = saved_argv
         if saved_env is None:
