@@ -34,14 +34,22 @@ def load_config(name: str, overrides: list[str]) -> DictConfig:
     """Compose ``pbrl/configs/<name>.yaml`` with ``overrides`` (struct: an unknown key is an error
     naming it). For a stage of another command and for tests; the commands get theirs from Hydra."""
     from hydra import compose, initialize_config_module
-    from hydra.errors import ConfigCompositionException
+    from hydra.core.global_hydra import GlobalHydra
 
-    with initialize_config_module(config_module="pbrl.configs", version_base="1.3"):
-        try:
-            cfg = compose(config_name=name, overrides=[str(o) for o in overrides])
-        except ConfigCompositionException as e:
-            cause = e.__cause__ or e
-            raise SystemExit(f"pbrl: bad override for '{name}': {one_line(str(cause))}") from None
+    running = GlobalHydra.instance().hydra if GlobalHydra.instance().is_initialized() else None
+    if running is not None:  # inside a command's Hydra job (the demo's stages): set it aside meanwhile
+        GlobalHydra.instance().clear()
+    try:
+        with initialize_config_module(config_module="pbrl.configs", version_base="1.3"):
+            try:
+                cfg = compose(config_name=name, overrides=[str(o) for o in overrides])
+            except ConfigCompositionException as e:
+                cause = e.__cause__ or e
+                raise SystemExit(f"pbrl: bad override for '{name}': {one_line(str(cause))}") from None
+    finally:
+        if running is not None:
+            GlobalHydra.instance().clear()
+            GlobalHydra.instance().initialize(running)
     OmegaConf.set_struct(cfg, True)
     return cfg
 

@@ -15,18 +15,12 @@ from pbrl.commands import common
 
 
 def check(c: dict) -> None:
-    """Everything that can be known before an env is built: the values, the checkpoints, the house preset."""
+    """Everything that can be known before an env is built: the values, the checkpoints, the house preset,
+    the plots."""
     from pbrl.configs.checks import check_writable
-    from pbrl.envs.houses.presets import get_preset
-    from pbrl.evaluation.evaluate import check_eval_config
+    from pbrl.evaluation.evaluate import check_eval_inputs
 
-    check_eval_config(c)
-    common.check_checkpoint_files(
-        [*common.as_list(c["checkpoint"]), *common.as_list(c["baselines"]["embclip"])]
-        + common.as_list(c["baselines"]["prioritized"])
-    )
-    if c["env"]["house"].get("preset") is not None:
-        get_preset(str(c["env"]["house"]["preset"]))
+    check_eval_inputs(c)
     check_writable(c["out_dir"], "out_dir", directory=True)
 
 

@@ -184,6 +184,41 @@ def check_eval_config(c: dict) -> None:
         raise ValueError(f"unknown plot(s) {bad}; choose from {', '.join(PLOTS)}")
 
 
+def check_eval_inputs(c: dict) -> None:
+    """:func:`check_eval_config` plus what the checkpoint files and the plot config say, before any env or
+    network is built: each checkpoint is readable (``load_checkpoint``) and of the evaluation's task, the
+    house preset exists, the plots name the task's objectives."""
+    from pbrl.envs.houses.presets import get_preset
+    from pbrl.envs.tasks.objectives import FLEENAV_OBJECTIVES, OBJECTNAV_OBJECTIVES
+    from pbrl.evaluation import plots as P
+    from pbrl.training.checkpoint import load_checkpoint
+
+    check_eval_config(c)
+    paths = [*_as_list(c["checkpoint"]), *_as_list(c["baselines"]["embclip"]), *_as_list(c["baselines"]["prioritized"])]
+    task, objectives_env = c["env"].get("task"), c["env"]  # the env whose task and options fix the objectives
+    for i, path in enumerate(paths):
+        if not Path(str(path)).exists():
+            raise FileNotFoundError(f"checkpoint {path} does not exist")
+        trained_env = load_checkpoint(path)["config"].get("env") or {}
+        own = trained_env.get("task")
+        if task is not None and own is not None and own != task:
+            raise ValueError(
+                f"checkpoint {path} is a {own} policy (trained on task={own}), but this evaluation is "
+                f"task={task}; pass task={own} or a {task} checkpoint"
+            )
+        task = task or own
+        if i == 0:
+            objectives_env = trained_env
+    if c["env"]["house"].get("preset") is not None:
+        get_preset(str(c["env"]["house"]["preset"]))
+    task = task or "objectnav"
+    if task == "fleenav":
+        objectives = FLEENAV_OBJECTIVES + (("far_from_initial",) if objectives_env.get("weighted_distance") else ())
+    else:
+        objectives = OBJECTNAV_OBJECTIVES
+    P.check_plot_config(c, tuple(objectives))
+
+
 # ----------------------------------------------------------------------------- methods
 @dataclass
 class Checkpoints:

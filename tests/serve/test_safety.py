@@ -218,7 +218,7 @@ def test_old_gifs_are_pruned(tmp_path, server, client):
     for i in range(40):
         (rollouts / f"old{i:02d}.gif").write_bytes(b"GIF89a")
         os.utime(rollouts / f"old{i:02d}.gif", ns=(i * 10**9, i * 10**9))
-    state.cfg.media.max_files = 16
+    state.cfg["media"]["max_files"] = 16
     try:
         job = client.post("/api/behaviour", json={"source": "custom", "weights": [0.3, 0.1, 0.2, 0.2, 0.2]}).json()
         deadline = time.time() + 120
@@ -231,7 +231,7 @@ def test_old_gifs_are_pruned(tmp_path, server, client):
         for t in job["result"]["inferred"] + job["result"]["uniform"]:
             assert client.get(t["gif"]).status_code == 200  # the new ones are kept
     finally:
-        state.cfg.media.max_files = 512
+        state.cfg["media"]["max_files"] = 512
 
 
 # ----------------------------------------------------------------------------- concurrent saves
