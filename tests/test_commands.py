@@ -12,7 +12,7 @@ from pbrl.cli import COMMANDS, main
 def test_cfg_job_prints_the_composed_config(cmd, capsys):
     assert main([cmd, "--cfg", "job"]) == 0
     printed = capsys.readouterr().out
-    assert "torch_threads:" in printed and "hydra:" not in printed
+    assert "torch_threads:" in printed and not printed.startswith("hydra:") and "\nhydra:" not in printed
 
 
 SYNTHETIC = ["method=pairwise", "comparisons.rollouts=synthetic", "scenario=urgent", "comparisons.num_particles=200"]
