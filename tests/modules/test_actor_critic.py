@@ -134,6 +134,7 @@ def test_sizes_from_specs_objectnav_and_fleenav():
         "num_goals": G,
         "visual_embedding": 1568,
         "weight_embedding": K * 12,
+        "value_outputs": 1,
     }
     fleenav_spec = spec.clone()
     del fleenav_spec["goal"]
