@@ -66,7 +66,17 @@ def user_errors() -> tuple[type[BaseException], ...]:
 
 def error_line(cmd: str, exc: BaseException) -> str:
     """``pbrl <cmd>: <message>`` (the exception's message on one line; its type name when it has none)."""
-    message = one_line(str(exc.code) if isinstance(exc, SystemExit) else (str(exc) or type(exc).__name__))
+    from hydra.errors import HydraException
+
+    from pbrl.commands.common import composition_detail
+
+    if isinstance(exc, SystemExit):
+        message = str(exc.code)
+    elif isinstance(exc, HydraException):
+        message = composition_detail(exc)
+    else:
+        message = str(exc) or type(exc).__name__
+    message = one_line(message)
     for prefix in (f"pbrl {cmd}: ", "pbrl: "):  # messages that already name the command
         if message.startswith(prefix):
             message = message[len(prefix) :]

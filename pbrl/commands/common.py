@@ -179,6 +179,13 @@ class _without_hydra_job_banner:
         return False
 
 
+def composition_detail(e: BaseException) -> str:
+    """A Hydra composition error's message with the OmegaConf error under it ("Error merging override
+    algo.lr=abc" says which override, the chained error says why: the schema's type or key)."""
+    inner = e.__cause__ or e.__context__
+    return f"{e}: {inner}" if inner is not None and str(inner) not in str(e) else str(e)
+
+
 def run_app(app, name: str, argv: list[str], *, raise_errors: bool = True) -> int:
     """Run the ``@hydra.main`` function ``app`` with ``argv`` as its command line (``-m``, ``--cfg job``,
     ``--help`` included). ``raise_errors``: a failing job raises its exception as it is (not Hydra's
@@ -199,7 +206,7 @@ def run_app(app, name: str, argv: list[str], *, raise_errors: bool = True) -> in
     except ConfigCompositionException as e:  # as load_config says it: a message naming the override
         if not raise_errors:
             raise
-        failed = SystemExit(f"pbrl: bad override for '{name}': {one_line(str(e.__cause__ or e))}")
+        failed = SystemExit(f"pbrl: bad override for '{name}': {one_line(composition_detail(e))}")
     finally:
         sys.argv = saved_argv
         if saved_env is None:

@@ -7,6 +7,10 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping
 
+from pbrl.configs.schema import register as _register_schemas
+
+_register_schemas()
+
 
 def to_plain(cfg) -> dict:
     """A DictConfig (or mapping) as plain nested dicts with interpolations resolved, without Hydra's

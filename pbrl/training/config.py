@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pbrl.configs import to_plain
+from pbrl.configs.schema import PPOConfig, field_names
 
 __all__ = [
     "ALGO_KEYS",
@@ -14,28 +15,7 @@ __all__ = [
     "apply_baseline",
 ]
 
-ALGO_KEYS = {
-    "lr",
-    "lr_schedule",
-    "clip_epsilon",
-    "value_coef",
-    "clip_value",
-    "entropy_coef",
-    "epochs",
-    "minibatches",
-    "max_grad_norm",
-    "gamma",
-    "lmbda",
-    "normalize_advantage",
-    "rollout_length",
-    "rollout_schedule",
-    "value_loss",
-    "reward_scale",
-    "objective_scales",
-    "entropy_coef_final",
-    "relabel_fraction",
-    "objective_advantage_norm",
-}
+ALGO_KEYS = field_names(PPOConfig)  # Hydra checks composed configs; this checks plain dicts from Python
 BASELINES = ("promptable", "embclip", "prioritized")
 
 

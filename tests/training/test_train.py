@@ -83,7 +83,14 @@ def test_checkpoint_of_another_architecture_or_task_is_refused(tmp_path, capsys)
 
 
 def test_bad_config_is_named(tmp_path, capsys):
-    assert "Key 'lrr' is not in struct" in _fails(capsys, tmp_path / "a", "algo.lrr=1")
+    assert "Key 'lrr' not in 'PPOConfig'" in _fails(capsys, tmp_path / "a", "algo.lrr=1")
+    # the structured schema (pbrl/configs/schema.py) checks types too
+    assert "Value 'abc' of type 'str' could not be converted to Float\n    full_key: algo.lr" in _fails(
+        capsys, tmp_path / "a2", "algo.lr=abc"
+    )
+    assert "could not be converted to Integer\n    full_key: algo.epochs" in _fails(
+        capsys, tmp_path / "a3", "algo.epochs=1.5"
+    )
     assert "algo.minibatches=3 must divide the number of envs (1)" in _fails(
         capsys, tmp_path / "b", "algo.minibatches=3"
     )

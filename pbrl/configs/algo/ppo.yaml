@@ -1,5 +1,9 @@
 # @package algo
 # PPO as in the authors' release (docs/training.md): Adam 3e-4, clip 0.1, 4 epochs, 1 minibatch.
+# Keys and types are checked against pbrl/configs/schema.py:PPOConfig.
+defaults:
+  - ppo_schema
+  - _self_
 lr: 3.0e-4
 lr_schedule: constant    # constant | linear (to 0 at collector.total_frames)
 clip_epsilon: 0.1
