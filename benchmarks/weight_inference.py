@@ -235,10 +235,36 @@ RU_PAIRWISE_N = (10, 25, 50)
 RU_GROUP_N = {2: (5, 10, 15, 25), 5: (4, 10)}
 
 
-def random_users(args) -> dict:
-    """cos(ŵ, w*) for users with w* ~ Dirichlet(α): {(α, method, M, N, queries, variant): [cos per user]}."""
-    model = objectnav_model()
-    objectives, k = model.objectives, model.num_objectives
+PAIRWISE_ESTIMATORS = ("MLE (paper)", "posterior mean (default)")
+
+
+def random_users(
+    args,
+    *,
+    rollout_for=None,
+    objectives=None,
+    pairwise_n=RU_PAIRWISE_N,
+    group_n=RU_GROUP_N,
+    variants=GROUP_VARIANTS,
+    pairwise_estimators=PAIRWISE_ESTIMATORS,
+    demonstrate=None,
+    progress=None,
+) -> dict:
+    """cos(ŵ, w*) for users with w* ~ Dirichlet(α): {(α, method, M, N, queries, variant): [cos per user]}.
+
+    ``rollout_for(seed)`` gives a session's rollout function (default: the synthetic model with its
+    own rng; the env benchmark passes its pool of policy episodes), ``objectives`` its K names;
+    ``demonstrate(user, seed)`` (optional) returns a demonstration learner's ŵ for a simulated user.
+    """
+    if rollout_for is None:
+        model = objectnav_model()
+        objectives = model.objectives
+
+        def rollout_for(seed):
+            rng = np.random.default_rng(seed)
+            return lambda w: model.sample(w, rng)
+
+    k = len(objectives)
     out: dict = {}
     post = dict(num_particles=args.particles)
     uniform = np.full(k, 1.0 / k)
@@ -249,37 +275,39 @@ def random_users(args) -> dict:
             base = 100_000 * (ai + 1) + 100 * u
             add = lambda key, w: out.setdefault((conc, *key), []).append(cosine_similarity(w, w_star))  # noqa: E731
             add(("uniform", "-", 0, "-", "-"), uniform)
+            if demonstrate is not None:
+                add(("demonstration", "-", 1, "-", "-"), demonstrate(SimulatedUser(w_star, seed=base + 9), base))
             queries = ("random",) if args.no_active or u >= args.active_users else ("random", "active")
             for q in queries:
                 # pairwise: MLE and posterior mean
-                rng = np.random.default_rng(base + 1)
                 user = SimulatedUser(w_star, rationality=args.rationality, seed=base + 2)
-                n_max = max(RU_PAIRWISE_N)
+                n_max = max(pairwise_n)
                 sess = run_pairwise_session(
                     PairwiseLearner(**post),
-                    lambda w: model.sample(w, rng),
+                    rollout_for(base + 1),
                     user,
                     n_max,
                     active=q == "active",
                     seed=base + 3,
                     objectives=objectives,
                 )
-                for n in RU_PAIRWISE_N:
+                for n in pairwise_n:
                     d = prefix_pairwise(sess.data, n)
                     for name, kw in (("MLE (paper)", dict(estimator="mle")), ("posterior mean (default)", post)):
+                        if name not in pairwise_estimators:
+                            continue
                         w = PairwiseLearner(**kw, seed=u).fit(d).weights if d.num_labelled else uniform
                         add(("pairwise", 1, n, q, name), w)
                         if q == "random" and u < args.active_users and not args.no_active:
                             add(("pairwise", 1, n, "random-of-active-users", name), w)
                 # group: every variant on the same sessions (active sessions: the default learner picks)
-                for m, ns in RU_GROUP_N.items():
+                for m, ns in group_n.items():
                     if q == "active" and m != 2:
                         continue
-                    rng = np.random.default_rng(base + 4 + m)
                     user = SimulatedUser(w_star, rationality=args.rationality, seed=base + 5 + m)
                     sess = run_group_session(
                         GroupComparisonLearner(**default, **post),
-                        lambda w: model.sample(w, rng),
+                        rollout_for(base + 4 + m),
                         user,
                         max(ns),
                         m,
@@ -290,15 +318,15 @@ def random_users(args) -> dict:
                     for n in ns:
                         d = prefix_group(sess.data, n)
                         out.setdefault((conc, "labelled", m, n, q, "-"), []).append(d.num_labelled)
-                        variants = (
-                            GROUP_VARIANTS if q == "random" else {"posterior, informative skips (default)": default}
-                        )
-                        for name, kw in variants.items():
+                        names = variants if q == "random" else {"posterior, informative skips (default)": default}
+                        for name, kw in names.items():
                             learner = GroupComparisonLearner(**kw, **({} if kw["estimator"] == "mle" else post), seed=u)
                             w = learner.fit(d).weights if (d.num_labelled or learner.informative_skips) else uniform
                             add(("group", m, n, q, name), w)
                             if q == "random" and u < args.active_users and not args.no_active:
                                 add(("group", m, n, "random-of-active-users", name), w)
+            if progress is not None:
+                progress(conc, u)
         print(f"  random users α={conc} done", flush=True)
     return out
 

@@ -39,7 +39,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 os.environ.setdefault("MS_RENDERER_LOG_LEVEL", "error")
 warnings.filterwarnings("ignore", category=UserWarning)
 
-from weight_inference import PAPER, fmt, write_section  # noqa: E402
+import weight_inference as synthetic_benchmark  # noqa: E402
+from weight_inference import GROUP_VARIANTS, PAPER, fmt, write_section  # noqa: E402
 
 from pbrl.evaluation.rollout import EpisodeRunner  # noqa: E402
 from pbrl.preferences.demonstration import DemonstrationLearner, PolicyDemonstrator  # noqa: E402
@@ -49,6 +50,7 @@ from pbrl.preferences.pairwise import PairwiseLearner  # noqa: E402
 from pbrl.preferences.policy_rollouts import PolicyRollouts  # noqa: E402
 from pbrl.preferences.scenarios import load_scenarios  # noqa: E402
 from pbrl.preferences.sessions import run_group_session, run_pairwise_session  # noqa: E402
+from pbrl.preferences.simplex import sample_dirichlet  # noqa: E402
 from pbrl.preferences.simulated_users import SimulatedUser  # noqa: E402
 
 SECTION = "## Weight inference on env trajectories (`benchmarks/weight_inference_trajectories.py`)"
@@ -95,15 +97,34 @@ class RandomPolicySource:
 
 
 class CheckpointSource:
-    def __init__(self, path):
+    """A trained policy (``load_policy``) and envs from its own config, ``num_envs`` prompts per batch."""
+
+    def __init__(self, path, num_envs=32, backend=None, houses=None):
         from pbrl.training.checkpoint import load_policy
 
         self.bundle = load_policy(path)
         self.actor_critic, self.objectives = self.bundle.actor_critic, tuple(self.bundle.objectives)
-        self.description = f"checkpoint {path} (step {self.bundle.step}, sha256 {self.bundle.sha256[:12]})"
+        self.overrides = {"reward_weights": {"mode": "none"}, "num_envs": int(num_envs)}
+        if backend is not None:
+            self.overrides["backend"] = backend
+        if houses is not None:
+            self.overrides["house"] = {"pool": int(houses)}
+        self._envs: dict = {}
+        env = self.bundle.env_config(**self.overrides)
+        self.backend = env.get("backend", "maniskill")
+        self.description = (
+            f"checkpoint {path} (trained, {self.bundle.step:,} frames, sha256 {self.bundle.sha256[:12]}; "
+            f"{env.get('obs_mode')} obs, {self.backend} backend, house preset {env['house'].get('preset')} "
+            f"({env['house'].get('split', 'train')} split, pool {env['house'].get('pool')}), "
+            f"≤ {env.get('max_steps')} steps, {num_envs} envs per batch)"
+        )
 
     def make_env(self, max_steps):
-        return self.bundle.make_env(reward_weights={"mode": "none"}, max_steps=max_steps)
+        """One env per episode cap, shared by the runners: its house cache is built once (~1 s a house here)."""
+        if max_steps not in self._envs:
+            extra = {} if max_steps is None else {"max_steps": max_steps}
+            self._envs[max_steps] = self.bundle.make_env(**self.overrides, **extra)
+        return self._envs[max_steps]
 
 
 def runner(source, max_steps):
@@ -142,7 +163,7 @@ def run(args) -> str:
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     if args.checkpoint:
-        source = CheckpointSource(args.checkpoint)
+        source = CheckpointSource(args.checkpoint, num_envs=args.batch, backend=args.backend, houses=args.houses)
         speed_source = lambda: source  # noqa: E731
     else:
         source = RandomPolicySource()
@@ -197,7 +218,173 @@ def run(args) -> str:
             learner = LanguageLearner(backend, variant=variant)
             lang[variant] = [(learner.fit(sc.instruction).weights, sc.expert_weights, 0.0) for sc in scenarios]
     sp = speed(speed_source, args)
-    return report(args, source, pool, res, lang, sp, demo_lengths, t_pool, time.perf_counter() - t0)
+    ru = None
+    if args.checkpoint and args.users > 0:
+        ru = env_random_users(args, source, pool)
+    return report(args, source, pool, res, lang, sp, demo_lengths, t_pool, time.perf_counter() - t0, ru)
+
+
+RU_PAIRWISE_N = (10, 25, 50)
+RU_GROUP_N = {2: (10, 25)}
+DEFAULT = "posterior, informative skips (default)"
+PAIRWISE_DEFAULT = "posterior mean (default)"
+
+
+def prompt_sensitivity(source, args) -> dict:
+    """How much the policy's episodes depend on the prompt: the same starts (and action-sampling noise)
+    rolled out under several prompts, against the spread across starts."""
+    k, b = len(source.objectives), args.batch
+    prompts = np.vstack([np.full(k, 1 / k), np.eye(k), sample_dirichlet(k, 4, rng=77)])
+    runs = runner(source, args.episode_steps)
+    r = np.stack(  # (prompts, starts, K)
+        [
+            [[e.sub_rewards[o] for o in source.objectives] for e in runs.run_each(np.tile(w, (b, 1)), seed=90_000)]
+            for w in prompts
+        ]
+    )
+    return {
+        "starts": b,
+        "prompts": len(prompts),
+        "within": r.std(0).mean(0),  # spread over prompts, same start
+        "across": r.mean(0).std(0),  # spread over starts
+        "identical": float((np.abs(r[1:] - r[0]).sum(-1) < 1e-6).mean()),
+    }
+
+
+def env_random_users(args, source, pool) -> dict:
+    """The synthetic benchmark's random-w* protocol (w* ~ Dirichlet(α), α ∈ {0.3, 1}) on the pool's episodes."""
+    demonstrator = PolicyDemonstrator(runner(source, args.demo_steps), seed=30_000)
+
+    def demonstrate(user, seed):
+        learner = DemonstrationLearner(source.actor_critic, num_starts=args.starts, progress=False, seed=seed)
+        return learner.fit(user.demonstrate(demonstrator)).weights
+
+    t0 = time.perf_counter()
+    ru = synthetic_benchmark.random_users(
+        args,
+        rollout_for=lambda _seed: pool,
+        objectives=source.objectives,
+        pairwise_n=RU_PAIRWISE_N,
+        group_n=RU_GROUP_N,
+        variants={DEFAULT: GROUP_VARIANTS[DEFAULT]},
+        pairwise_estimators=(PAIRWISE_DEFAULT,),
+        demonstrate=demonstrate,
+        progress=lambda conc, u: (
+            print(f"    α={conc} user {u} ({time.perf_counter() - t0:.0f} s)", flush=True) if u % 10 == 9 else None
+        ),
+    )
+    ru["seconds"] = time.perf_counter() - t0
+    ru["sensitivity"] = prompt_sensitivity(source, args)
+    queries = sample_dirichlet(len(source.objectives), 2000, rng=78)
+    nearest = np.sqrt(((queries[:, None] - pool.pool_weights[None]) ** 2).sum(-1)).min(1)
+    ru["nearest"] = (float(nearest.mean()), float(np.linalg.norm(queries[:1000] - queries[1000:], axis=1).mean()))
+    return ru
+
+
+def first_reaching(ru, conc, method, m, ns, queries, name, target=0.9):
+    """The smallest N of ``ns`` whose mean cosine reaches ``target`` (None: none does)."""
+    for n in ns:
+        v = ru.get((conc, method, m, n, queries, name))
+        if v is not None and np.mean(v) >= target:
+            return n
+    return None
+
+
+def random_users_lines(ru, args) -> list[str]:
+    def cell(conc, *key):
+        v = ru.get((conc, *key))
+        return "–" if v is None else f"{np.mean(v):.3f} ± {np.std(v):.3f}"
+
+    sens, (near, between) = ru["sensitivity"], ru["nearest"]
+    obj = "time / path / house / object / safety"
+    lines = [
+        "",
+        f"### Random-w* users on the trained policy's episodes: w* ~ Dirichlet(α), {args.users} users per α (issue 13)",
+        "",
+        "The synthetic benchmark's random-w* protocol (`weight_inference.random_users`: the same w* draws, "
+        "Bradley–Terry users β = "
+        f"{args.rationality:g}, α-rule 2/3, library sessions and learners), with the trajectories replaced by "
+        f"the pool of {args.pool} real episodes above (each query's trajectory: the pool episode whose prompt "
+        f"is nearest to the query's w; mean distance from a uniform query to its nearest pool prompt {near:.3f}, "
+        f"against {between:.3f} between two uniform prompts). Default estimators only: posterior mean "
+        f"({args.particles} particles; group: informative skips). Demonstration: one episode of the policy "
+        f"sampled at w* (≤ {args.demo_steps or 'the checkpoint’s'} steps), {args.starts} Adam starts. Mean ± std "
+        f"of cos(ŵ, w*) over the users; {ru['seconds']:.0f} s.",
+        "",
+        "| method | M | N | queries | α = 0.3 | α = 1.0 |",
+        "|---|---|---|---|---|---|",
+        f"| uniform guess | – | 0 | – | {cell(0.3, 'uniform', '-', 0, '-', '-')} | "
+        f"{cell(1.0, 'uniform', '-', 0, '-', '-')} |",
+        f"| demonstration | – | 1 | – | {cell(0.3, 'demonstration', '-', 1, '-', '-')} | "
+        f"{cell(1.0, 'demonstration', '-', 1, '-', '-')} |",
+    ]
+    for n in RU_PAIRWISE_N:
+        lines.append(
+            f"| pairwise | 1 | {n} | random | {cell(0.3, 'pairwise', 1, n, 'random', PAIRWISE_DEFAULT)} | "
+            f"{cell(1.0, 'pairwise', 1, n, 'random', PAIRWISE_DEFAULT)} |"
+        )
+    for m, ns in RU_GROUP_N.items():
+        for n in ns:
+            lines.append(
+                f"| group | {m} | {n} | random | {cell(0.3, 'group', m, n, 'random', DEFAULT)} | "
+                f"{cell(1.0, 'group', m, n, 'random', DEFAULT)} |"
+            )
+    active = not args.no_active and args.active_users > 0
+    if active:
+        ra, na = "random-of-active-users", min(args.active_users, args.users)
+        for n in RU_PAIRWISE_N:
+            for q in (ra, "active"):
+                lines.append(
+                    f"| pairwise | 1 | {n} | {'random' if q == ra else 'active'} (first {na} users) | "
+                    f"{cell(0.3, 'pairwise', 1, n, q, PAIRWISE_DEFAULT)} | {cell(1.0, 'pairwise', 1, n, q, PAIRWISE_DEFAULT)} |"
+                )
+        for n in RU_GROUP_N[2]:
+            for q in (ra, "active"):
+                lines.append(
+                    f"| group | 2 | {n} | {'random' if q == ra else 'active'} (first {na} users) | "
+                    f"{cell(0.3, 'group', 2, n, q, DEFAULT)} | {cell(1.0, 'group', 2, n, q, DEFAULT)} |"
+                )
+    lab = "; ".join(
+        f"α = {c}, N = {n}: {np.mean(ru[(c, 'labelled', 2, n, 'random', '-')]):.1f}"
+        for c in (0.3, 1.0)
+        for n in RU_GROUP_N[2]
+    )
+    lines += [
+        "",
+        f"Group M = 2 queries labelled (not skipped) per session, random queries: {lab}.",
+        "",
+        f"**How much the episodes depend on the prompt** ({sens['starts']} starts, each rolled out under "
+        f"{sens['prompts']} prompts – uniform, the 5 vertices, 4 uniform draws – with the same action-sampling "
+        f"noise): std of the summed sub-rewards over prompts for the same start ({obj}) "
+        + ", ".join(f"{x:.3f}" for x in sens["within"])
+        + "; std over starts "
+        + ", ".join(f"{x:.3f}" for x in sens["across"])
+        + f". {100 * sens['identical']:.0f} % of the (start, prompt) episodes are identical to the same start's "
+        "uniform-prompt episode.",
+    ]
+    goals = []
+    for conc in (0.3, 1.0):
+        g = {n: np.mean(ru[(conc, "group", 2, n, "random", DEFAULT)]) for n in RU_GROUP_N[2]}
+        pw = {n: np.mean(ru[(conc, "pairwise", 1, n, "random", PAIRWISE_DEFAULT)]) for n in RU_PAIRWISE_N}
+        demo = np.mean(ru[(conc, "demonstration", "-", 1, "-", "-")])
+        text = (
+            f"α = {conc}: group M=2 N=10 {g[10]:.3f} (goal ≥ 0.90: {'met' if g[10] >= 0.9 else f'missed by {0.9 - g[10]:.3f}'}), "
+            f"N=25 {g[25]:.3f} (goal ≥ 0.95: {'met' if g[25] >= 0.95 else f'missed by {0.95 - g[25]:.3f}'}); "
+            f"group vs pairwise at the same number of labels: N=10 {g[10]:.3f} vs {pw[10]:.3f}, N=25 {g[25]:.3f} "
+            f"vs {pw[25]:.3f} ({'group ahead at both' if g[10] > pw[10] and g[25] > pw[25] else 'group not ahead at both'}); "
+            f"demonstration {demo:.3f} (goal ≥ 0.85: {'met' if demo >= 0.85 else f'missed by {0.85 - demo:.3f}'})"
+        )
+        if active:
+            for method, m, ns, name in (
+                ("pairwise", 1, RU_PAIRWISE_N, PAIRWISE_DEFAULT),
+                ("group", 2, RU_GROUP_N[2], DEFAULT),
+            ):
+                nr = first_reaching(ru, conc, method, m, ns, ra, name)
+                nact = first_reaching(ru, conc, method, m, ns, "active", name)
+                text += f"; {method} reaches 0.9 at N = {nr or '>' + str(max(ns))} (random) / {nact or '>' + str(max(ns))} (active)"
+        goals.append(text)
+    lines += ["", "Goals of issue 13 (default estimators): " + "; ".join(goals) + "."]
+    return lines
 
 
 def summary(rows):
@@ -206,7 +393,7 @@ def summary(rows):
     return np.mean(sims), np.std(sims), np.mean(ggis), np.std(ggis), 1e3 * np.mean([s for _, _, s in rows])
 
 
-def report(args, source, pool, res, lang, sp, demo_lengths, t_pool, elapsed) -> str:
+def report(args, source, pool, res, lang, sp, demo_lengths, t_pool, elapsed, ru=None) -> str:
     r = pool.pool_returns
     uniform = np.full(5, 0.2)
     u_sim = np.mean([cosine_similarity(uniform, sc.expert_weights) for sc in load_scenarios("objectnav")])
@@ -214,19 +401,20 @@ def report(args, source, pool, res, lang, sp, demo_lengths, t_pool, elapsed) -> 
         SECTION,
         "",
         f"**Policy: {source.description}.** Trajectories are real episodes of `PBRL-ObjectNav-v0` (small house "
-        f"preset, state observations, ≤ {args.episode_steps} steps): a pool of {args.pool} episodes at weights "
+        f"preset, state observations, ≤ {args.episode_steps or 'the checkpoint’s'} steps): a pool of {args.pool} episodes at weights "
         "uniform on Δ_K, each query answered with the pool episode whose prompt is nearest to the query's "
         "weights. Pool sub-reward sums (mean ± std per objective, time / path / house / object / safety): "
         + ", ".join(f"{m:.2f} ± {s:.2f}" for m, s in zip(r.mean(0), r.std(0)))
         + ". "
         f"Simulated users: the 5 ObjectNav scenarios (**our** expert weights) × {args.seeds} seed(s), "
         f"Bradley–Terry β = {args.rationality:g}, group α = 2/3, δ = 0.05; MLE estimates (the paper's). "
-        f"Demonstration: one episode sampled from the policy at w* (≤ {args.demo_steps} steps; mean length "
+        f"Demonstration: one episode sampled from the policy at w* (≤ {args.demo_steps or 'the checkpoint’s'} steps; mean length "
         f"{np.mean(demo_lengths):.1f}), {args.starts} Adam starts. Language: offline sentence-embedding backend, "
         "not ChatGPT. Paper: Table 3 / S3, ProcTHOR ObjectNav, real users, trained policy.",
         "",
         f"Command: `.venv/bin/python benchmarks/weight_inference_trajectories.py {' '.join(sys.argv[1:])}`; 2-core x86_64 VM shared "
-        f"with other jobs, no GPU, torch {torch.__version__}, 1 thread; pool {t_pool:.0f} s, total {elapsed:.0f} s.",
+        f"with other jobs (load average {os.getloadavg()[0]:.1f} at the end), no GPU, torch {torch.__version__}, 1 thread; "
+        f"pool {t_pool:.0f} s, total {elapsed:.0f} s.",
         "",
         "| method | M | N | Sim (ours) | GGI (ours) | fit ms | paper Sim | paper GGI |",
         "|---|---|---|---|---|---|---|---|",
@@ -269,6 +457,8 @@ def report(args, source, pool, res, lang, sp, demo_lengths, t_pool, elapsed) -> 
         f"**{sp['full'] / sp['precomputed']:.1f}× faster**; the two losses agree to "
         f"{sp['loss_max_abs_diff']:.1e}.",
     ]
+    if ru is not None:
+        lines += random_users_lines(ru, args)
     return "\n".join(lines) + "\n"
 
 
@@ -277,8 +467,19 @@ def main(argv=None):
     ap.add_argument("--checkpoint", default=None, help="trained policy (load_policy); default: random-init policy")
     ap.add_argument("--seeds", type=int, default=1, help="seeds per simulated user (default 1)")
     ap.add_argument("--pool", type=int, default=40, help="policy episodes in the trajectory pool (default 40)")
-    ap.add_argument("--episode-steps", type=int, default=40, help="pool episode length cap (default 40)")
-    ap.add_argument("--demo-steps", type=int, default=60, help="demonstration length cap (default 60)")
+    ap.add_argument(
+        "--episode-steps", type=int, default=None, help="pool episode length cap (default 40; checkpoint: its own)"
+    )
+    ap.add_argument(
+        "--demo-steps", type=int, default=None, help="demonstration length cap (default 60; checkpoint: its own)"
+    )
+    ap.add_argument("--batch", type=int, default=32, help="checkpoint: envs per batch, one prompt each (default 32)")
+    ap.add_argument("--backend", default=None, help="checkpoint: env backend override (default: the checkpoint's)")
+    ap.add_argument("--houses", type=int, default=None, help="checkpoint: house pool override (default: its own)")
+    ap.add_argument("--users", type=int, default=50, help="checkpoint: random-w* users per Dirichlet α (0: skip)")
+    ap.add_argument("--active-users", type=int, default=10, help="random-w* users per α with active sessions too")
+    ap.add_argument("--no-active", action="store_true", help="skip the random-w* active-query sessions")
+    ap.add_argument("--particles", type=int, default=1000, help="SMC particles of the posterior (default 1000)")
     ap.add_argument("--starts", type=int, default=4, help="demonstration learner's Adam starts (default 4)")
     ap.add_argument("--rationality", type=float, default=1.0, help="simulated users' Bradley–Terry β")
     ap.add_argument("--speed-demo-steps", type=int, default=30, help="speed test: demonstration length cap")
@@ -288,6 +489,8 @@ def main(argv=None):
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
     ap.add_argument("--no-write", action="store_true", help="print only, do not update RESULTS.md")
     args = ap.parse_args(argv)
+    if not args.checkpoint:
+        args.episode_steps, args.demo_steps = args.episode_steps or 40, args.demo_steps or 60
     text = run(args)
     print(text)
     if not args.no_write:

@@ -177,6 +177,35 @@ class EpisodeRunner:
             batch += 1
         return results
 
+    def run_each(
+        self, weights: Sequence[Sequence[float]] | torch.Tensor, seed: int = 0, max_steps: int | None = None
+    ) -> list[EpisodeResult]:
+        """One episode per row of ``weights`` (n, K): the batch's envs each under their own ``w``.
+
+        Row ``i`` runs in batch ``i // batch_size`` (reset seed ``seed + i // batch_size``), env
+        ``i % batch_size``; a batched env thus rolls out ``batch_size`` prompts at once instead of one.
+        With ``batch_size`` 1, row ``i`` is ``run(weights[i], 1, seed + i)``.
+        """
+        w = torch.as_tensor(weights, dtype=torch.float32)
+        if w.ndim != 2 or w.shape[1] != len(self.objectives) or w.shape[0] < 1:
+            raise ValueError(f"weights must be (n >= 1, K={len(self.objectives)}), got shape {tuple(w.shape)}")
+        horizon = max_steps or self.max_steps
+        if horizon is None:
+            raise ValueError("pass max_steps: the episode length cannot be read from this env")
+        b, results = self.batch_size, []
+        for start in range(0, w.shape[0], b):
+            chunk = w[start : start + b]
+            table = torch.cat([chunk, chunk[-1:].expand(b - chunk.shape[0], -1)])  # pad a short last batch
+            transform = RewardWeightTransform("list", table, num_objectives=table.shape[1], list_order="cycle")
+            env = TransformedEnv(self.env, transform, auto_unwrap=False)
+            for r in self._run_batch(env, seed + start // b, horizon + 1)[: chunk.shape[0]]:
+                if self.on_episode is not None:
+                    self.on_episode(r)
+                if not self.keep_trajectory:
+                    r.trajectory = None
+                results.append(r)
+        return results
+
     def _run_batch(self, env: EnvBase, seed: int, horizon: int) -> list[EpisodeResult]:
         exploration = ExplorationType.DETERMINISTIC if self.deterministic else ExplorationType.RANDOM
         with torch.random.fork_rng(devices=[]), set_exploration_type(exploration), torch.no_grad():

@@ -8,7 +8,9 @@ episode of the policy per requested weight vector, run by the evaluation's
 ``pool_size`` trades fidelity for time: the policy is rolled out once at ``pool_size`` weights
 drawn uniformly from Δ_K, and a request for w returns the pool trajectory whose prompt is nearest
 to w (Euclidean), so a long session (pairwise N = 500 needs 1,000 trajectories) costs
-``pool_size`` episodes. Without a pool every request is a fresh episode.
+``pool_size`` episodes. Without a pool every request is a fresh episode. A batched runner
+(``num_envs`` > 1) rolls out the pool, and each request's weights, ``num_envs`` prompts at a time
+(:meth:`~pbrl.evaluation.rollout.EpisodeRunner.run_each`).
 """
 
 from __future__ import annotations
@@ -31,19 +33,24 @@ class PolicyRollouts:
                 raise ValueError("a trajectory pool needs at least two episodes")
             self.pool_weights = sample_dirichlet(len(self.objectives), pool_size, rng=self.seed)
             bar = tqdm(total=pool_size, desc="trajectory pool", unit="episode", disable=not progress, leave=False)
-            returns = []
-            for w in self.pool_weights:
-                returns.append(self._episode(w))
-                bar.update(1)
+            returns, step = [], max(1, getattr(runner, "batch_size", 1))
+            for start in range(0, pool_size, step):  # a batched env rolls out `step` prompts at once
+                returns.append(self._episodes(self.pool_weights[start : start + step]))
+                bar.update(len(returns[-1]))
             bar.close()
-            self.pool_returns = np.stack(returns)
+            self.pool_returns = np.concatenate(returns)
 
-    def _episode(self, w: np.ndarray) -> np.ndarray:
-        (result,) = self.runner.run(np.asarray(w, dtype=np.float32), 1, seed=self.seed + self.episodes)
-        self.episodes += 1
-        r = np.array([result.sub_rewards[k] for k in self.objectives])
+    def _episodes(self, w: np.ndarray) -> np.ndarray:
+        """(n, K) summed sub-rewards of one episode per row of ``w``, in one batch of the runner."""
+        w = np.asarray(w, dtype=np.float32)
+        if len(w) == 1 or not hasattr(self.runner, "run_each"):
+            results = [self.runner.run(row, 1, seed=self.seed + self.episodes + i)[0] for i, row in enumerate(w)]
+        else:
+            results = self.runner.run_each(w, seed=self.seed + self.episodes)
+        r = np.array([[res.sub_rewards[k] for k in self.objectives] for res in results])
         if not np.all(np.isfinite(r)):
-            raise ValueError(f"episode {self.episodes - 1} returned non-finite sub-rewards {r.tolist()}")
+            raise ValueError(f"episodes from {self.episodes} returned non-finite sub-rewards {r.tolist()}")
+        self.episodes += len(w)
         return r
 
     def __call__(self, weights) -> np.ndarray:
@@ -53,7 +60,7 @@ class PolicyRollouts:
         if w.shape[-1] != len(self.objectives):
             raise ValueError(f"weights have K={w.shape[-1]} but the policy has K={len(self.objectives)} objectives")
         if self.pool_returns is None:
-            r = np.stack([self._episode(row) for row in w])
+            r = self._episodes(w)
         else:
             nearest = np.argmin(((w[:, None, :] - self.pool_weights[None]) ** 2).sum(-1), axis=1)
             r = self.pool_returns[nearest]
