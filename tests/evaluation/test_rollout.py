@@ -175,3 +175,41 @@ def test_untrained_policy_is_seeded_and_runs_in_its_env():
     assert set(results[0].metrics) == {"success", "spl", "distance_to_goal", "episode_length", "collisions"}
     env_a.close()
     env_b.close()
+
+
+def test_run_each_gives_every_env_its_own_prompt_and_batches_the_pool():
+    """``run_each``: one episode per row of w (each env of a batch under its row); a row's episode is the
+    same as ``run`` of that row alone on the same batch seed and env; a batched PolicyRollouts pool
+    equals the pool's rows run one batch at a time."""
+    from pbrl.envs.torchrl_env import make_env
+    from pbrl.preferences.policy_rollouts import PolicyRollouts
+    from pbrl.training.env_factory import untrained_policy
+
+    cfg = {
+        "task": "objectnav",
+        "backend": "grid",
+        "obs_mode": "state",
+        "num_envs": 3,
+        "max_steps": 8,
+        "house": {"preset": "small", "split": "val", "pool": 3},
+        "reward_weights": {"mode": "none"},
+    }
+    model = {
+        "visual_encoder": {"name": "state_mlp"},
+        "weight_encoder": {"name": "raw"},
+        "recurrent": {"hidden_size": 16},
+    }
+    env, ac = untrained_policy(make_env(cfg), model, 5, seed=3)
+    runner = EpisodeRunner(env, ac.get_policy_operator(), env.base_env.objectives, deterministic=False)
+    w = torch.eye(5)[:4]
+    results = runner.run_each(w, seed=7)
+    assert [r.reward_weights for r in results] == w.tolist()
+    assert [r.seed for r in results] == [7, 7, 7, 8] and [r.index for r in results] == [0, 1, 2, 0]
+    alone = runner.run(w[1].tolist(), 3, seed=7)[1]  # env 1 of batch seed 7, all envs under w[1]
+    assert alone.sub_rewards == results[1].sub_rewards and alone.steps == results[1].steps
+    with pytest.raises(ValueError, match="weights must be"):
+        runner.run_each(torch.ones(5) / 5)
+    pool = PolicyRollouts(runner, seed=11, pool_size=5, progress=False)
+    assert pool.pool_returns.shape == (5, 5) and pool.episodes == 5
+    first = runner.run_each(torch.as_tensor(pool.pool_weights[:3], dtype=torch.float32), seed=11)
+    assert pool.pool_returns[:3].tolist() == [[r.sub_rewards[k] for k in runner.objectives] for r in first]
