@@ -122,6 +122,24 @@ class Results:
         return (np.mean(sims), np.std(sims), np.mean(ggis), np.std(ggis), np.mean(wins), 1e3 * np.mean(secs))
 
 
+RU_SECTION = "## Weight inference, random-w* users only (`benchmarks/weight_inference.py --random-users-only`)"
+
+
+def run_random_users_only(args) -> str:
+    """Only the random-w* protocol (e.g. to compare active-query settings), in its own RESULTS section."""
+    torch.set_num_threads(1)
+    t = time.perf_counter()
+    extra = {LARGE: tuple(args.large_candidates)} if args.large_candidates else {}
+    ru = random_users(args, active_candidates={"active": (16, 6), **extra})
+    head = [
+        RU_SECTION,
+        "",
+        f"Command: `.venv/bin/python benchmarks/weight_inference.py {' '.join(sys.argv[1:])}`; 2-core x86_64 VM "
+        f"shared with other jobs, no GPU, torch {torch.__version__}, 1 thread; {time.perf_counter() - t:.0f} s.",
+    ]
+    return "\n".join(head + random_users_report(ru, args)) + "\n"
+
+
 def run(args) -> str:
     torch.set_num_threads(1)
     t_start = time.perf_counter()
@@ -216,7 +234,8 @@ def run(args) -> str:
     for sc in scenarios:
         res.add(("uniform", "-", 0, "-", "-"), 0, sc.key, uniform, 0.0)
 
-    ru = random_users(args) if args.users > 0 else None
+    extra = {LARGE: tuple(args.large_candidates)} if getattr(args, "large_candidates", None) else {}
+    ru = random_users(args, active_candidates={"active": (16, 6), **extra}) if args.users > 0 else None
     if ru is not None and args.save_raw:
         import json
 
@@ -236,6 +255,7 @@ RU_GROUP_N = {2: (5, 10, 15, 25), 5: (4, 10)}
 
 
 PAIRWISE_ESTIMATORS = ("MLE (paper)", "posterior mean (default)")
+LARGE = "active, larger candidate pools"
 
 
 def random_users(
@@ -249,13 +269,17 @@ def random_users(
     pairwise_estimators=PAIRWISE_ESTIMATORS,
     demonstrate=None,
     progress=None,
+    active_candidates=None,
 ) -> dict:
     """cos(ŵ, w*) for users with w* ~ Dirichlet(α): {(α, method, M, N, queries, variant): [cos per user]}.
 
     ``rollout_for(seed)`` gives a session's rollout function (default: the synthetic model with its
     own rng; the env benchmark passes its pool of policy episodes), ``objectives`` its K names;
-    ``demonstrate(user, seed)`` (optional) returns a demonstration learner's ŵ for a simulated user.
+    ``demonstrate(user, seed)`` (optional) returns a demonstration learner's ŵ for a simulated user;
+    ``active_candidates``: {query name: (pairwise candidate rollouts, group candidate queries)} per
+    active round (default {"active": (16, 6)}, the sessions' defaults), every one on the same users.
     """
+    active_candidates = active_candidates or {"active": (16, 6)}
     if rollout_for is None:
         model = objectnav_model()
         objectives = model.objectives
@@ -277,7 +301,7 @@ def random_users(
             add(("uniform", "-", 0, "-", "-"), uniform)
             if demonstrate is not None:
                 add(("demonstration", "-", 1, "-", "-"), demonstrate(SimulatedUser(w_star, seed=base + 9), base))
-            queries = ("random",) if args.no_active or u >= args.active_users else ("random", "active")
+            queries = ("random",) if args.no_active or u >= args.active_users else ("random", *active_candidates)
             for q in queries:
                 # pairwise: MLE and posterior mean
                 user = SimulatedUser(w_star, rationality=args.rationality, seed=base + 2)
@@ -287,7 +311,8 @@ def random_users(
                     rollout_for(base + 1),
                     user,
                     n_max,
-                    active=q == "active",
+                    active=q != "random",
+                    pool_size=active_candidates.get(q, (16, 6))[0],
                     seed=base + 3,
                     objectives=objectives,
                 )
@@ -302,7 +327,7 @@ def random_users(
                             add(("pairwise", 1, n, "random-of-active-users", name), w)
                 # group: every variant on the same sessions (active sessions: the default learner picks)
                 for m, ns in group_n.items():
-                    if q == "active" and m != 2:
+                    if q != "random" and m != 2:
                         continue
                     user = SimulatedUser(w_star, rationality=args.rationality, seed=base + 5 + m)
                     sess = run_group_session(
@@ -311,7 +336,8 @@ def random_users(
                         user,
                         max(ns),
                         m,
-                        active=q == "active",
+                        active=q != "random",
+                        num_candidates=active_candidates.get(q, (16, 6))[1],
                         seed=base + 6 + m,
                         objectives=objectives,
                     )
@@ -390,29 +416,33 @@ def random_users_report(ru: dict, args) -> list[str]:
             f"({'group ahead' if g10 > p10 and g25 > p25 else 'group not ahead at both'})"
         )
     lines += ["", "Goals of issue 13 (default estimator, random queries): " + "; ".join(goals) + "."]
+    large = getattr(args, "large_candidates", None)
     if not args.no_active:
         lines += [
             "",
             f"**Active vs random queries** (default estimator; cosine to w*, α = 0.3 / α = 1.0; the first "
             f"{min(args.active_users, args.users)} users per α, random queries on the same users):",
             "",
-            "| method | M | N | random | active |",
-            "|---|---|---|---|---|",
+            "| method | M | N | random | active |" + (" active, larger candidate pools |" if large else ""),
+            "|---|---|---|---|---|" + ("---|" if large else ""),
         ]
         ra = "random-of-active-users"
+        qs = (ra, "active", LARGE) if large else (ra, "active")
+        pw = "posterior mean (default)"
         for n in RU_PAIRWISE_N:
-            lines.append(
-                f"| pairwise | 1 | {n} | {cell(0.3, 'pairwise', 1, n, ra, 'posterior mean (default)')} / "
-                f"{cell(1.0, 'pairwise', 1, n, ra, 'posterior mean (default)')} | "
-                f"{cell(0.3, 'pairwise', 1, n, 'active', 'posterior mean (default)')} / "
-                f"{cell(1.0, 'pairwise', 1, n, 'active', 'posterior mean (default)')} |"
+            cells = " | ".join(
+                f"{cell(0.3, 'pairwise', 1, n, q, pw)} / {cell(1.0, 'pairwise', 1, n, q, pw)}" for q in qs
             )
+            lines.append(f"| pairwise | 1 | {n} | {cells} |")
         for n in RU_GROUP_N[2]:
-            lines.append(
-                f"| group | 2 | {n} | {cell(0.3, 'group', 2, n, ra, dflt)} / "
-                f"{cell(1.0, 'group', 2, n, ra, dflt)} | {cell(0.3, 'group', 2, n, 'active', dflt)} / "
-                f"{cell(1.0, 'group', 2, n, 'active', dflt)} |"
-            )
+            cells = " | ".join(f"{cell(0.3, 'group', 2, n, q, dflt)} / {cell(1.0, 'group', 2, n, q, dflt)}" for q in qs)
+            lines.append(f"| group | 2 | {n} | {cells} |")
+        if large:
+            lines += [
+                "",
+                f"Larger candidate pools: {large[0]} candidate rollouts per active pairwise round and {large[1]} "
+                "candidate group queries per active group round (defaults 16 / 6), on the same users.",
+            ]
     return lines
 
 
@@ -559,6 +589,17 @@ def main(argv=None):
         help="largest N of the active pairwise sessions (default 100; 500 for the full grid)",
     )
     ap.add_argument("--no-active", action="store_true", help="skip the active-query sessions")
+    ap.add_argument(
+        "--random-users-only", action="store_true", help="run only the random-w* users, into their own section"
+    )
+    ap.add_argument(
+        "--large-candidates",
+        type=int,
+        nargs=2,
+        default=None,
+        metavar=("PAIRWISE", "GROUP"),
+        help="random-w* users: also run active sessions with these candidate pools per round (defaults 16 / 6)",
+    )
     ap.add_argument("--no-language", action="store_true", help="skip the offline language backend")
     ap.add_argument(
         "--active-users",
@@ -571,10 +612,10 @@ def main(argv=None):
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
     ap.add_argument("--no-write", action="store_true", help="print only, do not update RESULTS.md")
     args = ap.parse_args(argv)
-    text = run(args)
+    text = run_random_users_only(args) if args.random_users_only else run(args)
     print(text)
     if not args.no_write:
-        write_section(args.results, text)
+        write_section(args.results, text, RU_SECTION if args.random_users_only else SECTION)
         print(f"wrote section to {args.results}")
 
 

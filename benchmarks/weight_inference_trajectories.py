@@ -269,6 +269,7 @@ def env_random_users(args, source, pool) -> dict:
         variants={DEFAULT: GROUP_VARIANTS[DEFAULT]},
         pairwise_estimators=(PAIRWISE_DEFAULT,),
         demonstrate=demonstrate,
+        active_candidates=active_candidates(args),
         progress=lambda conc, u: (
             print(f"    α={conc} user {u} ({time.perf_counter() - t0:.0f} s)", flush=True) if u % 10 == 9 else None
         ),
@@ -279,6 +280,17 @@ def env_random_users(args, source, pool) -> dict:
     nearest = np.sqrt(((queries[:, None] - pool.pool_weights[None]) ** 2).sum(-1)).min(1)
     ru["nearest"] = (float(nearest.mean()), float(np.linalg.norm(queries[:1000] - queries[1000:], axis=1).mean()))
     return ru
+
+
+def active_candidates(args) -> dict:
+    """Active query variants: the sessions' defaults, plus ``--large-candidates`` when given."""
+    out = {"active": (16, 6)}
+    if args.large_candidates:
+        out[LARGE] = tuple(args.large_candidates)
+    return out
+
+
+LARGE = "active, larger candidate pools"
 
 
 def first_reaching(ru, conc, method, m, ns, queries, name, target=0.9):
@@ -332,16 +344,19 @@ def random_users_lines(ru, args) -> list[str]:
     active = not args.no_active and args.active_users > 0
     if active:
         ra, na = "random-of-active-users", min(args.active_users, args.users)
+        names = {ra: "random", "active": "active (16 / 6 candidates)"}
+        if args.large_candidates:
+            names[LARGE] = f"active ({args.large_candidates[0]} / {args.large_candidates[1]} candidates)"
         for n in RU_PAIRWISE_N:
-            for q in (ra, "active"):
+            for q in names:
                 lines.append(
-                    f"| pairwise | 1 | {n} | {'random' if q == ra else 'active'} (first {na} users) | "
+                    f"| pairwise | 1 | {n} | {names[q]} (first {na} users) | "
                     f"{cell(0.3, 'pairwise', 1, n, q, PAIRWISE_DEFAULT)} | {cell(1.0, 'pairwise', 1, n, q, PAIRWISE_DEFAULT)} |"
                 )
         for n in RU_GROUP_N[2]:
-            for q in (ra, "active"):
+            for q in names:
                 lines.append(
-                    f"| group | 2 | {n} | {'random' if q == ra else 'active'} (first {na} users) | "
+                    f"| group | 2 | {n} | {names[q]} (first {na} users) | "
                     f"{cell(0.3, 'group', 2, n, q, DEFAULT)} | {cell(1.0, 'group', 2, n, q, DEFAULT)} |"
                 )
     lab = "; ".join(
@@ -380,8 +395,12 @@ def random_users_lines(ru, args) -> list[str]:
                 ("group", 2, RU_GROUP_N[2], DEFAULT),
             ):
                 nr = first_reaching(ru, conc, method, m, ns, ra, name)
-                nact = first_reaching(ru, conc, method, m, ns, "active", name)
-                text += f"; {method} reaches 0.9 at N = {nr or '>' + str(max(ns))} (random) / {nact or '>' + str(max(ns))} (active)"
+                reach = [first_reaching(ru, conc, method, m, ns, q, name) for q in names if q != ra]
+                text += (
+                    f"; {method} reaches 0.9 at N = {nr or '>' + str(max(ns))} (random) / "
+                    + " / ".join(str(x or ">" + str(max(ns))) for x in reach)
+                    + f" ({' / '.join(v for q, v in names.items() if q != ra)})"
+                )
         goals.append(text)
     lines += ["", "Goals of issue 13 (default estimators): " + "; ".join(goals) + "."]
     return lines
@@ -479,6 +498,14 @@ def main(argv=None):
     ap.add_argument("--users", type=int, default=50, help="checkpoint: random-w* users per Dirichlet α (0: skip)")
     ap.add_argument("--active-users", type=int, default=10, help="random-w* users per α with active sessions too")
     ap.add_argument("--no-active", action="store_true", help="skip the random-w* active-query sessions")
+    ap.add_argument(
+        "--large-candidates",
+        type=int,
+        nargs=2,
+        default=None,
+        metavar=("PAIRWISE", "GROUP"),
+        help="also run active sessions with these candidate pools per round (defaults 16 rollouts / 6 group queries)",
+    )
     ap.add_argument("--particles", type=int, default=1000, help="SMC particles of the posterior (default 1000)")
     ap.add_argument("--starts", type=int, default=4, help="demonstration learner's Adam starts (default 4)")
     ap.add_argument("--rationality", type=float, default=1.0, help="simulated users' Bradley–Terry β")
