@@ -54,6 +54,10 @@ from pbrl.preferences.simplex import sample_dirichlet  # noqa: E402
 from pbrl.preferences.simulated_users import SimulatedUser  # noqa: E402
 
 SECTION = "## Weight inference on env trajectories (`benchmarks/weight_inference_trajectories.py`)"
+RU_SECTION = (
+    "## Weight inference on env trajectories, random-w* users only "
+    "(`benchmarks/weight_inference_trajectories.py --random-users-only`)"
+)
 PAPER_DEMO = (0.707, 0.347)
 ROWS = [("demonstration", "-", 1), ("pairwise", 1, 500), ("group", 2, 25), ("group", 5, 10)]
 
@@ -171,6 +175,16 @@ def run(args) -> str:
     scenarios = load_scenarios("objectnav")
     pool = PolicyRollouts(runner(source, args.episode_steps), seed=10_000, pool_size=args.pool)
     t_pool = time.perf_counter() - t0
+    if args.random_users_only:  # e.g. to compare active-query settings without the paper rows
+        ru = env_random_users(args, source, pool)
+        head = [
+            RU_SECTION,
+            "",
+            f"**Policy: {source.description}.** Command: `.venv/bin/python benchmarks/"
+            f"weight_inference_trajectories.py {' '.join(sys.argv[1:])}`; 2-core x86_64 VM shared with other jobs, "
+            f"no GPU, torch {torch.__version__}, 1 thread; total {time.perf_counter() - t0:.0f} s.",
+        ]
+        return "\n".join(head + random_users_lines(ru, args)) + "\n"
     demonstrator = PolicyDemonstrator(runner(source, args.demo_steps), seed=20_000)
     res: dict = {}
     demo_lengths = []
@@ -499,6 +513,9 @@ def main(argv=None):
     ap.add_argument("--active-users", type=int, default=10, help="random-w* users per α with active sessions too")
     ap.add_argument("--no-active", action="store_true", help="skip the random-w* active-query sessions")
     ap.add_argument(
+        "--random-users-only", action="store_true", help="checkpoint: only the random-w* users, in their own section"
+    )
+    ap.add_argument(
         "--large-candidates",
         type=int,
         nargs=2,
@@ -518,10 +535,12 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if not args.checkpoint:
         args.episode_steps, args.demo_steps = args.episode_steps or 40, args.demo_steps or 60
+    if args.random_users_only and not args.checkpoint:
+        ap.error("--random-users-only needs --checkpoint")
     text = run(args)
     print(text)
     if not args.no_write:
-        write_section(args.results, text, SECTION)
+        write_section(args.results, text, RU_SECTION if args.random_users_only else SECTION)
         print(f"wrote section to {args.results}")
 
 
