@@ -34,6 +34,7 @@ class PPOConfig:
     normalize_advantage: Any = MISSING  # batch | minibatch | none | true | false
     reward_scale: float = MISSING
     objective_scales: Any = MISSING  # null | [K numbers] | {objective: number}
+    objective_scale_schedule: Any = MISSING  # [[frames, factor], ...]
     objective_advantage_norm: bool = MISSING
     relabel_fraction: float = MISSING
     rollout_length: int = MISSING

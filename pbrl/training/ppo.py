@@ -184,10 +184,12 @@ def train(cfg) -> dict:
             window.add(data)
             if float(a["relabel_fraction"]) > 0:
                 relabel_prompts(data, float(a["relabel_fraction"]))
+            # the objectives' share of the reward may ramp up (algo.objective_scale_schedule): the task first
+            s_now = scales * schedule_factor(counters["frames"], a["objective_scale_schedule"])
             if per_objective:  # GAE runs on the 1 + K reward columns; the advantages are then combined by w
-                data.set(("next", "reward"), objective_rewards(data, scales, float(a["reward_scale"])))
+                data.set(("next", "reward"), objective_rewards(data, s_now, float(a["reward_scale"])))
             else:
-                data.set(("next", "reward"), training_reward(data, scales, float(a["reward_scale"])))
+                data.set(("next", "reward"), training_reward(data, s_now, float(a["reward_scale"])))
 
             progress = counters["frames"] / total
             if a["lr_schedule"] == "linear":
@@ -405,6 +407,20 @@ def rollout_length(frames: int, base: int, schedule: list) -> int:
         if frames >= float(threshold):
             length = int(value)
     return length
+
+
+def schedule_factor(frames: int, schedule: list) -> float:
+    """Piecewise-linear factor at ``frames`` from ``[[frames, factor], ...]`` (sorted by frames; held
+    constant before the first point and after the last); 1 for an empty schedule."""
+    points = sorted((float(f), float(v)) for f, v in schedule)
+    if not points:
+        return 1.0
+    if frames <= points[0][0]:
+        return points[0][1]
+    for (f0, v0), (f1, v1) in zip(points, points[1:]):
+        if frames <= f1:
+            return v0 + (v1 - v0) * (frames - f0) / max(f1 - f0, 1e-9)
+    return points[-1][1]
 
 
 def state_episodes(state: dict | None) -> int:

@@ -5,7 +5,7 @@ import torch
 from tensordict import TensorDict
 
 from pbrl.training.config import spiked_weights
-from pbrl.training.ppo import EpisodeWindow, relabel_prompts, rollout_length, training_reward
+from pbrl.training.ppo import EpisodeWindow, relabel_prompts, rollout_length, schedule_factor, training_reward
 
 
 def test_spiked_weights_match_the_paper_prioritisation():
@@ -23,6 +23,24 @@ def test_rollout_length_schedule():
     assert rollout_length(9_999_999, 32, sched) == 32
     assert rollout_length(10_000_000, 32, sched) == 64
     assert rollout_length(25_000_000, 32, sched) == 128
+
+
+def test_objective_scale_schedule_is_piecewise_linear_and_held_at_the_ends():
+    sched = [[300_000, 0.1], [700_000, 1.0], [0, 0.1]]  # unsorted on purpose
+    assert schedule_factor(0, sched) == pytest.approx(0.1)
+    assert schedule_factor(300_000, sched) == pytest.approx(0.1)
+    assert schedule_factor(500_000, sched) == pytest.approx(0.55)  # halfway between 0.1 and 1.0
+    assert schedule_factor(700_000, sched) == pytest.approx(1.0)
+    assert schedule_factor(5_000_000, sched) == pytest.approx(1.0)
+    assert schedule_factor(123, []) == 1.0
+    # the factor multiplies the objectives' part of the reward only, not the task reward
+    sub = torch.tensor([[[1.0, 2.0]]])
+    w = torch.tensor([[[0.25, 0.75]]])
+    data = _batch(sub, torch.zeros(1, 1, dtype=torch.bool), w, torch.zeros(1, 1, dtype=torch.bool))
+    data["next", "task_reward"] = torch.tensor([[[10.0]]])
+    scales = torch.tensor([2.0, 4.0]) * schedule_factor(500_000, sched)
+    r = training_reward(data, scales, 0.1)
+    assert r.item() == pytest.approx(0.1 * (10.0 + 0.55 * (0.25 * 2 * 1 + 0.75 * 4 * 2)))
 
 
 def _batch(sub, done, w, success):

@@ -99,6 +99,9 @@ def test_bad_config_is_named(tmp_path, capsys):
     assert "algo.objective_advantage_norm needs model.critic=per_objective" in _fails(
         capsys, tmp_path / "e", "algo.objective_advantage_norm=true"
     )
+    assert "algo.objective_scale_schedule must be [[frames, factor], ...]" in _fails(
+        capsys, tmp_path / "f", "algo.objective_scale_schedule=[[0,-1]]"
+    )
     assert not (tmp_path / "b" / "checkpoints").exists()
 
 

@@ -20,6 +20,7 @@ lmbda: 0.95
 normalize_advantage: minibatch  # batch (= true: over the whole update) | minibatch (the release) | false
 reward_scale: 1.0        # the training reward is reward_scale * (task reward + w·(objective_scales ⊙ r))
 objective_scales: null   # null = the paper's w·r; or K positive multipliers, one per objective
+objective_scale_schedule: []  # [[frames, factor], ...]: piecewise-linear factor on objective_scales (task first, then w)
 objective_advantage_norm: false  # model.critic=per_objective only: scale each objective's advantages to unit std before w weighs them
 relabel_fraction: 0.0    # share of each update's env sequences given a fresh w' ~ Dirichlet(1) (ppo.relabel_prompts)
 rollout_length: 32       # steps per env per update
