@@ -35,3 +35,25 @@ def test_merged_is_omegaconf_merge():
     }
     assert base["house"]["pool"] == 4
     assert merged(OmegaConf.create(base), {}) == base
+
+
+def test_a_preset_can_set_per_task_values_that_win_over_the_preset():
+    """train.yaml loads experiment_task/<experiment>_<task>.yaml after the experiment when it exists:
+    cpu_quick's ObjectNav scales and schedule, FleeNav's own (docs/training.md)."""
+    from pbrl.commands.common import load_config
+    from pbrl.training.ppo import objective_scales, schedule_factor
+
+    def composed(*overrides):  # the parts read here (run_dir needs a running Hydra job)
+        cfg = load_config("train", list(overrides))
+        return {k: OmegaConf.to_container(cfg[k], resolve=True) for k in ("algo", "env")}
+
+    on = composed("experiment=cpu_quick")
+    fn = composed("experiment=cpu_quick", "task=fleenav")
+    plain = composed("task=fleenav")  # no experiment: nothing extra is loaded
+    assert on["algo"]["objective_scales"]["house_exploration"] == 9.0
+    assert schedule_factor(0, on["algo"]["objective_scale_schedule"]) == pytest.approx(0.067)
+    fleenav = ("time_efficiency", "house_exploration", "safety")
+    assert objective_scales(fn["algo"]["objective_scales"], fleenav, "cpu").tolist() == [6.75, 3.0, 0.75]
+    assert fn["algo"]["objective_scale_schedule"] == []
+    assert fn["env"]["backend"] == "grid"  # the rest of the preset still applies
+    assert plain["algo"]["objective_scales"] is None

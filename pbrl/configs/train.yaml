@@ -11,6 +11,7 @@ defaults:
   - baseline: promptable   # promptable | embclip | prioritized
   - _self_
   - experiment: null
+  - optional experiment_task: ${experiment}_${task}
 
 name: ${env.task}_${env.house.preset}_${baseline.name}   # outputs/train/<name>
 run_dir: ${hydra:runtime.output_dir}

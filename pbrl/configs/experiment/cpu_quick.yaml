@@ -44,10 +44,13 @@ algo:
   entropy_coef: 0.02
   entropy_coef_final: 0.002
   objective_scales:      # sub-reward multipliers in the training reward (docs/training.md); eval tables stay raw
-    time_efficiency: 6.75  # 1.5x the per-episode-spread scales (4.5, 2, 2, 2.6, 0.5): 3/5 against 1/5 at 1.2M frames
-    path_efficiency: 3.0
-    house_exploration: 3.0
-    object_exploration: 3.9
-    safety: 0.75
+    time_efficiency: 20.25 # 4.5x the per-episode-spread scales (4.5, 2, 2, 2.6, 0.5): house d 1.1-1.2 on 2 seeds (1.5x: 0.21)
+    path_efficiency: 9.0
+    house_exploration: 9.0
+    object_exploration: 11.7
+    safety: 2.25
+  # scales that large swamp Done when they are there from the start (3x: success 0 at 330k frames), so the
+  # objectives come in late: 1/15 of them until the task is learnt, then linearly to all by 700k frames
+  objective_scale_schedule: [[0, 0.067], [300000, 0.067], [700000, 1.0]]
 checkpoint:
   every_frames: 200000
