@@ -6,6 +6,7 @@ pbrl eval policy=scripted task=fleenav episodes=5 env.house.preset=small plots=[
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import hydra
@@ -30,7 +31,21 @@ def run(c: dict) -> dict:
 
     result = run_eval(c)
     print(Path(result["files"]["table_md"]).read_text(), flush=True)
+    if "sweep_data" in result["files"]:
+        print(sweep_lines(json.loads(Path(result["files"]["sweep_data"]).read_text())), flush=True)
     return result
+
+
+def sweep_lines(sweep: dict) -> str:
+    """The sweep's Spearman rho and effect size d per objective, as ``pbrl eval`` prints them."""
+    v = sweep["values"]
+    head = (
+        f"sweep ({sweep['method']}): Spearman rho between w_k and the mean episode return of objective k over "
+        f"{len(v)} weights; effect size d = (mean at w_k={v[-1]:.2f} - mean at w_k={v[0]:.2f}) / pooled "
+        "per-episode std:"
+    )
+    rows = [f"  {o:<20} rho {r:+.3f}   d {sweep['effect_size'][o]:+.2f}" for o, r in sweep["spearman"].items()]
+    return "\n".join([head, *rows])
 
 
 @hydra.main(version_base="1.3", config_path="pkg://pbrl.configs", config_name="eval")

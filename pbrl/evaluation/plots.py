@@ -202,13 +202,6 @@ def run_sweep(method, objectives, c: dict, out_dir: Path) -> dict:
         "effect_size": effect,
     }
     (out_dir / "sweep.json").write_text(json.dumps(data, indent=1))
-    print(
-        f"sweep ({method.name}): Spearman rho between w_k and the mean episode return of objective k over "
-        f"{len(values)} weights x {n} episodes; effect size d = (mean at w_k={values[-1]:.2f} - mean at "
-        f"w_k={values[0]:.2f}) / pooled per-episode std:"
-    )
-    for o, r in rho.items():
-        print(f"  {o:<20} rho {r:+.3f}   d {effect[o]:+.2f}")
     return {
         "sweep": plot_sweep(values, objectives, sweeps, out_dir / "sweep.png"),
         "sweep_data": out_dir / "sweep.json",
