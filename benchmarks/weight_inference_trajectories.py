@@ -50,7 +50,7 @@ from pbrl.preferences.pairwise import PairwiseLearner  # noqa: E402
 from pbrl.preferences.policy_rollouts import PolicyRollouts  # noqa: E402
 from pbrl.preferences.scenarios import load_scenarios  # noqa: E402
 from pbrl.preferences.sessions import run_group_session, run_pairwise_session  # noqa: E402
-from pbrl.preferences.simplex import sample_dirichlet  # noqa: E402
+from pbrl.modules.simplex import sample_dirichlet  # noqa: E402
 from pbrl.preferences.simulated_users import SimulatedUser  # noqa: E402
 
 SECTION = "## Weight inference on env trajectories (`benchmarks/weight_inference_trajectories.py`)"
