@@ -43,6 +43,7 @@ import weight_inference as synthetic_benchmark  # noqa: E402
 from weight_inference import GROUP_VARIANTS, PAPER, fmt, write_section  # noqa: E402
 
 from pbrl.evaluation.rollout import EpisodeRunner  # noqa: E402
+from pbrl.modules.simplex import sample_dirichlet  # noqa: E402
 from pbrl.preferences.demonstration import DemonstrationLearner, PolicyDemonstrator  # noqa: E402
 from pbrl.preferences.group import GroupComparisonLearner  # noqa: E402
 from pbrl.preferences.metrics import cosine_similarity, gini_index  # noqa: E402
@@ -50,7 +51,6 @@ from pbrl.preferences.pairwise import PairwiseLearner  # noqa: E402
 from pbrl.preferences.policy_rollouts import PolicyRollouts  # noqa: E402
 from pbrl.preferences.scenarios import load_scenarios  # noqa: E402
 from pbrl.preferences.sessions import run_group_session, run_pairwise_session  # noqa: E402
-from pbrl.modules.simplex import sample_dirichlet  # noqa: E402
 from pbrl.preferences.simulated_users import SimulatedUser  # noqa: E402
 
 SECTION = "## Weight inference on env trajectories (`benchmarks/weight_inference_trajectories.py`)"

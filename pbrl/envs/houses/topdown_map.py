@@ -64,9 +64,17 @@ def draw_top_down(
         if w.z0 > 0:
             continue
         ax.add_patch(Rectangle((w.x0, w.y0), w.x1 - w.x0, w.y1 - w.y0, color="0.15", zorder=3))
-    for d in house.doors:
+    for i, d in enumerate(house.doors):  # grey dashes: no colour of the paths' palette (Set1)
         dx, dy = (d.width / 2, 0) if d.axis == "x" else (0, d.width / 2)
-        ax.plot([d.x - dx, d.x + dx], [d.y - dy, d.y + dy], color="tab:orange", lw=3, zorder=4)
+        ax.plot(
+            [d.x - dx, d.x + dx],
+            [d.y - dy, d.y + dy],
+            color="0.55",
+            lw=3,
+            linestyle=(0, (1.5, 1)),
+            zorder=4,
+            label="door" if i == 0 else None,
+        )
     cmap = matplotlib.colormaps["tab20"]
     shown = set()
     for o in house.objects:
