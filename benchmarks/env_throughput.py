@@ -70,7 +70,10 @@ def sapien_state_rate(task: str, steps: int) -> float:
     return _torchrl_rate(env, 1, steps)
 
 
-def grid_rate(task: str, n: int, seconds: float) -> float:
+def grid_rate(task: str, n: int, seconds: float, warmup: float = 0.0, pool: int = 200) -> float:
+    """Grid backend steps/s over ``seconds``; ``warmup`` seconds of steps first, so that the pool's houses
+    and their distance fields are mostly cached (training's steady state) rather than generated in the
+    timed window."""
     from pbrl.envs.torchrl_env import make_env
 
     env = make_env(
@@ -80,22 +83,25 @@ def grid_rate(task: str, n: int, seconds: float) -> float:
             "obs_mode": "state",
             "num_envs": n,
             "max_steps": 150,
-            "house": {"preset": "small", "change_every": 4, "pool": 500},
+            "house": {"preset": "small", "change_every": 4, "pool": pool},
             "reward_weights": {"mode": "none"},
             "seed": 0,
         }
     )
-    return _torchrl_rate(env, n, None, seconds)
+    return _torchrl_rate(env, n, None, seconds, warmup)
 
 
-def _torchrl_rate(env, n: int, steps: int | None, seconds: float | None = None) -> float:
-    """Random moves/turns/looks through TorchRL's step_and_maybe_reset; warm-up (houses, fields) excluded."""
+def _torchrl_rate(env, n: int, steps: int | None, seconds: float | None = None, warmup: float = 0.0) -> float:
+    """Random moves/turns/looks through TorchRL's step_and_maybe_reset; the first reset, 20 steps and
+    ``warmup`` seconds more are excluded."""
     g = torch.Generator().manual_seed(0)
     actions = torch.tensor([0, 0, 0, 1, 2, 4, 5])
     td = env.reset()
-    for _ in range(20):
+    t_warm, k = time.perf_counter(), 0
+    while k < 20 or time.perf_counter() - t_warm < warmup:
         td["action"] = actions[torch.randint(0, 7, (n,), generator=g)].reshape(env.batch_size)
         _, td = env.step_and_maybe_reset(td)
+        k += 1
     t0, k = time.perf_counter(), 0
     while (steps is not None and k < steps) or (seconds is not None and time.perf_counter() - t0 < seconds):
         td["action"] = actions[torch.randint(0, 7, (n,), generator=g)].reshape(env.batch_size)
@@ -106,14 +112,19 @@ def _torchrl_rate(env, n: int, steps: int | None, seconds: float | None = None) 
     return rate
 
 
-def grid_section(steps: int, seconds: float) -> None:
-    print(f"\n{'task':10} {'backend':>8} {'N':>4} {'steps/s':>9} {'x SAPIEN state':>15}")
+def grid_section(steps: int, seconds: float, warmup: float, pool: int) -> None:
+    """The SAPIEN state env runs in one house (no house change within its steps); the grid rows come
+    cold (houses generated as the pool is first met, inside the timed window) and warm (after
+    ``warmup`` seconds of steps), the like-for-like comparison and training's steady state."""
+    print(f"grid house pool {pool}, change every 4 episodes; warm = after {warmup:.0f} s of steps")
+    print(f"\n{'task':10} {'backend':>8} {'N':>4} {'cache':>6} {'steps/s':>9} {'x SAPIEN state':>15}")
     for task in ("objectnav", "fleenav"):
         base = sapien_state_rate(task, steps)
-        print(f"{task:10} {'sapien':>8} {1:>4} {base:>9.0f} {1.0:>14.2f}x")
+        print(f"{task:10} {'sapien':>8} {1:>4} {'-':>6} {base:>9.0f} {1.0:>14.2f}x")
         for n in (1, 64, 256):
-            rate = grid_rate(task, n, seconds)
-            print(f"{task:10} {'grid':>8} {n:>4} {rate:>9.0f} {rate / base:>14.1f}x")
+            for label, w in (("cold", 0.0), ("warm", warmup)):
+                rate = grid_rate(task, n, seconds, w, pool)
+                print(f"{task:10} {'grid':>8} {n:>4} {label:>6} {rate:>9.0f} {rate / base:>14.1f}x", flush=True)
 
 
 def main():
@@ -121,6 +132,8 @@ def main():
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--house-seed", type=int, default=3)
     ap.add_argument("--grid-seconds", type=float, default=10.0)
+    ap.add_argument("--grid-pool", type=int, default=200, help="grid house pool (cpu_quick's: 200)")
+    ap.add_argument("--grid-warmup", type=float, default=20.0, help="seconds of grid steps before the warm rows")
     ap.add_argument("--only", choices=("sapien", "grid"), default=None)
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -130,7 +143,7 @@ def main():
         f"torch {torch.__version__} · house procthor/{args.house_seed} ({len(house.rooms)} rooms, {len(house.objects)} objects)"
     )
     if args.only != "sapien":
-        grid_section(args.steps, args.grid_seconds)
+        grid_section(args.steps, args.grid_seconds, args.grid_warmup, args.grid_pool)
     if args.only == "grid":
         return
     print(f"\n{'task':10} {'res':>4} {'raw render/s':>13} {'env steps/s':>12} {'env cost / raw':>15}")
