@@ -577,6 +577,21 @@ def write_section(path: Path, text: str, section: str = SECTION) -> None:
     path.write_text(new.rstrip("\n") + "\n")
 
 
+def add_random_user_flags(ap) -> None:
+    """``--random-users-only`` and ``--large-candidates``, shared with weight_inference_trajectories.py."""
+    ap.add_argument(
+        "--random-users-only", action="store_true", help="run only the random-w* users, into their own section"
+    )
+    ap.add_argument(
+        "--large-candidates",
+        type=int,
+        nargs=2,
+        default=None,
+        metavar=("PAIRWISE", "GROUP"),
+        help="random-w* users: also run active sessions with these candidate pools per round (defaults 16 / 6)",
+    )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=3, help="seeds per simulated user (default 3)")
@@ -589,17 +604,7 @@ def main(argv=None):
         help="largest N of the active pairwise sessions (default 100; 500 for the full grid)",
     )
     ap.add_argument("--no-active", action="store_true", help="skip the active-query sessions")
-    ap.add_argument(
-        "--random-users-only", action="store_true", help="run only the random-w* users, into their own section"
-    )
-    ap.add_argument(
-        "--large-candidates",
-        type=int,
-        nargs=2,
-        default=None,
-        metavar=("PAIRWISE", "GROUP"),
-        help="random-w* users: also run active sessions with these candidate pools per round (defaults 16 / 6)",
-    )
+    add_random_user_flags(ap)
     ap.add_argument("--no-language", action="store_true", help="skip the offline language backend")
     ap.add_argument(
         "--active-users",

@@ -512,17 +512,7 @@ def main(argv=None):
     ap.add_argument("--users", type=int, default=50, help="checkpoint: random-w* users per Dirichlet α (0: skip)")
     ap.add_argument("--active-users", type=int, default=10, help="random-w* users per α with active sessions too")
     ap.add_argument("--no-active", action="store_true", help="skip the random-w* active-query sessions")
-    ap.add_argument(
-        "--random-users-only", action="store_true", help="checkpoint: only the random-w* users, in their own section"
-    )
-    ap.add_argument(
-        "--large-candidates",
-        type=int,
-        nargs=2,
-        default=None,
-        metavar=("PAIRWISE", "GROUP"),
-        help="also run active sessions with these candidate pools per round (defaults 16 rollouts / 6 group queries)",
-    )
+    synthetic_benchmark.add_random_user_flags(ap)
     ap.add_argument("--particles", type=int, default=1000, help="SMC particles of the posterior (default 1000)")
     ap.add_argument("--starts", type=int, default=4, help="demonstration learner's Adam starts (default 4)")
     ap.add_argument("--rationality", type=float, default=1.0, help="simulated users' Bradley–Terry β")
