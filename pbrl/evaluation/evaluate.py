@@ -189,7 +189,6 @@ def check_eval_inputs(c: dict) -> None:
     network is built: each checkpoint is readable (``load_checkpoint``) and of the evaluation's task, the
     house preset exists, the plots name the task's objectives."""
     from pbrl.envs.houses.presets import get_preset
-    from pbrl.envs.tasks.objectives import FLEENAV_OBJECTIVES, OBJECTNAV_OBJECTIVES
     from pbrl.evaluation import plots as P
     from pbrl.training.checkpoint import load_checkpoint
 
@@ -211,12 +210,7 @@ def check_eval_inputs(c: dict) -> None:
             objectives_env = trained_env
     if c["env"]["house"].get("preset") is not None:
         get_preset(str(c["env"]["house"]["preset"]))
-    task = task or "objectnav"
-    if task == "fleenav":
-        objectives = FLEENAV_OBJECTIVES + (("far_from_initial",) if objectives_env.get("weighted_distance") else ())
-    else:
-        objectives = OBJECTNAV_OBJECTIVES
-    P.check_plot_config(c, tuple(objectives))
+    P.check_plot_config(c, task_objectives(task or "objectnav", objectives_env))
 
 
 # ----------------------------------------------------------------------------- methods
@@ -240,7 +234,6 @@ def load_checkpoints(c: dict, pool: EnvPool) -> tuple[str, tuple[str, ...], Chec
     keeps its render device, so the next ``load_policy`` (which builds and drops an env) does not pay
     the device's first frame again (~10 s with lavapipe on a loaded CPU).
     """
-    from pbrl.envs.tasks.objectives import FLEENAV_OBJECTIVES, OBJECTNAV_OBJECTIVES
 
     task = c["env"].get("task")
 
@@ -261,11 +254,17 @@ def load_checkpoints(c: dict, pool: EnvPool) -> tuple[str, tuple[str, ...], Chec
         for b in ck.all[1:]:
             if tuple(b.objectives) != objectives:
                 raise ValueError(f"checkpoint {b.path} has objectives {b.objectives}, not {list(objectives)}")
-    elif task == "fleenav":
-        objectives = FLEENAV_OBJECTIVES + (("far_from_initial",) if c["env"].get("weighted_distance") else ())
     else:
-        objectives = OBJECTNAV_OBJECTIVES
+        objectives = task_objectives(task, c["env"])
     return task, tuple(objectives), ck
+
+
+def task_objectives(task: str, env_cfg: dict) -> tuple[str, ...]:
+    """The objective names of ``task`` under the env config (FleeNav's fourth with ``weighted_distance``)."""
+    from pbrl.envs.tasks.fleenav import fleenav_objectives
+    from pbrl.envs.tasks.objectives import OBJECTNAV_OBJECTIVES
+
+    return fleenav_objectives(bool(env_cfg.get("weighted_distance"))) if task == "fleenav" else OBJECTNAV_OBJECTIVES
 
 
 def table_nu(c: dict, task: str, ck: Checkpoints) -> float:

@@ -318,20 +318,24 @@ def training_reward(data, scales: torch.Tensor, reward_scale: float) -> torch.Te
     """``reward_scale * (task_reward + Σ_k w_k s_k r_k)`` for every step of ``data`` [envs, T]: the
     paper's scalarisation w·r with each objective's sub-reward scaled by s_k (ones by default), where
     w is the prompt the action was taken under (``reward_weights`` at the step, not at ``next``)."""
-    nxt = data["next"]
+    task, sub = _reward_parts(data)
     w = data["reward_weights"].float()
+    return reward_scale * (task + (w * scales * sub).sum(-1, keepdim=True))
+
+
+def _reward_parts(data) -> tuple[torch.Tensor, torch.Tensor]:
+    """The step's task reward [..., 1] (zeros for an env without one) and sub-rewards [..., K]."""
+    nxt = data["next"]
     sub = nxt["sub_rewards"].float()
     task = nxt["task_reward"].float() if "task_reward" in nxt.keys() else torch.zeros_like(sub[..., :1])
-    return reward_scale * (task + (w * scales * sub).sum(-1, keepdim=True))
+    return task, sub
 
 
 def objective_rewards(data, scales: torch.Tensor, reward_scale: float) -> torch.Tensor:
     """``reward_scale * [task_reward, s_1 r_1, ..., s_K r_K]`` [envs, T, 1 + K]: the columns of the
     training reward before the prompt weighs them, for the per-objective critic. The training reward
     of :func:`training_reward` is their dot product with ``[1, w]``."""
-    nxt = data["next"]
-    sub = nxt["sub_rewards"].float()
-    task = nxt["task_reward"].float() if "task_reward" in nxt.keys() else torch.zeros_like(sub[..., :1])
+    task, sub = _reward_parts(data)
     return reward_scale * torch.cat([task, scales * sub], -1)
 
 

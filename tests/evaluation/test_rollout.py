@@ -150,20 +150,7 @@ def test_untrained_policy_is_seeded_and_runs_in_its_env():
     from pbrl.envs.torchrl_env import make_env
     from pbrl.training.env_factory import untrained_policy
 
-    cfg = {
-        "task": "objectnav",
-        "backend": "grid",
-        "obs_mode": "state",
-        "num_envs": 2,
-        "max_steps": 8,
-        "house": {"preset": "small", "split": "val"},
-        "reward_weights": {"mode": "none"},
-    }
-    model = {
-        "visual_encoder": {"name": "state_mlp"},
-        "weight_encoder": {"name": "raw"},
-        "recurrent": {"hidden_size": 16},
-    }
+    cfg, model = _tiny_grid(num_envs=2)
     env_a, ac_a = untrained_policy(make_env(cfg), model, 5, seed=3)
     env_b, ac_b = untrained_policy(make_env(cfg), model, 5, seed=3)
     for (k, a), b in zip(ac_a.state_dict().items(), ac_b.state_dict().values()):
@@ -185,20 +172,7 @@ def test_run_each_gives_every_env_its_own_prompt_and_batches_the_pool():
     from pbrl.preferences.policy_rollouts import PolicyRollouts
     from pbrl.training.env_factory import untrained_policy
 
-    cfg = {
-        "task": "objectnav",
-        "backend": "grid",
-        "obs_mode": "state",
-        "num_envs": 3,
-        "max_steps": 8,
-        "house": {"preset": "small", "split": "val", "pool": 3},
-        "reward_weights": {"mode": "none"},
-    }
-    model = {
-        "visual_encoder": {"name": "state_mlp"},
-        "weight_encoder": {"name": "raw"},
-        "recurrent": {"hidden_size": 16},
-    }
+    cfg, model = _tiny_grid(num_envs=3, pool=3)
     env, ac = untrained_policy(make_env(cfg), model, 5, seed=3)
     runner = EpisodeRunner(env, ac.get_policy_operator(), env.base_env.objectives, deterministic=False)
     w = torch.eye(5)[:4]
@@ -213,3 +187,23 @@ def test_run_each_gives_every_env_its_own_prompt_and_batches_the_pool():
     assert pool.pool_returns.shape == (5, 5) and pool.episodes == 5
     first = runner.run_each(torch.as_tensor(pool.pool_weights[:3], dtype=torch.float32), seed=11)
     assert pool.pool_returns[:3].tolist() == [[r.sub_rewards[k] for k in runner.objectives] for r in first]
+
+
+def _tiny_grid(num_envs: int, **house) -> tuple[dict, dict]:
+    """A grid-backend ObjectNav env config (state obs, 8 steps, validation small houses) and a tiny
+    random-init state policy for it."""
+    env = {
+        "task": "objectnav",
+        "backend": "grid",
+        "obs_mode": "state",
+        "num_envs": num_envs,
+        "max_steps": 8,
+        "house": {"preset": "small", "split": "val", **house},
+        "reward_weights": {"mode": "none"},
+    }
+    model = {
+        "visual_encoder": {"name": "state_mlp"},
+        "weight_encoder": {"name": "raw"},
+        "recurrent": {"hidden_size": 16},
+    }
+    return env, model
