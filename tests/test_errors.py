@@ -41,6 +41,8 @@ PROBES = [
     (("render-house", "max_steps=0"), "max_steps must be >= 1"),
     (("serve", "host=0.0.0.0"), "allow_remote=true"),
     (("serve", "checkpoint=missing.pt"), "does not exist"),
+    (("infer", "method=group", "comparisons.pool_size=64"), "give scenario=<urgent|"),  # before the pool's rollouts
+    (("train", "env.house.rooms=3"), "Key 'rooms' not in 'HouseConfig'"),
     (("train", "algo.minibatches=3"), "algo.minibatches=3 must divide"),
     (("train", "experiment=nope"), "experiment/nope"),
     (("train", "resume=true", "hydra.run.dir=trained", "task=fleenav"), "trained on task 'objectnav'"),

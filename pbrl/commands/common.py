@@ -119,7 +119,7 @@ def check_checkpoint_files(paths) -> None:
     for p in paths:
         if not Path(str(p)).exists():
             raise FileNotFoundError(f"checkpoint {p} does not exist")
-        load_checkpoint(p)
+        load_checkpoint(p, mmap=True)  # readable and safe: the tensors are not read here
 
 
 def as_list(x) -> list:

@@ -91,7 +91,7 @@ def run_pipeline(c: dict) -> dict:
         run_dir,
     )
     train_command.run(train_cfg)
-    trained = load_checkpoint(ckpt)
+    trained = load_checkpoint(ckpt, mmap=True)  # its config
     env_cfg = trained["config"]["env"]
     max_steps = int(env_cfg["max_steps"])
     preset = env_cfg["house"]["preset"]

@@ -8,7 +8,7 @@ the packaged configs does first (``pkg://pbrl.configs``)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 from omegaconf import MISSING
@@ -41,6 +41,59 @@ class PPOConfig:
     rollout_schedule: Any = MISSING  # [[frames, length], ...]
 
 
+@dataclass
+class HouseConfig:
+    """``env.house``: the houses an env draws from (``pbrl/configs/house/*.yaml``)."""
+
+    preset: str = MISSING  # procthor | robothor | small
+    split: str = MISSING  # train | val | test
+    change_every: int = MISSING  # episodes per house
+    source: str | None = None  # procedural (default) | ai2thor
+    seeds: Any = None  # a list of house seeds instead of the split
+    pool: int | None = None  # grid backend: houses kept in memory, cycled
+
+
+@dataclass
+class RewardWeightsConfig:
+    """``env.reward_weights``: the prompt w of each episode (``RewardWeightTransform``)."""
+
+    mode: str = MISSING  # dirichlet | fixed | list | none
+    weights: Any = None  # fixed: K numbers; list: rows of K numbers
+    seed: int | None = None
+    spiked_fraction: float | None = None  # share of training prompts that prioritise one objective
+    spiked_nu: float | None = None
+    alpha: float | None = None  # Dirichlet concentration (default 1)
+
+
+@dataclass
+class EnvConfig:
+    """``env`` of ``pbrl train``: the env the policy trains in (``pbrl.envs.torchrl_env.make_env``).
+
+    Entries left null take the env's own default; ``objectives`` is checked by the library's
+    ``ObjectiveConfig`` (``pbrl/envs/tasks/objectives.py``), which holds its names and values."""
+
+    task: str = MISSING  # objectnav | fleenav | mo_gym
+    num_envs: int = MISSING
+    max_steps: int = MISSING
+    house: HouseConfig = field(default_factory=HouseConfig)
+    reward_weights: RewardWeightsConfig = field(default_factory=RewardWeightsConfig)
+    objectives: Any = None
+    backend: str | None = None  # sapien | grid
+    obs_mode: str | None = None  # rgb | rgbd | state | rgb+state
+    resolution: int | None = None
+    sim_backend: str | None = None
+    mirror_probability: float | None = None
+    randomize_materials: float | None = None
+    visibility_distance: float | None = None
+    visible_pixel_fraction: float | None = None
+    success_distance: float | None = None
+    goal_categories: list[str] | None = None
+    weighted_distance: bool | None = None
+    seed: int | None = None
+    env_id: str | None = None  # task mo_gym: the MO-Gymnasium id
+    ai2thor_dataset: str | None = None
+
+
 def field_names(schema) -> frozenset[str]:
     return frozenset(f.name for f in fields(schema))
 
@@ -48,4 +101,6 @@ def field_names(schema) -> frozenset[str]:
 def register() -> None:
     from hydra.core.config_store import ConfigStore
 
-    ConfigStore.instance().store(group="algo", name="ppo_schema", node=PPOConfig)
+    cs = ConfigStore.instance()
+    cs.store(group="algo", name="ppo_schema", node=PPOConfig)
+    cs.store(group="schema", name="env", node=EnvConfig)

@@ -4,6 +4,7 @@
 #   pbrl train -m baseline=prioritized baseline.objective=0,1,2,3,4   Prioritized EmbCLIP (K runs)
 #   pbrl train experiment=smoke resume=true           continue the last checkpoint in run_dir
 defaults:
+  - schema@env: env        # keys and types of env (pbrl/configs/schema.py:EnvConfig)
   - task: objectnav        # objectnav | fleenav | mo_gym
   - house: procthor        # procthor | robothor | small
   - model: small_cnn       # small_cnn | clip_rn50 | state_mlp   (model.weight_encoder.name=codebook|lookup|raw)

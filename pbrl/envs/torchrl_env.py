@@ -20,6 +20,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from pbrl.configs.schema import EnvConfig, HouseConfig, RewardWeightsConfig, field_names
 from pbrl.envs.tasks.navigation import HouseNavigationEnv
 
 
@@ -93,12 +94,13 @@ def navigation_specs(cfg: dict) -> tuple[Composite, Categorical, tuple[str, ...]
     from pbrl.envs.tasks.objectives import OBJECTNAV_OBJECTIVES, ObjectiveConfig
     from pbrl.envs.tasks.objectnav import ObjectNavRules
 
+    cfg = env_config(cfg)
     task = cfg.get("task", "objectnav")
     if task not in ("objectnav", "fleenav"):
         raise ValueError(f"navigation_specs: task {task!r} is not a navigation task")
     backend = cfg.get("backend") or "sapien"
     obs_mode = cfg.get("obs_mode", "state" if backend == "grid" else "rgb")
-    window = ObjectiveConfig(**(cfg.get("objectives") or {})).safety_window
+    window = ObjectiveConfig.from_dict(cfg.get("objectives")).safety_window
     rules = ObjectNavRules if task == "objectnav" else FleeNavRules
     objectives = OBJECTNAV_OBJECTIVES if task == "objectnav" else fleenav_objectives(bool(cfg.get("weighted_distance")))
     preset = get_preset((cfg.get("house") or {}).get("preset", "procthor"))
@@ -214,29 +216,28 @@ class NavigationTorchRLEnv(EnvBase):
         super().close(raise_if_closed=raise_if_closed)
 
 
-ENV_KEYS = {
-    "task",
-    "num_envs",
-    "obs_mode",
-    "resolution",
-    "max_steps",
-    "house",
-    "objectives",
-    "reward_weights",
-    "sim_backend",
-    "mirror_probability",
-    "randomize_materials",
-    "visibility_distance",
-    "visible_pixel_fraction",
-    "success_distance",
-    "goal_categories",
-    "weighted_distance",
-    "seed",
-    "env_id",
-    "ai2thor_dataset",
-    "backend",
-}
+ENV_KEYS = field_names(EnvConfig)  # pbrl train's composition checks them; this checks plain dicts from Python
+HOUSE_KEYS = field_names(HouseConfig)
+REWARD_WEIGHT_KEYS = field_names(RewardWeightsConfig)
 BACKENDS = ("sapien", "grid")
+
+
+def env_config(cfg) -> dict:
+    """An env config as plain dicts without its null entries (null = the env's default, as the
+    schema ``pbrl.configs.schema.EnvConfig`` fills them in); unknown keys are an error naming them."""
+    from pbrl.configs import to_plain
+
+    c = {k: v for k, v in to_plain(cfg).items() if v is not None}
+    unknown = set(c) - ENV_KEYS
+    if unknown:
+        raise ValueError(f"unknown env config key(s) {sorted(unknown)}; known: {sorted(ENV_KEYS)}")
+    for key, known in (("house", HOUSE_KEYS), ("reward_weights", REWARD_WEIGHT_KEYS)):
+        if key in c:
+            c[key] = {k: v for k, v in dict(c[key]).items() if v is not None}
+            bad = set(c[key]) - known
+            if bad:
+                raise ValueError(f"unknown {key} config key(s) {sorted(bad)}; known: {sorted(known)}")
+    return c
 
 
 def make_env(cfg) -> EnvBase:
@@ -250,22 +251,15 @@ def make_env(cfg) -> EnvBase:
     Unknown keys are an error naming them.
     """
     import pbrl.envs  # noqa: F401  registers the tasks
-    from pbrl.configs import to_plain
     from pbrl.envs import TASK_IDS
 
-    c = to_plain(cfg)
-    unknown = set(c) - ENV_KEYS
-    if unknown:
-        raise ValueError(f"unknown env config key(s) {sorted(unknown)}; known: {sorted(ENV_KEYS)}")
+    c = env_config(cfg)
     task = c.get("task", "objectnav")
     if task == "mo_gym":
         return _make_mo_gym_env(c)
     if task not in TASK_IDS:
         raise ValueError(f"unknown task {task!r}; known tasks: {sorted([*TASK_IDS, 'mo_gym'])}")
     house = dict(c.get("house") or {})
-    bad = set(house) - {"preset", "split", "source", "change_every", "seeds", "pool"}
-    if bad:
-        raise ValueError(f"unknown house config key(s) {sorted(bad)}")
     backend = c.get("backend") or "sapien"
     if backend not in BACKENDS:
         raise ValueError(f"unknown env backend {backend!r}; choose one of {BACKENDS}")
@@ -316,9 +310,6 @@ def _with_reward_weights(env: EnvBase, c: dict, k: int) -> EnvBase:
 
     from pbrl.envs.reward_weights import RewardWeightTransform
 
-    bad = set(rw) - {"mode", "weights", "seed", "spiked_fraction", "spiked_nu", "alpha"}
-    if bad:
-        raise ValueError(f"unknown reward_weights key(s) {sorted(bad)}")
     return TransformedEnv(
         env,
         RewardWeightTransform(

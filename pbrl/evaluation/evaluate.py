@@ -198,7 +198,7 @@ def check_eval_inputs(c: dict) -> None:
     for i, path in enumerate(paths):
         if not Path(str(path)).exists():
             raise FileNotFoundError(f"checkpoint {path} does not exist")
-        trained_env = load_checkpoint(path)["config"].get("env") or {}
+        trained_env = load_checkpoint(path, mmap=True)["config"].get("env") or {}  # the config only
         own = trained_env.get("task")
         if task is not None and own is not None and own != task:
             raise ValueError(

@@ -504,6 +504,11 @@ def check_infer_inputs(cfg: dict) -> _LabelledData | None:
         p = Path(cfg["demonstrations"])
         for f in sorted(p.glob("*.pt")) if p.is_dir() else [p] if p.suffix == ".pt" else []:
             _check_pt(f)
+    simulated_user = cfg["method"] in ("pairwise", "group") or (
+        cfg["method"] == "demonstration" and not cfg["demonstrations"]
+    )
+    if simulated_user:  # a simulated user labels or demonstrates: its scenario, before any episode is rolled out
+        _scenario(cfg["task"], cfg["scenario"])
     return None
 
 

@@ -20,6 +20,7 @@ import os
 import pickle
 import random
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -134,16 +135,21 @@ def _numpy_array_globals() -> list:
 NUMPY_ARRAY_GLOBALS = _numpy_array_globals()
 
 
-def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
-    """Read a checkpoint; a missing file, a file that is not a pbrl checkpoint, or a newer format is an error."""
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu", *, mmap: bool = False) -> dict:
+    """Read a checkpoint; a missing file, a file that is not a pbrl checkpoint, or a newer format is an error.
+
+    ``mmap``: map the tensors instead of reading them (a check that needs only the config and counters
+    reads a few kB of a large file; the tensors are read if used)."""
     path = Path(path)
     if path.is_dir():
         path = path / LAST
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; anything else is not ours
+        raise CheckpointError(f"{path} is not a readable checkpoint (not a torch.save archive)")
     try:
         with torch.serialization.safe_globals(NUMPY_ARRAY_GLOBALS):
-            state = torch.load(path, map_location=map_location, weights_only=True)
+            state = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap)
     except pickle.UnpicklingError as e:
         globals_ = [line.strip() for line in str(e).splitlines() if "Unsupported global" in line]
         if not globals_:  # not a pickle torch can read at all

@@ -75,6 +75,10 @@ def check_train_config(c: dict) -> None:
         )
     if c["device"] not in ("auto", "cpu", "cuda") and not str(c["device"]).startswith("cuda:"):
         raise ValueError(f"device must be auto, cpu or cuda[:i], got {c['device']!r}")
+    if c["env"].get("task") in ("objectnav", "fleenav"):
+        from pbrl.envs.tasks.objectives import ObjectiveConfig
+
+        ObjectiveConfig.from_dict(c["env"].get("objectives"))
     check_clip_weights(c)
 
 

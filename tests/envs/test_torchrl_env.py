@@ -36,6 +36,25 @@ def test_unknown_config_key():
         make_env({"task": "objectnav", "colour": "red"})
     with pytest.raises(ValueError, match="unknown task 'flee'"):
         make_env({"task": "flee"})
+    # the key sets come from the schema (pbrl/configs/schema.py) that pbrl train composes against
+    with pytest.raises(ValueError, match=r"unknown house config key\(s\) \['rooms'\]"):
+        make_env({"task": "objectnav", "backend": "grid", "house": {"preset": "small", "rooms": 3}})
+    with pytest.raises(ValueError, match=r"unknown reward_weights config key\(s\) \['nu'\]"):
+        make_env({"task": "objectnav", "backend": "grid", "reward_weights": {"mode": "dirichlet", "nu": 4}})
+    with pytest.raises(ValueError, match=r"unknown objectives config key\(s\) \['safety_treshold'\]"):
+        make_env({"task": "objectnav", "backend": "grid", "objectives": {"safety_treshold": 40}})
+    # null entries are the env's defaults (as a composed config carries them)
+    env = make_env(
+        {
+            "task": "objectnav",
+            "backend": "grid",
+            "num_envs": 2,
+            "resolution": None,
+            "house": {"preset": "small", "pool": None, "seeds": None},
+        }
+    )
+    assert env.batch_size == torch.Size([2])
+    env.close()
 
 
 def test_parallel_env_workers_pass_specs_and_draw_their_own_weights():

@@ -91,6 +91,15 @@ def test_bad_config_is_named(tmp_path, capsys):
     assert "could not be converted to Integer\n    full_key: algo.epochs" in _fails(
         capsys, tmp_path / "a3", "algo.epochs=1.5"
     )
+    # env too (EnvConfig, HouseConfig); the objectives by the library's ObjectiveConfig, before any env is built
+    assert "Key 'foo' not in 'EnvConfig'" in _fails(capsys, tmp_path / "a4", "env.foo=1")
+    assert "Key 'bogus' not in 'HouseConfig'" in _fails(capsys, tmp_path / "a5", "env.house.bogus=1")
+    assert "could not be converted to Integer\n    full_key: env.max_steps" in _fails(
+        capsys, tmp_path / "a6", "env.max_steps=soon"
+    )
+    assert "unknown objectives config key(s) ['safety_treshold']" in _fails(
+        capsys, tmp_path / "a7", "+env.objectives.safety_treshold=3"
+    )
     assert "algo.minibatches=3 must divide the number of envs (1)" in _fails(
         capsys, tmp_path / "b", "algo.minibatches=3"
     )

@@ -4,7 +4,7 @@ authors' release; see docs/objectives_and_metrics.md), batched over envs. Each f
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import torch
 
@@ -26,6 +26,18 @@ class ObjectiveConfig:
     safety_window: int = 13
     safety_cell: float = 0.25
     safety_target_radius: float = 2.0  # ObjectNav: no safety term within this of a target instance
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> ObjectiveConfig:
+        """From ``env.objectives`` (null = every default); an unknown entry is an error naming it."""
+        d = {k: v for k, v in dict(d or {}).items() if v is not None}
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown objectives config key(s) {sorted(unknown)}; known: {sorted(known)}")
+        cfg = cls(**d)
+        cfg.validate()
+        return cfg
 
     def validate(self) -> None:
         if self.path_distance not in ("geodesic", "euclidean"):

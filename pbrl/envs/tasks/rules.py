@@ -70,10 +70,11 @@ class NavigationRules:
         self.horizon_limits, self.start_horizon = tuple(horizon_limits), start_horizon
         self.camera_height, self.fov_degrees = camera_height, fov_degrees
         self.visibility_distance, self.success_distance = visibility_distance, success_distance
-        self.obj_cfg = (
-            objectives if isinstance(objectives, O.ObjectiveConfig) else O.ObjectiveConfig(**(objectives or {}))
-        )
-        self.obj_cfg.validate()
+        if isinstance(objectives, O.ObjectiveConfig):
+            objectives.validate()
+            self.obj_cfg = objectives
+        else:
+            self.obj_cfg = O.ObjectiveConfig.from_dict(objectives)
         self.mirror_probability = mirror_probability
         self.field_cache = DistanceFieldCache()
         self.category_counts: dict[str, int] = {}
