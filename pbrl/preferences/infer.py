@@ -73,6 +73,8 @@ class Policy:
             # one env per rollout (the runner's episodes are one per call): a grid-trained checkpoint's
             # training batch of envs would roll out all of them for each episode
             self._make_env = lambda **over: bundle.make_env(**{"num_envs": 1, **over})
+            #: envs one process can step together: the grid backend batches, a SAPIEN CPU env is one scene
+            self.max_batch = 64 if (bundle.config["env"].get("backend") or "sapien") == "grid" else 1
             self.metadata = {
                 "policy": "checkpoint",
                 "checkpoint": str(bundle.path),
@@ -86,6 +88,7 @@ class Policy:
             self._seed = int(cfg["seed"])
             self.actor_critic = None  # built on the first env (its specs give the sizes)
             self._make_env = self._random_policy_env
+            self.max_batch = 1
             self.metadata = {
                 "policy": "random-init (no checkpoint: weights are NOT a trained policy's)",
                 "model": self._model_cfg,
@@ -104,11 +107,13 @@ class Policy:
             return env
         return with_recurrent_state(env, self.actor_critic.recurrent_state_primer())
 
-    def runner(self, max_steps: int, policy=None):
-        """An EpisodeRunner with sampled actions and trajectories, w fixed per episode."""
+    def runner(self, max_steps: int, policy=None, num_envs: int = 1):
+        """An EpisodeRunner with sampled actions and trajectories, w fixed per episode; ``num_envs`` > 1
+        (at most :attr:`max_batch`) rolls out that many prompts at once (``run_each``)."""
         from pbrl.evaluation.rollout import EpisodeRunner
 
-        env = self._make_env(reward_weights={"mode": "none"}, max_steps=int(max_steps))
+        over = {"num_envs": min(int(num_envs), self.max_batch)} if num_envs > 1 else {}
+        env = self._make_env(reward_weights={"mode": "none"}, max_steps=int(max_steps), **over)
         return EpisodeRunner(
             env,
             policy or self.actor_critic.get_policy_operator(),
@@ -392,7 +397,10 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
 
         policy = Policy(cfg, lazy=True)
         meta.update(policy.metadata)
-        rollout = PolicyRollouts(policy.runner(c["episode_steps"]), seed=int(cfg["seed"]), pool_size=c["pool_size"])
+        batch = int(c["pool_size"]) if c["pool_size"] else 1  # a pool is rolled out in batches where the env can
+        rollout = PolicyRollouts(
+            policy.runner(c["episode_steps"], num_envs=batch), seed=int(cfg["seed"]), pool_size=c["pool_size"]
+        )
         task, objectives = policy.task, policy.objectives
         meta["trajectories"] = f"episodes of the policy ({c['episode_steps']} steps max)" + (
             f", nearest of a pool of {c['pool_size']}" if c["pool_size"] else ", one per query weight"
