@@ -25,15 +25,10 @@ import pbrl.envs  # noqa: E402,F401
 from pbrl.envs.houses import generate_house  # noqa: E402
 
 
-def raw_render_rate(env, steps: int, busy_ops: int = 0) -> float:
-    """Move the camera mount and render + read back Color and PositionSegmentation, nothing else.
-
-    ``busy_ops``: that many tiny torch ops between frames and not timed, a stand-in for an env step's
-    own work: on lavapipe any CPU work between frames makes the next ``take_picture`` slower (its
-    caches go cold), which back-to-back frames never pay."""
+def raw_render_rate(env, steps: int) -> float:
+    """Move the camera mount and render + read back Color and PositionSegmentation, nothing else."""
     rc = env._sapien_render_camera()
     rng = np.random.default_rng(0)
-    busy, x = 0.0, torch.zeros(64)
     t0 = time.perf_counter()
     for _ in range(steps):
         env.heading_idx[:] = int(rng.integers(12))
@@ -42,12 +37,7 @@ def raw_render_rate(env, steps: int, busy_ops: int = 0) -> float:
         rc.take_picture()
         rc.get_picture("Color")
         rc.get_picture("PositionSegmentation")
-        if busy_ops:
-            b = time.perf_counter()
-            for _ in range(busy_ops):
-                x = x + 1
-            busy += time.perf_counter() - b
-    return steps / (time.perf_counter() - t0 - busy)
+    return steps / (time.perf_counter() - t0)
 
 
 def env_rate(env, steps: int) -> float:
@@ -156,10 +146,7 @@ def main():
         grid_section(args.steps, args.grid_seconds, args.grid_warmup, args.grid_pool)
     if args.only == "grid":
         return
-    print(
-        f"\n{'task':10} {'res':>4} {'raw render/s':>13} {'env steps/s':>12} {'env cost / raw':>15} "
-        f"{'raw, 150 ops between frames/s':>30} {'its cost / raw':>15}"
-    )
+    print(f"\n{'task':10} {'res':>4} {'raw render/s':>13} {'env steps/s':>12} {'env cost / raw':>15}")
     for task in ("PBRL-ObjectNav-v0", "PBRL-FleeNav-v0"):
         for res in (64, 224):
             env = gym.make(task, houses=[house], obs_mode="rgb", resolution=res, max_steps=10_000).unwrapped
@@ -167,11 +154,7 @@ def main():
             raw_render_rate(env, 20)
             raw = raw_render_rate(env, args.steps)
             rate = env_rate(env, args.steps)
-            busy = raw_render_rate(env, args.steps, busy_ops=150)  # frames only timed; the ops are not
-            print(
-                f"{task.split('-')[1]:10} {res:>4} {raw:>13.0f} {rate:>12.0f} {raw / rate:>14.2f}x "
-                f"{busy:>30.0f} {raw / busy:>14.2f}x"
-            )
+            print(f"{task.split('-')[1]:10} {res:>4} {raw:>13.0f} {rate:>12.0f} {raw / rate:>14.2f}x")
             env.close()
 
 

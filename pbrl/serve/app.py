@@ -51,6 +51,18 @@ RANDOM_POLICY_WARNING = (
     "inferred from it mean nothing; use it only to try the flows. Start with "
     "`pbrl serve checkpoint=<path>` for a trained policy."
 )
+DATASET_RANDOM_POLICY_WARNING = (
+    "No checkpoint: Compare shows the dataset's own recorded episodes and the labels do not depend on "
+    "a policy; Demonstrate and Instruct roll out a randomly initialised one (meaningless behaviour). "
+    "Add checkpoint=<path> for a trained policy."
+)
+
+
+def policy_warning(randomly_initialised: bool, *, dataset_mode: bool) -> str | None:
+    """The page's banner: none for a trained policy; without one, what does and does not depend on it."""
+    if not randomly_initialised:
+        return None
+    return DATASET_RANDOM_POLICY_WARNING if dataset_mode else RANDOM_POLICY_WARNING
 
 
 def estimate_view(est: WeightEstimate | None, objectives) -> dict | None:
@@ -563,7 +575,7 @@ def create_app(cfg, runner: PolicyRunner | None = None, token: str | None = None
             "objectives": list(p.objectives),
             "actions": list(ACTIONS),
             "randomly_initialised": p.randomly_initialised,
-            "warning": RANDOM_POLICY_WARNING if p.randomly_initialised else None,
+            "warning": policy_warning(p.randomly_initialised, dataset_mode=state.source is not None),
             "checkpoint": p.checkpoint,
             "sha256": p.sha256,
             "step": p.step,

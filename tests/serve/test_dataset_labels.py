@@ -56,8 +56,10 @@ def test_label_in_the_app_then_infer_from_the_file(tmp_path, recorded_dataset, c
     app = _app(tmp_path, recorded_dataset, "labeller=ana")
     labels = tmp_path / "data" / "labels" / "episodes.labels.json"
     with TestClient(app, base_url="http://127.0.0.1") as c:
-        st = c.get("/api/status").json()["dataset"]
+        status = c.get("/api/status").json()
+        st = status["dataset"]
         assert st["episodes"] == 6 and st["labels_file"] == str(labels) and st["warnings"] == []
+        assert "labels do not depend on a policy" in status["warning"]  # no checkpoint: only the rollouts are random
         v, shown = _label(c, ["left", "right", "cant_tell"], group_size=2, num_queries=3, active=False)
         assert v["status"] == "done" and v["answers"] == ["left", "right", "cant_tell"]
         app_w = np.array(v["estimate"]["weights"])
