@@ -160,7 +160,7 @@ class GridNavigationEnv(EnvBase):
             camera_height=r.camera_height,
             fov_degrees=r.fov_degrees,
             visibility_distance=r.visibility_distance,
-            candidates=r.ht.is_target,
+            candidates=r.explored_objects(),  # the goal's instances are targets: always among them
             visible_fraction=self.visible_pixel_fraction,
         )
 

@@ -145,3 +145,36 @@ def test_load_policy_builds_no_env(tmp_path, monkeypatch):
         }
     )
     assert len(objectives) == 5 and model.config["resolved"]["num_goals"] == 16
+
+
+@pytest.mark.parametrize("counted", ["targets", "all"])
+def test_object_exploration_counts_targets_or_every_object(counted):
+    """``objectives.object_exploration_objects``: n_total is the house's target instances or all its
+    objects, and an episode's object-exploration sum is 4 · (counted objects seen − seen at the start) / n_total."""
+    env = make_env(
+        {
+            "task": "objectnav",
+            "backend": "grid",
+            "num_envs": 4,
+            "max_steps": 60,
+            "house": {"preset": "small_clutter", "split": "val"},
+            "objectives": {"object_exploration_objects": counted},
+            "reward_weights": {"mode": "none"},
+            "seed": 2,
+        }
+    )
+    td = env.reset()
+    r = env.rules  # reward_weights none: the grid env itself
+    mask = r.explored_objects()
+    n = [len(h.objects) if counted == "all" else len(h.targets()) for h in r.houses]
+    assert r.n_total_targets.tolist() == n
+    seen0, total = (r.seen & mask).sum(-1), torch.zeros(4)
+    g = torch.Generator().manual_seed(1)
+    for _ in range(40):  # no Done: the episodes run on
+        td["action"] = torch.tensor([0, 1, 2, 4, 5])[torch.randint(0, 5, (4,), generator=g)]
+        td = env.step(td)
+        total += td["next", "sub_rewards"][:, 3]
+        td = td["next"]
+    expected = 4.0 * ((r.seen & mask).sum(-1) - seen0).float() / torch.tensor(n, dtype=torch.float32)
+    assert torch.allclose(total, expected, atol=1e-5)
+    env.close()

@@ -102,3 +102,22 @@ def test_200_seeds_connected_and_targets_valid(preset):
         for o in h.targets():
             assert o.category in p.target_categories
             assert visible_goal_cells(h, o).any(), (s, o)
+
+
+def test_clutter_preset_adds_objects_on_receptacles_only():
+    """``small_clutter``: the ``small`` house of the same seed (rooms, furniture, targets, reachable
+    cells), then non-target objects on receptacle tops."""
+    from pbrl.envs.houses.categories import CATEGORIES, PROCTHOR_TARGETS
+    from pbrl.envs.houses.scene_builder import object_parts
+
+    plain, clutter = generate_house(1_000_003, "small"), generate_house(1_000_003, "small_clutter")
+    n = len(plain.objects)
+    assert [(o.category, o.position) for o in clutter.objects[:n]] == [(o.category, o.position) for o in plain.objects]
+    assert np.array_equal(plain.grid.reachable, clutter.grid.reachable)
+    extra = clutter.objects[n:]
+    assert len(extra) >= 3
+    by_id = {o.id: o for o in clutter.objects}
+    for o in extra:
+        assert o.category not in PROCTHOR_TARGETS and o.parent is not None
+        assert CATEGORIES[by_id[o.parent].category].receptacle
+        assert object_parts(o)  # drawable in SAPIEN

@@ -80,6 +80,13 @@ CATEGORIES: dict[str, CategorySpec] = {
     "Desk": CategorySpec((1.20, 0.60, 0.75), ((0.6, 0.45, 0.28), (0.3, 0.3, 0.3)), receptacle=True),
     "Dresser": CategorySpec((1.00, 0.50, 0.90), ((0.5, 0.32, 0.2), (0.85, 0.85, 0.8)), receptacle=True),
     "SinkCounter": CategorySpec((0.80, 0.50, 0.85), ((0.92, 0.92, 0.92), (0.6, 0.5, 0.4)), receptacle=True),
+    # --- clutter (not targets; only in presets with clutter) ------------------------------------
+    "Book": CategorySpec((0.22, 0.16, 0.05), ((0.6, 0.15, 0.15), (0.15, 0.3, 0.6), (0.2, 0.5, 0.3)), "surface"),
+    "Plate": CategorySpec((0.24, 0.24, 0.025), ((0.95, 0.95, 0.92), (0.85, 0.75, 0.55)), "surface"),
+    "Cup": CategorySpec((0.08, 0.08, 0.10), ((0.9, 0.9, 0.9), (0.5, 0.7, 0.85)), "surface"),
+    "Candle": CategorySpec((0.07, 0.07, 0.14), ((0.95, 0.92, 0.8), (0.85, 0.3, 0.3)), "surface"),
+    "Box": CategorySpec((0.25, 0.18, 0.12), ((0.7, 0.55, 0.35), (0.3, 0.3, 0.35)), "surface"),
+    "Bottle": CategorySpec((0.07, 0.07, 0.26), ((0.2, 0.5, 0.25), (0.55, 0.3, 0.1)), "surface"),
 }
 
 # Furniture per room type: (category, probability, count range). Large targets (Bed, Sofa, Chair,
@@ -133,6 +140,14 @@ ROOM_SMALL_OBJECTS: dict[str, tuple[tuple[str, float, tuple[int, int]], ...]] = 
     "bathroom": (("SprayBottle", 0.6, (1, 1)),),
 }
 OTHER_ROOM_PROBABILITY = 0.06
+
+# Clutter per room type (presets with ``clutter``): (category, count range), on receptacle tops only.
+ROOM_CLUTTER: dict[str, tuple[tuple[str, tuple[int, int]], ...]] = {
+    "kitchen": (("Plate", (2, 4)), ("Cup", (2, 4)), ("Bottle", (1, 3)), ("Box", (0, 2))),
+    "living_room": (("Book", (2, 5)), ("Candle", (1, 3)), ("Box", (1, 2)), ("Cup", (0, 2))),
+    "bedroom": (("Book", (2, 5)), ("Box", (1, 2)), ("Candle", (0, 2)), ("Cup", (0, 1))),
+    "bathroom": (("Bottle", (1, 3)), ("Candle", (0, 2))),
+}
 
 # Floor and wall colour palettes by room type (one drawn per room).
 FLOOR_COLORS: dict[str, tuple[tuple[float, float, float], ...]] = {

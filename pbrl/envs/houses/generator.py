@@ -31,6 +31,7 @@ from pbrl.envs.houses.categories import (
     CATEGORIES,
     FLOOR_COLORS,
     OTHER_ROOM_PROBABILITY,
+    ROOM_CLUTTER,
     ROOM_FURNITURE,
     ROOM_SMALL_OBJECTS,
     WALL_COLORS,
@@ -69,7 +70,7 @@ class _Retry(Exception):
 def generate_house(seed: int, preset: str | HousePreset = "procthor", max_attempts: int = 200) -> House:
     """Generate the house of ``seed`` under ``preset`` (deterministic)."""
     p = get_preset(preset) if isinstance(preset, str) else preset
-    rng = np.random.default_rng([int(seed), zlib.crc32(p.name.encode())])
+    rng = np.random.default_rng([int(seed), zlib.crc32((p.layout_of or p.name).encode())])
     n = int(rng.integers(p.num_rooms[0], p.num_rooms[1] + 1))  # drawn once: retries must not bias it
     for attempt in range(max_attempts):
         try:
@@ -466,10 +467,12 @@ def _front_side(yaw: float) -> int:
     return {(0, -1): 3, (0, 1): 2, (1, 0): 1, (-1, 0): 0}[(s, c)]
 
 
-def _place_small(rng, room: Room, category: str, placer: _Placer, objects, surfaces) -> ObjectInstance | None:
+def _place_small(
+    rng, room: Room, category: str, placer: _Placer, objects, surfaces, floor: bool = True
+) -> ObjectInstance | None:
     spec = CATEGORIES[category]
     size = _scaled_size(rng, category)
-    on_floor_p = {"BasketBall": 0.6, "BaseballBat": 0.5, "GarbageCan": 1.0}.get(category, 0.15)
+    on_floor_p = {"BasketBall": 0.6, "BaseballBat": 0.5, "GarbageCan": 1.0}.get(category, 0.15) if floor else 0.0
     if spec.placement == "on_stand":
         stands = [o for o in surfaces if o.category == "TVStand" and o.room_id == room.id]
         candidates, on_floor_p = stands, 0.0
@@ -513,7 +516,7 @@ def _place_small(rng, room: Room, category: str, placer: _Placer, objects, surfa
             objects.append(obj)
             return obj
         return None
-    if spec.placement == "on_stand":
+    if spec.placement == "on_stand" or not floor:
         return None
     if category == "GarbageCan" or spec.against_wall:
         placed = _place_furniture(rng, room, category, placer, objects)
@@ -599,6 +602,11 @@ def _generate(rng, seed: int, p: HousePreset, n: int) -> House:
                 continue
             for _ in range(int(rng.integers(lo, hi + 1))):
                 _place_small(rng, room, cat, placer, objects, surfaces)
+    if p.clutter:  # after everything else: the houses of a preset without clutter are unchanged
+        for room in rooms:
+            for cat, (lo, hi) in ROOM_CLUTTER[room.room_type]:
+                for _ in range(int(rng.integers(lo, hi + 1))):
+                    _place_small(rng, room, cat, placer, objects, surfaces, floor=False)
 
     house = House(
         seed,

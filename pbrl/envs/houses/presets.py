@@ -24,6 +24,8 @@ class HousePreset:
     grid_resolution: float = 0.05
     agent_radius: float = 0.18
     area: tuple[float, float] | None = None  # m^2 (lo, hi): rooms of a draw outside it scale together into it
+    clutter: bool = False  # small non-target objects on the receptacles (categories.ROOM_CLUTTER)
+    layout_of: str | None = None  # draw this preset's houses (same seed, same layout), then the clutter
 
     def seeds(self, split: str) -> range:
         if split not in self.splits:
@@ -51,6 +53,16 @@ PRESETS: dict[str, HousePreset] = {
         (1, 3),
         {"train": range(0, 10_000), "val": range(1_000_000, 1_001_000), "test": range(2_000_000, 2_001_000)},
         area=(62.0, 72.0),
+    ),
+    # "small" with clutter on the receptacles (books, plates, cups, ...): objects to see besides the targets.
+    "small_clutter": HousePreset(
+        "small_clutter",
+        PROCTHOR_TARGETS,
+        (1, 3),
+        {"train": range(0, 10_000), "val": range(1_000_000, 1_001_000), "test": range(2_000_000, 2_001_000)},
+        area=(62.0, 72.0),
+        clutter=True,
+        layout_of="small",
     ),
 }
 

@@ -21,6 +21,7 @@ class ObjectiveConfig:
     house_explore_cell: float = 0.25
     stop_when_target_seen: bool = False  # the paper's text; the release never stops
     object_found_reward: float = 4.0
+    object_exploration_objects: str = "targets"  # or "all": every object of the house counts (the release)
     safety_scale: float = 0.005
     safety_threshold: int = 55
     safety_window: int = 13
@@ -44,6 +45,11 @@ class ObjectiveConfig:
             raise ValueError(f"objectives.path_distance must be 'geodesic' or 'euclidean', got {self.path_distance!r}")
         if self.path_progress not in ("running_min", "signed"):
             raise ValueError(f"objectives.path_progress must be 'running_min' or 'signed', got {self.path_progress!r}")
+        if self.object_exploration_objects not in ("targets", "all"):
+            raise ValueError(
+                "objectives.object_exploration_objects must be 'targets' or 'all', "
+                f"got {self.object_exploration_objects!r}"
+            )
         if self.safety_window % 2 != 1:
             raise ValueError(f"objectives.safety_window must be odd, got {self.safety_window}")
 

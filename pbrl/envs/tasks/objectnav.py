@@ -132,7 +132,7 @@ class ObjectNavRules(NavigationRules):
         r_path = O.path_efficiency(cfg, self.d_best, self.d_prev, d)
         self.d_best = torch.minimum(self.d_best, d)
         self.d_prev = d
-        new_visible = self.visible & ~self.seen & self.ht.is_target
+        new_visible = self.visible & ~self.seen & self.explored_objects()
         self.seen |= self.visible
         goal_seen = self.goal_visible()
         r_house = O.house_exploration(cfg, newly_visited, self.ever_saw_goal)
@@ -173,7 +173,7 @@ class ObjectNavRules(NavigationRules):
         d = torch.where(torch.isfinite(d), d, torch.full_like(d, 50.0))
         centre = (self.ht.obj_lo[..., :2] + self.ht.obj_hi[..., :2]) / 2
         dist = torch.where(
-            self.ht.is_target & ~self.seen,
+            self.explored_objects() & ~self.seen,
             self.ht.box_distance(self.pos),
             torch.full_like(self.seen, 1e3, dtype=torch.float32),
         )

@@ -123,12 +123,13 @@ class NavigationRules:
         self.visited_extent[i] = torch.tensor([vh, vw], device=self.device)
         self.target_cells = pad_to(self.target_cells, shape, -1)
         self.target_cells[i] = -1
+        every = self.obj_cfg.object_exploration_objects == "all"
         self.target_cells[i, :vh, :vw] = torch.as_tensor(
-            _target_raster(house, self.target_categories, res, vh, vw), device=self.device
+            _target_raster(house, None if every else self.target_categories, res, vh, vw), device=self.device
         )
         o = self.ht.obj_valid.shape[1]
         self.seen, self.visible = pad_to(self.seen, (n, o), False), pad_to(self.visible, (n, o), False)
-        self.n_total_targets[i] = int((self.ht.is_target[i]).sum())
+        self.n_total_targets[i] = int((self.explored_objects()[i]).sum())
 
     # ================================================================== episodes
     def initialize_episodes(self, env_idx: list[int], rngs: list, options: dict) -> None:
@@ -197,6 +198,10 @@ class NavigationRules:
         self.collisions = self.collisions + blocked.long()
         self.elapsed = self.elapsed + 1
         return blocked
+
+    def explored_objects(self) -> torch.Tensor:
+        """bool [N, O]: the objects object exploration counts (target instances, or every object)."""
+        return self.ht.obj_valid if self.obj_cfg.object_exploration_objects == "all" else self.ht.is_target
 
     def _visited_cell(self) -> tuple[torch.Tensor, torch.Tensor]:
         res = self.obj_cfg.house_explore_cell
@@ -296,12 +301,13 @@ class NavigationRules:
 
 
 def _target_raster(house: House, target_categories, res: float, h: int, w: int) -> np.ndarray:
-    """long [h, w]: the object slot of a target instance whose footprint overlaps each ``res`` cell
-    (-1: none; where two overlap, the later one). Built once per house, read every step."""
+    """long [h, w]: the object slot of a target instance (``target_categories`` None: of any object) whose
+    footprint overlaps each ``res`` cell (-1: none; where two overlap, the later one). Built once per
+    house, read every step."""
     out = -np.ones((h, w), np.int64)
-    cats = set(target_categories)
+    cats = None if target_categories is None else set(target_categories)
     for k, ob in enumerate(house.objects):
-        if ob.category not in cats:
+        if cats is not None and ob.category not in cats:
             continue
         lo, hi = ob.bbox_min, ob.bbox_max
         r0, r1 = max(int(np.floor(lo[1] / res)), 0), min(int(np.floor(hi[1] / res)) + 1, h)
