@@ -60,6 +60,15 @@ def rng_state() -> dict:
     }
 
 
+def seed_rngs(seed: int) -> None:
+    """Seed torch's, numpy's and Python's global RNGs. Training draws only from torch's and its own
+    generators, but a checkpoint stores all three states: unseeded, numpy's and Python's would come
+    from the OS and make the same run's checkpoint bytes differ."""
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)
+    random.seed(seed)
+
+
 def set_rng_state(state: dict) -> None:
     """Restore :func:`rng_state`'s states (also the format-1 layout: numpy's tuple, Python's tuple)."""
     torch.set_rng_state(state["torch"])

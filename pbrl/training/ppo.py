@@ -41,6 +41,7 @@ from pbrl.training.checkpoint import (
     check_compatible,
     load_checkpoint,
     save_checkpoint,
+    seed_rngs,
     set_rng_state,
 )
 from pbrl.training.config import apply_baseline, check_train_config, to_plain
@@ -90,7 +91,7 @@ def train(cfg) -> dict:
         _write_summary(run_dir, summary, ctx)
         ctx.close()
         return summary
-    torch.manual_seed(int(c["seed"]) + 1000 * ctx.rank + counters["updates"])
+    seed_rngs(int(c["seed"]) + 1000 * ctx.rank + counters["updates"])
 
     # -- 2. model and loss (sizes from the env's specs; baselines fix w and drop the weight input)
     probe = make_env({**c["env"], "num_envs": 1})

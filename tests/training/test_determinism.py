@@ -1,4 +1,5 @@
-"""Same seed, same config, same result on CPU: two grid-backend trainings give bit-identical models."""
+"""Same seed, same config, same result on CPU: two grid-backend trainings give bit-identical checkpoints
+(model, optimiser, counters and the RNG states it stores; only the run dir in the config differs)."""
 
 import torch
 
@@ -18,14 +19,29 @@ def _train(run_dir, *overrides):
             *overrides,
         ]
     )
-    return load_checkpoint(run_dir / "checkpoints" / "last.pt")["model"]
+    return load_checkpoint(run_dir / "checkpoints" / "last.pt")
+
+
+def _equal(x, y) -> bool:
+    if isinstance(x, torch.Tensor):
+        return isinstance(y, torch.Tensor) and torch.equal(x, y)
+    if isinstance(x, dict):
+        return isinstance(y, dict) and x.keys() == y.keys() and all(_equal(x[k], y[k]) for k in x)
+    if isinstance(x, (list, tuple)):
+        return len(x) == len(y) and all(_equal(i, j) for i, j in zip(x, y))
+    return x == y
 
 
 def test_same_seed_same_checkpoint(tmp_path):
+    import numpy as np
+
+    np.random.seed(123)  # whatever the process's global RNGs hold before, the checkpoint must not show it
     a = _train(tmp_path / "a", "seed=3")
+    np.random.rand(7)
     b = _train(tmp_path / "b", "seed=3")
     c = _train(tmp_path / "c", "seed=4")
-    assert a.keys() == b.keys()
-    for k in a:
-        assert torch.equal(a[k], b[k]), f"{k} differs between two runs with the same seed"
-    assert any(not torch.equal(a[k], c[k]) for k in a), "another seed gave the same model"
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), f"{k} differs between two runs with the same seed"
+    for part in ("optimizer", "counters", "rng"):
+        assert _equal(a[part], b[part]), f"the checkpoints' {part} differ between two runs with the same seed"
+    assert any(not torch.equal(a["model"][k], c["model"][k]) for k in a["model"]), "another seed gave the same model"
