@@ -8,6 +8,7 @@ makes the same house from the same (preset, seed) on every machine.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from pbrl.envs.houses.categories import PROCTHOR_TARGETS, ROBOTHOR_TARGETS
@@ -33,6 +34,15 @@ class HousePreset:
         return self.splits[split]
 
 
+# Small houses for fast CPU experiments and CI: 1-3 rooms, the ProcTHOR categories, 62-72 m^2 (smaller fire the safety term too often).
+_SMALL = HousePreset(
+    "small",
+    PROCTHOR_TARGETS,
+    (1, 3),
+    {"train": range(0, 10_000), "val": range(1_000_000, 1_001_000), "test": range(2_000_000, 2_001_000)},
+    area=(62.0, 72.0),
+)
+
 PRESETS: dict[str, HousePreset] = {
     "procthor": HousePreset(
         "procthor",
@@ -46,24 +56,9 @@ PRESETS: dict[str, HousePreset] = {
         (3, 5),
         {"train": range(3_000_000, 3_000_060), "val": range(3_100_000, 3_100_015)},
     ),
-    # Small houses for fast CPU experiments and CI: 1-3 rooms, the ProcTHOR categories, 62-72 m^2 (smaller fire the safety term too often).
-    "small": HousePreset(
-        "small",
-        PROCTHOR_TARGETS,
-        (1, 3),
-        {"train": range(0, 10_000), "val": range(1_000_000, 1_001_000), "test": range(2_000_000, 2_001_000)},
-        area=(62.0, 72.0),
-    ),
+    "small": _SMALL,
     # "small" with clutter on the receptacles (books, plates, cups, ...): objects to see besides the targets.
-    "small_clutter": HousePreset(
-        "small_clutter",
-        PROCTHOR_TARGETS,
-        (1, 3),
-        {"train": range(0, 10_000), "val": range(1_000_000, 1_001_000), "test": range(2_000_000, 2_001_000)},
-        area=(62.0, 72.0),
-        clutter=True,
-        layout_of="small",
-    ),
+    "small_clutter": dataclasses.replace(_SMALL, name="small_clutter", clutter=True, layout_of="small"),
 }
 
 
