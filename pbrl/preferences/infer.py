@@ -112,8 +112,9 @@ class Policy:
         (at most :attr:`max_batch`) rolls out that many prompts at once (``run_each``)."""
         from pbrl.evaluation.rollout import EpisodeRunner
 
-        over = {"num_envs": min(int(num_envs), self.max_batch)} if num_envs > 1 else {}
-        env = self._make_env(reward_weights={"mode": "none"}, max_steps=int(max_steps), **over)
+        env = self._make_env(
+            reward_weights={"mode": "none"}, max_steps=int(max_steps), num_envs=min(int(num_envs), self.max_batch)
+        )
         return EpisodeRunner(
             env,
             policy or self.actor_critic.get_policy_operator(),

@@ -167,7 +167,7 @@ def test_object_exploration_counts_targets_or_every_object(counted):
     r = env.rules  # reward_weights none: the grid env itself
     mask = r.explored_objects()
     n = [len(h.objects) if counted == "all" else len(h.targets()) for h in r.houses]
-    assert r.n_total_targets.tolist() == n
+    assert r.n_explored_objects.tolist() == n
     seen0, total = (r.seen & mask).sum(-1), torch.zeros(4)
     g = torch.Generator().manual_seed(1)
     for _ in range(40):  # no Done: the episodes run on

@@ -137,7 +137,7 @@ class ObjectNavRules(NavigationRules):
         goal_seen = self.goal_visible()
         r_house = O.house_exploration(cfg, newly_visited, self.ever_saw_goal)
         self.ever_saw_goal |= (self.visible & self.goal_mask()).any(-1)
-        r_obj = O.object_exploration(cfg, new_visible.sum(-1), self.n_total_targets)
+        r_obj = O.object_exploration(cfg, new_visible.sum(-1), self.n_explored_objects)
         near_goal = ((self.ht.box_distance(self.pos) <= cfg.safety_target_radius) & self.goal_mask()).any(-1)
         r_safe = O.safety(cfg, self.unreachable_in_window(), active=~near_goal)
         sub = torch.stack([O.time_efficiency(cfg, n, self.device), r_path, r_house, r_obj, r_safe], -1)

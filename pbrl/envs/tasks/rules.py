@@ -75,6 +75,7 @@ class NavigationRules:
             self.obj_cfg = objectives
         else:
             self.obj_cfg = O.ObjectiveConfig.from_dict(objectives)
+        self._every_object = self.obj_cfg.object_exploration_objects == "all"  # object exploration's count
         self.mirror_probability = mirror_probability
         self.field_cache = DistanceFieldCache()
         self.category_counts: dict[str, int] = {}
@@ -101,7 +102,7 @@ class NavigationRules:
         self.visible = z(n, 1, dtype=torch.bool)
         self.ever_saw_goal = z(n, dtype=torch.bool)
         self.episode_done = z(n, dtype=torch.bool)
-        self.n_total_targets = z(n, dtype=torch.long)
+        self.n_explored_objects = z(n, dtype=torch.long)
         self._alloc_task_state()
 
     def _alloc_task_state(self):
@@ -123,13 +124,13 @@ class NavigationRules:
         self.visited_extent[i] = torch.tensor([vh, vw], device=self.device)
         self.target_cells = pad_to(self.target_cells, shape, -1)
         self.target_cells[i] = -1
-        every = self.obj_cfg.object_exploration_objects == "all"
         self.target_cells[i, :vh, :vw] = torch.as_tensor(
-            _target_raster(house, None if every else self.target_categories, res, vh, vw), device=self.device
+            _target_raster(house, None if self._every_object else self.target_categories, res, vh, vw),
+            device=self.device,
         )
         o = self.ht.obj_valid.shape[1]
         self.seen, self.visible = pad_to(self.seen, (n, o), False), pad_to(self.visible, (n, o), False)
-        self.n_total_targets[i] = int((self.explored_objects()[i]).sum())
+        self.n_explored_objects[i] = int((self.explored_objects()[i]).sum())
 
     # ================================================================== episodes
     def initialize_episodes(self, env_idx: list[int], rngs: list, options: dict) -> None:
@@ -201,7 +202,7 @@ class NavigationRules:
 
     def explored_objects(self) -> torch.Tensor:
         """bool [N, O]: the objects object exploration counts (target instances, or every object)."""
-        return self.ht.obj_valid if self.obj_cfg.object_exploration_objects == "all" else self.ht.is_target
+        return self.ht.obj_valid if self._every_object else self.ht.is_target
 
     def _visited_cell(self) -> tuple[torch.Tensor, torch.Tensor]:
         res = self.obj_cfg.house_explore_cell
