@@ -97,6 +97,32 @@ def test_batched_envs_change_houses_independently_and_reproducibly():
     assert max(changes) < 8 and sum(changes) > 8  # houses change, not all envs at once
 
 
+def test_per_pose_cache_follows_every_change_of_pose_and_house():
+    """``at_agent`` / ``agent_box_distance`` are computed once per pose; they must follow a move, an
+    in-place write of ``pos`` and a house change exactly as the uncached lookups do."""
+    env = GridNavigationEnv(
+        "objectnav", 4, house_preset="small", house_pool=6, house_change_every=1, max_steps=40, seed=3
+    )
+    r = env.rules
+
+    def check():
+        inf = float("inf")
+        assert torch.equal(r.at_agent(r.goal_field, inf), r.ht.lookup(r.goal_field, r.pos[:, None], inf)[:, 0])
+        assert torch.equal(r.agent_box_distance(), r.ht.box_distance(r.pos))
+
+    td = env.reset()
+    g = torch.Generator().manual_seed(0)
+    for step in range(60):
+        check()
+        if step % 7 == 3:  # an in-place write, as tests and benchmarks do
+            r.pos[:] = r.pos + 0.1
+            check()
+            r.pos[:] = r.pos - 0.1
+        td["action"] = torch.tensor([0, 0, 1, 4])[torch.randint(0, 4, (4,), generator=g)]
+        _, td = env.step_and_maybe_reset(td)  # moves, and episodes that end change house
+    check()
+
+
 def test_grid_backend_bad_config():
     with pytest.raises(ValueError, match="obs_mode=state"):
         make_env({"task": "objectnav", "backend": "grid", "obs_mode": "rgb"})

@@ -87,13 +87,13 @@ class FleeNavRules(NavigationRules):
 
     def _from_start(self) -> torch.Tensor:
         if self.distance == "geodesic":
-            d = self.ht.lookup(self.start_field, self.pos[:, None], float("inf"))[:, 0]
+            d = self.at_agent(self.start_field, float("inf"))
             return torch.where(torch.isfinite(d), d, torch.linalg.norm(self.pos - self.start_pos, dim=-1))
         return torch.linalg.norm(self.pos - self.start_pos, dim=-1)
 
     def _to_far(self) -> torch.Tensor:
         if self.distance == "geodesic":
-            d = self.ht.lookup(self.far_field, self.pos[:, None], float("inf"))[:, 0]
+            d = self.at_agent(self.far_field, float("inf"))
             return torch.where(torch.isfinite(d), d, torch.linalg.norm(self.pos - self.far_point, dim=-1))
         return torch.linalg.norm(self.pos - self.far_point, dim=-1)
 

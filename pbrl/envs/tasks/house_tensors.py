@@ -11,7 +11,7 @@ from a cache keyed by house and goal.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -45,6 +45,9 @@ class HouseTensors:
     obj_part_hi: torch.Tensor  # float [N, O, P, 3]
     obj_part_valid: torch.Tensor  # bool [N, O, P]
     target_categories: tuple[str, ...] = ()
+    generation: int = 0  # bumped by every set_house: what the rules cache per pose is keyed on it
+    _centres: tuple | None = field(default=None, repr=False)
+    _last_cell: dict = field(default_factory=dict, repr=False)  # (h, w) -> tensor [h - 1, w - 1]
 
     @classmethod
     def empty(cls, n: int, resolution: float, target_categories, device) -> HouseTensors:
@@ -89,6 +92,7 @@ class HouseTensors:
                 f"house {house.preset}/{house.seed} has grid resolution {house.grid_resolution}, "
                 f"the env's others {self.resolution}"
             )
+        self.generation += 1
         g = house.grid
         h, w = g.shape
         o = max(len(house.objects), 1)
@@ -147,23 +151,35 @@ class HouseTensors:
         return self.obj_valid & (self.obj_category >= 0)
 
     # ------------------------------------------------------------------ lookups
-    def cell(self, xy: torch.Tensor) -> torch.Tensor:
-        """[N, ..., 2] world xy -> [N, ..., 2] (row, col), unclipped."""
-        return torch.stack(
-            [torch.floor(xy[..., 1] / self.resolution), torch.floor(xy[..., 0] / self.resolution)], -1
-        ).long()
+    def flat_index(self, xy: torch.Tensor, h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Points xy [N, P, 2] -> (index into a flattened [N, h*w] raster, clamped; bool 'inside the
+        house') [N, P]. Cell (row, col) = floor((y, x) / resolution); few ops, as it runs every step."""
+        rc = torch.floor(xy.flip(-1) / self.resolution).long()  # (row, col) = (y, x) / resolution
+        inside = ((rc >= 0) & (rc < self.extent[:, None, :])).all(-1)
+        last = self._last_cell.get((h, w))
+        if last is None:
+            last = self._last_cell[h, w] = torch.tensor([h - 1, w - 1], device=rc.device)
+        rc = torch.minimum(rc.clamp(min=0), last)
+        return rc[..., 0] * w + rc[..., 1], inside
 
     def lookup(self, raster: torch.Tensor, xy: torch.Tensor, outside) -> torch.Tensor:
         """Sample a per-env raster [N, H, W] at points xy [N, P, 2]; ``outside`` beyond the house."""
-        rc = self.cell(xy)
-        n, p = xy.shape[:2]
-        ext = self.extent[:, None, :]
-        inside = (rc >= 0).all(-1) & (rc[..., 0] < ext[..., 0]) & (rc[..., 1] < ext[..., 1])
-        r = rc[..., 0].clamp(0, raster.shape[1] - 1)
-        c = rc[..., 1].clamp(0, raster.shape[2] - 1)
-        env = torch.arange(n, device=xy.device)[:, None].expand(n, p)
-        vals = raster[env, r, c]
-        return torch.where(inside, vals, torch.as_tensor(outside, dtype=raster.dtype, device=raster.device))
+        n, h, w = raster.shape
+        flat, inside = self.flat_index(xy, h, w)
+        return self.gather_flat(raster, flat, inside, outside)
+
+    @staticmethod
+    def gather_flat(raster: torch.Tensor, flat: torch.Tensor, inside: torch.Tensor, outside) -> torch.Tensor:
+        """``raster`` [N, H, W] at the flat indices [N, P] of ``flat_index``; ``outside`` where not inside."""
+        n = raster.shape[0]
+        vals = raster.reshape(n, -1).gather(1, flat.reshape(n, -1)).reshape(inside.shape)
+        return torch.where(inside, vals, outside)
+
+    def centres(self) -> torch.Tensor:
+        """float [N, O, 3]: the object boxes' centres (computed once per ``set_house``)."""
+        if self._centres is None or self._centres[0] != self.generation:
+            self._centres = (self.generation, (self.obj_lo + self.obj_hi) / 2)
+        return self._centres[1]
 
     def box_distance(self, xy: torch.Tensor) -> torch.Tensor:
         """2-D distance [N, O] from each env's agent position xy [N, 2] to each object footprint."""

@@ -74,6 +74,7 @@ class HouseNavigationEnv(BaseEnv):
     RULES: type[NavigationRules] = NavigationRules
     OBJECTIVES: tuple[str, ...] = ()
     _task_kwargs: dict = {}
+    _seg_bins: tuple = (None, None)  # (ht.generation, segmentation id -> bincount bin [N, L]): _compute_visibility
 
     def __init__(
         self,
@@ -355,12 +356,16 @@ class HouseNavigationEnv(BaseEnv):
         """bool [N, O]: instances with enough pixels in view and within the visibility distance."""
         ht = self.rules.ht
         n, o = ht.obj_valid.shape
-        ids = seg.reshape(n, -1).long().clamp_(0, ht.seg_to_slot.shape[1] - 1)
-        slot = torch.gather(ht.seg_to_slot, 1, ids)
-        slot = torch.where(slot >= 0, slot, o) + (torch.arange(n, device=self.device) * (o + 1))[:, None]
-        counts = torch.bincount(slot.reshape(-1), minlength=n * (o + 1)).view(n, o + 1)
+        if self._seg_bins[0] != ht.generation:
+            # segmentation id -> bincount bin: env i's object slots at i * (o + 1) + slot, the rest at + o
+            slot = ht.seg_to_slot
+            bins = torch.where(slot >= 0, slot, o) + (torch.arange(n, device=self.device) * (o + 1))[:, None]
+            self._seg_bins = (ht.generation, bins)
+        bins = self._seg_bins[1]
+        ids = seg.reshape(n, -1).long().clamp_(0, bins.shape[1] - 1)
+        counts = torch.bincount(torch.gather(bins, 1, ids).reshape(-1), minlength=n * (o + 1)).view(n, o + 1)
         threshold = max(1, int(round(self.visible_pixel_fraction * seg.shape[1] * seg.shape[2])))
-        near = ht.box_distance(self.rules.pos) <= self.visibility_distance
+        near = self.rules.agent_box_distance() <= self.visibility_distance
         return (counts[:, :o] >= threshold) & near & ht.obj_valid
 
     def _observe(self) -> dict:

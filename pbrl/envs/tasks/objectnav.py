@@ -103,7 +103,7 @@ class ObjectNavRules(NavigationRules):
         d = self._goal_distance()
         self.d_best[idx] = d[idx]
         self.d_prev[idx] = d[idx]
-        self.shortest_path[idx] = self.ht.lookup(self.goal_field, self.pos[:, None], float("inf"))[idx, 0]
+        self.shortest_path[idx] = self.at_agent(self.goal_field, float("inf"))[idx]
 
     # ------------------------------------------------------------------ per-step quantities
     def goal_mask(self) -> torch.Tensor:
@@ -113,14 +113,14 @@ class ObjectNavRules(NavigationRules):
         """The distance that path efficiency rewards shrinking: geodesic (to the goal region) or
         Euclidean (3-D camera -> nearest goal box centre, the release)."""
         if self.obj_cfg.path_distance == "geodesic":
-            return self.ht.lookup(self.goal_field, self.pos[:, None], float("inf"))[:, 0]
-        centre = (self.ht.obj_lo + self.ht.obj_hi) / 2
+            return self.at_agent(self.goal_field, float("inf"))
+        centre = self.ht.centres()
         cam = torch.cat([self.pos, torch.full_like(self.pos[:, :1], self.camera_height)], -1)
         d = torch.linalg.norm(centre - cam[:, None], dim=-1)
         return torch.where(self.goal_mask(), d, torch.full_like(d, float("inf"))).min(-1).values
 
     def goal_visible(self) -> torch.Tensor:
-        return (self.visible & self.goal_mask() & (self.ht.box_distance(self.pos) <= self.success_distance)).any(-1)
+        return (self.visible & self.goal_mask() & (self.agent_box_distance() <= self.success_distance)).any(-1)
 
     def _after_reset_observation(self, idx):
         self.ever_saw_goal[idx] |= self.goal_visible()[idx]
@@ -138,7 +138,7 @@ class ObjectNavRules(NavigationRules):
         r_house = O.house_exploration(cfg, newly_visited, self.ever_saw_goal)
         self.ever_saw_goal |= (self.visible & self.goal_mask()).any(-1)
         r_obj = O.object_exploration(cfg, new_visible.sum(-1), self.n_explored_objects)
-        near_goal = ((self.ht.box_distance(self.pos) <= cfg.safety_target_radius) & self.goal_mask()).any(-1)
+        near_goal = ((self.agent_box_distance() <= cfg.safety_target_radius) & self.goal_mask()).any(-1)
         r_safe = O.safety(cfg, self.unreachable_in_window(), active=~near_goal)
         sub = torch.stack([O.time_efficiency(cfg, n, self.device), r_path, r_house, r_obj, r_safe], -1)
         success = (a == DONE) & goal_seen
@@ -146,7 +146,7 @@ class ObjectNavRules(NavigationRules):
         return sub, task, success
 
     def _episode_metrics(self, success):
-        d_end = self.ht.lookup(self.goal_field, self.pos[:, None], float("inf"))[:, 0]
+        d_end = self.at_agent(self.goal_field, float("inf"))
         lmin = self.shortest_path
         spl = success.float() * lmin / torch.maximum(self.path_length, lmin).clamp(min=1e-6)
         return {
@@ -169,12 +169,12 @@ class ObjectNavRules(NavigationRules):
         pts = self.pos[:, None, :] + ring[None]
         vals = self.ht.lookup(self.goal_field, pts, float("inf"))
         world = ring[vals.argmin(-1)] / 0.25
-        d = self.ht.lookup(self.goal_field, self.pos[:, None], float("inf"))[:, 0]
+        d = self.at_agent(self.goal_field, float("inf"))
         d = torch.where(torch.isfinite(d), d, torch.full_like(d, 50.0))
-        centre = (self.ht.obj_lo[..., :2] + self.ht.obj_hi[..., :2]) / 2
+        centre = self.ht.centres()[..., :2]
         dist = torch.where(
             self.explored_objects() & ~self.seen,
-            self.ht.box_distance(self.pos),
+            self.agent_box_distance(),
             torch.full_like(self.seen, 1e3, dtype=torch.float32),
         )
         near = dist.argmin(-1)

@@ -83,6 +83,7 @@ class NavigationRules:
         self.ht = HouseTensors.empty(self.num_envs, grid_resolution, self.target_categories, self.device)
         self._safety_offsets = O.safety_offsets(self.obj_cfg, self.device)
         self._patch_local = _egocentric_grid(self.obj_cfg.safety_window, self.obj_cfg.safety_cell, self.device)
+        self._kinematics_tables(grid_resolution)
         self._alloc_state()
 
     # ================================================================== state
@@ -103,6 +104,7 @@ class NavigationRules:
         self.ever_saw_goal = z(n, dtype=torch.bool)
         self.episode_done = z(n, dtype=torch.bool)
         self.n_explored_objects = z(n, dtype=torch.long)
+        self._pose: dict = {}  # per-pose quantities (``_pose_cache``)
         self._alloc_task_state()
 
     def _alloc_task_state(self):
@@ -174,23 +176,33 @@ class NavigationRules:
     def heading(self) -> torch.Tensor:
         return self.heading_idx.float() * math.radians(self.rotate_deg)
 
+    def _kinematics_tables(self, grid_resolution: float) -> None:
+        """What an action does, per action and per heading index, computed once: the heading change,
+        the horizon change, and the points a MoveAhead checks (every half grid cell along the step)."""
+        d = self.device
+        self._headings = int(round(360 / self.rotate_deg))
+        self._turn = torch.zeros(len(ACTIONS), dtype=torch.long, device=d)
+        self._turn[ROTATE_LEFT], self._turn[ROTATE_RIGHT] = 1, -1
+        self._look = torch.zeros(len(ACTIONS), device=d)
+        self._look[LOOK_DOWN], self._look[LOOK_UP] = self.look_deg, -self.look_deg
+        h = torch.arange(self._headings, device=d).float() * math.radians(self.rotate_deg)
+        self._step_delta = torch.stack([torch.cos(h), torch.sin(h)], -1) * self.step_size  # [headings, 2]
+        n_samples = max(int(math.ceil(self.step_size / (grid_resolution * 0.5))), 2)
+        t = torch.linspace(0, 1, n_samples + 1, device=d)[1:]
+        self._move_points = t[None, :, None] * self._step_delta[:, None, :]  # [headings, samples, 2]
+
     def apply_action(self, a: torch.Tensor) -> torch.Tensor:
         """Move / turn / look; returns the bool mask of blocked MoveAheads (collisions)."""
         if self.episode_done.any():
             done_envs = self.episode_done.nonzero().flatten().tolist()
             raise RuntimeError(f"env(s) {done_envs} finished their episode; call reset() (with options env_idx) first")
-        rr, rl = a == ROTATE_RIGHT, a == ROTATE_LEFT
-        rr, rl = torch.where(self.mirrored, rl, rr), torch.where(self.mirrored, rr, rl)
-        steps = int(round(360 / self.rotate_deg))
-        self.heading_idx = (self.heading_idx + rl.long() - rr.long()) % steps
-        look = (a == LOOK_DOWN).float() - (a == LOOK_UP).float()
-        self.horizon = (self.horizon + self.look_deg * look).clamp(*self.horizon_limits)
+        turn = self._turn[a]
+        turn = torch.where(self.mirrored, -turn, turn)  # a mirrored episode swaps left and right
+        self.heading_idx = (self.heading_idx + turn) % self._headings
+        self.horizon = (self.horizon + self._look[a]).clamp(*self.horizon_limits)
         move = a == MOVE_AHEAD
-        h = self.heading()
-        delta = torch.stack([torch.cos(h), torch.sin(h)], -1) * self.step_size
-        n_samples = max(int(math.ceil(self.step_size / (self.ht.resolution * 0.5))), 2)
-        t = torch.linspace(0, 1, n_samples + 1, device=self.device)[1:]
-        pts = self.pos[:, None, :] + t[None, :, None] * delta[:, None, :]
+        delta = self._step_delta[self.heading_idx]
+        pts = self.pos[:, None, :] + self._move_points[self.heading_idx]
         free = self.ht.lookup(self.ht.reachable, pts, False).all(-1)
         ok = move & free
         self.pos = torch.where(ok[:, None], self.pos + delta, self.pos)
@@ -204,22 +216,51 @@ class NavigationRules:
         """bool [N, O]: the objects object exploration counts (target instances, or every object)."""
         return self.ht.obj_valid if self._every_object else self.ht.is_target
 
-    def _visited_cell(self) -> tuple[torch.Tensor, torch.Tensor]:
+    # ================================================================== per-pose quantities
+    def _pose_cache(self) -> dict:
+        """What several rules read at the same pose in one step, computed once per pose: valid while
+        ``pos`` is the same tensor, unmodified in place, and no env changed house."""
+        key = (self.pos._version, self.ht.generation)
+        c = self._pose
+        if c.get("pos") is not self.pos or c.get("key") != key:
+            c.clear()
+            c["pos"], c["key"] = self.pos, key  # holding pos keeps its identity from being reused
+        return c
+
+    def agent_box_distance(self) -> torch.Tensor:
+        """2-D distance [N, O] from each agent to each object footprint (``HouseTensors.box_distance``)."""
+        c = self._pose_cache()
+        if "box" not in c:
+            c["box"] = self.ht.box_distance(self.pos)
+        return c["box"]
+
+    def at_agent(self, raster: torch.Tensor, outside) -> torch.Tensor:
+        """``raster`` [N, H, W] at each agent's position [N] (``HouseTensors.lookup`` at ``pos``)."""
+        c = self._pose_cache()
+        n, h, w = raster.shape
+        if ("cell", h, w) not in c:
+            c["cell", h, w] = self.ht.flat_index(self.pos[:, None], h, w)
+        flat, inside = c["cell", h, w]
+        return self.ht.gather_flat(raster, flat, inside, outside)[:, 0]
+
+    def _visited_cell(self) -> torch.Tensor:
+        """long [N]: the agent's 0.25 m exploration cell, as a flat index into ``visited`` [N, H*W]."""
         res = self.obj_cfg.house_explore_cell
-        r = torch.minimum((self.pos[:, 1] / res).long().clamp(min=0), self.visited_extent[:, 0] - 1)
-        c = torch.minimum((self.pos[:, 0] / res).long().clamp(min=0), self.visited_extent[:, 1] - 1)
-        return r.clamp(min=0), c.clamp(min=0)
+        rc = torch.minimum((self.pos.flip(-1) / res).long().clamp(min=0), self.visited_extent - 1).clamp(min=0)
+        return rc[:, 0] * self.visited.shape[2] + rc[:, 1]
 
     def _mark_visited(self, idx: torch.Tensor | None = None) -> torch.Tensor:
         """Mark the current 0.25 m exploration cell; returns bool [N] 'first visit'."""
-        r, c = self._visited_cell()
-        env = torch.arange(self.num_envs, device=self.device)
-        new = ~self.visited[env, r, c]
+        flat = self._visited_cell()[:, None]
+        visited = self.visited.view(self.num_envs, -1)
+        new = ~visited.gather(1, flat)[:, 0]
         if idx is not None:
             mask = torch.zeros_like(new)
             mask[idx] = True
             new = new & mask
-        self.visited[env[new], r[new], c[new]] = True
+            visited[new, flat[new, 0]] = True
+        else:
+            visited.scatter_(1, flat, True)  # marking a visited cell again changes nothing
         return new
 
     def unreachable_in_window(self) -> torch.Tensor:
