@@ -150,8 +150,13 @@ class GridNavigationEnv(EnvBase):
             self.rules.set_house(i, house)
 
     # ------------------------------------------------------------------ observation
-    def _visibility(self) -> torch.Tensor:
+    def _visibility(self, envs: torch.Tensor | None = None) -> torch.Tensor:
+        """bool [N, O] at the current poses; only for the envs in the bool mask ``envs`` (False elsewhere)
+        when given, as a partial reset needs (each pair's test is independent of the others)."""
         r = self.rules
+        candidates = r.explored_objects()  # the goal's instances are targets: always among them
+        if envs is not None:
+            candidates = candidates & envs[:, None]
         return geometric_visibility(
             r.ht,
             r.pos,
@@ -160,14 +165,21 @@ class GridNavigationEnv(EnvBase):
             camera_height=r.camera_height,
             fov_degrees=r.fov_degrees,
             visibility_distance=r.visibility_distance,
-            candidates=r.explored_objects(),  # the goal's instances are targets: always among them
+            candidates=candidates,
             visible_fraction=self.visible_pixel_fraction,
         )
 
-    def _observation(self, out: dict | None) -> dict:
+    def _observation(self, out: dict | None, envs: torch.Tensor | None = None) -> dict:
+        """The step's (or reset's) output; ``envs`` (long [k]): the state rows of only those envs are
+        computed, the others are zeros (a partial reset keeps their previous observation)."""
         r, n = self.rules, self.batch_size[0]
+        if envs is None:
+            state = r.state_obs()
+        else:
+            state = torch.zeros(n, r.state_dim(), device=self.device)
+            state[envs] = r.state_obs(envs)
         td = {
-            "state": r.state_obs(),
+            "state": state,
             **r.task_obs(),
             "pose": torch.stack([r.pos[:, 0], r.pos[:, 1], r.heading(), r.horizon], -1),
         }
@@ -191,9 +203,16 @@ class GridNavigationEnv(EnvBase):
         self._change_houses(idx, options)
         self.rules.initialize_episodes(idx, self._rngs, options)
         self._episodes_in_house[idx] += 1
-        self.rules.observe_reset(idx_t, self._visibility())
+        self.rules.observe_reset(idx_t, self._visibility(mask))
+        # a partial reset computes the state of its new episodes only: TorchRL's maybe_reset passes just
+        # "_reset" here and keeps the other envs' observation from its own tensordict
+        partial = mask is not None
         return reset_output(
-            self._observation(None), tensordict, None if mask is None else ~mask, self.batch_size, self.device
+            self._observation(None, idx_t if partial else None),
+            tensordict,
+            None if mask is None else ~mask,
+            self.batch_size,
+            self.device,
         )
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -11,7 +11,9 @@ from a cache keyed by house and goal.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -48,6 +50,8 @@ class HouseTensors:
     generation: int = 0  # bumped by every set_house: what the rules cache per pose is keyed on it
     _centres: tuple | None = field(default=None, repr=False)
     _last_cell: dict = field(default_factory=dict, repr=False)  # (h, w) -> tensor [h - 1, w - 1]
+    _parts: dict = field(default_factory=dict, repr=False)  # id(house) -> (weakref, object_visual_parts(house))
+    PARTS_CACHE: ClassVar[int] = 1024  # houses whose parts are kept (a training pool is 200)
 
     @classmethod
     def empty(cls, n: int, resolution: float, target_categories, device) -> HouseTensors:
@@ -127,7 +131,12 @@ class HouseTensors:
         self.obj_valid[i, :k] = True
         from pbrl.envs.tasks.visibility import object_visual_parts
 
-        plo, phi, pvalid = object_visual_parts(house)
+        cached = self._parts.get(id(house))
+        if cached is None or cached[0]() is not house:  # a pure function of the house: once per house
+            cached = self._parts[id(house)] = (weakref.ref(house), object_visual_parts(house))
+            if len(self._parts) > self.PARTS_CACHE:
+                self._parts.pop(next(iter(self._parts)))
+        plo, phi, pvalid = cached[1]
         P = max(plo.shape[1], self.obj_part_valid.shape[2])
         self.obj_part_lo = pad_to(self.obj_part_lo, (n, M, P, 3), 0.0)
         self.obj_part_hi = pad_to(self.obj_part_hi, (n, M, P, 3), 0.0)
@@ -151,28 +160,39 @@ class HouseTensors:
         return self.obj_valid & (self.obj_category >= 0)
 
     # ------------------------------------------------------------------ lookups
-    def flat_index(self, xy: torch.Tensor, h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def flat_index(
+        self, xy: torch.Tensor, h: int, w: int, envs: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Points xy [N, P, 2] -> (index into a flattened [N, h*w] raster, clamped; bool 'inside the
-        house') [N, P]. Cell (row, col) = floor((y, x) / resolution); few ops, as it runs every step."""
+        house') [N, P]. Cell (row, col) = floor((y, x) / resolution); few ops, as it runs every step.
+        ``envs`` (long [k]): the points are those envs' ([k, P, 2])."""
         rc = torch.floor(xy.flip(-1) / self.resolution).long()  # (row, col) = (y, x) / resolution
-        inside = ((rc >= 0) & (rc < self.extent[:, None, :])).all(-1)
+        extent = self.extent if envs is None else self.extent[envs]
+        inside = ((rc >= 0) & (rc < extent[:, None, :])).all(-1)
         last = self._last_cell.get((h, w))
         if last is None:
             last = self._last_cell[h, w] = torch.tensor([h - 1, w - 1], device=rc.device)
         rc = torch.minimum(rc.clamp(min=0), last)
         return rc[..., 0] * w + rc[..., 1], inside
 
-    def lookup(self, raster: torch.Tensor, xy: torch.Tensor, outside) -> torch.Tensor:
-        """Sample a per-env raster [N, H, W] at points xy [N, P, 2]; ``outside`` beyond the house."""
+    def lookup(self, raster: torch.Tensor, xy: torch.Tensor, outside, envs: torch.Tensor | None = None) -> torch.Tensor:
+        """Sample a per-env raster [N, H, W] at points xy [N, P, 2]; ``outside`` beyond the house.
+        ``envs`` (long [k]): the points are those envs' ([k, P, 2]) and so is the result."""
         n, h, w = raster.shape
-        flat, inside = self.flat_index(xy, h, w)
-        return self.gather_flat(raster, flat, inside, outside)
+        flat, inside = self.flat_index(xy, h, w, envs)
+        return self.gather_flat(raster, flat, inside, outside, envs)
 
     @staticmethod
-    def gather_flat(raster: torch.Tensor, flat: torch.Tensor, inside: torch.Tensor, outside) -> torch.Tensor:
+    def gather_flat(
+        raster: torch.Tensor, flat: torch.Tensor, inside: torch.Tensor, outside, envs: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """``raster`` [N, H, W] at the flat indices [N, P] of ``flat_index``; ``outside`` where not inside."""
         n = raster.shape[0]
-        vals = raster.reshape(n, -1).gather(1, flat.reshape(n, -1)).reshape(inside.shape)
+        if envs is None:
+            vals = raster.reshape(n, -1).gather(1, flat.reshape(n, -1)).reshape(inside.shape)
+        else:
+            hw = raster.shape[1] * raster.shape[2]
+            vals = raster.reshape(-1)[flat + (envs * hw).reshape((-1,) + (1,) * (flat.dim() - 1))]
         return torch.where(inside, vals, outside)
 
     def centres(self) -> torch.Tensor:

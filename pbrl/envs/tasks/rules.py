@@ -298,42 +298,46 @@ class NavigationRules:
     def task_obs(self) -> dict:
         return {}
 
-    def egocentric_points(self) -> torch.Tensor:
-        """[N, W*W, 2] world xy of the egocentric patch cells (forward = +row of the patch)."""
-        h = self.heading()
+    def egocentric_points(self, envs: torch.Tensor | None = None) -> torch.Tensor:
+        """[N, W*W, 2] world xy of the egocentric patch cells (forward = +row of the patch); ``envs``
+        (long [k]): those envs' only."""
+        e = slice(None) if envs is None else envs
+        h = self.heading()[e]
         c, s = torch.cos(h)[:, None], torch.sin(h)[:, None]
         lx, ly = self._patch_local[None, :, 0], self._patch_local[None, :, 1]
         world = torch.stack([c * lx - s * ly, s * lx + c * ly], -1)
-        return self.pos[:, None, :] + world
+        return self.pos[e][:, None, :] + world
 
-    def state_obs(self) -> torch.Tensor:
+    def state_obs(self, envs: torch.Tensor | None = None) -> torch.Tensor:
         """Compact state: pose, heading, horizon, time, task part, then egocentric patches (13x13 at
-        0.25 m, agent-aligned): reachable, visited, unseen target instances, seen target instances."""
-        h = self.heading()
-        pts = self.egocentric_points()
-        reach = self.ht.lookup(self.ht.reachable, pts, False).float()
+        0.25 m, agent-aligned): reachable, visited, unseen target instances, seen target instances.
+        ``envs`` (long [k]): only those envs' rows [k, D] (the new episodes of a partial reset)."""
+        e = slice(None) if envs is None else envs
+        h = self.heading()[e]
+        pts = self.egocentric_points(envs)
+        reach = self.ht.lookup(self.ht.reachable, pts, False, envs).float()
         res = self.obj_cfg.house_explore_cell
         r, c = torch.floor(pts[..., 1] / res).long(), torch.floor(pts[..., 0] / res).long()
-        ext = self.visited_extent[:, None, :]
+        ext = self.visited_extent[e][:, None, :]
         inside = (r >= 0) & (c >= 0) & (r < ext[..., 0]) & (c < ext[..., 1])
-        env = torch.arange(self.num_envs, device=self.device)[:, None].expand_as(r)
+        env = (torch.arange(self.num_envs, device=self.device) if envs is None else envs)[:, None].expand_as(r)
         r, c = r.clamp(0, self.visited.shape[1] - 1), c.clamp(0, self.visited.shape[2] - 1)
         vis = (self.visited[env, r, c] & inside).float()
         slot = torch.where(inside, self.target_cells[env, r, c], -1)
-        seen_slot = self.seen.gather(1, slot.clamp(min=0))
+        seen_slot = self.seen[e].gather(1, slot.clamp(min=0))
         unseen, seen = ((slot >= 0) & ~seen_slot).float(), ((slot >= 0) & seen_slot).float()
         base = torch.stack(
             [
-                self.pos[:, 0] / 10,
-                self.pos[:, 1] / 10,
+                self.pos[e, 0] / 10,
+                self.pos[e, 1] / 10,
                 torch.cos(h),
                 torch.sin(h),
-                self.horizon / 60,
-                self.elapsed.float() / self.max_episode_steps,
+                self.horizon[e] / 60,
+                self.elapsed[e].float() / self.max_episode_steps,
             ],
             -1,
         )
-        return torch.cat([base, self._state_task_part(), reach, vis, unseen, seen], -1)
+        return torch.cat([base, self._state_task_part()[e], reach, vis, unseen, seen], -1)
 
     def _state_task_part(self) -> torch.Tensor:
         return torch.zeros(self.num_envs, 0, device=self.device)
