@@ -8,7 +8,7 @@ eval:                    # in the training backend (grid for cpu_quick): fast, m
   plots: [sweep]         # Fig. 4a: each objective's weight swept; Spearman rho per objective
   overrides: [sweep.points=6, sweep.episodes=32]
 transfer:                # the same policy in the SAPIEN env (only for a grid-trained policy)
-  episodes: 24           # one episode of 12 moved success by 0.083, more than the 0.05 being tested
+  episodes: 50           # as many as the grid table's: the two tables compare row for row (24: one episode moved success by 0.042)
   plots: [paths]         # Fig. 4b: one episode under uniform and each prioritised w, map + videos
   overrides: []
 record:
