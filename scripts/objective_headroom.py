@@ -1,0 +1,149 @@
+"""How far apart the time and safety rows could be, at best: an oracle planner on the navigation grid.
+
+For ObjectNav episodes of a house preset's validation houses (goal category and start cell drawn as
+the env draws them), the path that minimises ``steps + lam * (safety penalty summed over the
+steps)`` is planned on the grid for several ``lam``: ``lam`` near 0 is the time row's best path
+(shortest, the safest of the shortest), large ``lam`` the safety row's. The table says how much
+safety penalty any detour can avoid and how many steps it costs. If the best possible gain is small,
+no policy can make the safety row's column differ from the time row's: the objectives are one here.
+
+The penalty is the env's (``objectives.safety``): ``safety_scale * c`` per step where ``c``, the
+unreachable cells of the 13x13 window, exceeds the threshold; none within ``safety_target_radius``
+of a goal instance. Paths are 8-connected on the 0.05 m grid (4 steps per metre, turns not
+counted), the window is counted at each cell's centre, and the script checks that count against
+the env's own (``NavigationRules.unreachable_in_window``) on sampled cells.
+
+    .venv/bin/python scripts/objective_headroom.py [--preset small] [--houses 20] [--episodes 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from pbrl.envs.houses import generate_house
+from pbrl.envs.houses.presets import get_preset
+from pbrl.envs.tasks.house_tensors import DistanceFieldCache
+from pbrl.envs.tasks.objectives import ObjectiveConfig
+from pbrl.envs.tasks.objectnav import ObjectNavRules
+
+STEPS_PER_METRE = 4.0  # MoveAhead is 0.25 m
+SUCCESS_DISTANCE = 1.0
+
+
+def window_counts(reachable: np.ndarray, res: float, cfg: ObjectiveConfig) -> np.ndarray:
+    """int [H, W]: unreachable window cells (beyond the house counts) around each cell's centre."""
+    k = int(round(cfg.safety_cell / res))
+    if abs(k * res - cfg.safety_cell) > 1e-9:
+        raise ValueError(f"safety_cell {cfg.safety_cell} is not a multiple of the grid resolution {res}")
+    half = cfg.safety_window // 2
+    p = half * k
+    h, w = reachable.shape
+    u = np.pad(~reachable, p, constant_values=True).astype(np.int32)
+    rows = sum(u[p + k * i : p + k * i + h, :] for i in range(-half, half + 1))
+    return sum(rows[:, p + k * j : p + k * j + w] for j in range(-half, half + 1))
+
+
+def check_against_env(house, counts: np.ndarray, cfg: ObjectiveConfig, rng, n: int = 200) -> None:
+    """The window count at sampled cell centres equals the env rules' own computation."""
+    rules = ObjectNavRules(1, "cpu", target_categories=house.target_categories, objectives=cfg)
+    rules.set_house(0, house)
+    cells = np.argwhere(house.grid.reachable)
+    pick = cells[rng.choice(len(cells), size=min(n, len(cells)), replace=False)]
+    res = house.grid.resolution
+    for r, c in pick:
+        rules.pos = torch.tensor([[(c + 0.5) * res, (r + 0.5) * res]], dtype=torch.float32)
+        env_count = int(rules.unreachable_in_window()[0])
+        if env_count != counts[r, c]:
+            raise AssertionError(f"house {house.seed} cell {(r, c)}: window count {counts[r, c]} vs env {env_count}")
+
+
+def penalty_per_step(house, counts: np.ndarray, category: str, cfg: ObjectiveConfig) -> np.ndarray:
+    """float [H, W]: the safety penalty of a step ending in each cell (positive = penalised)."""
+    pen = np.where(counts > cfg.safety_threshold, cfg.safety_scale * counts, 0.0)
+    near_goal = np.zeros(house.grid.shape, bool)
+    for ob in house.targets(category):
+        near_goal |= house.grid.cells_near_box(
+            np.asarray(ob.bbox_min), np.asarray(ob.bbox_max), cfg.safety_target_radius
+        )
+    return np.where(near_goal, 0.0, pen)
+
+
+def plan(graph: csr_matrix, lengths: np.ndarray, edge_pen: np.ndarray, lam: float, goal: np.ndarray, starts):
+    """Steps and summed penalty of the path from each start (graph index) to the goal region that
+    minimises steps + lam * penalty."""
+    g = csr_matrix((lengths * STEPS_PER_METRE * (1.0 + lam * edge_pen), graph.indices, graph.indptr), shape=graph.shape)
+    _, pred, _ = dijkstra(g, directed=False, indices=goal, min_only=True, return_predecessors=True)
+    out = []
+    for s in starts:
+        steps = penalty = 0.0
+        a = s
+        while pred[a] >= 0:
+            b = pred[a]
+            lo, hi = g.indptr[a], g.indptr[a + 1]
+            e = lo + int(np.nonzero(g.indices[lo:hi] == b)[0][0])
+            steps += lengths[e] * STEPS_PER_METRE
+            penalty += lengths[e] * STEPS_PER_METRE * edge_pen[e]
+            a = b
+        out.append((steps, penalty))
+    return np.asarray(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", default="small")
+    ap.add_argument("--houses", type=int, default=20)
+    ap.add_argument("--episodes", type=int, default=5, help="per house")
+    ap.add_argument("--lams", type=float, nargs="+", default=[1e-3, 1.0, 3.0, 10.0, 30.0, 100.0])
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    cfg = ObjectiveConfig()
+    preset = get_preset(args.preset)
+    rng = np.random.RandomState(args.seed)
+    cache = DistanceFieldCache()
+    results = {lam: [] for lam in args.lams}
+    t0 = time.perf_counter()
+    for seed in list(preset.seeds("val"))[: args.houses]:
+        house = generate_house(seed, preset)
+        grid = house.grid
+        counts = window_counts(grid.reachable, grid.resolution, cfg)
+        check_against_env(house, counts, cfg, rng, n=50)
+        graph, idx = grid._reachable_graph()
+        graph = graph.tocsr()
+        graph.sort_indices()
+        lengths = graph.data.copy()
+        cells = np.argwhere(grid.reachable)  # graph index -> (row, col)
+        present = house.present_target_categories()
+        for _ in range(args.episodes):
+            category = present[rng.randint(len(present))]
+            field, ok = cache.to_category_with_starts(house, category, SUCCESS_DISTANCE)
+            start = ok[rng.randint(len(ok))]
+            pen = penalty_per_step(house, counts, category, cfg)
+            node_pen = pen[cells[:, 0], cells[:, 1]]
+            rows = np.repeat(np.arange(graph.shape[0]), np.diff(graph.indptr))
+            edge_pen = (node_pen[rows] + node_pen[graph.indices]) / 2  # the mean of the edge's two cells
+            goal = idx[(field == 0) & grid.reachable]
+            for lam in args.lams:
+                results[lam].append(plan(graph, lengths, edge_pen, lam, goal, [idx[start[0], start[1]]])[0])
+    n = len(results[args.lams[0]])
+    print(
+        f"preset {args.preset}: {args.houses} validation houses x {args.episodes} episodes = {n}; "
+        f"window counts checked against the env on 50 cells per house; {time.perf_counter() - t0:.0f} s"
+    )
+    base = np.asarray(results[args.lams[0]])
+    print(f"\n{'lam':>7} {'steps':>7} {'+steps':>7} {'safety sum':>11} {'avoided':>8} {'penalised':>10}")
+    for lam in args.lams:
+        r = np.asarray(results[lam])
+        print(
+            f"{lam:>7g} {r[:, 0].mean():>7.1f} {(r[:, 0] - base[:, 0]).mean():>+7.1f} {-r[:, 1].mean():>11.3f} "
+            f"{(base[:, 1] - r[:, 1]).mean() / max(base[:, 1].mean(), 1e-9):>8.0%} {(r[:, 1] > 0).mean():>10.0%}"
+        )
+
+
+if __name__ == "__main__":
+    main()
