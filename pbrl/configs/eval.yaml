@@ -25,7 +25,7 @@ env:                     # evaluation episodes; a checkpoint keeps its own resol
   backend: null          # null = the checkpoint's; sapien runs a grid-trained policy in the rendered env (rgb+state)
   num_envs: null         # null = auto: every episode in one batch on the grid backend, 1 on SAPIEN's CPU backend
   house:
-    preset: null         # null = the checkpoint's (procthor without one); procthor | robothor | small | small_clutter
+    preset: null         # null = the checkpoint's (procthor without one); procthor | robothor | small | small_clutter | small_shortcuts
     split: val
 workers: 1               # >1: a TorchRL ParallelEnv of that many env processes (not with scripted / paths)
 out_dir: outputs/eval

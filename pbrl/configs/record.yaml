@@ -26,7 +26,7 @@ env:                     # a checkpoint keeps its own resolution / obs_mode
   num_envs: 1            # >1 needs ManiSkill's GPU backend
   backend: sapien        # recording renders the camera: a grid-trained policy is recorded in SAPIEN (rgb+state)
   house:
-    preset: null         # null = the checkpoint's (procthor without one); procthor | robothor | small | small_clutter
+    preset: null         # null = the checkpoint's (procthor without one); procthor | robothor | small | small_clutter | small_shortcuts
     split: val
 out: outputs/record/episodes.mcap
 overwrite: false

@@ -4,7 +4,7 @@ defaults:
   - override hydra/job_logging: pbrl_command   # <job>.log in the run dir; stdout is the result
 task: objectnav          # objectnav | fleenav
 house:
-  preset: procthor       # procthor | robothor | small | small_clutter
+  preset: procthor       # procthor | robothor | small | small_clutter | small_shortcuts
   split: train           # train | val | test (robothor: train | val); house.seed must lie in it; null: any seed
   seed: 3                # the house's generator seed (procthor train: 0..9999; robothor train: 3000000..3000059)
 agent: scripted          # scripted (greedy on the distance field) | random

@@ -6,7 +6,7 @@
 defaults:
   - schema@env: env        # keys and types of env (pbrl/configs/schema.py:EnvConfig)
   - task: objectnav        # objectnav | fleenav | mo_gym
-  - house: procthor        # procthor | robothor | small | small_clutter
+  - house: procthor        # procthor | robothor | small | small_clutter | small_shortcuts
   - model: small_cnn       # small_cnn | clip_rn50 | state_mlp   (model.weight_encoder.name=codebook|lookup|raw)
   - algo: ppo
   - baseline: promptable   # promptable | embclip | prioritized

@@ -121,3 +121,24 @@ def test_clutter_preset_adds_objects_on_receptacles_only():
         assert o.category not in PROCTHOR_TARGETS and o.parent is not None
         assert CATEGORIES[by_id[o.parent].category].receptacle
         assert object_parts(o)  # drawable in SAPIEN
+
+
+def test_shortcut_preset_adds_a_passable_narrow_door_near_a_corner_beside_doors():
+    """``small_shortcuts``: beside a door, a 0.6 m one at the far end of the same wall, at least 1 m
+    beyond it, that the agent can pass."""
+    from pbrl.envs.houses.generator import DOOR_MARGIN, _shared_interval
+
+    found = 0
+    for seed in range(1_000_000, 1_000_012):
+        house = generate_house(seed, "small_shortcuts")
+        narrow = [d for d in house.doors if d.width == 0.6]
+        for d in narrow:
+            found += 1
+            axis, _, lo, hi = _shared_interval(house.rooms[d.room_a], house.rooms[d.room_b])
+            at = d.x if axis == "x" else d.y
+            assert min(at - lo, hi - at) == pytest.approx(DOOR_MARGIN + 0.3, abs=1e-3)  # hard by the corner
+            twins = [e for e in house.doors if e.width != 0.6 and {e.room_a, e.room_b} == {d.room_a, d.room_b}]
+            assert any(abs(at - (e.x if axis == "x" else e.y)) >= (e.width + 0.6) / 2 + 1.0 for e in twins)
+            assert house.grid.is_reachable(np.array([d.x, d.y])), (seed, d)
+        assert len(narrow) <= len(house.doors) - len(narrow)
+    assert found >= 3

@@ -215,6 +215,26 @@ def _doors(rng, tree, rooms: list[Room], width: float) -> list[Door]:
     return doors
 
 
+def _narrow_doors(rooms: list[Room], doors: list[Door], width: float) -> list[Door]:
+    """For each door in a wall (not an open connection), a second door of ``width`` as near the far
+    corner of the same shared wall as a door may be, when that is at least 1 m beyond the first door:
+    a short cut that passes close to the walls, where the safety term fires, beside the door in the
+    open. Houses with them have routes where being safe costs time (docs/houses.md)."""
+    out = []
+    for d in doors:
+        shared = _shared_interval(rooms[d.room_a], rooms[d.room_b])
+        if shared is None or _open_wall(rooms, d):
+            continue
+        axis, line, lo, hi = shared
+        at = d.x if axis == "x" else d.y
+        c = lo + DOOR_MARGIN + width / 2 if at - lo > hi - at else hi - DOOR_MARGIN - width / 2
+        if abs(c - at) < (d.width + width) / 2 + 1.0:
+            continue
+        x, y = (round(c, 3), line) if axis == "x" else (line, round(c, 3))
+        out.append(Door(d.room_a, d.room_b, x, y, width, axis))
+    return out
+
+
 def _open_wall(rooms: list[Room], d: Door) -> bool:
     """The opening spans the whole wall the two rooms share (no wall between them, no lintel)."""
     shared = _shared_interval(rooms[d.room_a], rooms[d.room_b])
@@ -568,6 +588,8 @@ def _generate(rng, seed: int, p: HousePreset, n: int) -> House:
         wall = WALL_COLORS[rng.integers(len(WALL_COLORS))]
         rooms.append(Room(i, t, x0, y0, x1, y1, tuple(floor), tuple(wall)))
     doors = _doors(rng, tree, rooms, p.door_width)
+    if p.narrow_door_width > 0:
+        doors += _narrow_doors(rooms, doors, p.narrow_door_width)
     walls = [w for r in rooms for w in _walls(r, rooms, doors, p.wall_height)]
 
     placer = _Placer(doors, width, depth)

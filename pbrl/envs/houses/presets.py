@@ -27,6 +27,9 @@ class HousePreset:
     area: tuple[float, float] | None = None  # m^2 (lo, hi): rooms of a draw outside it scale together into it
     clutter: bool = False  # small non-target objects on the receptacles (categories.ROOM_CLUTTER)
     layout_of: str | None = None  # draw this preset's houses (same seed, same layout), then the clutter
+    # beside each door, a second, narrow one near the far corner of the same wall: a short cut past the
+    # walls (where safety fires) beside the door in the open (generator._narrow_doors); 0 = none
+    narrow_door_width: float = 0.0
 
     def seeds(self, split: str) -> range:
         if split not in self.splits:
@@ -59,6 +62,9 @@ PRESETS: dict[str, HousePreset] = {
     "small": _SMALL,
     # "small" with clutter on the receptacles (books, plates, cups, ...): objects to see besides the targets.
     "small_clutter": dataclasses.replace(_SMALL, name="small_clutter", clutter=True, layout_of="small"),
+    # "small" with narrow short cuts beside the doors: routes that trade safety for time (docs/houses.md).
+    # Drawn like small's, but furniture keeps clear of the extra doors, so a seed gives another house.
+    "small_shortcuts": dataclasses.replace(_SMALL, name="small_shortcuts", narrow_door_width=0.6),
 }
 
 
