@@ -74,6 +74,16 @@ def penalty_per_step(house, counts: np.ndarray, category: str, cfg: ObjectiveCon
     return np.where(near_goal, 0.0, pen)
 
 
+def _room_of(house, cells: np.ndarray) -> np.ndarray:
+    """int [n]: the room whose floor holds each (row, col) cell's centre (-1: none)."""
+    res = house.grid.resolution
+    x, y = (cells[:, 1] + 0.5) * res, (cells[:, 0] + 0.5) * res
+    out = -np.ones(len(cells), np.int64)
+    for room in house.rooms:
+        out[(x >= room.x0) & (x < room.x1) & (y >= room.y0) & (y < room.y1)] = room.id
+    return out
+
+
 def plan(graph: csr_matrix, lengths: np.ndarray, edge_pen: np.ndarray, lam: float, goal: np.ndarray, starts):
     """Steps and summed penalty of the path from each start (graph index) to the goal region that
     minimises steps + lam * penalty."""
@@ -101,6 +111,11 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=5, help="per house")
     ap.add_argument("--lams", type=float, nargs="+", default=[1e-3, 1.0, 3.0, 10.0, 30.0, 100.0])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--cross-room",
+        action="store_true",
+        help="only episodes whose start is in another room than every goal instance",
+    )
     args = ap.parse_args()
     cfg = ObjectiveConfig()
     preset = get_preset(args.preset)
@@ -122,6 +137,10 @@ def main() -> None:
         for _ in range(args.episodes):
             category = present[rng.randint(len(present))]
             field, ok = cache.to_category_with_starts(house, category, SUCCESS_DISTANCE)
+            if args.cross_room:
+                ok = ok[~np.isin(_room_of(house, ok), [ob.room_id for ob in house.targets(category)])]
+                if len(ok) == 0:
+                    continue
             start = ok[rng.randint(len(ok))]
             pen = penalty_per_step(house, counts, category, cfg)
             node_pen = pen[cells[:, 0], cells[:, 1]]
@@ -132,7 +151,8 @@ def main() -> None:
                 results[lam].append(plan(graph, lengths, edge_pen, lam, goal, [idx[start[0], start[1]]])[0])
     n = len(results[args.lams[0]])
     print(
-        f"preset {args.preset}: {args.houses} validation houses x {args.episodes} episodes = {n}; "
+        f"preset {args.preset}: {args.houses} validation houses x {args.episodes} episodes"
+        f"{' (cross-room only)' if args.cross_room else ''} = {n}; "
         f"window counts checked against the env on 50 cells per house; {time.perf_counter() - t0:.0f} s"
     )
     base = np.asarray(results[args.lams[0]])
