@@ -1,4 +1,4 @@
-"""How far apart the time and safety rows could be, at best: an oracle planner on the navigation grid.
+"""How far apart the time, safety and object-exploration rows could be, at best: an oracle on the grid.
 
 For ObjectNav episodes of a house preset's validation houses (goal category and start cell drawn as
 the env draws them), the path that minimises ``steps + lam * (safety penalty summed over the
@@ -12,6 +12,10 @@ unreachable cells of the 13x13 window, exceeds the threshold; none within ``safe
 of a goal instance. Paths are 8-connected on the 0.05 m grid (4 steps per metre, turns not
 counted), the window is counted at each cell's centre, and the script checks that count against
 the env's own (``NavigationRules.unreachable_in_window``) on sampled cells.
+
+Object exploration: for each episode, the target instances that a path to the goal region sees
+(a cell within 1 m with a line of sight, ``visible_goal_cells``) when it may detour by 0.25, 1, 2 or 4
+m, one instance per detour: how much object exploration a row could gain and at what cost.
 
     .venv/bin/python scripts/objective_headroom.py [--preset small] [--houses 20] [--episodes 5]
 """
@@ -27,6 +31,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from pbrl.envs.houses import generate_house
+from pbrl.envs.houses.generator import visible_goal_cells
 from pbrl.envs.houses.presets import get_preset
 from pbrl.envs.tasks.house_tensors import DistanceFieldCache
 from pbrl.envs.tasks.objectives import ObjectiveConfig
@@ -72,6 +77,20 @@ def penalty_per_step(house, counts: np.ndarray, category: str, cfg: ObjectiveCon
             np.asarray(ob.bbox_min), np.asarray(ob.bbox_max), cfg.safety_target_radius
         )
     return np.where(near_goal, 0.0, pen)
+
+
+def object_detours(house, field: np.ndarray, start, instance_fields: list) -> np.ndarray:
+    """metres [I]: for each target instance, how much longer the shortest path from ``start`` to the
+    goal region is when it passes a cell that sees the instance within 1 m (inf: never; 0: on the way)."""
+    from_start = house.grid.distance_field(_cell_mask(house.grid.shape, start))
+    direct = field[start[0], start[1]]
+    return np.asarray([np.min(from_start + f) - direct for f in instance_fields])
+
+
+def _cell_mask(shape, cell) -> np.ndarray:
+    m = np.zeros(shape, bool)
+    m[cell[0], cell[1]] = True
+    return m
 
 
 def _room_of(house, cells: np.ndarray) -> np.ndarray:
@@ -122,6 +141,7 @@ def main() -> None:
     rng = np.random.RandomState(args.seed)
     cache = DistanceFieldCache()
     results = {lam: [] for lam in args.lams}
+    detours = []  # (detour per target instance [m], target instances in the house) per episode
     t0 = time.perf_counter()
     for seed in list(preset.seeds("val"))[: args.houses]:
         house = generate_house(seed, preset)
@@ -134,6 +154,10 @@ def main() -> None:
         lengths = graph.data.copy()
         cells = np.argwhere(grid.reachable)  # graph index -> (row, col)
         present = house.present_target_categories()
+        # per target instance: the distance field of the cells that see it within 1 m, masked to them
+        # being the detour's turning point (+inf elsewhere) once the goal field is added
+        seen_from = [visible_goal_cells(house, ob, SUCCESS_DISTANCE) for ob in house.targets()]
+        n_total = len(seen_from)
         for _ in range(args.episodes):
             category = present[rng.randint(len(present))]
             field, ok = cache.to_category_with_starts(house, category, SUCCESS_DISTANCE)
@@ -149,6 +173,8 @@ def main() -> None:
             goal = idx[(field == 0) & grid.reachable]
             for lam in args.lams:
                 results[lam].append(plan(graph, lengths, edge_pen, lam, goal, [idx[start[0], start[1]]])[0])
+            fields = [np.where(m, field, np.inf) for m in seen_from]
+            detours.append((object_detours(house, field, start, fields), n_total))
     n = len(results[args.lams[0]])
     print(
         f"preset {args.preset}: {args.houses} validation houses x {args.episodes} episodes"
@@ -163,6 +189,17 @@ def main() -> None:
             f"{lam:>7g} {r[:, 0].mean():>7.1f} {(r[:, 0] - base[:, 0]).mean():>+7.1f} {-r[:, 1].mean():>11.3f} "
             f"{(base[:, 1] - r[:, 1]).mean() / max(base[:, 1].mean(), 1e-9):>8.0%} {(r[:, 1] > 0).mean():>10.0%}"
         )
+
+    print(
+        "\nObject exploration: target instances seen (within 1 m, line of sight) on the way to the goal, by the "
+        "detour allowed (one instance per detour, so a lower bound on what a longer tour collects)"
+    )
+    print(f"{'detour m':>9} {'+steps':>7} {'instances':>10} {'reward (4 / n each)':>20}")
+    for budget in (0.25, 1.0, 2.0, 4.0):
+        k = np.asarray([(d <= budget).sum() for d, _ in detours], np.float64)
+        value = np.asarray([4.0 * (d <= budget).sum() / n for d, n in detours])
+        print(f"{budget:>9g} {budget * STEPS_PER_METRE:>+7.0f} {k.mean():>10.2f} {value.mean():>20.2f}")
+    print(f"target instances per house, mean: {np.mean([n for _, n in detours]):.1f}")
 
 
 if __name__ == "__main__":
