@@ -98,6 +98,13 @@ def field_names(schema) -> frozenset[str]:
     return frozenset(f.name for f in fields(schema))
 
 
+def check_known_keys(keys, known, what: str) -> None:
+    """``keys`` of a plain-dict config section must be among ``known``; else an error naming them."""
+    unknown = set(keys) - set(known)
+    if unknown:
+        raise ValueError(f"unknown {what} key(s) {sorted(unknown)}; known: {sorted(known)}")
+
+
 def register() -> None:
     from hydra.core.config_store import ConfigStore
 

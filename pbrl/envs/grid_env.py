@@ -150,13 +150,13 @@ class GridNavigationEnv(EnvBase):
             self.rules.set_house(i, house)
 
     # ------------------------------------------------------------------ observation
-    def _visibility(self, envs: torch.Tensor | None = None) -> torch.Tensor:
-        """bool [N, O] at the current poses; only for the envs in the bool mask ``envs`` (False elsewhere)
+    def _visibility(self, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """bool [N, O] at the current poses; only for the envs in the bool ``mask`` (False elsewhere)
         when given, as a partial reset needs (each pair's test is independent of the others)."""
         r = self.rules
         candidates = r.explored_objects()  # the goal's instances are targets: always among them
-        if envs is not None:
-            candidates = candidates & envs[:, None]
+        if mask is not None:
+            candidates = candidates & mask[:, None]
         return geometric_visibility(
             r.ht,
             r.pos,
@@ -206,9 +206,8 @@ class GridNavigationEnv(EnvBase):
         self.rules.observe_reset(idx_t, self._visibility(mask))
         # a partial reset computes the state of its new episodes only: TorchRL's maybe_reset passes just
         # "_reset" here and keeps the other envs' observation from its own tensordict
-        partial = mask is not None
         return reset_output(
-            self._observation(None, idx_t if partial else None),
+            self._observation(None, None if mask is None else idx_t),
             tensordict,
             None if mask is None else ~mask,
             self.batch_size,

@@ -20,7 +20,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from pbrl.configs.schema import EnvConfig, HouseConfig, RewardWeightsConfig, field_names
+from pbrl.configs.schema import EnvConfig, HouseConfig, RewardWeightsConfig, check_known_keys, field_names
 from pbrl.envs.tasks.navigation import HouseNavigationEnv
 
 
@@ -228,15 +228,11 @@ def env_config(cfg) -> dict:
     from pbrl.configs import to_plain
 
     c = {k: v for k, v in to_plain(cfg).items() if v is not None}
-    unknown = set(c) - ENV_KEYS
-    if unknown:
-        raise ValueError(f"unknown env config key(s) {sorted(unknown)}; known: {sorted(ENV_KEYS)}")
+    check_known_keys(c, ENV_KEYS, "env config")
     for key, known in (("house", HOUSE_KEYS), ("reward_weights", REWARD_WEIGHT_KEYS)):
         if key in c:
             c[key] = {k: v for k, v in dict(c[key]).items() if v is not None}
-            bad = set(c[key]) - known
-            if bad:
-                raise ValueError(f"unknown {key} config key(s) {sorted(bad)}; known: {sorted(known)}")
+            check_known_keys(c[key], known, f"{key} config")
     return c
 
 

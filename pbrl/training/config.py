@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pbrl.configs import to_plain
-from pbrl.configs.schema import PPOConfig, field_names
+from pbrl.configs.schema import PPOConfig, check_known_keys, field_names
 
 __all__ = [
     "ALGO_KEYS",
@@ -22,9 +22,7 @@ BASELINES = ("promptable", "embclip", "prioritized")
 def check_train_config(c: dict) -> None:
     """Errors that name the bad entry, before anything is built or written."""
     a = c["algo"]
-    unknown = set(a) - ALGO_KEYS
-    if unknown:
-        raise ValueError(f"unknown algo key(s) {sorted(unknown)}; known: {sorted(ALGO_KEYS)}")
+    check_known_keys(a, ALGO_KEYS, "algo")
     for k in ("lr", "clip_epsilon", "gamma", "lmbda", "max_grad_norm"):
         if not float(a[k]) > 0:
             raise ValueError(f"algo.{k} must be > 0, got {a[k]}")

@@ -82,36 +82,28 @@ def test_checkpoint_of_another_architecture_or_task_is_refused(tmp_path, capsys)
         load_policy(bad)
 
 
+# (override, the one-line error it must give); the structured schemas (pbrl/configs/schema.py) check
+# names and types of algo and env, the library's ObjectiveConfig the objectives, before any env is built
+BAD_CONFIGS = [
+    ("algo.lrr=1", "Key 'lrr' not in 'PPOConfig'"),
+    ("algo.lr=abc", "Value 'abc' of type 'str' could not be converted to Float\n    full_key: algo.lr"),
+    ("algo.epochs=1.5", "could not be converted to Integer\n    full_key: algo.epochs"),
+    ("env.foo=1", "Key 'foo' not in 'EnvConfig'"),
+    ("env.house.bogus=1", "Key 'bogus' not in 'HouseConfig'"),
+    ("env.max_steps=soon", "could not be converted to Integer\n    full_key: env.max_steps"),
+    ("+env.objectives.safety_treshold=3", "unknown objectives config key(s) ['safety_treshold']"),
+    ("algo.minibatches=3", "algo.minibatches=3 must divide the number of envs (1)"),
+    ("model.weight_encoder.name=bogus", "unknown weight encoder 'bogus'"),
+    ("experiment=nope", "Could not find 'experiment/nope'"),
+    ("algo.objective_advantage_norm=true", "algo.objective_advantage_norm needs model.critic=per_objective"),
+    ("algo.objective_scale_schedule=[[0,-1]]", "algo.objective_scale_schedule must be [[frames, factor], ...]"),
+]
+
+
 def test_bad_config_is_named(tmp_path, capsys):
-    assert "Key 'lrr' not in 'PPOConfig'" in _fails(capsys, tmp_path / "a", "algo.lrr=1")
-    # the structured schema (pbrl/configs/schema.py) checks types too
-    assert "Value 'abc' of type 'str' could not be converted to Float\n    full_key: algo.lr" in _fails(
-        capsys, tmp_path / "a2", "algo.lr=abc"
-    )
-    assert "could not be converted to Integer\n    full_key: algo.epochs" in _fails(
-        capsys, tmp_path / "a3", "algo.epochs=1.5"
-    )
-    # env too (EnvConfig, HouseConfig); the objectives by the library's ObjectiveConfig, before any env is built
-    assert "Key 'foo' not in 'EnvConfig'" in _fails(capsys, tmp_path / "a4", "env.foo=1")
-    assert "Key 'bogus' not in 'HouseConfig'" in _fails(capsys, tmp_path / "a5", "env.house.bogus=1")
-    assert "could not be converted to Integer\n    full_key: env.max_steps" in _fails(
-        capsys, tmp_path / "a6", "env.max_steps=soon"
-    )
-    assert "unknown objectives config key(s) ['safety_treshold']" in _fails(
-        capsys, tmp_path / "a7", "+env.objectives.safety_treshold=3"
-    )
-    assert "algo.minibatches=3 must divide the number of envs (1)" in _fails(
-        capsys, tmp_path / "b", "algo.minibatches=3"
-    )
-    assert "unknown weight encoder 'bogus'" in _fails(capsys, tmp_path / "c", "model.weight_encoder.name=bogus")
-    assert "Could not find 'experiment/nope'" in _fails(capsys, tmp_path / "d", "experiment=nope")
-    assert "algo.objective_advantage_norm needs model.critic=per_objective" in _fails(
-        capsys, tmp_path / "e", "algo.objective_advantage_norm=true"
-    )
-    assert "algo.objective_scale_schedule must be [[frames, factor], ...]" in _fails(
-        capsys, tmp_path / "f", "algo.objective_scale_schedule=[[0,-1]]"
-    )
-    assert not (tmp_path / "b" / "checkpoints").exists()
+    for k, (override, message) in enumerate(BAD_CONFIGS):
+        assert message in _fails(capsys, tmp_path / f"run{k}", override), override
+        assert not (tmp_path / f"run{k}" / "checkpoints").exists()
 
 
 def test_per_objective_critic_trains_and_reloads(tmp_path):

@@ -48,7 +48,7 @@ class HouseTensors:
     obj_part_valid: torch.Tensor  # bool [N, O, P]
     target_categories: tuple[str, ...] = ()
     generation: int = 0  # bumped by every set_house: what the rules cache per pose is keyed on it
-    _centres: tuple | None = field(default=None, repr=False)
+    _derived: dict = field(default_factory=dict, repr=False)  # per_house(): emptied by every set_house
     _last_cell: dict = field(default_factory=dict, repr=False)  # (h, w) -> tensor [h - 1, w - 1]
     _parts: dict = field(default_factory=dict, repr=False)  # id(house) -> (weakref, object_visual_parts(house))
     PARTS_CACHE: ClassVar[int] = 1024  # houses whose parts are kept (a training pool is 200)
@@ -97,6 +97,7 @@ class HouseTensors:
                 f"the env's others {self.resolution}"
             )
         self.generation += 1
+        self._derived.clear()
         g = house.grid
         h, w = g.shape
         o = max(len(house.objects), 1)
@@ -195,11 +196,15 @@ class HouseTensors:
             vals = raster.reshape(-1)[flat + (envs * hw).reshape((-1,) + (1,) * (flat.dim() - 1))]
         return torch.where(inside, vals, outside)
 
+    def per_house(self, key: str, compute):
+        """``compute()``, a quantity of the houses' tensors alone, computed once until the next ``set_house``."""
+        if key not in self._derived:
+            self._derived[key] = compute()
+        return self._derived[key]
+
     def centres(self) -> torch.Tensor:
-        """float [N, O, 3]: the object boxes' centres (computed once per ``set_house``)."""
-        if self._centres is None or self._centres[0] != self.generation:
-            self._centres = (self.generation, (self.obj_lo + self.obj_hi) / 2)
-        return self._centres[1]
+        """float [N, O, 3]: the object boxes' centres."""
+        return self.per_house("centres", lambda: (self.obj_lo + self.obj_hi) / 2)
 
     def box_distance(self, xy: torch.Tensor) -> torch.Tensor:
         """2-D distance [N, O] from each env's agent position xy [N, 2] to each object footprint."""

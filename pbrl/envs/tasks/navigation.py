@@ -74,7 +74,6 @@ class HouseNavigationEnv(BaseEnv):
     RULES: type[NavigationRules] = NavigationRules
     OBJECTIVES: tuple[str, ...] = ()
     _task_kwargs: dict = {}
-    _seg_bins: tuple = (None, None)  # (ht.generation, segmentation id -> bincount bin [N, L]): _compute_visibility
 
     def __init__(
         self,
@@ -356,12 +355,14 @@ class HouseNavigationEnv(BaseEnv):
         """bool [N, O]: instances with enough pixels in view and within the visibility distance."""
         ht = self.rules.ht
         n, o = ht.obj_valid.shape
-        if self._seg_bins[0] != ht.generation:
-            # segmentation id -> bincount bin: env i's object slots at i * (o + 1) + slot, the rest at + o
-            slot = ht.seg_to_slot
-            bins = torch.where(slot >= 0, slot, o) + (torch.arange(n, device=self.device) * (o + 1))[:, None]
-            self._seg_bins = (ht.generation, bins)
-        bins = self._seg_bins[1]
+        # segmentation id -> bincount bin: env i's object slots at i * (o + 1) + slot, the rest at + o
+        bins = ht.per_house(
+            "seg_bins",
+            lambda: (
+                torch.where(ht.seg_to_slot >= 0, ht.seg_to_slot, o)
+                + (torch.arange(n, device=self.device) * (o + 1))[:, None]
+            ),
+        )
         ids = seg.reshape(n, -1).long().clamp_(0, bins.shape[1] - 1)
         counts = torch.bincount(torch.gather(bins, 1, ids).reshape(-1), minlength=n * (o + 1)).view(n, o + 1)
         threshold = max(1, int(round(self.visible_pixel_fraction * seg.shape[1] * seg.shape[2])))

@@ -4,7 +4,7 @@ authors' release; see docs/objectives_and_metrics.md), batched over envs. Each f
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import torch
 
@@ -31,11 +31,10 @@ class ObjectiveConfig:
     @classmethod
     def from_dict(cls, d: dict | None) -> ObjectiveConfig:
         """From ``env.objectives`` (null = every default); an unknown entry is an error naming it."""
+        from pbrl.configs.schema import check_known_keys, field_names
+
         d = {k: v for k, v in dict(d or {}).items() if v is not None}
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown objectives config key(s) {sorted(unknown)}; known: {sorted(known)}")
+        check_known_keys(d, field_names(cls), "objectives config")
         cfg = cls(**d)
         cfg.validate()
         return cfg
