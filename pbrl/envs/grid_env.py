@@ -117,6 +117,7 @@ class GridNavigationEnv(EnvBase):
             num_goals=len(self.target_categories) if task == "objectnav" else None,
             num_objectives=len(self.objectives),
             metric_keys=self.metric_keys,
+            potential=self.rules.has_potential(),
         )
 
     # ------------------------------------------------------------------ seeding and houses
@@ -189,6 +190,8 @@ class GridNavigationEnv(EnvBase):
         for m in self.metric_keys:
             v = None if out is None else out.get(m)
             td[m] = torch.zeros(n, 1, device=self.device) if v is None else v.float().reshape(n, 1)
+        if r.has_potential():
+            td["potential"] = r.potentials()
         return td
 
     # ------------------------------------------------------------------ TorchRL

@@ -33,8 +33,10 @@ def set_navigation_specs(
     num_goals: int | None,
     num_objectives: int,
     metric_keys,
+    potential: bool = False,
 ) -> None:
-    """The specs of a navigation env (both backends): observations, action, reward, done (batch [N])."""
+    """The specs of a navigation env (both backends): observations, action, reward, done (batch [N]).
+    ``potential``: the env also emits ``potential`` [N, K] (shaping of the training reward)."""
     n, dev = env.batch_size[0], env.device
     env.observation_spec = observation_specs(
         n,
@@ -45,6 +47,7 @@ def set_navigation_specs(
         num_goals=num_goals,
         num_objectives=num_objectives,
         metric_keys=metric_keys,
+        potential=potential,
     )
     env.action_spec = Categorical(6, shape=(n,), dtype=torch.int64, device=dev)
     env.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
@@ -67,6 +70,7 @@ def observation_specs(
     num_goals: int | None,
     num_objectives: int,
     metric_keys,
+    potential: bool = False,
 ) -> Composite:
     r = resolution
     obs: dict[str, Any] = {}
@@ -83,6 +87,8 @@ def observation_specs(
     obs["task_reward"] = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
     for m in metric_keys:
         obs[m] = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
+    if potential:
+        obs["potential"] = Unbounded(shape=(n, num_objectives), dtype=torch.float32, device=dev)
     return Composite(obs, shape=(n,), device=dev)
 
 
@@ -159,6 +165,7 @@ class NavigationTorchRLEnv(EnvBase):
             num_goals=num_goals,
             num_objectives=len(self.objectives),
             metric_keys=self.metric_keys,
+            potential=env.rules.has_potential(),
         )
 
     def _observation_td(self, obs: dict, info: dict) -> dict:
@@ -175,10 +182,12 @@ class NavigationTorchRLEnv(EnvBase):
             out[m] = (
                 torch.zeros(n, 1, device=self.device) if v is None else v.to(self.device, torch.float32).reshape(n, 1)
             )
+        if "potential" in self.observation_spec.keys():
+            out["potential"] = e.rules.potentials().to(self.device)
         return out
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        options: dict = {}
+        options: dict = dict(kwargs.get("options") or {})  # the task's reset options (house_seed, start_position, ...)
         if tensordict is not None and "_reset" in tensordict.keys():
             mask = tensordict.get("_reset").reshape(-1).to(self.env.device)
             if not mask.all():

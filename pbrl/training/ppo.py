@@ -188,9 +188,9 @@ def train(cfg) -> dict:
             # the objectives' share of the reward may ramp up (algo.objective_scale_schedule): the task first
             s_now = scales * schedule_factor(counters["frames"], a["objective_scale_schedule"])
             if per_objective:  # GAE runs on the 1 + K reward columns; the advantages are then combined by w
-                data.set(("next", "reward"), objective_rewards(data, s_now, float(a["reward_scale"])))
+                data.set(("next", "reward"), objective_rewards(data, s_now, float(a["reward_scale"]), a["gamma"]))
             else:
-                data.set(("next", "reward"), training_reward(data, s_now, float(a["reward_scale"])))
+                data.set(("next", "reward"), training_reward(data, s_now, float(a["reward_scale"]), a["gamma"]))
 
             progress = counters["frames"] / total
             if a["lr_schedule"] == "linear":
@@ -315,28 +315,42 @@ def objective_scales(value, objectives, device) -> torch.Tensor:
     return torch.as_tensor([float(x) for x in value], dtype=torch.float32, device=device)
 
 
-def training_reward(data, scales: torch.Tensor, reward_scale: float) -> torch.Tensor:
+def training_reward(data, scales: torch.Tensor, reward_scale: float, gamma: float | None = None) -> torch.Tensor:
     """``reward_scale * (task_reward + Σ_k w_k s_k r_k)`` for every step of ``data`` [envs, T]: the
     paper's scalarisation w·r with each objective's sub-reward scaled by s_k (ones by default), where
-    w is the prompt the action was taken under (``reward_weights`` at the step, not at ``next``)."""
-    task, sub = _reward_parts(data)
+    w is the prompt the action was taken under (``reward_weights`` at the step, not at ``next``).
+    Where the env emits ``potential``, r_k includes its shaping term (:func:`potential_shaping`)."""
+    task, sub = _reward_parts(data, gamma)
     w = data["reward_weights"].float()
     return reward_scale * (task + (w * scales * sub).sum(-1, keepdim=True))
 
 
-def _reward_parts(data) -> tuple[torch.Tensor, torch.Tensor]:
-    """The step's task reward [..., 1] (zeros for an env without one) and sub-rewards [..., K]."""
+def _reward_parts(data, gamma: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The step's task reward [..., 1] (zeros for an env without one) and sub-rewards [..., K], the
+    latter shaped by the env's potentials where it emits them (and ``gamma`` is given)."""
     nxt = data["next"]
     sub = nxt["sub_rewards"].float()
     task = nxt["task_reward"].float() if "task_reward" in nxt.keys() else torch.zeros_like(sub[..., :1])
+    if gamma is not None and "potential" in data.keys():
+        sub = sub + potential_shaping(data, gamma)
     return task, sub
 
 
-def objective_rewards(data, scales: torch.Tensor, reward_scale: float) -> torch.Tensor:
+def potential_shaping(data, gamma: float) -> torch.Tensor:
+    """``γ Φ(s_{t+1}) − Φ(s_t)`` [envs, T, K] per objective, with Φ = 0 after a termination (Ng et al.
+    1999: adding it changes no optimal policy; a truncated episode keeps γ Φ(s_T), which the bootstrapped
+    value then balances). It turns a delayed reward into an immediate one: e.g. ``Done`` next to unseen
+    objects costs their potential at once instead of the rewards a few steps later that it forgoes."""
+    phi, phi_next = data["potential"].float(), data["next", "potential"].float()
+    alive = (~data["next", "terminated"]).float()
+    return gamma * phi_next * alive - phi
+
+
+def objective_rewards(data, scales: torch.Tensor, reward_scale: float, gamma: float | None = None) -> torch.Tensor:
     """``reward_scale * [task_reward, s_1 r_1, ..., s_K r_K]`` [envs, T, 1 + K]: the columns of the
     training reward before the prompt weighs them, for the per-objective critic. The training reward
     of :func:`training_reward` is their dot product with ``[1, w]``."""
-    task, sub = _reward_parts(data)
+    task, sub = _reward_parts(data, gamma)
     return reward_scale * torch.cat([task, scales * sub], -1)
 
 

@@ -204,3 +204,62 @@ def test_object_exploration_counts_targets_or_every_object(counted):
     expected = 4.0 * ((r.seen & mask).sum(-1) - seen0).float() / torch.tensor(n, dtype=torch.float32)
     assert torch.allclose(total, expected, atol=1e-5)
     env.close()
+
+
+def test_object_potential_is_the_unseen_instances_share_within_its_radius():
+    """``objectives.object_potential`` κ: the env emits Φ = κ · 4/n_total · Σ_unseen max(0, 1 − d/R) in
+    the object-exploration column (zeros elsewhere); without it there is no ``potential`` key."""
+    base = {"task": "objectnav", "backend": "grid", "num_envs": 3, "max_steps": 60, "seed": 4}
+    base |= {"house": {"preset": "small", "split": "val"}, "reward_weights": {"mode": "none"}}
+    assert "potential" not in make_env(base).observation_spec.keys()
+    env = make_env({**base, "objectives": {"object_potential": 0.5, "object_potential_radius": 2.0}})
+    td = env.reset()
+    r = env.rules
+    g = torch.Generator().manual_seed(3)
+    for _ in range(25):
+        phi = td["potential"]
+        d = r.ht.box_distance(r.pos)
+        unseen = r.ht.is_target & ~r.seen
+        share = ((1 - d / 2.0).clamp(min=0) * unseen).sum(-1)
+        assert torch.allclose(phi[:, 3], 0.5 * 4.0 * share / r.n_explored_objects.float(), atol=1e-6)
+        assert phi[:, [0, 1, 2, 4]].abs().max() == 0
+        td["action"] = torch.tensor([0, 1, 2, 4, 5])[torch.randint(0, 5, (3,), generator=g)]
+        td = env.step(td)["next"]
+    env.close()
+
+
+def test_geodesic_object_distance_is_the_walk_to_where_an_instance_is_seen():
+    """``objectives.object_distance: geodesic``: per counted object, the distance from the agent's 0.25 m
+    cell is the least geodesic distance (m) within that cell to the cells that see the object within 1 m
+    (computed here from the house grid itself); the state's nearest-unseen entries follow it downhill."""
+    from pbrl.envs.houses.generator import visible_goal_cells
+
+    cfg = {"task": "objectnav", "backend": "grid", "num_envs": 2, "max_steps": 60, "seed": 1}
+    cfg |= {"house": {"preset": "small", "split": "val"}, "reward_weights": {"mode": "none"}}
+    env = make_env({**cfg, "objectives": {"object_distance": "geodesic", "object_potential": 1.0}})
+    td = env.reset()
+    r = env.rules
+    g = torch.Generator().manual_seed(5)
+    checked = 0
+    for _ in range(12):
+        d = r.object_distances()
+        for i in range(2):
+            house = r.houses[i]
+            cell = (r.pos[i].flip(-1) / 0.25).floor().long().tolist()
+            f = round(0.25 / house.grid.resolution)
+            for j in torch.nonzero(r.ht.is_target[i]).flatten().tolist():
+                field = house.grid.distance_field(visible_goal_cells(house, house.objects[j], 1.0))
+                block = field[cell[0] * f : (cell[0] + 1) * f, cell[1] * f : (cell[1] + 1) * f]
+                assert d[i, j, 0].item() == pytest.approx(float(block.min()), abs=1e-5)
+                checked += 1
+            assert torch.isinf(d[i, ~r.ht.is_target[i]]).all()  # only counted objects have a field
+        unseen = r.ht.is_target & ~r.seen
+        near = torch.where(unseen[..., None], d, torch.full_like(d, float("inf"))).min(1).values
+        state_dn = td["state"][:, 6 + 3 + 1 + 2]  # after goal distance, goal direction, goal visible, direction
+        assert torch.allclose(state_dn, torch.where(torch.isfinite(near[:, 0]), near[:, 0], 0.0) / 10, atol=1e-6)
+        phi = (1 - d[..., 0] / 2.0).clamp(min=0) * unseen
+        assert torch.allclose(td["potential"][:, 3], 4.0 * phi.sum(-1) / r.n_explored_objects.float(), atol=1e-5)
+        td["action"] = torch.tensor([0, 1, 2, 4, 5])[torch.randint(0, 5, (2,), generator=g)]
+        td = env.step(td)["next"]
+    assert checked > 20
+    env.close()

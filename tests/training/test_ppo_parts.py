@@ -5,7 +5,14 @@ import torch
 from tensordict import TensorDict
 
 from pbrl.training.config import spiked_weights
-from pbrl.training.ppo import EpisodeWindow, relabel_prompts, rollout_length, schedule_factor, training_reward
+from pbrl.training.ppo import (
+    EpisodeWindow,
+    potential_shaping,
+    relabel_prompts,
+    rollout_length,
+    schedule_factor,
+    training_reward,
+)
 
 
 def test_spiked_weights_match_the_paper_prioritisation():
@@ -188,3 +195,34 @@ def test_normalised_advantages_drop_a_column_whose_reward_never_varies():
     sd = adv.reshape(-1, 3).std(0)
     expected = 0.5 * adv[..., 1:2] / sd[1] + 0.5 * adv[..., 2:3] / sd[2]
     assert torch.allclose(combine_advantages(adv, w, normalize=True, rewards=rewards), expected)
+
+
+def test_potential_shaping_telescopes_to_minus_the_start_potential():
+    """γΦ(s') − Φ(s), Φ = 0 after a termination: an episode's discounted shaped return is its raw return
+    minus Φ(s_0), whatever the path (so no optimal policy changes); a truncated episode keeps γΦ(s_T)."""
+    gamma = 0.9
+    phi = torch.tensor([[0.5, 0.2, 0.7, 0.4, 0.1]])  # Φ(s_t), t = 0..4; the episode ends by Done at t = 3
+    phi_next = torch.tensor([[0.2, 0.7, 0.4, 0.3, 0.6]])  # Φ(s_{t+1}); t = 3's next is the terminal state
+    term = torch.tensor([[False, False, False, True, False]])
+    data = TensorDict(
+        {
+            "potential": phi[..., None],
+            "next": TensorDict({"potential": phi_next[..., None], "terminated": term[..., None]}, [1, 5]),
+        },
+        [1, 5],
+    )
+    f = potential_shaping(data, gamma)[0, :, 0]
+    assert f[3].item() == pytest.approx(-0.4)  # Done costs the potential at once
+    assert f[1].item() == pytest.approx(0.9 * 0.7 - 0.2)
+    episode = sum(gamma**t * f[t].item() for t in range(4))
+    assert episode == pytest.approx(-0.5)  # −Φ(s_0)
+    assert f[4].item() == pytest.approx(0.9 * 0.6 - 0.1)  # the next episode's first step, not terminated
+    # in the training reward it is weighed like the objective it shapes
+    sub = torch.zeros(1, 5, 2)
+    data["next", "sub_rewards"] = sub
+    data["reward_weights"] = torch.tensor([0.25, 0.75]).expand(1, 5, 2)
+    data["potential"] = torch.stack([torch.zeros_like(phi), phi], -1)
+    data["next", "potential"] = torch.stack([torch.zeros_like(phi_next), phi_next], -1)
+    r = training_reward(data, torch.tensor([1.0, 2.0]), 0.1, gamma)[0, :, 0]
+    assert torch.allclose(r, 0.1 * 0.75 * 2.0 * f)
+    assert torch.equal(training_reward(data, torch.tensor([1.0, 2.0]), 0.1), torch.zeros(1, 5, 1))

@@ -242,6 +242,26 @@ class DistanceFieldCache:
             self._put(key, (field, starts))
         return self._cache[key]
 
+    def to_instances(self, house: House, counted: np.ndarray, success_distance: float, cell: float) -> np.ndarray:
+        """float32 [len(house.objects), h, w]: per object, the geodesic distance (m) to the cells that see
+        it within ``success_distance``, as the minimum over each ``cell``-sized block of the grid (the
+        0.25 m exploration raster, h × w); inf for objects not ``counted`` and where unreachable."""
+        key = (house.preset, house.seed, id(house), "inst", success_distance, cell, counted.tobytes())
+        if key not in self._cache:
+            grid = house.grid
+            f = int(round(cell / grid.resolution))
+            if abs(f * grid.resolution - cell) > 1e-6:
+                raise ValueError(f"the {cell} m cell is not a multiple of the grid's {grid.resolution} m")
+            h, w = int(np.ceil(house.depth / cell)), int(np.ceil(house.width / cell))
+            out = np.full((len(house.objects), h, w), np.inf, np.float32)
+            for j in np.flatnonzero(counted):
+                fine = np.full((h * f, w * f), np.inf, np.float32)
+                field = grid.distance_field(visible_goal_cells(house, house.objects[j], success_distance))
+                fine[: min(field.shape[0], h * f), : min(field.shape[1], w * f)] = field[: h * f, : w * f]
+                out[j] = fine.reshape(h, f, w, f).min(axis=(1, 3))
+            self._put(key, out)
+        return self._cache[key]
+
     def to_point(self, house: House, xy) -> np.ndarray:
         rc = tuple(int(v) for v in house.grid.world_to_cell(np.asarray(xy)))
         key = (house.preset, house.seed, id(house), "pt", rc)

@@ -27,6 +27,13 @@ class ObjectiveConfig:
     safety_window: int = 13
     safety_cell: float = 0.25
     safety_target_radius: float = 2.0  # ObjectNav: no safety term within this of a target instance
+    # Potential-based shaping of object exploration in the training reward (0 = off, the paper's reward;
+    # docs/training.md): Φ = object_potential · (object_found_reward / n_total) · Σ_unseen max(0, 1 − d/R)
+    object_potential: float = 0.0
+    object_potential_radius: float = 2.0  # R (m): unseen instances farther than this add nothing to Φ
+    # the distance d in Φ and in the state observation's "nearest unseen instance" (direction, distance):
+    # "euclidean" (to the footprint, through walls) or "geodesic" (along the floor to where it is seen)
+    object_distance: str = "euclidean"
 
     @classmethod
     def from_dict(cls, d: dict | None) -> ObjectiveConfig:
@@ -48,6 +55,15 @@ class ObjectiveConfig:
             raise ValueError(
                 "objectives.object_exploration_objects must be 'targets' or 'all', "
                 f"got {self.object_exploration_objects!r}"
+            )
+        if self.object_potential < 0 or self.object_potential_radius <= 0:
+            raise ValueError(
+                "objectives.object_potential must be >= 0 and object_potential_radius > 0, got "
+                f"{self.object_potential} and {self.object_potential_radius}"
+            )
+        if self.object_distance not in ("euclidean", "geodesic"):
+            raise ValueError(
+                f"objectives.object_distance must be 'euclidean' or 'geodesic', got {self.object_distance!r}"
             )
         if self.safety_window % 2 != 1:
             raise ValueError(f"objectives.safety_window must be odd, got {self.safety_window}")
@@ -90,6 +106,15 @@ def safety(cfg: ObjectiveConfig, n_unreachable: torch.Tensor, active: torch.Tens
     if active is not None:
         r = torch.where(active, r, torch.zeros_like(r))
     return r
+
+
+def object_potential(
+    cfg: ObjectiveConfig, box_distance: torch.Tensor, unseen: torch.Tensor, n_total: torch.Tensor
+) -> torch.Tensor:
+    """Φ [N] of object exploration's potential-based shaping: each unseen counted instance within R
+    adds a share (falling linearly with its distance, 1 at its footprint) of the reward it would pay."""
+    g = (1.0 - box_distance / cfg.object_potential_radius).clamp(min=0) * unseen.float()
+    return cfg.object_potential * cfg.object_found_reward * g.sum(-1) / n_total.clamp(min=1).float()
 
 
 def safety_offsets(cfg: ObjectiveConfig, device) -> torch.Tensor:

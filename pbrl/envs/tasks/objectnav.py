@@ -58,6 +58,22 @@ class ObjectNavRules(NavigationRules):
         self.d_best = torch.zeros(n, device=d)
         self.d_prev = torch.zeros(n, device=d)
         self.shortest_path = torch.zeros(n, device=d)
+        # per counted object, its geodesic field on the 0.25 m exploration raster (objectives.object_distance)
+        self.object_fields = torch.full((n, 1, 1, 1), float("inf"), device=d)
+        self._ring9 = torch.cat([torch.zeros(1, 2), _RING]).to(d)[None]
+
+    def set_house(self, i, house, seg_ids=None):
+        super().set_house(i, house, seg_ids)
+        if self.obj_cfg.object_distance != "geodesic":
+            return
+        counted = self.explored_objects()[i, : len(house.objects)].cpu().numpy()
+        cell = self.obj_cfg.house_explore_cell
+        fields = self.field_cache.to_instances(house, counted, self.success_distance, cell)
+        k, h, w = fields.shape
+        shape = (self.num_envs, self.seen.shape[1], *self.visited.shape[1:])
+        self.object_fields = pad_to(self.object_fields, shape, float("inf"))
+        self.object_fields[i] = float("inf")
+        self.object_fields[i, :k, :h, :w] = torch.as_tensor(fields, device=self.device)
 
     def _pad_task_rasters(self, h, w):
         self.goal_field = pad_to(self.goal_field, (self.num_envs, h, w), float("inf"))
@@ -156,6 +172,40 @@ class ObjectNavRules(NavigationRules):
             "shortest_path_length": lmin,
         }
 
+    # ------------------------------------------------------------------ unseen instances
+    def object_distances(self) -> torch.Tensor:
+        """float [N, O, 9] (``objectives.object_distance: geodesic``): each object's geodesic distance to
+        the cells that see it, from the agent's 0.25 m cell (column 0) and from the cells of the 8 points
+        0.25 m around it (columns 1-8, ``_RING``); inf for objects not counted or out of reach."""
+        c = self._pose_cache()
+        if "objects" not in c:
+            pts = self.pos[:, None, :] + self._ring9
+            res = self.obj_cfg.house_explore_cell
+            n, o, h, w = self.object_fields.shape
+            rc = torch.floor(pts.flip(-1) / res).long()
+            rc = torch.minimum(rc.clamp(min=0), self.visited_extent[:, None, :] - 1).clamp(min=0)
+            flat = (rc[..., 0] * w + rc[..., 1])[:, None, :].expand(n, o, -1)
+            c["objects"] = self.object_fields.view(n, o, h * w).gather(2, flat)
+        return c["objects"]
+
+    # ------------------------------------------------------------------ reward shaping
+    def has_potential(self):
+        return self.obj_cfg.object_potential > 0
+
+    def potentials(self):
+        """Object exploration's Φ (``objectives.object_potential``) in its column, zeros elsewhere."""
+        out = super().potentials()
+        if self.has_potential():
+            unseen = self.explored_objects() & ~self.seen
+            k = self.OBJECTIVES.index("object_exploration")
+            d = (
+                self.agent_box_distance()
+                if self.obj_cfg.object_distance == "euclidean"
+                else self.object_distances()[..., 0]
+            )
+            out[:, k] = O.object_potential(self.obj_cfg, d, unseen, self.n_explored_objects)
+        return out
+
     # ------------------------------------------------------------------ observations
     def task_obs(self):
         return {"goal": self.goal.clone()}
@@ -171,6 +221,18 @@ class ObjectNavRules(NavigationRules):
         world = ring[vals.argmin(-1)] / 0.25
         d = self.at_agent(self.goal_field, float("inf"))
         d = torch.where(torch.isfinite(d), d, torch.full_like(d, 50.0))
+        if self.obj_cfg.object_distance == "geodesic":
+            v, dn = self._nearest_unseen_geodesic()
+            return torch.cat(
+                [
+                    (d / 10)[:, None],
+                    self._to_agent_frame(world),
+                    self.goal_visible().float()[:, None],
+                    self._to_agent_frame(v),
+                    (dn / 10)[:, None],
+                ],
+                -1,
+            )
         centre = self.ht.centres()[..., :2]
         dist = torch.where(
             self.explored_objects() & ~self.seen,
@@ -194,10 +256,26 @@ class ObjectNavRules(NavigationRules):
             -1,
         )
 
+    def _nearest_unseen_geodesic(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The downhill direction (world, unit; zeros when none is left) of the geodesic distance to the
+        nearest counted instance not yet seen, and that distance (0 when none is left) [N]."""
+        unseen = (self.explored_objects() & ~self.seen)[..., None]
+        d = torch.where(unseen, self.object_distances(), torch.full_like(self.object_distances(), float("inf")))
+        d = d.min(1).values  # [N, 9]: the nearest unseen instance's distance here and around
+        here, ring = d[:, 0], d[:, 1:]
+        left = torch.isfinite(here)
+        v = torch.where(left[:, None], _RING.to(self.device)[ring.argmin(-1)] / 0.25, torch.zeros_like(self.pos))
+        return v, torch.where(left, here, torch.zeros_like(here))
+
     def _to_agent_frame(self, v: torch.Tensor) -> torch.Tensor:
         h = self.heading()
         c, s = torch.cos(h), torch.sin(h)
         return torch.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], -1)
+
+
+_RING = (
+    torch.stack([torch.cos(torch.arange(8) * (np.pi / 4)), torch.sin(torch.arange(8) * (np.pi / 4))], -1).float() * 0.25
+)  # the 8 points 0.25 m around the agent whose distances give a downhill direction
 
 
 @register_env("PBRL-ObjectNav-v0", max_episode_steps=None)

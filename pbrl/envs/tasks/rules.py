@@ -345,6 +345,16 @@ class NavigationRules:
     def state_dim(self) -> int:
         return 6 + self.STATE_TASK_DIM + 4 * self.obj_cfg.safety_window**2
 
+    # ================================================================== reward shaping
+    def has_potential(self) -> bool:
+        """Whether the env emits ``potential`` (potential-based shaping of the training reward)."""
+        return False
+
+    def potentials(self) -> torch.Tensor:
+        """float [N, K]: Φ_k of the current state per objective, for shaping ``γ Φ(s') − Φ(s)`` of the
+        training reward (``pbrl.training.ppo.potential_shaping``); zeros where an objective has none."""
+        return torch.zeros(self.num_envs, len(self.OBJECTIVES), device=self.device)
+
 
 def _target_raster(house: House, target_categories, res: float, h: int, w: int) -> np.ndarray:
     """long [h, w]: the object slot of a target instance (``target_categories`` None: of any object) whose
