@@ -53,6 +53,8 @@ comparisons:
   rollouts: env           # env: episodes of the policy | synthetic: pbrl/preferences/synthetic.py vectors
   episode_steps: 100      # env: episode length cap
   pool_size: null         # env: roll out a pool of this many episodes and answer each query with the nearest prompt
+  shared_start: false     # env: every trajectory of a query starts the same episode (house, goal, start pose), so the
+                          # sides differ only by the prompts' behaviour; no pool (docs/weight_inference.md)
 
 # --- language
 instruction: null

@@ -178,13 +178,19 @@ class EpisodeRunner:
         return results
 
     def run_each(
-        self, weights: Sequence[Sequence[float]] | torch.Tensor, seed: int = 0, max_steps: int | None = None
+        self,
+        weights: Sequence[Sequence[float]] | torch.Tensor,
+        seed: int = 0,
+        max_steps: int | None = None,
+        shared_start: bool = False,
     ) -> list[EpisodeResult]:
         """One episode per row of ``weights`` (n, K): the batch's envs each under their own ``w``.
 
         Row ``i`` runs in batch ``i // batch_size`` (reset seed ``seed + i // batch_size``), env
         ``i % batch_size``; a batched env thus rolls out ``batch_size`` prompts at once instead of one.
-        With ``batch_size`` 1, row ``i`` is ``run(weights[i], 1, seed + i)``.
+        With ``batch_size`` 1, row ``i`` is ``run(weights[i], 1, seed + i)``. ``shared_start``: every
+        row starts the same episode (house, goal, start pose: the one the first env draws on ``seed``),
+        so that the episodes differ only by what the prompts make the policy do.
         """
         w = torch.as_tensor(weights, dtype=torch.float32)
         if w.ndim != 2 or w.shape[1] != len(self.objectives) or w.shape[0] < 1:
@@ -193,12 +199,13 @@ class EpisodeRunner:
         if horizon is None:
             raise ValueError("pass max_steps: the episode length cannot be read from this env")
         b, results = self.batch_size, []
+        options = self.episode_options(seed) if shared_start else None
         for start in range(0, w.shape[0], b):
             chunk = w[start : start + b]
             table = torch.cat([chunk, chunk[-1:].expand(b - chunk.shape[0], -1)])  # pad a short last batch
             transform = RewardWeightTransform("list", table, num_objectives=table.shape[1], list_order="cycle")
             env = TransformedEnv(self.env, transform, auto_unwrap=False)
-            for r in self._run_batch(env, seed + start // b, horizon + 1)[: chunk.shape[0]]:
+            for r in self._run_batch(env, seed + start // b, horizon + 1, options)[: chunk.shape[0]]:
                 if self.on_episode is not None:
                     self.on_episode(r)
                 if not self.keep_trajectory:
@@ -206,14 +213,32 @@ class EpisodeRunner:
                 results.append(r)
         return results
 
-    def _run_batch(self, env: EnvBase, seed: int, horizon: int) -> list[EpisodeResult]:
+    def episode_options(self, seed: int) -> dict:
+        """The reset options that start every env in the episode the first env draws on ``seed``
+        (house, start position and heading, ObjectNav goal): read from the task after one reset."""
+        rules = task_rules(self.env)
+        if rules is None:
+            raise ValueError("shared starts need the navigation task in this process (not a ParallelEnv)")
+        self.env.set_seed(seed)
+        self.env.reset()
+        options = {
+            "house_seed": int(rules.houses[0].seed),
+            "start_position": [float(x) for x in rules.pos[0].tolist()],
+            "start_heading": int(rules.heading_idx[0]),
+        }
+        if hasattr(rules, "goal"):
+            options["goal_category"] = rules.target_categories[int(rules.goal[0])]
+        return options
+
+    def _run_batch(self, env: EnvBase, seed: int, horizon: int, options: dict | None = None) -> list[EpisodeResult]:
         exploration = ExplorationType.DETERMINISTIC if self.deterministic else ExplorationType.RANDOM
         with torch.random.fork_rng(devices=[]), set_exploration_type(exploration), torch.no_grad():
             torch.manual_seed(seed)
             if hasattr(self.policy, "reseed"):
                 self.policy.reseed(seed)
             env.set_seed(seed)
-            td = env.rollout(horizon, self.policy, break_when_any_done=False, break_when_all_done=True)
+            kw = {} if options is None else {"auto_reset": False, "tensordict": env.reset(options=options)}
+            td = env.rollout(horizon, self.policy, break_when_any_done=False, break_when_all_done=True, **kw)
         td = td.reshape(self.batch_size, -1)  # [B, T] whatever the env's batch shape
         done = td["next", "done"].reshape(self.batch_size, -1)
         if not done.any(-1).all():
@@ -249,6 +274,14 @@ class EpisodeRunner:
         if self.nav is None or "goal" not in steps.keys():
             return None
         return self.nav.target_categories[int(steps[0]["goal"])]
+
+
+def task_rules(env: EnvBase):
+    """The task rules (``NavigationRules``) of a (transformed) grid or SAPIEN env in this process, or None."""
+    base = _base(env)
+    if isinstance(base, NavigationTorchRLEnv):
+        return base.env.rules
+    return getattr(base, "rules", None)
 
 
 def _base(env: EnvBase) -> EnvBase:

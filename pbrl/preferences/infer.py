@@ -398,13 +398,21 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
 
         policy = Policy(cfg, lazy=True)
         meta.update(policy.metadata)
+        shared = bool(c["shared_start"])
         batch = int(c["pool_size"]) if c["pool_size"] else 1  # a pool is rolled out in batches where the env can
+        if shared:  # one query's trajectories in one batch: 2M (group), 2 or the active pool (pairwise)
+            batch = 2 * int(c["group_size"]) if cfg["method"] == "group" else (16 if c["active"] else 2)
         rollout = PolicyRollouts(
-            policy.runner(c["episode_steps"], num_envs=batch), seed=int(cfg["seed"]), pool_size=c["pool_size"]
+            policy.runner(c["episode_steps"], num_envs=batch),
+            seed=int(cfg["seed"]),
+            pool_size=c["pool_size"],
+            shared_start=shared,
         )
         task, objectives = policy.task, policy.objectives
-        meta["trajectories"] = f"episodes of the policy ({c['episode_steps']} steps max)" + (
-            f", nearest of a pool of {c['pool_size']}" if c["pool_size"] else ", one per query weight"
+        meta["trajectories"] = (
+            f"episodes of the policy ({c['episode_steps']} steps max)"
+            + (f", nearest of a pool of {c['pool_size']}" if c["pool_size"] else ", one per query weight")
+            + (", every query's from one start" if shared else "")
         )
     elif c["rollouts"] == "synthetic":
         from pbrl.preferences.synthetic import fleenav_model, objectnav_model

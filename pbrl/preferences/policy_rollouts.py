@@ -11,6 +11,13 @@ to w (Euclidean), so a long session (pairwise N = 500 needs 1,000 trajectories) 
 ``pool_size`` episodes. Without a pool every request is a fresh episode. A batched runner
 (``num_envs`` > 1) rolls out the pool, and each request's weights, ``num_envs`` prompts at a time
 (:meth:`~pbrl.evaluation.rollout.EpisodeRunner.run_each`).
+
+``shared_start``: every trajectory of one query (both groups, or both sides of a pair) starts the
+same episode (house, goal, start pose), a new one per query. Their sub-reward sums then differ only
+by what the prompts make the policy do, not by where the episodes began, which is the difference a
+label is meant to be about (with random starts the start-to-start spread is 2-45x the
+prompt-to-prompt one on the trained policy, benchmarks/RESULTS.md). Needs a batched runner of at
+least the query's size (2M envs) and no pool.
 """
 
 from __future__ import annotations
@@ -24,9 +31,14 @@ from pbrl.modules.simplex import sample_dirichlet
 class PolicyRollouts:
     """``rollouts(weights (n, K)) -> (n, K)`` summed sub-rewards of policy episodes (see module docstring)."""
 
-    def __init__(self, runner, *, seed: int = 0, pool_size: int | None = None, progress: bool = True):
+    def __init__(
+        self, runner, *, seed: int = 0, pool_size: int | None = None, progress: bool = True, shared_start: bool = False
+    ):
         self.runner, self.seed, self.episodes = runner, int(seed), 0
         self.objectives = tuple(runner.objectives)
+        self.shared_start = bool(shared_start)
+        if self.shared_start and pool_size is not None:
+            raise ValueError("shared_start rolls out every query from its own start: it cannot use a trajectory pool")
         self.pool_weights = self.pool_returns = None
         if pool_size is not None:
             if pool_size < 2:
@@ -43,7 +55,9 @@ class PolicyRollouts:
     def _episodes(self, w: np.ndarray) -> np.ndarray:
         """(n, K) summed sub-rewards of one episode per row of ``w``, in one batch of the runner."""
         w = np.asarray(w, dtype=np.float32)
-        if len(w) == 1 or not hasattr(self.runner, "run_each"):
+        if self.shared_start:
+            results = self.runner.run_each(w, seed=self.seed + self.episodes, shared_start=True)
+        elif len(w) == 1 or not hasattr(self.runner, "run_each"):
             results = [self.runner.run(row, 1, seed=self.seed + self.episodes + i)[0] for i, row in enumerate(w)]
         else:
             results = self.runner.run_each(w, seed=self.seed + self.episodes)
@@ -52,6 +66,13 @@ class PolicyRollouts:
             raise ValueError(f"episodes from {self.episodes} returned non-finite sub-rewards {r.tolist()}")
         self.episodes += len(w)
         return r
+
+    def query(self, weights_first, weights_second) -> tuple[np.ndarray, np.ndarray]:
+        """The two groups (M, K) of one group query: their summed sub-rewards, from one start when
+        ``shared_start`` (the sessions call this for a query when the rollout function has it)."""
+        w1, w2 = np.atleast_2d(weights_first), np.atleast_2d(weights_second)
+        r = self(np.concatenate([w1, w2]))
+        return r[: len(w1)], r[len(w1) :]
 
     def __call__(self, weights) -> np.ndarray:
         w = np.asarray(weights, dtype=np.float64)

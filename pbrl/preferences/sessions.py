@@ -45,6 +45,14 @@ class SessionResult:
     fit_seconds: dict[int, float] = field(default_factory=dict)
 
 
+def _rollout_groups(rollout: Rollout, query) -> tuple[np.ndarray, np.ndarray]:
+    """A group query's two groups of rollouts: in one call where the rollout function has ``query``
+    (e.g. :class:`~pbrl.preferences.policy_rollouts.PolicyRollouts`, whose shared starts need both)."""
+    if hasattr(rollout, "query"):
+        return rollout.query(query.weights_first, query.weights_second)
+    return rollout(query.weights_first), rollout(query.weights_second)
+
+
 def _refit_due(n: int, last: int, growth: float) -> bool:
     return n >= max(last + 1, math.ceil(last * growth))
 
@@ -155,16 +163,15 @@ def run_group_session(
             )
             queries = [gen.propose(constraints, posterior_samples=post.samples, active=True)]
             queries += [gen.propose(constraints) for _ in range(num_candidates - 1)]
-            r1s = np.stack([rollout(q.weights_first) for q in queries])
-            r2s = np.stack([rollout(q.weights_second) for q in queries])
+            pairs = [_rollout_groups(rollout, q) for q in queries]
+            r1s, r2s = np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
             best, _ = select_group_query(
                 post.samples, r1s, r2s, alpha=learner.alpha, rationality=learner.rationality, rng=rng
             )
             query, r1, r2 = queries[best], r1s[best], r2s[best]
         else:
             query = gen.propose(constraints)
-            r1 = rollout(query.weights_first)
-            r2 = rollout(query.weights_second)
+            r1, r2 = _rollout_groups(rollout, query)
         data = data.append(r1, r2, labeller.label_groups(r1, r2), query)
         if n in cps and (data.num_labelled > 0 or learner.informative_skips):
             t = time.perf_counter()

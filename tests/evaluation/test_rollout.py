@@ -207,3 +207,32 @@ def _tiny_grid(num_envs: int, **house) -> tuple[dict, dict]:
         "recurrent": {"hidden_size": 16},
     }
     return env, model
+
+
+def test_shared_start_runs_every_row_from_the_first_envs_episode():
+    """``run_each(shared_start=True)``: every row starts the episode the first env draws on the seed
+    (same house, start pose, goal), so equal prompts give equal episodes with a deterministic policy;
+    another seed gives another start. ``PolicyRollouts(shared_start)`` does one such batch per query."""
+    from pbrl.preferences.policy_rollouts import PolicyRollouts
+    from pbrl.training.env_factory import untrained_policy
+
+    cfg, model = _tiny_grid(num_envs=4, pool=6)
+    env, ac = untrained_policy(make_env(cfg), model, 5, seed=2)
+    runner = EpisodeRunner(env, ac.get_policy_operator(), env.base_env.objectives, keep_trajectory=True)
+    w = torch.stack([torch.eye(5)[0], torch.eye(5)[0], torch.eye(5)[2], torch.ones(5) / 5])
+    starts = []
+    for seed in (3, 4):
+        results = runner.run_each(w, seed=seed, shared_start=True)
+        first = [tuple(r.trajectory[0]["pose"].tolist()) for r in results]
+        goals = {r.trajectory[0]["goal"].item() for r in results}
+        assert len(set(first)) == 1 and len(goals) == 1, (first, goals)
+        assert results[0].sub_rewards == results[1].sub_rewards and results[0].steps == results[1].steps
+        starts.append(first[0])
+    assert starts[0] != starts[1]
+    plain = runner.run_each(w, seed=3)
+    assert len({tuple(r.trajectory[0]["pose"].tolist()) for r in plain}) > 1  # without: each env its own
+    rollouts = PolicyRollouts(runner, seed=5, shared_start=True)
+    r1, r2 = rollouts.query(w[:2].numpy(), w[2:].numpy())
+    assert r1.shape == r2.shape == (2, 5) and rollouts.episodes == 4
+    with pytest.raises(ValueError, match="cannot use a trajectory pool"):
+        PolicyRollouts(runner, seed=5, pool_size=8, shared_start=True)
