@@ -400,8 +400,8 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
         meta.update(policy.metadata)
         shared = bool(c["shared_start"])
         batch = int(c["pool_size"]) if c["pool_size"] else 1  # a pool is rolled out in batches where the env can
-        if shared:  # one query's trajectories in one batch: 2M (group), 2 or the active pool (pairwise)
-            batch = 2 * int(c["group_size"]) if cfg["method"] == "group" else (16 if c["active"] else 2)
+        if shared:  # one start's trajectories in one batch: a pair (or the active pairwise pool of 16)
+            batch = 16 if (c["active"] and cfg["method"] == "pairwise") else 2
         rollout = PolicyRollouts(
             policy.runner(c["episode_steps"], num_envs=batch),
             seed=int(cfg["seed"]),

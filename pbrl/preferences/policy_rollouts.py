@@ -12,12 +12,12 @@ to w (Euclidean), so a long session (pairwise N = 500 needs 1,000 trajectories) 
 (``num_envs`` > 1) rolls out the pool, and each request's weights, ``num_envs`` prompts at a time
 (:meth:`~pbrl.evaluation.rollout.EpisodeRunner.run_each`).
 
-``shared_start``: every trajectory of one query (both groups, or both sides of a pair) starts the
-same episode (house, goal, start pose), a new one per query. Their sub-reward sums then differ only
-by what the prompts make the policy do, not by where the episodes began, which is the difference a
-label is meant to be about (with random starts the start-to-start spread is 2-45x the
-prompt-to-prompt one on the trained policy, benchmarks/RESULTS.md). Needs a batched runner of at
-least the query's size (2M envs) and no pool.
+``shared_start``: the two sides of a comparison start the same episode (house, goal, start pose):
+a pair shares one start, and row j of the first group shares one with row j of the second (the rows
+the group rule pairs), a new start per pair. Their sub-reward sums then differ only by what the
+prompts make the policy do, not by where the episodes began, which is the difference a label is
+meant to be about (with random starts the start-to-start spread is 2-45x the prompt-to-prompt one on
+the trained policy, benchmarks/RESULTS.md). Needs a runner batched to the call's size and no pool.
 """
 
 from __future__ import annotations
@@ -68,11 +68,13 @@ class PolicyRollouts:
         return r
 
     def query(self, weights_first, weights_second) -> tuple[np.ndarray, np.ndarray]:
-        """The two groups (M, K) of one group query: their summed sub-rewards, from one start when
-        ``shared_start`` (the sessions call this for a query when the rollout function has it)."""
+        """The two groups (M, K) of one group query: their summed sub-rewards; with ``shared_start``
+        row j of both groups from one start (the sessions call this when the rollout function has it)."""
         w1, w2 = np.atleast_2d(weights_first), np.atleast_2d(weights_second)
-        r = self(np.concatenate([w1, w2]))
-        return r[: len(w1)], r[len(w1) :]
+        if not self.shared_start:
+            return self(w1), self(w2)
+        pairs = np.stack([self(np.stack([a, b])) for a, b in zip(w1, w2)])  # (M, 2, K)
+        return pairs[:, 0], pairs[:, 1]
 
     def __call__(self, weights) -> np.ndarray:
         w = np.asarray(weights, dtype=np.float64)

@@ -232,7 +232,11 @@ def test_shared_start_runs_every_row_from_the_first_envs_episode():
     plain = runner.run_each(w, seed=3)
     assert len({tuple(r.trajectory[0]["pose"].tolist()) for r in plain}) > 1  # without: each env its own
     rollouts = PolicyRollouts(runner, seed=5, shared_start=True)
-    r1, r2 = rollouts.query(w[:2].numpy(), w[2:].numpy())
+    r1, r2 = rollouts.query(w[:2].numpy(), w[:2].numpy())  # row j of both groups from start j
     assert r1.shape == r2.shape == (2, 5) and rollouts.episodes == 4
+    assert r1.tolist() == r2.tolist()  # same prompts from the same start: same episode
+    for j, seed in enumerate((5, 7)):  # pair j: one shared-start batch of 2 on the next seed
+        res = runner.run_each(torch.stack([w[j], w[j]]), seed=seed, shared_start=True)
+        assert r1[j].tolist() == [res[0].sub_rewards[k] for k in runner.objectives]
     with pytest.raises(ValueError, match="cannot use a trajectory pool"):
         PolicyRollouts(runner, seed=5, pool_size=8, shared_start=True)
