@@ -221,18 +221,22 @@ class ObjectNavRules(NavigationRules):
         world = ring[vals.argmin(-1)] / 0.25
         d = self.at_agent(self.goal_field, float("inf"))
         d = torch.where(torch.isfinite(d), d, torch.full_like(d, 50.0))
-        if self.obj_cfg.object_distance == "geodesic":
-            v, dn = self._nearest_unseen_geodesic()
-            return torch.cat(
-                [
-                    (d / 10)[:, None],
-                    self._to_agent_frame(world),
-                    self.goal_visible().float()[:, None],
-                    self._to_agent_frame(v),
-                    (dn / 10)[:, None],
-                ],
-                -1,
-            )
+        geodesic = self.obj_cfg.object_distance == "geodesic"
+        v, dn = self._nearest_unseen_geodesic() if geodesic else self._nearest_unseen_euclidean()
+        return torch.cat(
+            [
+                (d / 10)[:, None],
+                self._to_agent_frame(world),
+                self.goal_visible().float()[:, None],
+                self._to_agent_frame(v),
+                (dn / 10)[:, None],
+            ],
+            -1,
+        )
+
+    def _nearest_unseen_euclidean(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The direction (world, unit; zeros when none is left) to the centre of the nearest counted
+        instance not yet seen, and the distance to its footprint (0 when none is left) [N]."""
         centre = self.ht.centres()[..., :2]
         dist = torch.where(
             self.explored_objects() & ~self.seen,
@@ -244,17 +248,7 @@ class ObjectNavRules(NavigationRules):
         dn = dist.gather(1, near[:, None])[:, 0]
         any_left = dn < 1e3
         v = torch.where(any_left[:, None], v / v.norm(dim=-1, keepdim=True).clamp(min=1e-6), torch.zeros_like(v))
-        dn = torch.where(any_left, dn, torch.zeros_like(dn))
-        return torch.cat(
-            [
-                (d / 10)[:, None],
-                self._to_agent_frame(world),
-                self.goal_visible().float()[:, None],
-                self._to_agent_frame(v),
-                (dn / 10)[:, None],
-            ],
-            -1,
-        )
+        return v, torch.where(any_left, dn, torch.zeros_like(dn))
 
     def _nearest_unseen_geodesic(self) -> tuple[torch.Tensor, torch.Tensor]:
         """The downhill direction (world, unit; zeros when none is left) of the geodesic distance to the
