@@ -17,5 +17,7 @@ record:
 infer:
   queries: 25            # group comparisons answered by the simulated user
   group_size: 2          # M
-  pool_size: 48          # episodes rolled out once; each query is answered from the nearest prompts
+  pool_size: null        # null: a fresh episode per query weight (a pool of 48 answered each query from the nearest prompts)
+  active: true           # each query the most informative of 6 candidates under the posterior (docs/weight_inference.md:
+                         # urgent user, 5 seeds, mean cosine 0.844 against 0.749 for random queries on a pool of 48)
   overrides: []

@@ -18,4 +18,5 @@ infer:
   queries: 2
   group_size: 1
   pool_size: 4
+  active: false
   overrides: []
