@@ -106,7 +106,8 @@ def navigation_specs(cfg: dict) -> tuple[Composite, Categorical, tuple[str, ...]
         raise ValueError(f"navigation_specs: task {task!r} is not a navigation task")
     backend = cfg.get("backend") or "sapien"
     obs_mode = cfg.get("obs_mode", "state" if backend == "grid" else "rgb")
-    window = ObjectiveConfig.from_dict(cfg.get("objectives")).safety_window
+    objective_cfg = ObjectiveConfig.from_dict(cfg.get("objectives"))
+    window = objective_cfg.safety_window
     rules = ObjectNavRules if task == "objectnav" else FleeNavRules
     objectives = OBJECTNAV_OBJECTIVES if task == "objectnav" else fleenav_objectives(bool(cfg.get("weighted_distance")))
     preset = get_preset((cfg.get("house") or {}).get("preset", "procthor"))
@@ -120,6 +121,7 @@ def navigation_specs(cfg: dict) -> tuple[Composite, Categorical, tuple[str, ...]
         num_goals=len(preset.target_categories) if task == "objectnav" else None,
         num_objectives=len(objectives),
         metric_keys=rules.METRICS,
+        potential=task == "objectnav" and objective_cfg.object_potential > 0,
     )
     obs["reward_weights"] = Unbounded(shape=(1, len(objectives)), dtype=torch.float32)
     return obs, Categorical(6, shape=(1,), dtype=torch.int64), tuple(objectives)
