@@ -45,6 +45,7 @@ from pbrl.configs import to_plain
 from pbrl.preferences.estimate import WeightEstimate
 
 METHODS = ("demonstration", "pairwise", "group", "language")
+GROUP_CANDIDATES = 6  # active group queries: candidates rolled out per round (run_group_session's default)
 log = logging.getLogger(__name__)
 
 
@@ -402,6 +403,8 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
         batch = int(c["pool_size"]) if c["pool_size"] else 1  # a pool is rolled out in batches where the env can
         if shared:  # one start's trajectories in one batch: a pair (or the active pairwise pool of 16)
             batch = 16 if (c["active"] and cfg["method"] == "pairwise") else 2
+        elif c["active"] and not c["pool_size"]:  # an active round's candidates in one batch
+            batch = 16 if cfg["method"] == "pairwise" else 2 * int(c["group_size"]) * GROUP_CANDIDATES
         rollout = PolicyRollouts(
             policy.runner(c["episode_steps"], num_envs=batch),
             seed=int(cfg["seed"]),
@@ -447,6 +450,7 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
             int(c["num_queries"]),
             int(c["group_size"]),
             active=c["active"],
+            num_candidates=GROUP_CANDIDATES,
             seed=int(cfg["seed"]),
             objectives=tuple(objectives),
         )

@@ -76,6 +76,17 @@ class PolicyRollouts:
         pairs = np.stack([self(np.stack([a, b])) for a, b in zip(w1, w2)])  # (M, 2, K)
         return pairs[:, 0], pairs[:, 1]
 
+    def queries(self, pairs) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Several group queries' ``(weights_first, weights_second)``: every row in one call (one
+        batch where the runner is that large), unless ``shared_start`` pairs their starts."""
+        if self.shared_start:
+            return [self.query(a, b) for a, b in pairs]
+        groups = [np.atleast_2d(g) for pair in pairs for g in pair]
+        r = self(np.concatenate(groups))
+        ends = np.cumsum([len(g) for g in groups])
+        parts = np.split(r, ends[:-1])
+        return [(parts[2 * i], parts[2 * i + 1]) for i in range(len(pairs))]
+
     def __call__(self, weights) -> np.ndarray:
         w = np.asarray(weights, dtype=np.float64)
         single = w.ndim == 1

@@ -53,6 +53,14 @@ def _rollout_groups(rollout: Rollout, query) -> tuple[np.ndarray, np.ndarray]:
     return rollout(query.weights_first), rollout(query.weights_second)
 
 
+def _rollout_candidates(rollout: Rollout, queries) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The candidate group queries of an active round: in one call where the rollout function has
+    ``queries`` (a batched env then rolls out every candidate at once)."""
+    if hasattr(rollout, "queries"):
+        return rollout.queries([(q.weights_first, q.weights_second) for q in queries])
+    return [_rollout_groups(rollout, q) for q in queries]
+
+
 def _refit_due(n: int, last: int, growth: float) -> bool:
     return n >= max(last + 1, math.ceil(last * growth))
 
@@ -163,7 +171,7 @@ def run_group_session(
             )
             queries = [gen.propose(constraints, posterior_samples=post.samples, active=True)]
             queries += [gen.propose(constraints) for _ in range(num_candidates - 1)]
-            pairs = [_rollout_groups(rollout, q) for q in queries]
+            pairs = _rollout_candidates(rollout, queries)
             r1s, r2s = np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
             best, _ = select_group_query(
                 post.samples, r1s, r2s, alpha=learner.alpha, rationality=learner.rationality, rng=rng

@@ -238,5 +238,10 @@ def test_shared_start_runs_every_row_from_the_first_envs_episode():
     for j, seed in enumerate((5, 7)):  # pair j: one shared-start batch of 2 on the next seed
         res = runner.run_each(torch.stack([w[j], w[j]]), seed=seed, shared_start=True)
         assert r1[j].tolist() == [res[0].sub_rewards[k] for k in runner.objectives]
+    # several queries in one call (an active round's candidates): the rows of every group, in order
+    a, b = PolicyRollouts(runner, seed=9), PolicyRollouts(runner, seed=9)
+    got = a.queries([(w[:1].numpy(), w[1:2].numpy()), (w[2:3].numpy(), w[3:4].numpy())])
+    rows = b(w.numpy())
+    assert [g.tolist() for pair in got for g in pair] == [[r] for r in rows.tolist()]
     with pytest.raises(ValueError, match="cannot use a trajectory pool"):
         PolicyRollouts(runner, seed=5, pool_size=8, shared_start=True)
