@@ -213,6 +213,8 @@ def test_object_potential_is_the_unseen_instances_share_within_its_radius():
     base = {"task": "objectnav", "backend": "grid", "num_envs": 3, "max_steps": 60, "seed": 4}
     base |= {"house": {"preset": "small", "split": "val"}, "reward_weights": {"mode": "none"}}
     assert "potential" not in make_env(base).observation_spec.keys()
+    with pytest.raises(ValueError, match="which FleeNav does not have"):
+        make_env({**base, "task": "fleenav", "objectives": {"object_potential": 0.5}})
     env = make_env({**base, "objectives": {"object_potential": 0.5, "object_potential_radius": 2.0}})
     td = env.reset()
     r = env.rules

@@ -92,6 +92,8 @@ BAD_CONFIGS = [
     ("env.house.bogus=1", "Key 'bogus' not in 'HouseConfig'"),
     ("env.max_steps=soon", "could not be converted to Integer\n    full_key: env.max_steps"),
     ("+env.objectives.safety_treshold=3", "unknown objectives config key(s) ['safety_treshold']"),
+    ("+env.objectives.object_potential=-1", "objectives.object_potential must be >= 0"),
+    ("+env.objectives.object_distance=manhattan", "objectives.object_distance must be 'euclidean' or 'geodesic'"),
     ("algo.minibatches=3", "algo.minibatches=3 must divide the number of envs (1)"),
     ("model.weight_encoder.name=bogus", "unknown weight encoder 'bogus'"),
     ("experiment=nope", "Could not find 'experiment/nope'"),

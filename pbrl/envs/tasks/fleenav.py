@@ -44,6 +44,11 @@ class FleeNavRules(NavigationRules):
         self.distance = distance
         self.OBJECTIVES = fleenav_objectives(weighted_distance)
         super().__init__(*args, **kwargs)
+        if self.obj_cfg.object_potential > 0 or self.obj_cfg.object_distance != "euclidean":
+            raise ValueError(
+                "objectives.object_potential and object_distance shape object exploration, "
+                "which FleeNav does not have (its objectives: " + ", ".join(self.OBJECTIVES) + ")"
+            )
 
     def _alloc_task_state(self):
         n, d = self.num_envs, self.device
