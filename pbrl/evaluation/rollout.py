@@ -127,6 +127,7 @@ class EpisodeRunner:
         self.policy = policy
         self.objectives = tuple(objectives)
         self.nav = navigation_env(env)
+        self.rules = task_rules(env)  # the task (both backends in this process): houses and goal names
         base = _base(env)  # the SAPIEN wrapper or the grid env (both know their metrics and T)
         if metric_keys is None:
             if not hasattr(base, "metric_keys"):
@@ -237,8 +238,16 @@ class EpisodeRunner:
             if hasattr(self.policy, "reseed"):
                 self.policy.reseed(seed)
             env.set_seed(seed)
-            kw = {} if options is None else {"auto_reset": False, "tensordict": env.reset(options=options)}
-            td = env.rollout(horizon, self.policy, break_when_any_done=False, break_when_all_done=True, **kw)
+            start = env.reset() if options is None else env.reset(options=options)
+            houses = self._houses()  # the houses the episodes start in
+            td = env.rollout(
+                horizon,
+                self.policy,
+                break_when_any_done=False,
+                break_when_all_done=True,
+                auto_reset=False,
+                tensordict=start,
+            )
         td = td.reshape(self.batch_size, -1)  # [B, T] whatever the env's batch shape
         done = td["next", "done"].reshape(self.batch_size, -1)
         if not done.any(-1).all():
@@ -257,31 +266,33 @@ class EpisodeRunner:
                     task_reward=float(nxt["task_reward"].sum()),
                     metrics={m: float(nxt[m][-1]) for m in self.metric_keys},
                     steps=end + 1,
-                    house=self._house(b),
+                    house=houses[b] if houses else None,
                     goal=self._goal(steps, b),
                     trajectory=steps,
                 )
             )
         return out
 
-    def _house(self, b: int) -> dict | None:
-        if self.nav is None or not self.nav.houses:
+    def _houses(self) -> list[dict] | None:
+        """Each env's house now ({preset, seed}), or None where the task is not in this process."""
+        if self.rules is None or not self.rules.houses or self.rules.houses[0] is None:
             return None
-        h = self.nav.houses[b]
-        return {"preset": h.preset, "seed": int(h.seed)}
+        return [{"preset": h.preset, "seed": int(h.seed)} for h in self.rules.houses]
 
     def _goal(self, steps: TensorDictBase, b: int) -> str | None:
-        if self.nav is None or "goal" not in steps.keys():
+        if self.rules is None or "goal" not in steps.keys():
             return None
-        return self.nav.target_categories[int(steps[0]["goal"])]
+        return self.rules.target_categories[int(steps[0]["goal"])]
 
 
 def task_rules(env: EnvBase):
     """The task rules (``NavigationRules``) of a (transformed) grid or SAPIEN env in this process, or None."""
+    from pbrl.envs.grid_env import GridNavigationEnv
+
     base = _base(env)
     if isinstance(base, NavigationTorchRLEnv):
         return base.env.rules
-    return getattr(base, "rules", None)
+    return base.rules if isinstance(base, GridNavigationEnv) else None  # e.g. a ParallelEnv: in its workers
 
 
 def _base(env: EnvBase) -> EnvBase:

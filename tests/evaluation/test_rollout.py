@@ -245,3 +245,21 @@ def test_shared_start_runs_every_row_from_the_first_envs_episode():
     assert [g.tolist() for pair in got for g in pair] == [[r] for r in rows.tolist()]
     with pytest.raises(ValueError, match="cannot use a trajectory pool"):
         PolicyRollouts(runner, seed=5, pool_size=8, shared_start=True)
+
+
+def test_grid_episodes_name_the_house_and_goal_they_started_in():
+    """Results of the grid backend carry their house and goal (read from the task at the batch's
+    reset), as the SAPIEN env's do."""
+    from pbrl.evaluation.rollout import task_rules
+    from pbrl.training.env_factory import untrained_policy
+
+    cfg, model = _tiny_grid(num_envs=4, pool=50, change_every=1)
+    env, ac = untrained_policy(make_env(cfg), model, 5, seed=4)
+    runner = EpisodeRunner(env, ac.get_policy_operator(), env.base_env.objectives, deterministic=False)
+    results = runner.run(UNIFORM, 4, seed=6)
+    rules = task_rules(env)
+    env.set_seed(6)
+    env.reset()
+    started = [int(h.seed) for h in rules.houses]
+    assert [r.house["seed"] for r in results] == started
+    assert all(r.goal in rules.target_categories for r in results)
