@@ -184,7 +184,7 @@ class NavigationTorchRLEnv(EnvBase):
             out[m] = (
                 torch.zeros(n, 1, device=self.device) if v is None else v.to(self.device, torch.float32).reshape(n, 1)
             )
-        if "potential" in self.observation_spec.keys():
+        if e.rules.has_potential():
             out["potential"] = e.rules.potentials().to(self.device)
         return out
 

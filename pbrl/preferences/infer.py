@@ -415,7 +415,7 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
         meta["trajectories"] = (
             f"episodes of the policy ({c['episode_steps']} steps max)"
             + (f", nearest of a pool of {c['pool_size']}" if c["pool_size"] else ", one per query weight")
-            + (", every query's from one start" if shared else "")
+            + (", the two sides of each pair from one start" if shared else "")
         )
     elif c["rollouts"] == "synthetic":
         from pbrl.preferences.synthetic import fleenav_model, objectnav_model

@@ -60,7 +60,7 @@ class ObjectNavRules(NavigationRules):
         self.shortest_path = torch.zeros(n, device=d)
         # per counted object, its geodesic field on the 0.25 m exploration raster (objectives.object_distance)
         self.object_fields = torch.full((n, 1, 1, 1), float("inf"), device=d)
-        self._ring9 = torch.cat([torch.zeros(1, 2), _RING]).to(d)[None]
+        self._ring9 = torch.cat([torch.zeros(1, 2), _RING]).to(d)[None]  # [1, 9, 2]: the agent, then the ring
 
     def set_house(self, i, house, seg_ids=None):
         super().set_house(i, house, seg_ids)
@@ -179,12 +179,8 @@ class ObjectNavRules(NavigationRules):
         0.25 m around it (columns 1-8, ``_RING``); inf for objects not counted or out of reach."""
         c = self._pose_cache()
         if "objects" not in c:
-            pts = self.pos[:, None, :] + self._ring9
-            res = self.obj_cfg.house_explore_cell
-            n, o, h, w = self.object_fields.shape
-            rc = torch.floor(pts.flip(-1) / res).long()
-            rc = torch.minimum(rc.clamp(min=0), self.visited_extent[:, None, :] - 1).clamp(min=0)
-            flat = (rc[..., 0] * w + rc[..., 1])[:, None, :].expand(n, o, -1)
+            n, o, h, w = self.object_fields.shape  # padded like ``visited``: the same flat cells
+            flat = self.explore_cells(self.pos[:, None, :] + self._ring9)[:, None, :].expand(n, o, -1)
             c["objects"] = self.object_fields.view(n, o, h * w).gather(2, flat)
         return c["objects"]
 
@@ -214,8 +210,7 @@ class ObjectNavRules(NavigationRules):
         """Geodesic distance to the goal region (/10), the downhill direction of the distance field in
         the agent's frame, whether a goal instance is visible within 1 m, and the direction (agent
         frame) and distance (/10) of the nearest target instance not yet seen (object exploration)."""
-        ang = torch.arange(8, device=self.device, dtype=torch.float32) * (np.pi / 4)
-        ring = torch.stack([torch.cos(ang), torch.sin(ang)], -1) * 0.25
+        ring = self._ring9[0, 1:]
         pts = self.pos[:, None, :] + ring[None]
         vals = self.ht.lookup(self.goal_field, pts, float("inf"))
         world = ring[vals.argmin(-1)] / 0.25
@@ -258,7 +253,7 @@ class ObjectNavRules(NavigationRules):
         d = d.min(1).values  # [N, 9]: the nearest unseen instance's distance here and around
         here, ring = d[:, 0], d[:, 1:]
         left = torch.isfinite(here)
-        v = torch.where(left[:, None], _RING.to(self.device)[ring.argmin(-1)] / 0.25, torch.zeros_like(self.pos))
+        v = torch.where(left[:, None], self._ring9[0, 1:][ring.argmin(-1)] / 0.25, torch.zeros_like(self.pos))
         return v, torch.where(left, here, torch.zeros_like(here))
 
     def _to_agent_frame(self, v: torch.Tensor) -> torch.Tensor:

@@ -243,11 +243,17 @@ class NavigationRules:
         flat, inside = c["cell", h, w]
         return self.ht.gather_flat(raster, flat, inside, outside)[:, 0]
 
+    def explore_cells(self, xy: torch.Tensor) -> torch.Tensor:
+        """long [N, P]: the 0.25 m exploration cells of points xy [N, P, 2] (clamped into the house), as
+        flat indices into the rasters of ``visited``'s padded shape [N, H*W]."""
+        res = self.obj_cfg.house_explore_cell
+        last = self.visited_extent[:, None, :] - 1
+        rc = torch.minimum((xy.flip(-1) / res).long().clamp(min=0), last).clamp(min=0)
+        return rc[..., 0] * self.visited.shape[2] + rc[..., 1]
+
     def _visited_cell(self) -> torch.Tensor:
         """long [N]: the agent's 0.25 m exploration cell, as a flat index into ``visited`` [N, H*W]."""
-        res = self.obj_cfg.house_explore_cell
-        rc = torch.minimum((self.pos.flip(-1) / res).long().clamp(min=0), self.visited_extent - 1).clamp(min=0)
-        return rc[:, 0] * self.visited.shape[2] + rc[:, 1]
+        return self.explore_cells(self.pos[:, None])[:, 0]
 
     def _mark_visited(self, idx: torch.Tensor | None = None) -> torch.Tensor:
         """Mark the current 0.25 m exploration cell; returns bool [N] 'first visit'."""
