@@ -13,6 +13,12 @@ of a goal instance. Paths are 8-connected on the 0.05 m grid (4 steps per metre,
 counted), the window is counted at each cell's centre, and the script checks that count against
 the env's own (``NavigationRules.unreachable_in_window``) on sampled cells.
 
+Where the K+1 rows sit on that curve (``--scales``, ``--gamma``): a row trades a step for
+``w_time * s_time * |time_penalty| + 10 (1 - gamma)`` of training reward (its time penalty and the
+discount of the +10 of success) and a unit of raw safety penalty for ``w_safety * s_safety``, so its
+``lam`` is their ratio. When every row's ``lam`` lies where the curve is flat, no optimal policy
+separates the time and safety rows, whatever the houses allow at other ``lam``.
+
 Object exploration: for each episode, the target instances that a path to the goal region sees
 (a cell within 1 m with a line of sight, ``visible_goal_cells``) when it may detour by 0.25, 1, 2 or 4
 m, one instance per detour: how much object exploration a row could gain and at what cost.
@@ -34,8 +40,9 @@ from pbrl.envs.houses import generate_house
 from pbrl.envs.houses.generator import visible_goal_cells
 from pbrl.envs.houses.presets import get_preset
 from pbrl.envs.tasks.house_tensors import DistanceFieldCache
-from pbrl.envs.tasks.objectives import ObjectiveConfig
-from pbrl.envs.tasks.objectnav import ObjectNavRules
+from pbrl.envs.tasks.objectives import OBJECTNAV_OBJECTIVES, ObjectiveConfig
+from pbrl.envs.tasks.objectnav import TASK_SUCCESS_REWARD, ObjectNavRules
+from pbrl.evaluation.table import default_nu, prioritized_weights
 
 STEPS_PER_METRE = 4.0  # MoveAhead is 0.25 m
 SUCCESS_DISTANCE = 1.0
@@ -123,6 +130,17 @@ def plan(graph: csr_matrix, lengths: np.ndarray, edge_pen: np.ndarray, lam: floa
     return np.asarray(out)
 
 
+def row_lambdas(scales: dict, gamma: float, cfg: ObjectiveConfig, nu: float) -> list[tuple[str, float]]:
+    """(row, lam) of the K+1 table's rows: the safety-per-step exchange rate each row is trained at."""
+    step_cost = lambda w: w["time_efficiency"] * scales["time_efficiency"] * abs(cfg.time_penalty)  # noqa: E731
+    out = []
+    for name, wv in prioritized_weights(OBJECTNAV_OBJECTIVES, nu):
+        w = dict(zip(OBJECTNAV_OBJECTIVES, wv))
+        lam = w["safety"] * scales["safety"] / (step_cost(w) + TASK_SUCCESS_REWARD * (1 - gamma))
+        out.append((name or "uniform", lam))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="small")
@@ -135,6 +153,15 @@ def main() -> None:
         action="store_true",
         help="only episodes whose start is in another room than every goal instance",
     )
+    ap.add_argument(
+        "--scales",
+        type=float,
+        nargs=2,
+        default=[20.25, 2.25],
+        metavar=("TIME", "SAFETY"),
+        help="training scales of time efficiency and safety (algo.objective_scales; cpu_quick's by default)",
+    )
+    ap.add_argument("--gamma", type=float, default=0.99)
     args = ap.parse_args()
     cfg = ObjectiveConfig()
     preset = get_preset(args.preset)
@@ -189,6 +216,13 @@ def main() -> None:
             f"{lam:>7g} {r[:, 0].mean():>7.1f} {(r[:, 0] - base[:, 0]).mean():>+7.1f} {-r[:, 1].mean():>11.3f} "
             f"{(base[:, 1] - r[:, 1]).mean() / max(base[:, 1].mean(), 1e-9):>8.0%} {(r[:, 1] > 0).mean():>10.0%}"
         )
+    rows = row_lambdas(
+        {"time_efficiency": args.scales[0], "safety": args.scales[1]}, args.gamma, cfg, default_nu("objectnav")
+    )
+    print(
+        f"K+1 rows' lam at scales time {args.scales[0]:g}, safety {args.scales[1]:g}, gamma {args.gamma:g}: "
+        + ", ".join(f"{name} {lam:.2f}" for name, lam in rows)
+    )
 
     print(
         "\nObject exploration: target instances seen (within 1 m, line of sight) on the way to the goal, by the "

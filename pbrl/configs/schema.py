@@ -26,6 +26,7 @@ class PPOConfig:
     clip_value: Any = MISSING  # true | false | a number
     entropy_coef: float = MISSING
     entropy_coef_final: float | None = MISSING
+    entropy_coef_schedule: Any = MISSING  # [[frames, coef], ...]
     epochs: int = MISSING
     minibatches: int = MISSING
     max_grad_norm: float = MISSING

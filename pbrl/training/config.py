@@ -44,11 +44,10 @@ def check_train_config(c: dict) -> None:
             raise ValueError(
                 f"algo.rollout_schedule length {length} is not a multiple of rollout_length {a['rollout_length']}"
             )
-    for point in a["objective_scale_schedule"]:
-        if len(point) != 2 or not float(point[0]) >= 0 or not float(point[1]) >= 0:
-            raise ValueError(
-                f"algo.objective_scale_schedule must be [[frames, factor], ...] with frames, factor >= 0; got {point}"
-            )
+    for key, what in (("objective_scale_schedule", "factor"), ("entropy_coef_schedule", "coef")):
+        for point in a.get(key) or []:
+            if len(point) != 2 or not float(point[0]) >= 0 or not float(point[1]) >= 0:
+                raise ValueError(f"algo.{key} must be [[frames, {what}], ...] with frames, {what} >= 0; got {point}")
     col = c["collector"]
     if int(col["num_workers"]) < 1 or int(col["total_frames"]) < 1:
         raise ValueError(f"collector.num_workers and collector.total_frames must be >= 1, got {col}")

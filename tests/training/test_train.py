@@ -99,6 +99,7 @@ BAD_CONFIGS = [
     ("experiment=nope", "Could not find 'experiment/nope'"),
     ("algo.objective_advantage_norm=true", "algo.objective_advantage_norm needs model.critic=per_objective"),
     ("algo.objective_scale_schedule=[[0,-1]]", "algo.objective_scale_schedule must be [[frames, factor], ...]"),
+    ("algo.entropy_coef_schedule=[[0]]", "algo.entropy_coef_schedule must be [[frames, coef], ...]"),
 ]
 
 
@@ -106,6 +107,20 @@ def test_bad_config_is_named(tmp_path, capsys):
     for k, (override, message) in enumerate(BAD_CONFIGS):
         assert message in _fails(capsys, tmp_path / f"run{k}", override), override
         assert not (tmp_path / f"run{k}" / "checkpoints").exists()
+
+
+def test_entropy_coefficient_follows_its_schedule(tmp_path):
+    """``algo.entropy_coef_schedule`` sets the coefficient of each update: the logged entropy loss is
+    -coef x the logged entropy, 0.4 up to 96 frames and 0 from 160 on (8 updates of 32 frames)."""
+    run = tmp_path / "ent"
+    _train(run, "algo.entropy_coef_schedule=[[0,0.4],[96,0.4],[128,0.0]]")
+    rows = _rows(run)
+    early = [r for r in rows if r["frames"] <= 96]
+    late = [r for r in rows if r["frames"] >= 160]
+    assert len(early) == 3 and len(late) == 4
+    for r in early:
+        assert r["loss/entropy"] == pytest.approx(-0.4 * r["train/entropy"], rel=1e-4)
+    assert all(r["loss/entropy"] == 0 and r["train/entropy"] > 0 for r in late)
 
 
 def test_per_objective_critic_trains_and_reloads(tmp_path):

@@ -12,6 +12,7 @@ value_loss: l2           # l2 | smooth_l1 | l1 (TorchRL ClipPPOLoss loss_critic_
 clip_value: true         # clipped value loss: true = at clip_epsilon (the release), a number, or false
 entropy_coef: 0.01
 entropy_coef_final: null # a number: linear schedule entropy_coef -> entropy_coef_final over total_frames
+entropy_coef_schedule: [] # [[frames, coef], ...]: piecewise-linear entropy coefficient (replaces the two above)
 epochs: 4
 minibatches: 1           # split along envs (whole sequences stay together for the GRU)
 max_grad_norm: 0.5
