@@ -40,6 +40,27 @@ class CheckpointError(ValueError):
 
 
 # ----------------------------------------------------------------------------- RNG
+def software_versions() -> dict:
+    """What a run's bytes depend on besides seed and config: Python and the numeric packages' versions,
+    torch's threads and the CPU. Same seed and config give the same checkpoint only where these match
+    (docs/training.md), so ``summary.json`` records them."""
+    import platform
+    from importlib import metadata
+
+    out = {"python": platform.python_version(), "machine": platform.machine(), "torch_threads": torch.get_num_threads()}
+    for name in ("torch", "torchrl", "tensordict", "numpy", "scipy"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    try:
+        with open("/proc/cpuinfo") as f:
+            out["cpu"] = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), None)
+    except OSError:
+        out["cpu"] = platform.processor() or None
+    return out
+
+
 def rng_state() -> dict:
     """The torch, numpy and Python RNG states as tensors and ints (what ``weights_only`` loading accepts)."""
     _, keys, pos, has_gauss, cached = np.random.get_state()

@@ -43,6 +43,7 @@ from pbrl.training.checkpoint import (
     save_checkpoint,
     seed_rngs,
     set_rng_state,
+    software_versions,
 )
 from pbrl.training.config import apply_baseline, check_train_config, to_plain
 from pbrl.training.distributed import DistributedContext
@@ -280,6 +281,7 @@ def train(cfg) -> dict:
         "objectives": objectives,
         "world_size": ctx.world_size,
         "rank_param_checksums": checksums,
+        "software": software_versions(),
         "last": window.summary(),
     }
     _write_summary(run_dir, summary, ctx)

@@ -26,6 +26,8 @@ def test_smoke_train_checkpoint_resume_and_reload(tmp_path):
     run = tmp_path / "run"
     first = _train(run)
     assert first["frames"] == 256 and first["updates"] == 8
+    assert first["software"]["torch"] == torch.__version__  # what the bytes depend on besides seed and config
+    assert {"torchrl", "tensordict", "numpy", "python", "cpu", "torch_threads"} <= set(first["software"])
     state = load_checkpoint(run / "checkpoints" / "last.pt")
     assert state["counters"]["frames"] == 256
     assert state["config"]["env"]["task"] == "objectnav"
