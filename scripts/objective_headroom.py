@@ -132,13 +132,25 @@ def plan(graph: csr_matrix, lengths: np.ndarray, edge_pen: np.ndarray, lam: floa
 
 def row_lambdas(scales: dict, gamma: float, cfg: ObjectiveConfig, nu: float) -> list[tuple[str, float]]:
     """(row, lam) of the K+1 table's rows: the safety-per-step exchange rate each row is trained at."""
-    step_cost = lambda w: w["time_efficiency"] * scales["time_efficiency"] * abs(cfg.time_penalty)  # noqa: E731
     out = []
     for name, wv in prioritized_weights(OBJECTNAV_OBJECTIVES, nu):
         w = dict(zip(OBJECTNAV_OBJECTIVES, wv))
-        lam = w["safety"] * scales["safety"] / (step_cost(w) + TASK_SUCCESS_REWARD * (1 - gamma))
-        out.append((name or "uniform", lam))
+        step = w["time_efficiency"] * scales["time_efficiency"] * abs(cfg.time_penalty) + TASK_SUCCESS_REWARD * (
+            1 - gamma
+        )
+        out.append((name or "uniform", w["safety"] * scales["safety"] / step))
     return out
+
+
+def cpu_quick_scales() -> tuple[float, float, float]:
+    """(time scale, safety scale, gamma) of ``experiment=cpu_quick``, read from its config."""
+    from omegaconf import OmegaConf
+
+    from pbrl.commands.common import load_config
+
+    algo = OmegaConf.to_container(load_config("train", ["experiment=cpu_quick"]).algo, resolve=True)
+    s = algo["objective_scales"]
+    return float(s["time_efficiency"]), float(s["safety"]), float(algo["gamma"])
 
 
 def main() -> None:
@@ -157,12 +169,15 @@ def main() -> None:
         "--scales",
         type=float,
         nargs=2,
-        default=[20.25, 2.25],
+        default=None,
         metavar=("TIME", "SAFETY"),
-        help="training scales of time efficiency and safety (algo.objective_scales; cpu_quick's by default)",
+        help="training scales of time efficiency and safety (algo.objective_scales; default: cpu_quick's)",
     )
-    ap.add_argument("--gamma", type=float, default=0.99)
+    ap.add_argument("--gamma", type=float, default=None, help="default: cpu_quick's algo.gamma")
     args = ap.parse_args()
+    time_scale, safety_scale, gamma = cpu_quick_scales()
+    args.scales = args.scales or [time_scale, safety_scale]
+    args.gamma = gamma if args.gamma is None else args.gamma
     cfg = ObjectiveConfig()
     preset = get_preset(args.preset)
     rng = np.random.RandomState(args.seed)

@@ -45,7 +45,7 @@ def check_train_config(c: dict) -> None:
                 f"algo.rollout_schedule length {length} is not a multiple of rollout_length {a['rollout_length']}"
             )
     for key, what in (("objective_scale_schedule", "factor"), ("entropy_coef_schedule", "coef")):
-        for point in a.get(key) or []:
+        for point in a[key]:
             if len(point) != 2 or not float(point[0]) >= 0 or not float(point[1]) >= 0:
                 raise ValueError(f"algo.{key} must be [[frames, {what}], ...] with frames, {what} >= 0; got {point}")
     col = c["collector"]

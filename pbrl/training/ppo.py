@@ -197,7 +197,7 @@ def train(cfg) -> dict:
             if a["lr_schedule"] == "linear":
                 for group in optim.param_groups:
                     group["lr"] = a["lr"] * max(0.0, 1.0 - progress)
-            if a.get("entropy_coef_schedule"):  # piecewise linear in frames, e.g. high while the objectives ramp in
+            if a["entropy_coef_schedule"]:  # piecewise linear in frames, e.g. high while the objectives ramp in
                 loss_module.entropy_coeff.fill_(schedule_factor(counters["frames"], a["entropy_coef_schedule"]))
             elif a["entropy_coef_final"] is not None:  # linear from entropy_coef to entropy_coef_final
                 coef = a["entropy_coef"] + (a["entropy_coef_final"] - a["entropy_coef"]) * min(progress, 1.0)
