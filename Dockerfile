@@ -12,5 +12,5 @@ WORKDIR /pbrl
 COPY . .
 # The NVIDIA driver (and so nvidia-smi) is injected at run time, so the set-up runs then too; here
 # we prepare the venv and the Python packages (PyPI's torch 2.13.0 is the CUDA build).
-RUN PBRL_PYTHON=python3.11 bash -c 'python3.11 -m venv .venv && .venv/bin/pip install -q torch==2.13.0 && .venv/bin/pip install -q -e ".[test]"'
+RUN PBRL_PYTHON=python3.11 bash -c 'python3.11 -m venv .venv && .venv/bin/pip install -q torch==2.13.0 && .venv/bin/pip install -q -e ".[test]" -c scripts/constraints.txt'
 CMD ["./run.sh", "demo"]

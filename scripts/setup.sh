@@ -66,7 +66,7 @@ install_chromium() {
 }
 
 # --- python ----------------------------------------------------------------------------------------
-fingerprint() { cat "$ROOT/pyproject.toml" "$ROOT/scripts/setup.sh" | sha256sum | cut -d' ' -f1; }
+fingerprint() { cat "$ROOT/pyproject.toml" "$ROOT/scripts/setup.sh" "$ROOT/scripts/constraints.txt" | sha256sum | cut -d' ' -f1; }
 
 install_python() {
   if [ ! -x "$VENV/bin/python" ]; then
@@ -86,8 +86,13 @@ install_python() {
       "${pip[@]}" torch==2.13.0
     fi
   fi
-  log "installing pbrl[test]"
-  "${pip[@]}" -e "$ROOT[test]"
+  # the pinned versions (scripts/constraints.txt) where they resolve; a Python they have no wheels for
+  # falls back to pyproject's ranges, said loudly: the figures' bytes are then not to be expected
+  log "installing pbrl[test] (versions from scripts/constraints.txt)"
+  if ! "${pip[@]}" -e "$ROOT[test]" -c "$ROOT/scripts/constraints.txt"; then
+    log "WARNING: the pinned versions do not install on $("$VENV/bin/python" -V); installing pyproject's ranges instead (same-seed runs may not match the documented checkpoints)"
+    "${pip[@]}" -e "$ROOT[test]"
+  fi
 }
 
 if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$(fingerprint)" ] && { have_nvidia || mesa_ok; } \

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,8 @@ from tqdm import tqdm
 from pbrl.configs import to_plain
 from pbrl.evaluation.rollout import EpisodeRunner, RandomPolicy, ScriptedPolicy
 from pbrl.evaluation.table import EvalTable, TableRow, build_table, default_nu, prioritized_weights, row_from_episodes
+
+log = logging.getLogger(__name__)
 
 POLICIES = ("ours", "random", "scripted", "untrained")
 PLOTS = ("sweep", "pareto", "paths")
@@ -96,11 +99,14 @@ def _as_list(x) -> list:
 
 def load_checkpoint_policy(path: str, task: str | None):
     """``load_policy(path)``, with a clear error for a missing file or a policy of another task."""
-    from pbrl.training.checkpoint import load_policy
+    from pbrl.training.checkpoint import load_policy, software_differences
 
     if not Path(path).exists():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     bundle = load_policy(path)
+    changed = software_differences(bundle.software)
+    if changed:  # not an error: the policy runs, but its episodes may differ in the last bits
+        log.warning("checkpoint %s was trained under other software (%s)", path, "; ".join(changed))
     if task is not None and bundle.task != task:
         raise ValueError(
             f"checkpoint {path} is a {bundle.task} policy (objectives {', '.join(bundle.objectives)}), "

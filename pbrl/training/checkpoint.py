@@ -61,6 +61,19 @@ def software_versions() -> dict:
     return out
 
 
+def software_differences(recorded: dict | None, current: dict | None = None) -> list[str]:
+    """``name recorded -> current`` for each entry of :func:`software_versions` that differs between a
+    checkpoint's training run and this process (none when the checkpoint recorded nothing)."""
+    if not recorded:
+        return []
+    current = current if current is not None else software_versions()
+    return [
+        f"{k} {recorded[k]} -> {current.get(k)}"
+        for k in sorted(recorded)
+        if k != "torch_threads" and recorded[k] != current.get(k)
+    ]
+
+
 def rng_state() -> dict:
     """The torch, numpy and Python RNG states as tensors and ints (what ``weights_only`` loading accepts)."""
     _, keys, pos, has_gauss, cached = np.random.get_state()
@@ -245,6 +258,7 @@ class PolicyBundle:
     step: int
     sha256: str
     path: str
+    software: dict | None = None  # software_versions() of the training run (None: a checkpoint from before)
 
     def env_config(self, **overrides) -> dict:
         """The checkpoint's env config with ``overrides`` (nested dicts merge), for evaluation rollouts."""
@@ -281,4 +295,5 @@ def load_policy(path: str | Path, map_location: str | torch.device = "cpu") -> P
         step=int(state["counters"].get("frames", 0)),
         sha256=file_sha256(state["path"]),
         path=state["path"],
+        software=(state.get("extra") or {}).get("software"),
     )

@@ -159,6 +159,7 @@ def train(cfg) -> dict:
         progress=c["logging"]["progress"],
     )
     window = EpisodeWindow(objectives, int(c["logging"]["episode_window"]), n_envs)
+    software = software_versions()  # in each checkpoint too: pbrl eval says when it runs under others
 
     def checkpoint() -> Path | None:
         if not ctx.is_main:
@@ -169,7 +170,7 @@ def train(cfg) -> dict:
             optimizer=optim,
             counters=counters,
             config=c,
-            extra={"world_size": ctx.world_size, "objectives": objectives},
+            extra={"world_size": ctx.world_size, "objectives": objectives, "software": software},
         )
 
     previous_sigterm = _raise_on_sigterm()
@@ -187,7 +188,8 @@ def train(cfg) -> dict:
             if float(a["relabel_fraction"]) > 0:
                 relabel_prompts(data, float(a["relabel_fraction"]))
             # the objectives' share of the reward may ramp up (algo.objective_scale_schedule): the task first
-            s_now = scales * schedule_factor(counters["frames"], a["objective_scale_schedule"])
+            s_factor = schedule_factor(counters["frames"], a["objective_scale_schedule"])
+            s_now = scales * s_factor
             if per_objective:  # GAE runs on the 1 + K reward columns; the advantages are then combined by w
                 data.set(("next", "reward"), objective_rewards(data, s_now, float(a["reward_scale"]), a["gamma"]))
             else:
@@ -212,6 +214,8 @@ def train(cfg) -> dict:
                         data["reward_weights"],
                         bool(a["objective_advantage_norm"]),
                         rewards=data["next", "reward"],
+                        # normalising cancels the scales' schedule, so it weighs the normalised columns
+                        objective_factor=s_factor if bool(a["objective_advantage_norm"]) else 1.0,
                     )
                 if adv_norm == "batch":
                     adv = data["advantage"]
@@ -281,7 +285,7 @@ def train(cfg) -> dict:
         "objectives": objectives,
         "world_size": ctx.world_size,
         "rank_param_checksums": checksums,
-        "software": software_versions(),
+        "software": software,
         "last": window.summary(),
     }
     _write_summary(run_dir, summary, ctx)
@@ -367,7 +371,11 @@ class ObjectiveGAE(GAE):
 
 
 def combine_advantages(
-    advantages: torch.Tensor, w: torch.Tensor, normalize: bool = False, rewards: torch.Tensor | None = None
+    advantages: torch.Tensor,
+    w: torch.Tensor,
+    normalize: bool = False,
+    rewards: torch.Tensor | None = None,
+    objective_factor: float = 1.0,
 ) -> torch.Tensor:
     """The policy's advantage ``A_task + Σ_k w_k A_k`` [..., 1] from the per-objective GAE advantages
     [..., 1 + K] and the prompt ``w`` [..., K] the action was taken under.
@@ -379,7 +387,8 @@ def combine_advantages(
     each objective in units of that objective's spread of advantages rather than of its reward scale:
     a deviation from the paper's w·r that replaces hand-set ``objective_scales``. With ``rewards`` (the
     [..., 1 + K] reward columns), a column whose reward is constant over the batch is dropped
-    instead of normalised (its advantages are the critic's error alone)."""
+    instead of normalised (its advantages are the critic's error alone). ``objective_factor`` multiplies
+    the objectives' columns: after normalising, the scales' schedule (the task first) acts here."""
     if normalize:
         flat = advantages.reshape(-1, advantages.shape[-1])
         sd = flat.std(0)
@@ -387,7 +396,7 @@ def combine_advantages(
             live = rewards.reshape(-1, rewards.shape[-1]).std(0) > 0
             sd = torch.where(live, sd, torch.full_like(sd, float("inf")))
         advantages = advantages / sd.clamp(min=1e-8)
-    coef = torch.cat([torch.ones_like(w[..., :1]), w.to(advantages.dtype)], -1)
+    coef = torch.cat([torch.ones_like(w[..., :1]), objective_factor * w.to(advantages.dtype)], -1)
     return (advantages * coef).sum(-1, keepdim=True)
 
 

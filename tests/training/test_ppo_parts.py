@@ -173,6 +173,10 @@ def test_per_objective_advantages_combined_by_w_equal_gae_on_the_scalarised_rewa
     adv = vec["advantage"]
     sd = adv.reshape(-1, k + 1).std(0)
     assert torch.allclose(combine_advantages(adv, w, normalize=True), ((adv / sd) * coef).sum(-1, keepdim=True))
+    # the scales' schedule weighs the normalised objective columns (the task column keeps weight 1)
+    low = combine_advantages(adv, w, normalize=True, objective_factor=0.1)
+    expected = adv[..., :1] / sd[0] + 0.1 * ((adv[..., 1:] / sd[1:]) * w).sum(-1, keepdim=True)
+    assert torch.allclose(low, expected, atol=1e-6)
 
 
 def test_per_objective_critic_has_one_value_per_objective_and_the_task():

@@ -1,6 +1,7 @@
 """`pbrl train` end to end on the smoke preset: train, checkpoint, resume, reload the policy; bad input."""
 
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -10,7 +11,8 @@ import pytest
 import torch
 
 from pbrl.cli import main as pbrl
-from pbrl.training.checkpoint import CheckpointError, load_checkpoint, load_policy
+from pbrl.evaluation.evaluate import load_checkpoint_policy
+from pbrl.training.checkpoint import CheckpointError, load_checkpoint, load_policy, software_differences
 
 
 def _train(run_dir: Path, *overrides: str) -> dict:
@@ -22,7 +24,7 @@ def _rows(run_dir: Path) -> list[dict]:
     return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
 
 
-def test_smoke_train_checkpoint_resume_and_reload(tmp_path):
+def test_smoke_train_checkpoint_resume_and_reload(tmp_path, caplog):
     run = tmp_path / "run"
     first = _train(run)
     assert first["frames"] == 256 and first["updates"] == 8
@@ -59,6 +61,26 @@ def test_smoke_train_checkpoint_resume_and_reload(tmp_path):
     td = env.rollout(5, bundle.actor_critic.get_policy_operator(), break_when_any_done=False)
     assert td["reward_weights"][0, 0, 0].item() == pytest.approx(0.6)
     env.close()
+
+    # the checkpoint records the software it was trained under; eval names what differs (and still runs)
+    assert bundle.software == second["software"] and software_differences(bundle.software) == []
+    state = load_checkpoint(run / "checkpoints" / "last.pt")
+    state["extra"]["software"] = {**state["extra"]["software"], "numpy": "1.0.0"}
+    torch.save(state, tmp_path / "older.pt")
+    logger = logging.getLogger("pbrl.evaluation.evaluate")  # "pbrl" does not propagate (pbrl's own handler)
+    logger.addHandler(caplog.handler)
+    try:
+        assert load_checkpoint_policy(str(tmp_path / "older.pt"), "objectnav").software["numpy"] == "1.0.0"
+    finally:
+        logger.removeHandler(caplog.handler)
+    assert f"trained under other software (numpy 1.0.0 -> {second['software']['numpy']})" in caplog.text
+
+
+def test_software_differences_name_each_changed_entry_but_threads():
+    recorded = {"torch": "2.13.0", "numpy": "2.4.6", "cpu": "AMD EPYC", "torch_threads": 1}
+    now = {"torch": "2.13.0", "numpy": "2.5.0", "cpu": "Intel Xeon", "torch_threads": 2}
+    assert software_differences(recorded, now) == ["cpu AMD EPYC -> Intel Xeon", "numpy 2.4.6 -> 2.5.0"]
+    assert software_differences(None, now) == [] and software_differences(recorded, recorded) == []
 
 
 def _fails(capsys, run_dir, *overrides) -> str:
