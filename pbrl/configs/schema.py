@@ -8,7 +8,8 @@ the packaged configs does first (``pkg://pbrl.configs``)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+import typing
+from dataclasses import dataclass, field, fields, make_dataclass
 from typing import Any
 
 from omegaconf import MISSING
@@ -66,19 +67,33 @@ class RewardWeightsConfig:
     alpha: float | None = None  # Dirichlet concentration (default 1)
 
 
+def _objectives_schema():
+    """``env.objectives``: every entry of the library's ``ObjectiveConfig`` (its names and types, read from
+    it: one place), each null by default (the env's own default), so ``env.objectives.<entry>=...``
+    overrides need no ``+`` and a misspelt entry is a composition error naming it."""
+    from pbrl.envs.tasks.objectives import ObjectiveConfig
+
+    hints = typing.get_type_hints(ObjectiveConfig)
+    return make_dataclass("ObjectivesConfig", [(f.name, hints[f.name] | None, None) for f in fields(ObjectiveConfig)])
+
+
+ObjectivesConfig = _objectives_schema()
+
+
 @dataclass
 class EnvConfig:
     """``env`` of ``pbrl train``: the env the policy trains in (``pbrl.envs.torchrl_env.make_env``).
 
-    Entries left null take the env's own default; ``objectives`` is checked by the library's
-    ``ObjectiveConfig`` (``pbrl/envs/tasks/objectives.py``), which holds its names and values."""
+    Entries left null take the env's own default; ``objectives`` has the entries of the library's
+    ``ObjectiveConfig`` (``pbrl/envs/tasks/objectives.py``), which holds their defaults and checks
+    their values."""
 
     task: str = MISSING  # objectnav | fleenav | mo_gym
     num_envs: int = MISSING
     max_steps: int = MISSING
     house: HouseConfig = field(default_factory=HouseConfig)
     reward_weights: RewardWeightsConfig = field(default_factory=RewardWeightsConfig)
-    objectives: Any = None
+    objectives: ObjectivesConfig = field(default_factory=ObjectivesConfig)
     backend: str | None = None  # sapien | grid
     obs_mode: str | None = None  # rgb | rgbd | state | rgb+state
     resolution: int | None = None

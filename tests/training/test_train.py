@@ -107,7 +107,8 @@ def test_checkpoint_of_another_architecture_or_task_is_refused(tmp_path, capsys)
 
 
 # (override, the one-line error it must give); the structured schemas (pbrl/configs/schema.py) check
-# names and types of algo and env, the library's ObjectiveConfig the objectives, before any env is built
+# names and types of algo and env (env.objectives: the entries of the library's ObjectiveConfig, which
+# checks their values), before any env is built
 BAD_CONFIGS = [
     ("algo.lrr=1", "Key 'lrr' not in 'PPOConfig'"),
     ("algo.lr=abc", "Value 'abc' of type 'str' could not be converted to Float\n    full_key: algo.lr"),
@@ -115,9 +116,10 @@ BAD_CONFIGS = [
     ("env.foo=1", "Key 'foo' not in 'EnvConfig'"),
     ("env.house.bogus=1", "Key 'bogus' not in 'HouseConfig'"),
     ("env.max_steps=soon", "could not be converted to Integer\n    full_key: env.max_steps"),
-    ("+env.objectives.safety_treshold=3", "unknown objectives config key(s) ['safety_treshold']"),
-    ("+env.objectives.object_potential=-1", "objectives.object_potential must be >= 0"),
-    ("+env.objectives.object_distance=manhattan", "objectives.object_distance must be 'euclidean' or 'geodesic'"),
+    ("env.objectives.safety_treshold=3", "Key 'safety_treshold' not in 'ObjectivesConfig'"),
+    ("env.objectives.safety_threshold=many", "could not be converted to Integer\n    full_key: env.objectives.safety"),
+    ("env.objectives.object_potential=-1", "objectives.object_potential must be >= 0"),
+    ("env.objectives.object_distance=manhattan", "objectives.object_distance must be 'euclidean' or 'geodesic'"),
     ("algo.minibatches=3", "algo.minibatches=3 must divide the number of envs (1)"),
     ("model.weight_encoder.name=bogus", "unknown weight encoder 'bogus'"),
     ("experiment=nope", "Could not find 'experiment/nope'"),
