@@ -68,10 +68,10 @@ class RewardWeightsConfig:
 
 
 def _objectives_schema():
-    """``env.objectives``: every entry of the library's ``ObjectiveConfig`` (its names and types, read from
-    it: one place), each null by default (the env's own default), so ``env.objectives.<entry>=...``
-    overrides need no ``+`` and a misspelt entry is a composition error naming it."""
-    from pbrl.envs.tasks.objectives import ObjectiveConfig
+    """``env.objectives``: every entry of ``ObjectiveConfig`` (``pbrl/configs/objectives.py``: names and
+    types read from it, one place), each null by default (the env's own default), so
+    ``env.objectives.<entry>=...`` needs no ``+`` and a misspelt entry is a composition error naming it."""
+    from pbrl.configs.objectives import ObjectiveConfig
 
     hints = typing.get_type_hints(ObjectiveConfig)
     return make_dataclass("ObjectivesConfig", [(f.name, hints[f.name] | None, None) for f in fields(ObjectiveConfig)])
@@ -84,8 +84,8 @@ ObjectivesConfig = _objectives_schema()
 class EnvConfig:
     """``env`` of ``pbrl train``: the env the policy trains in (``pbrl.envs.torchrl_env.make_env``).
 
-    Entries left null take the env's own default; ``objectives`` has the entries of the library's
-    ``ObjectiveConfig`` (``pbrl/envs/tasks/objectives.py``), which holds their defaults and checks
+    Entries left null take the env's own default; ``objectives`` has the entries of
+    ``ObjectiveConfig`` (``pbrl/configs/objectives.py``), which holds their defaults and checks
     their values."""
 
     task: str = MISSING  # objectnav | fleenav | mo_gym

@@ -29,12 +29,14 @@ def _worker(rank: int, world: int, port: int, out):
     model.weight.grad = torch.full_like(model.weight, float(rank + 1))
     model.bias.grad = None  # a missing grad counts as zero
     ctx.average_gradients(params)
+    # plain lists, not tensors: a tensor in a queue is read through the sender's file descriptor, which
+    # is gone once this process has exited (a race the parent loses on a loaded machine)
     out.put(
         (
             rank,
-            model.weight.detach().clone(),
-            model.weight.grad.clone(),
-            model.bias.grad.clone(),
+            model.weight.detach().tolist(),
+            model.weight.grad.tolist(),
+            model.bias.grad.tolist(),
             ctx.sum(rank + 1.5),
             ctx.gather_floats(float(rank)),
         )
@@ -61,6 +63,7 @@ def test_cpu_tensor_collectives_across_two_processes():
     [p.join(30) for p in procs]
     assert all(p.exitcode == 0 for p in procs)
     (_, w0, g0, b0, s0, all0), (_, w1, g1, b1, s1, all1) = results
+    w0, g0, b0, w1, g1, b1 = (torch.tensor(x) for x in (w0, g0, b0, w1, g1, b1))
     assert torch.equal(w0, w1)  # broadcast from rank 0
     assert torch.allclose(g0, torch.full_like(g0, 1.5)) and torch.equal(g0, g1)  # mean of 1 and 2
     assert torch.equal(b0, torch.zeros(2)) and torch.equal(b1, torch.zeros(2))

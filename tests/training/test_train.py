@@ -107,7 +107,7 @@ def test_checkpoint_of_another_architecture_or_task_is_refused(tmp_path, capsys)
 
 
 # (override, the one-line error it must give); the structured schemas (pbrl/configs/schema.py) check
-# names and types of algo and env (env.objectives: the entries of the library's ObjectiveConfig, which
+# names and types of algo and env (env.objectives: the entries of pbrl.configs.objectives.ObjectiveConfig, which
 # checks their values), before any env is built
 BAD_CONFIGS = [
     ("algo.lrr=1", "Key 'lrr' not in 'PPOConfig'"),
