@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 @dataclass
 class ObjectiveConfig:
+    """The sub-rewards' parameters (``env.objectives``): defaults here, value checks in :meth:`validate`."""
+
     time_penalty: float = -0.01
     path_distance: str = "geodesic"  # or "euclidean" (the release: 3-D distance to the box centre)
     path_progress: str = "running_min"  # or "signed": d_{t-1} - d_t

@@ -8,9 +8,8 @@ the packaged configs does first (``pkg://pbrl.configs``)."""
 
 from __future__ import annotations
 
-import typing
 from dataclasses import dataclass, field, fields, make_dataclass
-from typing import Any
+from typing import Any, get_type_hints
 
 from omegaconf import MISSING
 
@@ -73,7 +72,7 @@ def _objectives_schema():
     ``env.objectives.<entry>=...`` needs no ``+`` and a misspelt entry is a composition error naming it."""
     from pbrl.configs.objectives import ObjectiveConfig
 
-    hints = typing.get_type_hints(ObjectiveConfig)
+    hints = get_type_hints(ObjectiveConfig)
     return make_dataclass("ObjectivesConfig", [(f.name, hints[f.name] | None, None) for f in fields(ObjectiveConfig)])
 
 
