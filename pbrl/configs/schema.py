@@ -37,6 +37,7 @@ class PPOConfig:
     objective_scales: Any = MISSING  # null | [K numbers] | {objective: number}
     objective_scale_schedule: Any = MISSING  # [[frames, factor], ...]
     objective_advantage_norm: bool = MISSING
+    objective_advantage_gains: Any = MISSING  # null | [K numbers] | {objective: number}
     relabel_fraction: float = MISSING
     rollout_length: int = MISSING
     rollout_schedule: Any = MISSING  # [[frames, length], ...]

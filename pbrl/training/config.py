@@ -70,12 +70,20 @@ def check_train_config(c: dict) -> None:
         raise ValueError(
             "algo.objective_advantage_norm needs model.critic=per_objective (one advantage column per objective)"
         )
+    if a["objective_advantage_gains"] is not None and not bool(a["objective_advantage_norm"]):
+        raise ValueError(
+            "algo.objective_advantage_gains weigh the normalised advantage columns: set algo.objective_advantage_norm=true"
+        )
     if c["device"] not in ("auto", "cpu", "cuda") and not str(c["device"]).startswith("cuda:"):
         raise ValueError(f"device must be auto, cpu or cuda[:i], got {c['device']!r}")
     if c["env"].get("task") in ("objectnav", "fleenav"):
-        from pbrl.envs.tasks.objectives import ObjectiveConfig
+        from pbrl.envs.tasks.objectives import FLEENAV_OBJECTIVES, OBJECTNAV_OBJECTIVES, ObjectiveConfig
+        from pbrl.training.ppo import objective_scales
 
         ObjectiveConfig.from_dict(c["env"].get("objectives"))
+        names = OBJECTNAV_OBJECTIVES if c["env"]["task"] == "objectnav" else FLEENAV_OBJECTIVES
+        for key in ("objective_scales", "objective_advantage_gains"):
+            objective_scales(a[key], names, "cpu", key=key)
     check_clip_weights(c)
 
 

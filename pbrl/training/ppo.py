@@ -121,6 +121,7 @@ def train(cfg) -> dict:
         normalize_advantage=adv_norm == "minibatch",
     )
     scales = objective_scales(a["objective_scales"], objectives, device)
+    gains = objective_scales(a["objective_advantage_gains"], objectives, device, key="objective_advantage_gains")
     per_objective = model.config["resolved"]["value_outputs"] > 1
     gae = (ObjectiveGAE if per_objective else GAE)(
         gamma=a["gamma"], lmbda=a["lmbda"], value_network=value, shifted=True
@@ -214,8 +215,9 @@ def train(cfg) -> dict:
                         data["reward_weights"],
                         bool(a["objective_advantage_norm"]),
                         rewards=data["next", "reward"],
-                        # normalising cancels the scales' schedule, so it weighs the normalised columns
-                        objective_factor=s_factor if bool(a["objective_advantage_norm"]) else 1.0,
+                        # normalising cancels the scales and their schedule, so the schedule's factor and
+                        # the gains weigh the normalised columns
+                        objective_factor=s_factor * gains if bool(a["objective_advantage_norm"]) else 1.0,
                     )
                 if adv_norm == "batch":
                     adv = data["advantage"]
@@ -303,10 +305,12 @@ def advantage_normalization(value) -> str:
     return value
 
 
-def objective_scales(value, objectives, device) -> torch.Tensor:
+def objective_scales(value, objectives, device, key: str = "objective_scales") -> torch.Tensor:
     """Per-objective multipliers of the sub-rewards in the training reward (``algo.objective_scales``):
     null = ones (the paper's w·r); a list of K positive numbers; or ``{objective name: scale}`` (names
-    of other tasks' objectives are skipped, so one preset serves ObjectNav and FleeNav; unnamed = 1)."""
+    of other tasks' objectives are skipped, so one preset serves ObjectNav and FleeNav; unnamed = 1).
+    ``algo.objective_advantage_gains`` (the multipliers of the normalised advantage columns) is read
+    the same way; ``key`` names the entry in errors."""
     k = len(objectives)
     if value is None:
         return torch.ones(k, device=device)
@@ -316,10 +320,10 @@ def objective_scales(value, objectives, device) -> torch.Tensor:
         known = set(OBJECTNAV_OBJECTIVES) | set(FLEENAV_OBJECTIVES) | {"far_from_initial"} | set(objectives)
         unknown = sorted(set(value) - known)
         if unknown:
-            raise ValueError(f"algo.objective_scales names unknown objective(s) {unknown}; known: {sorted(known)}")
+            raise ValueError(f"algo.{key} names unknown objective(s) {unknown}; known: {sorted(known)}")
         value = [value.get(name, 1.0) for name in objectives]
     if len(value) != k or not all(float(x) > 0 for x in value):
-        raise ValueError(f"algo.objective_scales must be {k} positive numbers (one per objective), got {value}")
+        raise ValueError(f"algo.{key} must be {k} positive numbers (one per objective), got {value}")
     return torch.as_tensor([float(x) for x in value], dtype=torch.float32, device=device)
 
 
@@ -387,8 +391,9 @@ def combine_advantages(
     each objective in units of that objective's spread of advantages rather than of its reward scale:
     a deviation from the paper's w·r that replaces hand-set ``objective_scales``. With ``rewards`` (the
     [..., 1 + K] reward columns), a column whose reward is constant over the batch is dropped
-    instead of normalised (its advantages are the critic's error alone). ``objective_factor`` multiplies
-    the objectives' columns: after normalising, the scales' schedule (the task first) acts here."""
+    instead of normalised (its advantages are the critic's error alone). ``objective_factor`` (a number
+    or K per-objective numbers) multiplies the objectives' columns: after normalising, the scales'
+    schedule (the task first) and ``algo.objective_advantage_gains`` act here."""
     if normalize:
         flat = advantages.reshape(-1, advantages.shape[-1])
         sd = flat.std(0)

@@ -177,6 +177,11 @@ def test_per_objective_advantages_combined_by_w_equal_gae_on_the_scalarised_rewa
     low = combine_advantages(adv, w, normalize=True, objective_factor=0.1)
     expected = adv[..., :1] / sd[0] + 0.1 * ((adv[..., 1:] / sd[1:]) * w).sum(-1, keepdim=True)
     assert torch.allclose(low, expected, atol=1e-6)
+    # per-objective gains (algo.objective_advantage_gains) with the factor: column k weighs 0.1 g_k w_k
+    gains = torch.tensor([3.0, 1.0, 0.5, 2.0])
+    gained = combine_advantages(adv, w, normalize=True, objective_factor=0.1 * gains)
+    expected = adv[..., :1] / sd[0] + (0.1 * gains * (adv[..., 1:] / sd[1:]) * w).sum(-1, keepdim=True)
+    assert torch.allclose(gained, expected, atol=1e-6)
 
 
 def test_per_objective_critic_has_one_value_per_objective_and_the_task():

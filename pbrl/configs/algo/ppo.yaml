@@ -23,6 +23,7 @@ reward_scale: 1.0        # the training reward is reward_scale * (task reward + 
 objective_scales: null   # null = the paper's w·r; or K positive multipliers, one per objective
 objective_scale_schedule: []  # [[frames, factor], ...]: piecewise-linear factor on objective_scales (task first, then w)
 objective_advantage_norm: false  # model.critic=per_objective only: scale each objective's advantages to unit std before w weighs them
+objective_advantage_gains: null  # with objective_advantage_norm: K multipliers of the normalised columns (as objective_scales)
 relabel_fraction: 0.0    # share of each update's env sequences given a fresh w' ~ Dirichlet(1) (ppo.relabel_prompts)
 rollout_length: 32       # steps per env per update
 rollout_schedule: []     # [[frames, length], ...]: longer rollouts later (paper: [[1e7, 64], [2e7, 128]])
