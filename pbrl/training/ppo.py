@@ -390,15 +390,17 @@ def combine_advantages(
     over the batch first (``algo.objective_advantage_norm``), so that a prompt trades the task against
     each objective in units of that objective's spread of advantages rather than of its reward scale:
     a deviation from the paper's w·r that replaces hand-set ``objective_scales``. With ``rewards`` (the
-    [..., 1 + K] reward columns), a column whose reward is constant over the batch is dropped
-    instead of normalised (its advantages are the critic's error alone). ``objective_factor`` (a number
+    [..., 1 + K] reward columns), a column whose reward is zero over the whole batch is dropped
+    instead of normalised (its advantages are the critic's error alone); a constant nonzero reward
+    (time efficiency) is kept, since its return is set by when the episode ends. ``objective_factor`` (a number
     or K per-objective numbers) multiplies the objectives' columns: after normalising, the scales'
     schedule (the task first) and ``algo.objective_advantage_gains`` act here."""
     if normalize:
         flat = advantages.reshape(-1, advantages.shape[-1])
         sd = flat.std(0)
-        if rewards is not None:  # a column whose reward never varies (FleeNav's task) has only critic noise
-            live = rewards.reshape(-1, rewards.shape[-1]).std(0) > 0
+        if rewards is not None:  # a column with no reward at all (FleeNav's task) has only critic noise
+            # (a constant nonzero reward, time efficiency's -0.01 a step, is kept: its return is the length)
+            live = rewards.reshape(-1, rewards.shape[-1]).abs().amax(0) > 0
             sd = torch.where(live, sd, torch.full_like(sd, float("inf")))
         advantages = advantages / sd.clamp(min=1e-8)
     coef = torch.cat([torch.ones_like(w[..., :1]), objective_factor * w.to(advantages.dtype)], -1)

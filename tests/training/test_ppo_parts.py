@@ -195,14 +195,18 @@ def test_per_objective_critic_has_one_value_per_objective_and_the_task():
         make_actor_critic({**cfg, "critic": "vector"}, num_objectives=5, num_actions=6, state_dim=9)
 
 
-def test_normalised_advantages_drop_a_column_whose_reward_never_varies():
+def test_normalised_advantages_drop_a_column_without_reward_but_keep_a_constant_one():
     from pbrl.training.ppo import combine_advantages
 
     adv = torch.tensor([[[1e-4, 1.0, 2.0]], [[-1e-4, -1.0, 0.0]]])  # [envs=2, T=1, 1 + K=2]
-    rewards = torch.tensor([[[0.0, 0.5, 1.0]], [[0.0, -0.5, 0.0]]])  # the task column is constant
+    rewards = torch.tensor([[[0.0, 0.5, 1.0]], [[0.0, -0.5, 0.0]]])  # the task column is zero throughout
     w = torch.tensor([[[0.5, 0.5]], [[0.5, 0.5]]])
     sd = adv.reshape(-1, 3).std(0)
     expected = 0.5 * adv[..., 1:2] / sd[1] + 0.5 * adv[..., 2:3] / sd[2]
+    assert torch.allclose(combine_advantages(adv, w, normalize=True, rewards=rewards), expected)
+    # time efficiency's reward is the same -0.01 every step, but its return (the episode's length) is
+    # not: its column stays (it was dropped as "constant" before, so the time row had no time signal)
+    rewards[..., 1] = -0.01
     assert torch.allclose(combine_advantages(adv, w, normalize=True, rewards=rewards), expected)
 
 
