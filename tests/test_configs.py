@@ -45,7 +45,7 @@ def test_a_preset_can_set_per_task_values_that_win_over_the_preset():
 
     def composed(*overrides):  # the parts read here (run_dir needs a running Hydra job)
         cfg = load_config("train", list(overrides))
-        return {k: OmegaConf.to_container(cfg[k], resolve=True) for k in ("algo", "env")}
+        return {k: OmegaConf.to_container(cfg[k], resolve=True) for k in ("algo", "env", "model")}
 
     on = composed("experiment=cpu_quick")
     fn = composed("experiment=cpu_quick", "task=fleenav")
@@ -55,5 +55,8 @@ def test_a_preset_can_set_per_task_values_that_win_over_the_preset():
     fleenav = ("time_efficiency", "house_exploration", "safety")
     assert objective_scales(fn["algo"]["objective_scales"], fleenav, "cpu").tolist() == [6.75, 3.0, 0.75]
     assert fn["algo"]["objective_scale_schedule"] == []
+    # FleeNav's per-objective critic with normalised advantage columns; ObjectNav keeps the scalar one
+    assert (fn["model"]["critic"], fn["algo"]["objective_advantage_norm"]) == ("per_objective", True)
+    assert (on["model"]["critic"], on["algo"]["objective_advantage_norm"]) == ("scalar", False)
     assert fn["env"]["backend"] == "grid"  # the rest of the preset still applies
     assert plain["algo"]["objective_scales"] is None
