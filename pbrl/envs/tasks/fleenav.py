@@ -108,7 +108,15 @@ class FleeNavRules(NavigationRules):
         self.far_best[idx] = d[idx]
         self.optimal[idx] = d[idx]
 
-    def _task_step(self, a):
+    def _task_step_pose(self, a):
+        """Every FleeNav reward depends on the pose alone: the whole step runs here."""
+        sub, task, success = self._flee_step(a)
+        return {"sub_rewards": sub, "task_reward": task, "success": success}
+
+    def _task_step(self, a, pose):
+        return pose["sub_rewards"], pose["task_reward"], pose["success"]
+
+    def _flee_step(self, a):
         cfg, n = self.obj_cfg, self.num_envs
         newly_visited = self._mark_visited()
         d0 = self._from_start()

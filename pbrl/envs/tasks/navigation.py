@@ -331,19 +331,26 @@ class HouseNavigationEnv(BaseEnv):
         self.agent_mount.set_pose(Pose.create_from_pq(p, q))
 
     # ================================================================== observation
-    def _render(self) -> dict:
-        """Render the agent camera: rgb uint8 [N, H, W, 3], segmentation [N, H, W, 1], depth (mm)."""
+    def _render(self, while_rendering=None) -> dict:
+        """Render the agent camera: rgb uint8 [N, H, W, 3], segmentation [N, H, W, 1], depth (mm).
+        ``while_rendering`` (a callable) runs between submitting the frame and reading it back: the
+        CPU renderer draws it meanwhile, so work placed there costs far less than before or after
+        (``benchmarks/RESULTS.md``)."""
         self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
         cam = self.scene.sensors["agent_view"]
         want_depth = "rgbd" in self.pbrl_obs_mode
         if self.gpu_sim_enabled or self.backend.render_backend == "sapien_cuda":
             cam.capture()
+            if while_rendering is not None:
+                while_rendering()
             out = cam.get_obs(rgb=True, depth=want_depth, segmentation=True, position=False)
             if want_depth:
                 out["depth"] = out["depth"].float() / 1000.0
             return out
         rc = self._sapien_render_camera()  # CPU renderer: the two textures straight into tensors
         rc.take_picture()
+        if while_rendering is not None:
+            while_rendering()
         color = torch.from_numpy(rc.get_picture("Color"))
         ps = torch.from_numpy(rc.get_picture("PositionSegmentation"))
         out = {"rgb": color[None, ..., :3], "segmentation": ps[None, ..., 3:4]}
@@ -407,7 +414,7 @@ class HouseNavigationEnv(BaseEnv):
         blocked = self.rules.apply_action(a)
         self._elapsed_steps += 1
         self._update_mount()
-        sensor = self._render()
+        sensor = self._render(while_rendering=lambda: self.rules.step_pose(a))
         self._step_result = {
             **self.rules.step_rewards(a, self._compute_visibility(sensor["segmentation"])),
             "collided": blocked,

@@ -141,22 +141,32 @@ class ObjectNavRules(NavigationRules):
     def _after_reset_observation(self, idx):
         self.ever_saw_goal[idx] |= self.goal_visible()[idx]
 
-    def _task_step(self, a):
+    def _task_step_pose(self, a):
+        """Time, path efficiency and safety, and the visit of the new 0.25 m cell: the pose alone."""
         cfg, n = self.obj_cfg, self.num_envs
         newly_visited = self._mark_visited()
         d = self._goal_distance()
         r_path = O.path_efficiency(cfg, self.d_best, self.d_prev, d)
         self.d_best = torch.minimum(self.d_best, d)
         self.d_prev = d
+        near_goal = ((self.agent_box_distance() <= cfg.safety_target_radius) & self.goal_mask()).any(-1)
+        r_safe = O.safety(cfg, self.unreachable_in_window(), active=~near_goal)
+        return {
+            "newly_visited": newly_visited,
+            "time": O.time_efficiency(cfg, n, self.device),
+            "path": r_path,
+            "safety": r_safe,
+        }
+
+    def _task_step(self, a, pose):
+        cfg = self.obj_cfg
         new_visible = self.visible & ~self.seen & self.explored_objects()
         self.seen |= self.visible
         goal_seen = self.goal_visible()
-        r_house = O.house_exploration(cfg, newly_visited, self.ever_saw_goal)
+        r_house = O.house_exploration(cfg, pose["newly_visited"], self.ever_saw_goal)
         self.ever_saw_goal |= (self.visible & self.goal_mask()).any(-1)
         r_obj = O.object_exploration(cfg, new_visible.sum(-1), self.n_explored_objects)
-        near_goal = ((self.agent_box_distance() <= cfg.safety_target_radius) & self.goal_mask()).any(-1)
-        r_safe = O.safety(cfg, self.unreachable_in_window(), active=~near_goal)
-        sub = torch.stack([O.time_efficiency(cfg, n, self.device), r_path, r_house, r_obj, r_safe], -1)
+        sub = torch.stack([pose["time"], pose["path"], r_house, r_obj, pose["safety"]], -1)
         success = (a == DONE) & goal_seen
         task = success.float() * TASK_SUCCESS_REWARD
         return sub, task, success

@@ -11,6 +11,8 @@ agent's state and everything the paper defines on it:
 - the compact ``state`` observation (pose, task part, egocentric patches).
 
 A step is ``apply_action`` → the backend observes visibility at the new pose → ``step_rewards``.
+The part of a step that needs the new pose but not visibility (``step_pose``) may run first, while
+a rendered backend's frame renders; ``step_rewards`` runs it itself otherwise.
 Each env changes house on its own (``set_house``); padded rasters grow when a larger house arrives.
 """
 
@@ -105,6 +107,7 @@ class NavigationRules:
         self.episode_done = z(n, dtype=torch.bool)
         self.n_explored_objects = z(n, dtype=torch.long)
         self._pose: dict = {}  # per-pose quantities (``_pose_cache``)
+        self._pose_step = None  # ``step_pose``'s result until ``step_rewards`` reads it
         self._alloc_task_state()
 
     def _alloc_task_state(self):
@@ -196,6 +199,7 @@ class NavigationRules:
         if self.episode_done.any():
             done_envs = self.episode_done.nonzero().flatten().tolist()
             raise RuntimeError(f"env(s) {done_envs} finished their episode; call reset() (with options env_idx) first")
+        self._pose_step = None  # a step_pose of an earlier pose is never read
         turn = self._turn[a]
         turn = torch.where(self.mirrored, -turn, turn)  # a mirrored episode swaps left and right
         self.heading_idx = (self.heading_idx + turn) % self._headings
@@ -275,11 +279,20 @@ class NavigationRules:
         return (~self.ht.lookup(self.ht.reachable, pts, False)).sum(-1)
 
     # ================================================================== step
+    def step_pose(self, a: torch.Tensor) -> None:
+        """The part of a step's rewards that depends on the new pose but not on what is visible (the
+        task's ``_task_step_pose``). A rendered env calls it between submitting the frame and reading
+        it back, so that it runs while the frame renders; ``step_rewards`` calls it when nobody did."""
+        self._pose_step = self._task_step_pose(a)
+
     def step_rewards(self, a: torch.Tensor, visible: torch.Tensor) -> dict:
         """The rest of a step once visibility at the new pose is known: sub-rewards [N, K], task
         reward, success, termination, and the episode metrics where an episode ended."""
+        if self._pose_step is None:
+            self.step_pose(a)
+        pose, self._pose_step = self._pose_step, None
         self.visible = visible
-        sub, task_reward, success = self._task_step(a)
+        sub, task_reward, success = self._task_step(a, pose)
         terminated = a == DONE
         truncated = (self.elapsed >= self.max_episode_steps) & ~terminated
         self.episode_done = terminated | truncated
@@ -294,7 +307,13 @@ class NavigationRules:
         out["collisions"] = self.collisions.clone()
         return out
 
-    def _task_step(self, a: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _task_step_pose(self, a: torch.Tensor) -> dict:
+        """What ``_task_step`` needs that depends on the pose only (no visibility): its rewards' pose
+        terms, with the state they update."""
+        raise NotImplementedError
+
+    def _task_step(self, a: torch.Tensor, pose: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Sub-rewards [N, K], task reward and success from ``pose`` (``_task_step_pose``) and ``visible``."""
         raise NotImplementedError
 
     def _episode_metrics(self, success: torch.Tensor) -> dict:
