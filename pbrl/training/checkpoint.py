@@ -42,8 +42,10 @@ class CheckpointError(ValueError):
 # ----------------------------------------------------------------------------- RNG
 def software_versions() -> dict:
     """What a run's bytes depend on besides seed and config: Python and the numeric packages' versions,
-    torch's threads and the CPU. Same seed and config give the same checkpoint only where these match
-    (docs/training.md), so ``summary.json`` records them."""
+    torch's threads, the CPU and the vector instructions torch dispatches its kernels to
+    (``cpu_capability``: e.g. AVX2 or AVX512; two machines that both say "AMD EPYC" can differ here, and
+    the same run then trains to other bytes). Same seed and config give the same checkpoint only where
+    these match (docs/training.md), so ``summary.json`` records them."""
     import platform
     from importlib import metadata
 
@@ -58,6 +60,7 @@ def software_versions() -> dict:
             out["cpu"] = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), None)
     except OSError:
         out["cpu"] = platform.processor() or None
+    out["cpu_capability"] = torch.backends.cpu.get_cpu_capability()
     return out
 
 

@@ -29,7 +29,8 @@ def test_smoke_train_checkpoint_resume_and_reload(tmp_path, caplog):
     first = _train(run)
     assert first["frames"] == 256 and first["updates"] == 8
     assert first["software"]["torch"] == torch.__version__  # what the bytes depend on besides seed and config
-    assert {"torchrl", "tensordict", "numpy", "python", "cpu", "torch_threads"} <= set(first["software"])
+    recorded = set(first["software"])
+    assert {"torchrl", "tensordict", "numpy", "python", "cpu", "cpu_capability", "torch_threads"} <= recorded
     state = load_checkpoint(run / "checkpoints" / "last.pt")
     assert state["counters"]["frames"] == 256
     assert state["config"]["env"]["task"] == "objectnav"
@@ -81,6 +82,11 @@ def test_software_differences_name_each_changed_entry_but_threads():
     now = {"torch": "2.13.0", "numpy": "2.5.0", "cpu": "Intel Xeon", "torch_threads": 2}
     assert software_differences(recorded, now) == ["cpu AMD EPYC -> Intel Xeon", "numpy 2.4.6 -> 2.5.0"]
     assert software_differences(None, now) == [] and software_differences(recorded, recorded) == []
+    # the same CPU model string on another instruction set trains to other bytes: named too
+    isa = {"cpu": "AMD EPYC", "cpu_capability": "AVX512"}
+    assert software_differences(isa, {**isa, "cpu_capability": "AVX2"}) == ["cpu_capability AVX512 -> AVX2"]
+    # a checkpoint from before the capability was recorded has nothing to compare it with
+    assert software_differences({"cpu": "AMD EPYC"}, {**isa, "cpu_capability": "AVX2"}) == []
 
 
 def _fails(capsys, run_dir, *overrides) -> str:
