@@ -19,6 +19,12 @@ def test_pipeline_smoke_end_to_end(tmp_path, capsys):
     assert table.count("| Promptable Behaviors |") == 6 and "Promptability" in table
     from pbrl.data import EpisodeDataset
 
+    # 2b. the SAPIEN transfer replays the grid table's episodes: the same house, goal and start pose
+    grid, sapien = (
+        [json.loads(x) for x in (out / d / "episodes.jsonl").read_text().splitlines()] for d in ("eval", "eval_sapien")
+    )
+    assert len(sapien) == len(grid) == 6
+    assert all((g["house"], g["goal"], g["start"]) == (s["house"], s["goal"], s["start"]) for g, s in zip(grid, sapien))
     episodes = list(EpisodeDataset(out / "record" / "episodes.mcap", task="objectnav", num_objectives=5))
     assert len(episodes) == 2
     for method in ("group", "language"):

@@ -122,7 +122,7 @@ def run_pipeline(c: dict) -> dict:
             3,
             "transfer",
             f"{c['transfer']['episodes']} episodes × (K+1) in the SAPIEN env (rgb+state, "
-            "segmentation visibility) + Fig. 4b paths",
+            "segmentation visibility), the grid table's episodes replayed, + Fig. 4b paths",
         )
         tplots = "[" + ",".join(c["transfer"]["plots"]) + "]"
         transfer = eval_command.run(
@@ -132,6 +132,7 @@ def run_pipeline(c: dict) -> dict:
                     *stage_common,
                     "env.backend=sapien",
                     f"episodes={c['transfer']['episodes']}",
+                    f"replay={out / 'eval' / 'episodes.jsonl'}",  # the same houses, starts and goals as stage 2
                     f"out_dir={out / 'eval_sapien'}",
                     f"plots={tplots}",
                     *c["transfer"]["overrides"],

@@ -14,6 +14,8 @@ baselines:
   prioritized: []        # Prioritized EmbCLIP: one checkpoint per objective
 episodes: 20             # per weight configuration; the same seeds for every row
 seed: 0                  # batch b is reset with seed + b (CPU: one episode per batch)
+replay: null             # an episodes.jsonl of another pbrl eval: every row starts its uniform row's episodes
+                         # (house, start pose, goal), e.g. the SAPIEN transfer on the grid table's episodes
 nu: auto                 # auto = the paper's: 4 ObjectNav, 3 FleeNav, 10 RoboTHOR preset
 deterministic: false     # true: argmax actions; false: sampled (seeded per batch)
 random_prob: 0.1         # policy=scripted: chance of a random move/turn

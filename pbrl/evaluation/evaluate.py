@@ -376,9 +376,75 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
-def evaluate_methods(methods: list[Method], episodes: int, seed: int, out_dir: Path) -> list[TableRow]:
+def load_replay(path: str | Path, episodes: int, task: str) -> tuple[str, list[dict]]:
+    """The episodes of another evaluation's ``episodes.jsonl`` (``pbrl eval replay=PATH``): its first
+    method's uniform row, as reset options (house, start pose, ObjectNav goal), and their house preset.
+    Every row here then starts the same ``episodes`` episodes as that table's rows, so a transfer (grid →
+    SAPIEN) compares the two backends on paired episodes. The file is data: JSON, checked entry by entry."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"replay={path}: no such file (an episodes.jsonl written by pbrl eval)")
+    first, starts, preset = None, [], None
+    for n, line in enumerate(p.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            e = json.loads(line)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"replay={path}: line {n} is not JSON ({err.msg}); a truncated file?") from None
+        if not isinstance(e, dict):
+            raise ValueError(f"replay={path}: line {n} is not an episode record")
+        first = e.get("method") if first is None else first
+        if e.get("method") != first or e.get("prioritized") is not None:
+            continue
+        house, start = e.get("house"), e.get("start")
+        try:
+            options = {
+                "house_seed": int(house["seed"]),
+                "start_position": [float(x) for x in start["position"]][:2],
+                "start_heading": int(start["heading"]),
+            }
+            if task == "objectnav":
+                options["goal_category"] = str(e["goal"])
+            if preset not in (None, house["preset"]):
+                raise ValueError(
+                    f"replay={path}: line {n} is of house preset {house['preset']!r}, earlier ones {preset!r}"
+                )
+            preset = str(house["preset"])
+        except (KeyError, TypeError, ValueError) as err:
+            if isinstance(err, ValueError) and str(err).startswith("replay="):
+                raise
+            raise ValueError(
+                f"replay={path}: line {n} lacks its house, start or goal ({type(err).__name__}: {err}); "
+                "files from before start poses were recorded cannot be replayed"
+            ) from None
+        starts.append(options)
+    if len(starts) < episodes:
+        raise ValueError(f"replay={path}: {len(starts)} episodes in its uniform row, episodes={episodes} asked for")
+    return preset, starts[:episodes]
+
+
+def check_replay(methods: list[Method], preset: str) -> None:
+    """Each runner can replay: one env per batch, houses of the replayed preset (before any episode)."""
+    for m in methods:
+        for runner in m.row_runners or [m.runner]:
+            if runner.batch_size != 1:
+                raise ValueError(
+                    f"replay= runs one episode per batch; {m.name}'s env holds {runner.batch_size} (set env.num_envs=1)"
+                )
+            if runner.house_preset != preset:
+                raise ValueError(
+                    f"replay=: its episodes are in {preset!r} houses, {m.name}'s env builds {runner.house_preset!r} "
+                    f"(set env.house.preset={preset})"
+                )
+
+
+def evaluate_methods(
+    methods: list[Method], episodes: int, seed: int, out_dir: Path, starts: list[dict] | None = None
+) -> list[TableRow]:
     """Run every row of every method. Episodes are appended to ``episodes.jsonl.partial`` as they
-    finish (kept if the run dies) and the file becomes ``episodes.jsonl`` once all rows are done."""
+    finish (kept if the run dies) and the file becomes ``episodes.jsonl`` once all rows are done.
+    ``starts``: every row replays these episodes (:func:`load_replay`)."""
     total = sum(len(m.rows) for m in methods) * episodes
     partial = out_dir / "episodes.jsonl.partial"
     rows: list[TableRow] = []
@@ -386,7 +452,7 @@ def evaluate_methods(methods: list[Method], episodes: int, seed: int, out_dir: P
         for m in methods:
             for i, (prio, w) in enumerate(m.rows):
                 bar.set_postfix_str(f"{m.name} · {prio or 'uniform'}")
-                results = m.runner_for(i).run(w, episodes, seed=seed, progress=bar)
+                results = m.runner_for(i).run(w, episodes, seed=seed, progress=bar, starts=starts)
                 for r in results:
                     log.write(json.dumps({"method": m.name, "prioritized": prio, **r.to_json()}) + "\n")
                 log.flush()
@@ -407,10 +473,14 @@ def run_eval(cfg: dict) -> dict:
         task, objectives, ck = load_checkpoints(c, pool)
         P.check_plot_config(c, objectives)
         nu = table_nu(c, task, ck)
+        replay = load_replay(c["replay"], int(c["episodes"]), task) if c.get("replay") else None
         methods = build_methods(c, task, objectives, nu, ck, pool)
+        if replay is not None:
+            check_replay(methods, replay[0])
         out_dir = Path(c["out_dir"])
         out_dir.mkdir(parents=True, exist_ok=True)
-        rows = evaluate_methods(methods, int(c["episodes"]), int(c["seed"]), out_dir)
+        starts = replay[1] if replay is not None else None
+        rows = evaluate_methods(methods, int(c["episodes"]), int(c["seed"]), out_dir, starts)
         table: EvalTable = build_table(rows, task, objectives, nu=nu)
         files = {
             "table_md": _write(out_dir / "table.md", table.to_markdown()),

@@ -42,6 +42,7 @@ class EpisodeResult:
     steps: int
     house: dict | None = None  # {"preset", "seed"} where the env can tell
     goal: str | None = None
+    start: dict | None = None  # {"position": [x, y], "heading": index} where the env can tell (replay)
     trajectory: TensorDictBase | None = field(default=None, repr=False)  # [T] steps of env.rollout
 
     def to_json(self) -> dict:
@@ -56,6 +57,7 @@ class EpisodeResult:
             "steps": self.steps,
             "house": self.house,
             "goal": self.goal,
+            "start": self.start,
         }
 
 
@@ -140,6 +142,13 @@ class EpisodeRunner:
         self.max_steps = max_steps or getattr(self.nav if self.nav is not None else base, "max_episode_steps", None)
 
     @property
+    def house_preset(self) -> str | None:
+        """The house preset the env builds its episodes' houses from, where the task is in this process."""
+        holder = self.nav if self.nav is not None else _base(self.env)
+        preset = getattr(holder, "preset", None)
+        return getattr(preset, "name", None)
+
+    @property
     def batch_size(self) -> int:
         return max(1, self.env.batch_size.numel())
 
@@ -150,10 +159,18 @@ class EpisodeRunner:
         seed: int = 0,
         progress=None,
         max_steps: int | None = None,
+        starts: Sequence[dict] | None = None,
     ) -> list[EpisodeResult]:
-        """``episodes`` results under ``w = weights``; ``progress``: a tqdm bar to advance per episode."""
+        """``episodes`` results under ``w = weights``; ``progress``: a tqdm bar to advance per episode.
+        ``starts``: reset options per episode (``episode_options``' keys; e.g. another backend's episodes,
+        ``pbrl eval replay=``), episode ``e`` with reset seed ``seed + e``; needs one env per batch."""
         if episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {episodes}")
+        if starts is not None and (self.batch_size != 1 or len(starts) < episodes):
+            raise ValueError(
+                f"replayed starts need one env per batch and one start per episode "
+                f"(batch {self.batch_size}, {len(starts)} starts for {episodes} episodes)"
+            )
         w = torch.as_tensor(weights, dtype=torch.float32)
         if w.shape != (len(self.objectives),):
             raise ValueError(
@@ -167,7 +184,8 @@ class EpisodeRunner:
         results: list[EpisodeResult] = []
         batch = 0
         while len(results) < episodes:
-            for r in self._run_batch(env, seed + batch, horizon + 1)[: episodes - len(results)]:
+            options = None if starts is None else starts[batch]
+            for r in self._run_batch(env, seed + batch, horizon + 1, options)[: episodes - len(results)]:
                 results.append(r)
                 if self.on_episode is not None:
                     self.on_episode(r)
@@ -240,6 +258,7 @@ class EpisodeRunner:
             env.set_seed(seed)
             start = env.reset() if options is None else env.reset(options=options)
             houses = self._houses()  # the houses the episodes start in
+            starts = self._starts()
             td = env.rollout(
                 horizon,
                 self.policy,
@@ -268,6 +287,7 @@ class EpisodeRunner:
                     steps=end + 1,
                     house=houses[b] if houses else None,
                     goal=self._goal(steps, b),
+                    start=starts[b] if starts else None,
                     trajectory=steps,
                 )
             )
@@ -278,6 +298,13 @@ class EpisodeRunner:
         if self.rules is None or not self.rules.houses or self.rules.houses[0] is None:
             return None
         return [{"preset": h.preset, "seed": int(h.seed)} for h in self.rules.houses]
+
+    def _starts(self) -> list[dict] | None:
+        """Each env's start pose now ({position, heading}), or None where the task is not in this process."""
+        if self.rules is None or not self.rules.houses or self.rules.houses[0] is None:
+            return None
+        pos, heading = self.rules.pos.tolist(), self.rules.heading_idx.tolist()
+        return [{"position": [float(x) for x in p], "heading": int(h)} for p, h in zip(pos, heading)]
 
     def _goal(self, steps: TensorDictBase, b: int) -> str | None:
         if self.rules is None or "goal" not in steps.keys():

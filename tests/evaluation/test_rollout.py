@@ -263,3 +263,56 @@ def test_grid_episodes_name_the_house_and_goal_they_started_in():
     started = [int(h.seed) for h in rules.houses]
     assert [r.house["seed"] for r in results] == started
     assert all(r.goal in rules.target_categories for r in results)
+
+
+def test_replay_starts_another_tables_episodes_and_rejects_bad_files(tmp_path):
+    """``pbrl eval replay=``: a table's uniform-row episodes (house, start pose, goal, as its
+    episodes.jsonl records them) restart one per batch in another env, so a transfer compares the two
+    backends on the same episodes; a file that cannot say them is an error naming the line."""
+    import json
+
+    from pbrl.evaluation.evaluate import Method, check_replay, load_replay
+    from pbrl.training.env_factory import untrained_policy
+
+    cfg, model = _tiny_grid(num_envs=3, pool=50, change_every=1)
+    env, ac = untrained_policy(make_env(cfg), model, 5, seed=4)
+    batched = EpisodeRunner(env, ac.get_policy_operator(), env.base_env.objectives, deterministic=False)
+    table = tmp_path / "episodes.jsonl"
+    lines = []
+    for prio, w in ((None, UNIFORM), ("safety", SAFETY)):
+        lines += [
+            {"method": "Promptable Behaviors", "prioritized": prio, **r.to_json()} for r in batched.run(w, 3, seed=6)
+        ]
+    table.write_text("".join(json.dumps(e) + "\n" for e in lines))
+    assert all(e["start"] is not None and len(e["start"]["position"]) == 2 for e in lines)
+
+    preset, starts = load_replay(table, 3, "objectnav")
+    assert preset == "small" and len(starts) == 3
+    one, ac1 = untrained_policy(make_env({**cfg, "num_envs": 1}), model, 5, seed=4)
+    single = EpisodeRunner(one, ac1.get_policy_operator(), one.base_env.objectives, deterministic=False)
+    check_replay([Method("ours", single, [])], preset)
+    replayed = single.run(UNIFORM, 3, seed=0, starts=starts)
+    assert [(r.house, r.goal, r.start) for r in replayed] == [(e["house"], e["goal"], e["start"]) for e in lines[:3]]
+    plain = single.run(UNIFORM, 3, seed=0)
+    assert [r.house for r in plain] != [r.house for r in replayed]  # without replay: its own draws
+
+    with pytest.raises(ValueError, match="runs one episode per batch; ours's env holds 3"):
+        check_replay([Method("ours", batched, [])], preset)
+    with pytest.raises(
+        ValueError, match=r"in 'procthor' houses, ours's env builds 'small' \(set env.house.preset=procthor\)"
+    ):
+        check_replay([Method("ours", single, [])], "procthor")
+    with pytest.raises(ValueError, match="no such file"):
+        load_replay(tmp_path / "none.jsonl", 3, "objectnav")
+    with pytest.raises(ValueError, match="3 episodes in its uniform row, episodes=4"):
+        load_replay(table, 4, "objectnav")
+    cut = tmp_path / "cut.jsonl"
+    cut.write_text(table.read_text()[:-40])
+    with pytest.raises(ValueError, match=r"line 6 is not JSON .*truncated"):
+        load_replay(cut, 3, "objectnav")
+    old = tmp_path / "old.jsonl"
+    old.write_text("".join(json.dumps({k: v for k, v in e.items() if k != "start"}) + "\n" for e in lines))
+    with pytest.raises(ValueError, match="line 1 lacks its house, start or goal"):
+        load_replay(old, 3, "objectnav")
+    one.close()
+    env.close()
