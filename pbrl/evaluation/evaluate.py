@@ -26,7 +26,7 @@ from typing import Any
 from tqdm import tqdm
 
 from pbrl.configs import to_plain
-from pbrl.evaluation.rollout import EpisodeRunner, RandomPolicy, ScriptedPolicy
+from pbrl.evaluation.rollout import EpisodeRunner, RandomPolicy, ScriptedPolicy, reset_options
 from pbrl.evaluation.table import EvalTable, TableRow, build_table, default_nu, prioritized_weights, row_from_episodes
 
 log = logging.getLogger(__name__)
@@ -399,26 +399,17 @@ def load_replay(path: str | Path, episodes: int, task: str) -> tuple[str, list[d
             continue
         house, start = e.get("house"), e.get("start")
         try:
-            options = {
-                "house_seed": int(house["seed"]),
-                "start_position": [float(x) for x in start["position"]][:2],
-                "start_heading": int(start["heading"]),
-            }
-            if task == "objectnav":
-                options["goal_category"] = str(e["goal"])
-            if preset not in (None, house["preset"]):
-                raise ValueError(
-                    f"replay={path}: line {n} is of house preset {house['preset']!r}, earlier ones {preset!r}"
-                )
-            preset = str(house["preset"])
+            goal = e["goal"] if task == "objectnav" else None
+            starts.append(reset_options(house["seed"], start["position"][:2], start["heading"], goal))
+            here = str(house["preset"])
         except (KeyError, TypeError, ValueError) as err:
-            if isinstance(err, ValueError) and str(err).startswith("replay="):
-                raise
             raise ValueError(
                 f"replay={path}: line {n} lacks its house, start or goal ({type(err).__name__}: {err}); "
                 "files from before start poses were recorded cannot be replayed"
             ) from None
-        starts.append(options)
+        if preset not in (None, here):
+            raise ValueError(f"replay={path}: line {n} is of house preset {here!r}, earlier ones {preset!r}")
+        preset = here
     if len(starts) < episodes:
         raise ValueError(f"replay={path}: {len(starts)} episodes in its uniform row, episodes={episodes} asked for")
     return preset, starts[:episodes]

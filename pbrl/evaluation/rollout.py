@@ -240,14 +240,8 @@ class EpisodeRunner:
             raise ValueError("shared starts need the navigation task in this process (not a ParallelEnv)")
         self.env.set_seed(seed)
         self.env.reset()
-        options = {
-            "house_seed": int(rules.houses[0].seed),
-            "start_position": [float(x) for x in rules.pos[0].tolist()],
-            "start_heading": int(rules.heading_idx[0]),
-        }
-        if hasattr(rules, "goal"):
-            options["goal_category"] = rules.target_categories[int(rules.goal[0])]
-        return options
+        goal = rules.target_categories[int(rules.goal[0])] if hasattr(rules, "goal") else None
+        return reset_options(rules.houses[0].seed, rules.pos[0].tolist(), rules.heading_idx[0], goal)
 
     def _run_batch(self, env: EnvBase, seed: int, horizon: int, options: dict | None = None) -> list[EpisodeResult]:
         exploration = ExplorationType.DETERMINISTIC if self.deterministic else ExplorationType.RANDOM
@@ -310,6 +304,19 @@ class EpisodeRunner:
         if self.rules is None or "goal" not in steps.keys():
             return None
         return self.rules.target_categories[int(steps[0]["goal"])]
+
+
+def reset_options(house_seed, position, heading, goal: str | None = None) -> dict:
+    """The reset options that start an episode in a given house, at a given pose, with an ObjectNav goal
+    (``goal`` None: FleeNav, no goal)."""
+    options = {
+        "house_seed": int(house_seed),
+        "start_position": [float(x) for x in position],
+        "start_heading": int(heading),
+    }
+    if goal is not None:
+        options["goal_category"] = str(goal)
+    return options
 
 
 def task_rules(env: EnvBase):
