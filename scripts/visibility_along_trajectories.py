@@ -62,8 +62,11 @@ def main(checkpoint: str, table: str, episodes: int = 50) -> None:
                 if not (torch.allclose(sap.pos, geo.pos) and torch.equal(sap.heading_idx, geo.heading_idx)):
                     raise RuntimeError("the two envs' poses diverged: not the same house or start")
                 o = min(sap.visible.shape[1], geo.visible.shape[1])  # object slots (padding may differ)
-                s = (sap.visible[0] & sap.ht.obj_valid[0])[:o]
-                g = (geo.visible[0] & geo.ht.obj_valid[0])[:o]
+                # the grid env tests only the objects object exploration counts (its candidates);
+                # the segmentation rule flags every object, so compare on the grid's candidates
+                counted = geo.explored_objects()[0][:o]
+                s = (sap.visible[0] & sap.ht.obj_valid[0])[:o] & counted
+                g = (geo.visible[0] & geo.ht.obj_valid[0])[:o] & counted
                 n["steps"] += 1
                 n["either"] += int((s | g).sum())
                 n["segmentation only"] += int((s & ~g).sum())
