@@ -17,7 +17,7 @@ seed: 0                  # batch b is reset with seed + b (CPU: one episode per 
 replay: null             # an episodes.jsonl of another pbrl eval: every row starts its uniform row's episodes
                          # (house, start pose, goal), e.g. the SAPIEN transfer on the grid table's episodes
 nu: auto                 # auto = the paper's: 4 ObjectNav, 3 FleeNav, 10 RoboTHOR preset
-deterministic: false     # true: argmax actions; false: sampled (seeded per batch)
+deterministic: false     # true: argmax actions; false: sampled, episode e of every row from the same noise stream
 random_prob: 0.1         # policy=scripted: chance of a random move/turn
 model: {}                # policy=untrained: model config for make_actor_critic
 env:                     # evaluation episodes; a checkpoint keeps its own resolution / obs_mode

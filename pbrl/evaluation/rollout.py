@@ -9,6 +9,11 @@ episodes (ManiSkill's GPU backend; on the CPU backend ``num_envs`` is 1, so epis
 
 Policies are TensorDict callables: a ``PromptableActorCritic`` policy operator (argmax or sampled
 actions), TorchRL's ``RandomPolicy``, or :class:`ScriptedPolicy` (the privileged greedy agent).
+
+Sampled actions of a policy that outputs ``logits`` come from :class:`EpisodeNoise`: episode ``e`` of a
+table draws the same noise at each step whatever its row, batch or backend (common random numbers), so
+two rows, or a grid table and its SAPIEN replay, differ by what ``w`` or the sensor changes and not by
+which random numbers each episode happened to get.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase, TransformedEnv
@@ -26,7 +32,15 @@ from pbrl.envs.scripted import GreedyGeodesicAgent
 from pbrl.envs.tasks.navigation import HouseNavigationEnv
 from pbrl.envs.torchrl_env import NavigationTorchRLEnv
 
-__all__ = ["EpisodeResult", "EpisodeRunner", "ScriptedPolicy", "RandomPolicy", "navigation_env", "with_fixed_weights"]
+__all__ = [
+    "EpisodeNoise",
+    "EpisodeResult",
+    "EpisodeRunner",
+    "ScriptedPolicy",
+    "RandomPolicy",
+    "navigation_env",
+    "with_fixed_weights",
+]
 
 
 @dataclass
@@ -96,15 +110,70 @@ class ScriptedPolicy:
         return td.set("action", self.agent.act().to(td.device).reshape(td.batch_size))
 
 
+class EpisodeNoise:
+    """Sampled actions by the Gumbel-max trick from per-episode noise streams.
+
+    ``argmax(logits + g)`` with ``g`` standard Gumbel noise is an exact sample of the categorical
+    distribution over ``softmax(logits)``; here ``g`` for episode ``e`` at step ``t`` is drawn from a
+    generator seeded by ``(seed, e)`` alone, so the same episode of two tables (two rows of a K+1 table,
+    or a grid table and its SAPIEN replay) gets the same noise at every step: where the two policies'
+    action distributions agree, so do their actions. Wraps a policy that writes ``logits`` (and an
+    ``action`` index or one-hot); its own sample is replaced, with ``action_log_prob`` to match.
+    """
+
+    def __init__(
+        self, policy: Callable[[TensorDictBase], TensorDictBase], seed: int, episodes: Sequence[int], steps: int
+    ):
+        self.policy, self.seed, self.episodes, self.steps = policy, int(seed), [int(e) for e in episodes], int(steps)
+        self.noise: torch.Tensor | None = None  # [B, steps, A], drawn at the first call (A from the logits)
+        self.t = 0
+
+    def _draw(self, num_actions: int) -> torch.Tensor:
+        rows = []
+        for e in self.episodes:
+            state = np.random.SeedSequence([self.seed & 0xFFFFFFFF, e & 0xFFFFFFFF]).generate_state(2, np.uint64)
+            g = torch.Generator().manual_seed(int(state[0] >> np.uint64(1)))
+            u = torch.rand(self.steps, num_actions, generator=g, dtype=torch.float64).clamp_(1e-12, 1 - 1e-12)
+            rows.append(-torch.log(-torch.log(u)))
+        return torch.stack(rows).float()
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        td = self.policy(td)
+        if "logits" not in td.keys():
+            return td
+        logits = td["logits"]
+        flat = logits.reshape(-1, logits.shape[-1])
+        if self.noise is None:
+            self.noise = self._draw(flat.shape[-1]).to(flat.device)
+        if self.t >= self.steps or flat.shape[0] != self.noise.shape[0]:
+            raise RuntimeError(
+                f"episode noise for {self.noise.shape[0]} envs x {self.steps} steps, asked for step {self.t}"
+            )
+        idx = (flat + self.noise[:, self.t]).argmax(-1)
+        self.t += 1
+        logp = torch.log_softmax(flat, -1).gather(-1, idx[:, None]).squeeze(-1)
+        action = td["action"]
+        if action.shape == logits.shape and action.shape[-1] == flat.shape[-1]:  # one-hot actions
+            new = torch.nn.functional.one_hot(idx, flat.shape[-1]).to(action.dtype).reshape(action.shape)
+        else:
+            new = idx.to(action.dtype).reshape(action.shape)
+        td.set("action", new)
+        if "action_log_prob" in td.keys():
+            td.set("action_log_prob", logp.reshape(td["action_log_prob"].shape).to(td["action_log_prob"].dtype))
+        return td
+
+
 class EpisodeRunner:
     """Run ``policy`` in ``env`` for N episodes on fixed seeds under a given fixed ``w``.
 
     Args:
         env: the TorchRL env without reward weights (what the policy needs besides: ``InitTracker``
             and the recurrent primer for the actor-critic).
-        policy: a TensorDict callable; one with ``reseed(seed)`` is reseeded per batch. Sampled
-            actions and ``RandomPolicy`` draw from torch's RNG, which is seeded per batch (forked, so
-            the caller's RNG is untouched): the same seed gives the same episodes.
+        policy: a TensorDict callable; one with ``reseed(seed)`` is reseeded per batch. Sampled actions
+            of a policy with ``logits`` draw from per-episode noise (:class:`EpisodeNoise`: episode ``e``
+            of a table gets the same noise in every row and backend); ``RandomPolicy`` draws from
+            torch's RNG, seeded per batch (forked, so the caller's RNG is untouched). The same seed
+            gives the same episodes.
         objectives: names of the K sub-rewards (``env.objectives`` of the task).
         metric_keys, max_steps: the task's episode metrics and T; read from the task when it lives in
             this process, required otherwise (a ``ParallelEnv``, whose workers each hold one env).
@@ -185,7 +254,9 @@ class EpisodeRunner:
         batch = 0
         while len(results) < episodes:
             options = None if starts is None else starts[batch]
-            for r in self._run_batch(env, seed + batch, horizon + 1, options)[: episodes - len(results)]:
+            first = batch * self.batch_size  # this batch's episodes of the table: first, first + 1, ...
+            keys = (seed, range(first, first + self.batch_size))
+            for r in self._run_batch(env, seed + batch, horizon + 1, options, keys)[: episodes - len(results)]:
                 results.append(r)
                 if self.on_episode is not None:
                     self.on_episode(r)
@@ -224,7 +295,8 @@ class EpisodeRunner:
             table = torch.cat([chunk, chunk[-1:].expand(b - chunk.shape[0], -1)])  # pad a short last batch
             transform = RewardWeightTransform("list", table, num_objectives=table.shape[1], list_order="cycle")
             env = TransformedEnv(self.env, transform, auto_unwrap=False)
-            for r in self._run_batch(env, seed + start // b, horizon + 1, options)[: chunk.shape[0]]:
+            keys = (seed, range(start, start + b))
+            for r in self._run_batch(env, seed + start // b, horizon + 1, options, keys)[: chunk.shape[0]]:
                 if self.on_episode is not None:
                     self.on_episode(r)
                 if not self.keep_trajectory:
@@ -243,8 +315,15 @@ class EpisodeRunner:
         goal = rules.target_categories[int(rules.goal[0])] if hasattr(rules, "goal") else None
         return reset_options(rules.houses[0].seed, rules.pos[0].tolist(), rules.heading_idx[0], goal)
 
-    def _run_batch(self, env: EnvBase, seed: int, horizon: int, options: dict | None = None) -> list[EpisodeResult]:
+    def _run_batch(
+        self, env: EnvBase, seed: int, horizon: int, options: dict | None = None, noise_keys: tuple | None = None
+    ) -> list[EpisodeResult]:
+        """One batch reset with ``seed``; ``noise_keys`` = (table seed, its episodes' numbers) keys the
+        sampled actions' :class:`EpisodeNoise` (sampling only)."""
         exploration = ExplorationType.DETERMINISTIC if self.deterministic else ExplorationType.RANDOM
+        policy = self.policy
+        if not self.deterministic and noise_keys is not None:
+            policy = EpisodeNoise(self.policy, noise_keys[0], noise_keys[1], horizon)
         with torch.random.fork_rng(devices=[]), set_exploration_type(exploration), torch.no_grad():
             torch.manual_seed(seed)
             if hasattr(self.policy, "reseed"):
@@ -255,7 +334,7 @@ class EpisodeRunner:
             starts = self._starts()
             td = env.rollout(
                 horizon,
-                self.policy,
+                policy,
                 break_when_any_done=False,
                 break_when_all_done=True,
                 auto_reset=False,

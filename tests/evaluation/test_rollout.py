@@ -295,6 +295,10 @@ def test_replay_starts_another_tables_episodes_and_rejects_bad_files(tmp_path):
     assert [(r.house, r.goal, r.start) for r in replayed] == [(e["house"], e["goal"], e["start"]) for e in lines[:3]]
     plain = single.run(UNIFORM, 3, seed=0)
     assert [r.house for r in plain] != [r.house for r in replayed]  # without replay: its own draws
+    # on the table's seed, episode e samples from episode e's noise (EpisodeNoise) whatever the batch:
+    # the same backend replays the table's sampled episodes step for step
+    again = single.run(UNIFORM, 3, seed=6, starts=starts)
+    assert [(r.steps, r.sub_rewards) for r in again] == [(e["steps"], e["sub_rewards"]) for e in lines[:3]]
 
     with pytest.raises(ValueError, match="runs one episode per batch; ours's env holds 3"):
         check_replay([Method("ours", batched, [])], preset)
@@ -316,3 +320,39 @@ def test_replay_starts_another_tables_episodes_and_rejects_bad_files(tmp_path):
         load_replay(old, 3, "objectnav")
     one.close()
     env.close()
+
+
+def test_episode_noise_samples_the_policy_and_is_keyed_by_episode():
+    """Gumbel-max on per-episode noise: the actions are samples of softmax(logits) (frequencies over
+    20,000 episodes), with matching log-probabilities, and episode e's noise depends on (seed, e)
+    only, not on which other episodes share its batch."""
+    from tensordict import TensorDict
+
+    from pbrl.evaluation.rollout import EpisodeNoise
+
+    logits = torch.tensor([1.0, 0.0, -1.0, 0.5])
+
+    def policy(td):  # a fixed categorical policy: writes logits and its own (replaced) sample
+        n = td.batch_size[0]
+        return td.update(
+            {
+                "logits": logits.expand(n, 4),
+                "action": torch.zeros(n, dtype=torch.long),
+                "action_log_prob": torch.zeros(n),
+            }
+        )
+
+    n = 20_000
+    sampler = EpisodeNoise(policy, seed=3, episodes=range(n), steps=2)
+    out = sampler(TensorDict({}, batch_size=[n]))
+    freq = torch.bincount(out["action"], minlength=4).float() / n
+    assert torch.allclose(freq, torch.softmax(logits, 0), atol=0.012), freq
+    assert torch.allclose(out["action_log_prob"], torch.log_softmax(logits, 0)[out["action"]])
+    assert not torch.equal(sampler(TensorDict({}, batch_size=[n]))["action"], out["action"])  # step 1: fresh noise
+    with pytest.raises(RuntimeError, match="asked for step 2"):
+        sampler(TensorDict({}, batch_size=[n]))
+
+    some = EpisodeNoise(policy, seed=3, episodes=[5, 17, 123], steps=2)(TensorDict({}, batch_size=[3]))
+    assert torch.equal(some["action"], out["action"][[5, 17, 123]])
+    other_seed = EpisodeNoise(policy, seed=4, episodes=range(200), steps=1)(TensorDict({}, batch_size=[200]))
+    assert not torch.equal(other_seed["action"], out["action"][:200])
