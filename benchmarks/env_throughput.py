@@ -135,6 +135,7 @@ def main():
     ap.add_argument("--grid-pool", type=int, default=200, help="grid house pool (cpu_quick's: 200)")
     ap.add_argument("--grid-warmup", type=float, default=20.0, help="seconds of grid steps before the warm rows")
     ap.add_argument("--only", choices=("sapien", "grid"), default=None)
+    ap.add_argument("--pairs", type=int, default=1, help="alternating raw/env measurements (median ratio)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     house = generate_house(args.house_seed, "procthor")
@@ -152,9 +153,16 @@ def main():
             env = gym.make(task, houses=[house], obs_mode="rgb", resolution=res, max_steps=10_000).unwrapped
             env.reset(seed=0)
             raw_render_rate(env, 20)
-            raw = raw_render_rate(env, args.steps)
-            rate = env_rate(env, args.steps)
-            print(f"{task.split('-')[1]:10} {res:>4} {raw:>13.0f} {rate:>12.0f} {raw / rate:>14.2f}x")
+            pairs = []  # alternate raw and env so that a load change hits both; report the median pair
+            for _ in range(args.pairs):
+                raw = raw_render_rate(env, args.steps)
+                pairs.append((raw / env_rate(env, args.steps), raw))
+            ratio, raw = sorted(pairs)[len(pairs) // 2]
+            spread = f"  ({min(p[0] for p in pairs):.2f}-{max(p[0] for p in pairs):.2f}x over {args.pairs})"
+            print(
+                f"{task.split('-')[1]:10} {res:>4} {raw:>13.0f} {raw / ratio:>12.0f} {ratio:>14.2f}x"
+                + (spread if args.pairs > 1 else "")
+            )
             env.close()
 
 

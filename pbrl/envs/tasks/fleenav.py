@@ -111,7 +111,7 @@ class FleeNavRules(NavigationRules):
     def _task_step_pose(self, a):
         """Every FleeNav reward depends on the pose alone: the whole step runs here."""
         sub, task, success = self._flee_step(a)
-        return {"sub_rewards": sub, "task_reward": task, "success": success}
+        return {"sub_rewards": sub, "task_reward": task, "success": success, "metrics": self._pose_metrics()}
 
     def _task_step(self, a, pose):
         return pose["sub_rewards"], pose["task_reward"], pose["success"]
@@ -138,7 +138,10 @@ class FleeNavRules(NavigationRules):
         success = (torch.linalg.norm(self.pos - self.start_pos, dim=-1) / self.max_euclidean).clamp(max=1.0)
         return torch.stack(subs, -1), task, success
 
-    def _episode_metrics(self, success):
+    def _episode_metrics(self, success, pose):
+        return pose["metrics"]
+
+    def _pose_metrics(self) -> dict:
         plopl = torch.where(
             self.optimal > 0,
             torch.minimum(self.path_length, self.optimal) / self.optimal.clamp(min=1e-6),

@@ -320,6 +320,13 @@ class HouseNavigationEnv(BaseEnv):
     # ================================================================== kinematics -> camera
     def _update_mount(self):
         r = self.rules
+        if not self.gpu_sim_enabled and self.num_envs == 1:  # the CPU scene: one sapien.Pose, plain floats
+            yaw, pitch = float(r.heading()[0]), math.radians(float(r.horizon[0]))
+            a, b, c, d = math.cos(yaw / 2), math.sin(yaw / 2), math.cos(pitch / 2), math.sin(pitch / 2)
+            x, y = (r.pos[0] + self._world_origin[0, :2]).tolist()
+            z = self.camera_height + float(self._world_origin[0, 2])
+            self.agent_mount.set_pose(sapien.Pose([x, y, z], [a * c, -b * d, a * d, b * c]))
+            return
         yaw, pitch = r.heading(), torch.deg2rad(r.horizon)
         a, b = torch.cos(yaw / 2), torch.sin(yaw / 2)
         c, d = torch.cos(pitch / 2), torch.sin(pitch / 2)

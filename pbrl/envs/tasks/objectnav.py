@@ -123,7 +123,12 @@ class ObjectNavRules(NavigationRules):
 
     # ------------------------------------------------------------------ per-step quantities
     def goal_mask(self) -> torch.Tensor:
-        return self.ht.obj_valid & (self.ht.obj_category == self.goal[:, None])
+        """bool [N, O]: the goal category's instances; computed once per episode goal and house."""
+        key = (id(self.goal), self.goal._version, self.ht.generation)
+        if getattr(self, "_goal_mask_key", None) != key:
+            self._goal_mask = self.ht.obj_valid & (self.ht.obj_category == self.goal[:, None])
+            self._goal_mask_key = key
+        return self._goal_mask
 
     def _goal_distance(self) -> torch.Tensor:
         """The distance that path efficiency rewards shrinking: geodesic (to the goal region) or
@@ -136,7 +141,14 @@ class ObjectNavRules(NavigationRules):
         return torch.where(self.goal_mask(), d, torch.full_like(d, float("inf"))).min(-1).values
 
     def goal_visible(self) -> torch.Tensor:
-        return (self.visible & self.goal_mask() & (self.agent_box_distance() <= self.success_distance)).any(-1)
+        return (self.visible & self._goal_near()).any(-1)
+
+    def _goal_near(self) -> torch.Tensor:
+        """bool [N, O]: goal instances within the success distance of the agent (pose only, cached)."""
+        c = self._pose_cache()
+        if "goal_near" not in c:
+            c["goal_near"] = self.goal_mask() & (self.agent_box_distance() <= self.success_distance)
+        return c["goal_near"]
 
     def _after_reset_observation(self, idx):
         self.ever_saw_goal[idx] |= self.goal_visible()[idx]
@@ -151,11 +163,16 @@ class ObjectNavRules(NavigationRules):
         self.d_prev = d
         near_goal = ((self.agent_box_distance() <= cfg.safety_target_radius) & self.goal_mask()).any(-1)
         r_safe = O.safety(cfg, self.unreachable_in_window(), active=~near_goal)
+        self._goal_near()  # for goal_visible once visibility is known
+        lmin = self.shortest_path
         return {
             "newly_visited": newly_visited,
             "time": O.time_efficiency(cfg, n, self.device),
             "path": r_path,
             "safety": r_safe,
+            # the episode metrics' pose parts: SPL is success times this
+            "distance_to_goal": self.at_agent(self.goal_field, float("inf")),
+            "spl_if_success": lmin / torch.maximum(self.path_length, lmin).clamp(min=1e-6),
         }
 
     def _task_step(self, a, pose):
@@ -171,15 +188,12 @@ class ObjectNavRules(NavigationRules):
         task = success.float() * TASK_SUCCESS_REWARD
         return sub, task, success
 
-    def _episode_metrics(self, success):
-        d_end = self.at_agent(self.goal_field, float("inf"))
-        lmin = self.shortest_path
-        spl = success.float() * lmin / torch.maximum(self.path_length, lmin).clamp(min=1e-6)
+    def _episode_metrics(self, success, pose):
         return {
-            "spl": spl,
-            "distance_to_goal": d_end,
+            "spl": success.float() * pose["spl_if_success"],
+            "distance_to_goal": pose["distance_to_goal"],
             "episode_length": self.elapsed.float(),
-            "shortest_path_length": lmin,
+            "shortest_path_length": self.shortest_path,
         }
 
     # ------------------------------------------------------------------ unseen instances

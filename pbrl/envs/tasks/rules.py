@@ -303,7 +303,7 @@ class NavigationRules:
             "terminated": terminated,
             "truncated": truncated,
         }
-        out.update(self._episode_metrics(success))
+        out.update(self._episode_metrics(success, pose))
         out["collisions"] = self.collisions.clone()
         return out
 
@@ -316,7 +316,9 @@ class NavigationRules:
         """Sub-rewards [N, K], task reward and success from ``pose`` (``_task_step_pose``) and ``visible``."""
         raise NotImplementedError
 
-    def _episode_metrics(self, success: torch.Tensor) -> dict:
+    def _episode_metrics(self, success: torch.Tensor, pose: dict) -> dict:
+        """The episode metrics at this step from ``success`` and ``pose`` (``_task_step_pose``'s output,
+        which computes their pose-only parts while a rendered env's frame renders)."""
         raise NotImplementedError
 
     # ================================================================== observation
