@@ -10,7 +10,8 @@ The edges that exist today and are therefore allowed inside the middle group: se
 preferences, data and evaluation (labelling, recording, house maps); preferences imports data
 (datasets of episodes) and evaluation (policy rollouts); data imports evaluation (``pbrl record``'s
 rollouts). envs imports modules (the simplex check of reward weights). Everyone may import
-:mod:`pbrl.configs` (the configs and their plain-dict helpers) and the root ``pbrl`` package.
+:mod:`pbrl.configs` (the configs and their plain-dict helpers), :mod:`pbrl.kernels` (the CPU
+kernels' dispatch caps, which the root package sets at import) and the root ``pbrl`` package.
 
 Besides, no library package imports ``hydra`` or ``omegaconf``: library functions take plain dicts,
 and only :mod:`pbrl.configs` and the commands deal with Hydra's config objects.
@@ -30,7 +31,8 @@ ORDER = ["commands", "serve", "preferences", "data", "evaluation", "training", "
 ALLOWED = {pkg: set(ORDER[i + 1 :]) for i, pkg in enumerate(ORDER)}
 ALLOWED["cli"] = {p for p in ORDER if p != "commands"} | {"commands"}
 ALLOWED["configs"] = set()
-EVERYONE = {"configs", "pbrl"}
+ALLOWED["kernels"] = set()  # the CPU kernels' dispatch caps, set when pbrl is imported: imports no package
+EVERYONE = {"configs", "kernels", "pbrl"}
 LIBRARY = {"serve", "preferences", "data", "evaluation", "training", "envs", "modules"}
 CONFIG_LIBRARIES = {"hydra", "omegaconf"}
 

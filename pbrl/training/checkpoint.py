@@ -61,6 +61,9 @@ def software_versions() -> dict:
     except OSError:
         out["cpu"] = platform.processor() or None
     out["cpu_capability"] = torch.backends.cpu.get_cpu_capability()
+    from pbrl.kernels import kernel_settings
+
+    out["kernel_caps"] = kernel_settings()  # pbrl/kernels.py: the dispatch caps in effect
     return out
 
 

@@ -30,7 +30,16 @@ def test_smoke_train_checkpoint_resume_and_reload(tmp_path, caplog):
     assert first["frames"] == 256 and first["updates"] == 8
     assert first["software"]["torch"] == torch.__version__  # what the bytes depend on besides seed and config
     recorded = set(first["software"])
-    assert {"torchrl", "tensordict", "numpy", "python", "cpu", "cpu_capability", "torch_threads"} <= recorded
+    assert {
+        "torchrl",
+        "tensordict",
+        "numpy",
+        "python",
+        "cpu",
+        "cpu_capability",
+        "kernel_caps",
+        "torch_threads",
+    } <= recorded
     state = load_checkpoint(run / "checkpoints" / "last.pt")
     assert state["counters"]["frames"] == 256
     assert state["config"]["env"]["task"] == "objectnav"
