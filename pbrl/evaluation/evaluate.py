@@ -465,6 +465,12 @@ def run_eval(cfg: dict) -> dict:
         P.check_plot_config(c, objectives)
         nu = table_nu(c, task, ck)
         replay = load_replay(c["replay"], int(c["episodes"]), task) if c.get("replay") else None
+        paths_seed = c["paths"].get("seed")
+        if replay is not None and "paths" in _as_list(c["plots"]) and paths_seed not in (None, c["seed"]):
+            raise ValueError(
+                f"paths.seed={paths_seed} with replay=: the paths episode is the replayed table's first; "
+                "leave paths.seed unset"
+            )
         methods = build_methods(c, task, objectives, nu, ck, pool)
         if replay is not None:
             check_replay(methods, replay[0])
@@ -479,7 +485,7 @@ def run_eval(cfg: dict) -> dict:
             "episodes": out_dir / "episodes.jsonl",
         }
         for name in _as_list(c["plots"]):
-            files.update(P.PLOT_RUNNERS[name](methods[0], objectives, c, out_dir))
+            files.update(P.PLOT_RUNNERS[name](methods[0], objectives, c, out_dir, starts))
     finally:
         pool.close()
     sweep_data = json.loads(Path(files["sweep_data"]).read_text()) if "sweep_data" in files else {}

@@ -177,8 +177,9 @@ def _means(results) -> list[float]:
 
 
 # ----------------------------------------------------------------------------- runners
-def run_sweep(method, objectives, c: dict, out_dir: Path) -> dict:
-    """Sweep each chosen objective's weight from ``sweep.low`` to ``sweep.high`` (others equal)."""
+def run_sweep(method, objectives, c: dict, out_dir: Path, starts: list[dict] | None = None) -> dict:
+    """Sweep each chosen objective's weight from ``sweep.low`` to ``sweep.high`` (others equal), on
+    its own seeded episodes (``starts`` of a replay are not used)."""
     from tqdm import tqdm
 
     values, chosen, n = _sweep_values(c), sweep_objectives(c, objectives), _episodes(c, "sweep")
@@ -237,8 +238,9 @@ def sweep_effect_size(ends: dict[str, tuple[Sequence[float], Sequence[float]]]) 
     return out
 
 
-def run_pareto(method, objectives, c: dict, out_dir: Path) -> dict:
-    """The K+1 table configurations plus ``pareto.samples`` weights drawn from Dirichlet(1)."""
+def run_pareto(method, objectives, c: dict, out_dir: Path, starts: list[dict] | None = None) -> dict:
+    """The K+1 table configurations plus ``pareto.samples`` weights drawn from Dirichlet(1), on their own
+    seeded episodes (``starts`` of a replay are not used)."""
     from tqdm import tqdm
 
     pairs, n = pareto_pairs(c, objectives), _episodes(c, "pareto")
@@ -268,13 +270,16 @@ def run_pareto(method, objectives, c: dict, out_dir: Path) -> dict:
     }
 
 
-def run_paths(method, objectives, c: dict, out_dir: Path) -> dict:
-    """One episode (seed ``paths.seed``) under the K+1 configurations with ``paths.nu`` (Fig. 4b: ν = 10)."""
+def run_paths(method, objectives, c: dict, out_dir: Path, starts: list[dict] | None = None) -> dict:
+    """One episode (seed ``paths.seed``) under the K+1 configurations with ``paths.nu`` (Fig. 4b: ν = 10).
+    ``starts`` (``pbrl eval replay=``): the replayed table's first episode instead, on its seed and
+    action noise, so the figure shows that table's first episode as this env plays it."""
     from pbrl.envs.houses.topdown_map import save_top_down
     from pbrl.evaluation.house_tour import write_video
 
     p = c["paths"]
     seed = int(p["seed"] if p.get("seed") is not None else c["seed"])
+    replayed = None if starts is None else starts[:1]
     runner = method.runner
     if runner.nav is None:
         raise ValueError("paths: the top-down map needs the navigation task in this process")
@@ -282,13 +287,15 @@ def run_paths(method, objectives, c: dict, out_dir: Path) -> dict:
     runner.keep_trajectory = True
     files: dict = {}
     paths: dict[str, np.ndarray] = {}
+    episodes: list[dict] = []  # paths.json: each row's episode record (as episodes.jsonl writes it)
     try:
         for prio, w in prioritized_weights(objectives, p["nu"]):
-            (r,) = runner.run(w, 1, seed=seed)
+            (r,) = runner.run(w, 1, seed=seed, starts=replayed)
             label = f"prioritise {_title(prio)}" if prio else "uniform"
             traj = r.trajectory
             xy = torch.cat([traj["pose"][:, :2], traj["next", "pose"][-1:, :2]]).cpu().numpy()
             paths[f"{label} ({r.steps} steps)"] = xy
+            episodes.append({"prioritized": prio, **r.to_json()})
             if p["video"] and "rgb" not in traj.keys():
                 if len(paths) == 1:  # say it once
                     log.warning("paths: %s's env has no rgb observation; no agent-view videos", method.name)
@@ -301,6 +308,8 @@ def run_paths(method, objectives, c: dict, out_dir: Path) -> dict:
             f" · goal {r.goal}" if r.goal else ""
         )
         files["paths"] = save_top_down(house, out_dir / "paths.png", paths=paths, title=title, highlight=r.goal)
+        files["paths_data"] = out_dir / "paths.json"
+        files["paths_data"].write_text(json.dumps(episodes, indent=1))
     finally:
         runner.keep_trajectory = keep
     return files

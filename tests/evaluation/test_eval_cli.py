@@ -50,6 +50,20 @@ def test_scripted_end_to_end_writes_table_episodes_and_paths(tmp_path, capsys):
     result = json.loads(printed[printed.index("{\n") :])
     assert result["promptability"] == {"scripted": "0/5"}
     assert (out / "paths.png").stat().st_size > 0 and (out / "paths_safety.gif").stat().st_size > 0
+    drawn = json.loads((out / "paths.json").read_text())
+    assert [e["prioritized"] for e in drawn] == [None, *[r["prioritized"] for r in rows[1:]]]
+
+    # replay=: the paths figure shows the replayed table's first episode (same house, start, and here,
+    # the same env and seeds, the same steps); paths.seed cannot then choose another
+    again = tmp_path / "again"
+    replay = [f"replay={out / 'episodes.jsonl'}", "episodes=1", "plots=[paths]", "paths.video=false"]
+    assert main(["eval", "policy=scripted", *SMALL, f"out_dir={again}", *replay]) == 0
+    first = next(e for e in episodes if e["prioritized"] is None)
+    (uniform, *_) = json.loads((again / "paths.json").read_text())
+    assert (uniform["house"], uniform["start"], uniform["goal"]) == (first["house"], first["start"], first["goal"])
+    assert (uniform["steps"], uniform["sub_rewards"]) == (first["steps"], first["sub_rewards"])
+    with pytest.raises(ValueError, match="paths.seed=3 with replay=: the paths episode is the replayed table's first"):
+        main(["eval", "policy=scripted", *SMALL, f"out_dir={tmp_path / 'bad'}", *replay, "paths.seed=3"])
 
 
 @pytest.mark.parametrize(
