@@ -50,6 +50,8 @@ def main(checkpoint: str, table: str, episodes: int = 50) -> None:
     n = {"steps": 0, "either": 0, "segmentation only": 0, "geometric only": 0, "goal either": 0, "goal seg only": 0}
     cats: dict[str, int] = {}
     dists: list[float] = []
+    geo_cats: dict[str, int] = {}
+    geo_dists: list[float] = []
     horizons: dict[int, int] = {}
     torch.manual_seed(0)
     with set_exploration_type(ExplorationType.RANDOM), torch.no_grad():
@@ -75,6 +77,10 @@ def main(checkpoint: str, table: str, episodes: int = 50) -> None:
                     goal = sap.goal_mask()[0][:o]
                     n["goal either"] += int(((s | g) & goal).sum())
                     n["goal seg only"] += int((s & ~g & goal).sum())
+                for j in (g & ~s).nonzero().flatten().tolist():
+                    name = sap.houses[0].objects[j].category
+                    geo_cats[name] = geo_cats.get(name, 0) + 1
+                    geo_dists.append(float(sap.agent_box_distance()[0, j]))
                 for j in (s & ~g).nonzero().flatten().tolist():
                     name = sap.houses[0].objects[j].category
                     cats[name] = cats.get(name, 0) + 1
@@ -93,6 +99,12 @@ def main(checkpoint: str, table: str, episodes: int = 50) -> None:
     if dists:
         print(
             f"segmentation only: agent-box distance median {statistics.median(dists):.2f} m; by camera horizon {horizons}"
+        )
+    if geo_dists:
+        print(
+            "geometric only, by category:",
+            dict(sorted(geo_cats.items(), key=lambda kv: -kv[1])),
+            f"agent-box distance median {statistics.median(geo_dists):.2f} m",
         )
     env.close()
     grid.close()
