@@ -27,7 +27,15 @@ from tqdm import tqdm
 
 from pbrl.configs import to_plain
 from pbrl.evaluation.rollout import EpisodeRunner, RandomPolicy, ScriptedPolicy, reset_options
-from pbrl.evaluation.table import EvalTable, TableRow, build_table, default_nu, prioritized_weights, row_from_episodes
+from pbrl.evaluation.table import (
+    EvalTable,
+    TableRow,
+    build_table,
+    changed_episodes,
+    default_nu,
+    prioritized_weights,
+    row_from_episodes,
+)
 
 log = logging.getLogger(__name__)
 
@@ -441,6 +449,7 @@ def evaluate_methods(
     rows: list[TableRow] = []
     with open(partial, "w") as log, tqdm(total=total, desc="eval", unit="episode") as bar:
         for m in methods:
+            uniform = None
             for i, (prio, w) in enumerate(m.rows):
                 bar.set_postfix_str(f"{m.name} · {prio or 'uniform'}")
                 results = m.runner_for(i).run(w, episodes, seed=seed, progress=bar, starts=starts)
@@ -448,6 +457,10 @@ def evaluate_methods(
                     log.write(json.dumps({"method": m.name, "prioritized": prio, **r.to_json()}) + "\n")
                 log.flush()
                 rows.append(row_from_episodes(m.name, prio, results, reward_weights=w))
+                if prio is None:
+                    uniform = results
+                elif uniform is not None:
+                    rows[-1].changed = changed_episodes(uniform, results)
     partial.replace(out_dir / "episodes.jsonl")
     return rows
 
@@ -494,7 +507,9 @@ def run_eval(cfg: dict) -> dict:
         "nu": nu,
         "episodes": int(c["episodes"]),
         "promptability": {m: f"{s}/{n}" for m, (s, n) in table.promptability.items()},
-        "rows": [{"method": r.method, "prioritized": r.prioritized, "metrics": r.metrics} for r in rows],
+        "rows": [
+            {"method": r.method, "prioritized": r.prioritized, "metrics": r.metrics, "changed": r.changed} for r in rows
+        ],
         "spearman": sweep_data.get("spearman"),
         "effect_size": sweep_data.get("effect_size"),
         "checkpoints": [m.checkpoint for m in methods if m.checkpoint],

@@ -122,6 +122,20 @@ class TableRow:
     sub_rewards: dict[str, float]  # means over episodes of the per-episode sums (raw)
     episodes: int = 0
     reward_weights: list[float] | None = None
+    changed: int | None = None  # episodes that differ from the method's uniform row's (changed_episodes)
+
+
+def changed_episodes(reference: Sequence, episodes: Sequence, tol: float = 1e-6) -> int:
+    """How many of ``episodes`` differ from ``reference``'s episode of the same index (steps, or a
+    summed sub-reward by more than ``tol``). Rows of one table run the same episodes on the same
+    action noise (:class:`~pbrl.evaluation.rollout.EpisodeNoise`), so this counts the episodes that
+    the row's ``w`` changed at all."""
+    if len(reference) != len(episodes):
+        raise ValueError(f"{len(episodes)} episodes against {len(reference)} of the reference row")
+    return sum(
+        int(a.steps != b.steps or any(abs(a.sub_rewards[k] - b.sub_rewards[k]) > tol for k in a.sub_rewards))
+        for a, b in zip(reference, episodes)
+    )
 
 
 def row_from_episodes(method: str, prioritized: str | None, episodes: Sequence, reward_weights=None) -> TableRow:
@@ -197,6 +211,16 @@ class EvalTable:
             lines.append(
                 "Promptability (objectives whose prioritised row is that method's best in its sub-reward): "
                 + ", ".join(f"{m} {s}/{n}" for m, (s, n) in self.promptability.items())
+            )
+        for method in dict.fromkeys(r.method for r in self.rows if r.changed is not None):
+            counts = [
+                f"{OBJECTIVE_TITLES.get(r.prioritized, r.prioritized)} {r.changed}/{r.episodes}"
+                for r in self.rows
+                if r.method == method and r.changed is not None
+            ]
+            lines.append(
+                f"Episodes the prompt changed ({method}; against the uniform row's same episode and action "
+                "noise): " + ", ".join(counts)
             )
         return "\n".join(lines) + "\n"
 

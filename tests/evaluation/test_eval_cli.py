@@ -49,6 +49,10 @@ def test_scripted_end_to_end_writes_table_episodes_and_paths(tmp_path, capsys):
     # the scripted agent ignores w: identical rows, so no objective is "best when prioritised"
     result = json.loads(printed[printed.index("{\n") :])
     assert result["promptability"] == {"scripted": "0/5"}
+    # ... and no prompt changed any episode: the same episodes, the same seeded scripted moves
+    assert [r["changed"] for r in result["rows"]] == [None, 0, 0, 0, 0, 0]
+    assert "Episodes the prompt changed (scripted; against the uniform row's same episode" in md
+    assert "Time Efficiency 0/2, Path Efficiency 0/2" in md
     assert (out / "paths.png").stat().st_size > 0 and (out / "paths_safety.gif").stat().st_size > 0
     drawn = json.loads((out / "paths.json").read_text())
     assert [e["prioritized"] for e in drawn] == [None, *[r["prioritized"] for r in rows[1:]]]

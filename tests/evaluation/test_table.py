@@ -178,3 +178,20 @@ def test_sweep_effect_size_is_cohens_d_between_the_sweep_ends():
     # a response of a hundredth of the episode spread is d = 0.01, whatever Spearman says
     low = [0.0, 10.0, 0.0, 10.0]
     assert sweep_effect_size({"time": (low, [x + 0.05 for x in low])})["time"] == pytest.approx(0.01)
+
+
+def test_changed_episodes_counts_the_episodes_a_prompt_changed():
+    """Against the reference row's same episode: a different length or any summed sub-reward off by
+    more than the tolerance counts; equal episodes do not; rows of different lengths are an error."""
+    from types import SimpleNamespace as E
+
+    from pbrl.evaluation.table import changed_episodes
+
+    ref = [E(steps=10, sub_rewards={"a": 1.0, "b": 0.5}), E(steps=7, sub_rewards={"a": 0.2, "b": 0.0})]
+    same = [E(steps=10, sub_rewards={"a": 1.0, "b": 0.5 + 1e-9}), E(steps=7, sub_rewards={"a": 0.2, "b": 0.0})]
+    assert changed_episodes(ref, same) == 0
+    other = [E(steps=11, sub_rewards={"a": 1.0, "b": 0.5}), E(steps=7, sub_rewards={"a": 0.2, "b": 0.001})]
+    assert changed_episodes(ref, other) == 2
+    assert changed_episodes(ref, [ref[0], other[1]]) == 1
+    with pytest.raises(ValueError, match="1 episodes against 2 of the reference row"):
+        changed_episodes(ref, ref[:1])
