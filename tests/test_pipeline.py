@@ -25,6 +25,12 @@ def test_pipeline_smoke_end_to_end(tmp_path, capsys):
     )
     assert len(sapien) == len(grid) == 6
     assert all((g["house"], g["goal"], g["start"]) == (s["house"], s["goal"], s["start"]) for g, s in zip(grid, sapien))
+    # ... and the same action noise: the summary counts the episodes that came out step for step the same
+    same = sum(
+        g["steps"] == s["steps"] and g["sub_rewards"] == pytest.approx(s["sub_rewards"], abs=1e-4)
+        for g, s in zip(grid, sapien)
+    )
+    assert summary["transfer"]["same_episodes"] == {"same": same, "of": 6}
     episodes = list(EpisodeDataset(out / "record" / "episodes.mcap", task="objectnav", num_objectives=5))
     assert len(episodes) == 2
     for method in ("group", "language"):

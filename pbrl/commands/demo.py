@@ -213,6 +213,7 @@ def run_pipeline(c: dict) -> dict:
             "table": transfer["files"].get("table_md"),
             "promptability": transfer["promptability"],
             "success": _successes(transfer),
+            "same_episodes": _same_episodes(out / "eval" / "episodes.jsonl", out / "eval_sapien" / "episodes.jsonl"),
         },
         "scenario": key,
         "expert_weights": scenario.expert_weights.tolist(),
@@ -268,6 +269,12 @@ def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
         print("\nthe same policy in the SAPIEN env (rendered, segmentation visibility):")
         if tt is not None and tt.exists():
             print(tt.read_text())
+        same = t.get("same_episodes")
+        if same:
+            print(
+                f"{same['same']} of {same['of']} SAPIEN episodes are the grid's step for step (same length and "
+                "summed sub-rewards; the rest differ where segmentation and geometric visibility do)"
+            )
     names = ", ".join(scenario.objectives)
     fmt = lambda w: "[" + ", ".join(f"{x:.2f}" for x in w) + "]"  # noqa: E731
     print(f"scenario {summary['scenario']!r} — weights over ({names}):")
@@ -278,6 +285,29 @@ def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
     for k, v in summary["outputs"].items():
         print(f"  {k:<10} {v}")
     print(f"  summary    {out / 'summary.json'}")
+
+
+def _same_episodes(grid: Path, sapien: Path) -> dict:
+    """How many of the transfer table's episodes equal the grid table's same episode (the replay gives
+    both the same house, start, goal and action noise): row by row, episode by episode."""
+    from types import SimpleNamespace
+
+    from pbrl.evaluation.table import changed_episodes
+
+    def rows(path: Path) -> dict:
+        out: dict = {}
+        for line in path.read_text().splitlines():
+            e = json.loads(line)
+            out.setdefault((e["method"], e["prioritized"]), []).append(SimpleNamespace(**e))
+        return out
+
+    g, s = rows(grid), rows(sapien)
+    same = total = 0
+    for key, episodes in s.items():
+        if key in g and len(g[key]) >= len(episodes):
+            total += len(episodes)
+            same += len(episodes) - changed_episodes(g[key][: len(episodes)], episodes, tol=1e-4)
+    return {"same": same, "of": total}
 
 
 @hydra.main(version_base="1.3", config_path="pkg://pbrl.configs", config_name="demo")
