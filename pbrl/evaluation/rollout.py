@@ -153,7 +153,7 @@ class EpisodeNoise:
         self.t += 1
         logp = torch.log_softmax(flat, -1).gather(-1, idx[:, None]).squeeze(-1)
         action = td["action"]
-        if action.shape == logits.shape and action.shape[-1] == flat.shape[-1]:  # one-hot actions
+        if action.shape == logits.shape:  # one-hot actions
             new = torch.nn.functional.one_hot(idx, flat.shape[-1]).to(action.dtype).reshape(action.shape)
         else:
             new = idx.to(action.dtype).reshape(action.shape)
@@ -316,14 +316,12 @@ class EpisodeRunner:
         return reset_options(rules.houses[0].seed, rules.pos[0].tolist(), rules.heading_idx[0], goal)
 
     def _run_batch(
-        self, env: EnvBase, seed: int, horizon: int, options: dict | None = None, noise_keys: tuple | None = None
+        self, env: EnvBase, seed: int, horizon: int, options: dict | None, noise_keys: tuple
     ) -> list[EpisodeResult]:
         """One batch reset with ``seed``; ``noise_keys`` = (table seed, its episodes' numbers) keys the
         sampled actions' :class:`EpisodeNoise` (sampling only)."""
         exploration = ExplorationType.DETERMINISTIC if self.deterministic else ExplorationType.RANDOM
-        policy = self.policy
-        if not self.deterministic and noise_keys is not None:
-            policy = EpisodeNoise(self.policy, noise_keys[0], noise_keys[1], horizon)
+        policy = self.policy if self.deterministic else EpisodeNoise(self.policy, *noise_keys, horizon)
         with torch.random.fork_rng(devices=[]), set_exploration_type(exploration), torch.no_grad():
             torch.manual_seed(seed)
             if hasattr(self.policy, "reseed"):

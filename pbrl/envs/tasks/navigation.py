@@ -62,6 +62,13 @@ class _NoFullCollect:
         return 0
 
 
+def _mount_quaternion(yaw, pitch, cos, sin) -> list:
+    """The camera mount's orientation Rz(yaw) * Ry(pitch) as (w, x, y, z): floats with ``math``'s
+    cos/sin, tensors [N] with torch's."""
+    a, b, c, d = cos(yaw / 2), sin(yaw / 2), cos(pitch / 2), sin(pitch / 2)
+    return [a * c, -b * d, a * d, b * c]
+
+
 class HouseNavigationEnv(BaseEnv):
     """Base class of PBRL-ObjectNav-v0 and PBRL-FleeNav-v0 (see their rules' docstrings).
 
@@ -321,16 +328,12 @@ class HouseNavigationEnv(BaseEnv):
     def _update_mount(self):
         r = self.rules
         if not self.gpu_sim_enabled and self.num_envs == 1:  # the CPU scene: one sapien.Pose, plain floats
-            yaw, pitch = float(r.heading()[0]), math.radians(float(r.horizon[0]))
-            a, b, c, d = math.cos(yaw / 2), math.sin(yaw / 2), math.cos(pitch / 2), math.sin(pitch / 2)
+            q = _mount_quaternion(float(r.heading()[0]), math.radians(float(r.horizon[0])), math.cos, math.sin)
             x, y = (r.pos[0] + self._world_origin[0, :2]).tolist()
             z = self.camera_height + float(self._world_origin[0, 2])
-            self.agent_mount.set_pose(sapien.Pose([x, y, z], [a * c, -b * d, a * d, b * c]))
+            self.agent_mount.set_pose(sapien.Pose([x, y, z], q))
             return
-        yaw, pitch = r.heading(), torch.deg2rad(r.horizon)
-        a, b = torch.cos(yaw / 2), torch.sin(yaw / 2)
-        c, d = torch.cos(pitch / 2), torch.sin(pitch / 2)
-        q = torch.stack([a * c, -b * d, a * d, b * c], -1)
+        q = torch.stack(_mount_quaternion(r.heading(), torch.deg2rad(r.horizon), torch.cos, torch.sin), -1)
         p = (
             torch.cat([r.pos, torch.full((self.num_envs, 1), self.camera_height, device=self.device)], -1)
             + self._world_origin

@@ -54,6 +54,7 @@ class ObjectNavRules(NavigationRules):
     def _alloc_task_state(self):
         n, d = self.num_envs, self.device
         self.goal = torch.zeros(n, dtype=torch.long, device=d)
+        self._goal_mask, self._goal_mask_key = None, None  # goal_mask()'s cache
         self.goal_field = torch.full((n, 1, 1), float("inf"), device=d)
         self.d_best = torch.zeros(n, device=d)
         self.d_prev = torch.zeros(n, device=d)
@@ -125,7 +126,7 @@ class ObjectNavRules(NavigationRules):
     def goal_mask(self) -> torch.Tensor:
         """bool [N, O]: the goal category's instances; computed once per episode goal and house."""
         key = (id(self.goal), self.goal._version, self.ht.generation)
-        if getattr(self, "_goal_mask_key", None) != key:
+        if self._goal_mask_key != key:
             self._goal_mask = self.ht.obj_valid & (self.ht.obj_category == self.goal[:, None])
             self._goal_mask_key = key
         return self._goal_mask
