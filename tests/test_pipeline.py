@@ -23,14 +23,23 @@ def test_pipeline_smoke_end_to_end(tmp_path, capsys):
     grid, sapien = (
         [json.loads(x) for x in (out / d / "episodes.jsonl").read_text().splitlines()] for d in ("eval", "eval_sapien")
     )
-    assert len(sapien) == len(grid) == 6
-    assert all((g["house"], g["goal"], g["start"]) == (s["house"], s["goal"], s["start"]) for g, s in zip(grid, sapien))
+    assert len(grid) == 12 and len(sapien) == 6  # 2 grid episodes per row, the transfer replays the first
+    first = [g for g in grid if g["index"] == 0]
+    assert all((g["house"], g["goal"], g["start"]) == (s["house"], s["goal"], s["start"]) for g, s in zip(first, sapien))
     # ... and the same action noise: the summary counts the episodes that came out step for step the same
     same = sum(
         g["steps"] == s["steps"] and g["sub_rewards"] == pytest.approx(s["sub_rewards"], abs=1e-4)
-        for g, s in zip(grid, sapien)
+        for g, s in zip(first, sapien)
     )
     assert summary["transfer"]["same_episodes"] == {"same": same, "of": 6}
+    # the transfer's promptability is set beside the grid table's on the same (first) episodes
+    from types import SimpleNamespace
+
+    from pbrl.evaluation.table import promptability, row_from_episodes
+
+    rows = [row_from_episodes("Promptable Behaviors", g["prioritized"], [SimpleNamespace(**g)]) for g in first]
+    a, b = promptability(rows, [r.prioritized for r in rows[1:]])["Promptable Behaviors"]
+    assert summary["transfer"]["grid_promptability_same_episodes"] == {"Promptable Behaviors": f"{a}/{b}"}
     episodes = list(EpisodeDataset(out / "record" / "episodes.mcap", task="objectnav", num_objectives=5))
     assert len(episodes) == 2
     for method in ("group", "language"):

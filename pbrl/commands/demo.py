@@ -213,7 +213,7 @@ def run_pipeline(c: dict) -> dict:
             "table": transfer["files"].get("table_md"),
             "promptability": transfer["promptability"],
             "success": _successes(transfer),
-            "same_episodes": _same_episodes(out / "eval" / "episodes.jsonl", out / "eval_sapien" / "episodes.jsonl"),
+            **_transfer_pairing(out / "eval" / "episodes.jsonl", out / "eval_sapien" / "episodes.jsonl"),
         },
         "scenario": key,
         "expert_weights": scenario.expert_weights.tolist(),
@@ -275,6 +275,14 @@ def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
                 f"{same['same']} of {same['of']} SAPIEN episodes are the grid's step for step (same length and "
                 "summed sub-rewards; the rest differ where segmentation and geometric visibility do)"
             )
+        grid_same = t.get("grid_promptability_same_episodes")
+        if grid_same:
+            print(
+                "promptability on these episodes: SAPIEN "
+                + ", ".join(f"{m} {v}" for m, v in t["promptability"].items())
+                + "; the grid table's same episodes "
+                + ", ".join(f"{m} {v}" for m, v in grid_same.items())
+            )
     names = ", ".join(scenario.objectives)
     fmt = lambda w: "[" + ", ".join(f"{x:.2f}" for x in w) + "]"  # noqa: E731
     print(f"scenario {summary['scenario']!r} — weights over ({names}):")
@@ -287,12 +295,15 @@ def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
     print(f"  summary    {out / 'summary.json'}")
 
 
-def _same_episodes(grid: Path, sapien: Path) -> dict:
-    """How many of the transfer table's episodes equal the grid table's same episode (the replay gives
-    both the same house, start, goal and action noise): row by row, episode by episode."""
+def _transfer_pairing(grid: Path, sapien: Path) -> dict:
+    """The transfer table against the grid table's same episodes (the replay gives both the same house,
+    start, goal and action noise, and the grid table may hold more episodes than the transfer replays):
+    ``same_episodes``, how many episodes are the grid's step for step, row by row; and
+    ``grid_promptability_same_episodes``, the grid table's promptability on only those episodes (what
+    the transfer's promptability compares with like for like)."""
     from types import SimpleNamespace
 
-    from pbrl.evaluation.table import changed_episodes
+    from pbrl.evaluation.table import changed_episodes, promptability, row_from_episodes
 
     def rows(path: Path) -> dict:
         out: dict = {}
@@ -303,11 +314,18 @@ def _same_episodes(grid: Path, sapien: Path) -> dict:
 
     g, s = rows(grid), rows(sapien)
     same = total = 0
+    paired = []
     for key, episodes in s.items():
         if key in g and len(g[key]) >= len(episodes):
             total += len(episodes)
             same += len(episodes) - changed_episodes(g[key][: len(episodes)], episodes, tol=1e-4)
-    return {"same": same, "of": total}
+            paired.append(row_from_episodes(key[0], key[1], g[key][: len(episodes)]))
+    objectives = list(dict.fromkeys(r.prioritized for r in paired if r.prioritized is not None))
+    score = promptability(paired, objectives)
+    return {
+        "same_episodes": {"same": same, "of": total},
+        "grid_promptability_same_episodes": {m: f"{a}/{b}" for m, (a, b) in score.items()},
+    }
 
 
 @hydra.main(version_base="1.3", config_path="pkg://pbrl.configs", config_name="demo")

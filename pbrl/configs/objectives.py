@@ -31,6 +31,11 @@ class ObjectiveConfig:
     # the distance d in Φ and in the state observation's "nearest unseen instance" (direction, distance):
     # "euclidean" (to the footprint, through walls) or "geodesic" (along the floor to where it is seen)
     object_distance: str = "euclidean"
+    # ObjectNav's state observation also gives where the nearest goal instance is from the camera: its
+    # bearing in the agent's frame (cos, sin), its elevation relative to the camera's horizon (/60°) and
+    # its footprint distance (/10). The region's downhill direction says nothing once the agent stands in
+    # the success region; this says which way to turn and look to see the goal (docs/training.md)
+    goal_bearing: bool = False
 
     @classmethod
     def from_dict(cls, d: dict | None) -> ObjectiveConfig:

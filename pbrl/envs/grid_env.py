@@ -227,8 +227,11 @@ class GridNavigationEnv(EnvBase):
             active = active.reshape(n).to(self.device)
             self.rules.episode_done &= active
         self.rules.apply_action(a)
-        out = self.rules.step_rewards(a, self._visibility())
-        td = self._observation(out)
+        # visibility and the state observation only where it is read: an evaluation's batch runs until its
+        # longest episode ends, most envs long done by then (per-env results are independent of the others)
+        partial = active is not None and not bool(active.all())
+        out = self.rules.step_rewards(a, self._visibility(active if partial else None))
+        td = self._observation(out, active.nonzero().flatten() if partial else None)
         reward = uniform_reward(out["sub_rewards"], out["task_reward"])
         term, trunc = out["terminated"].reshape(n, 1), out["truncated"].reshape(n, 1)
         if active is not None:

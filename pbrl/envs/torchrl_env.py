@@ -111,7 +111,7 @@ def navigation_specs(cfg: dict) -> tuple[Composite, Categorical, tuple[str, ...]
     rules = ObjectNavRules if task == "objectnav" else FleeNavRules
     objectives = OBJECTNAV_OBJECTIVES if task == "objectnav" else fleenav_objectives(bool(cfg.get("weighted_distance")))
     preset = get_preset((cfg.get("house") or {}).get("preset", "procthor"))
-    state_dim = 6 + rules.STATE_TASK_DIM + 4 * window**2
+    state_dim = 6 + rules.state_task_dim(objective_cfg) + 4 * window**2
     obs = observation_specs(
         1,
         torch.device("cpu"),

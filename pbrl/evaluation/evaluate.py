@@ -32,6 +32,7 @@ from pbrl.evaluation.table import (
     TableRow,
     build_table,
     changed_episodes,
+    promptability_margins,
     default_nu,
     prioritized_weights,
     row_from_episodes,
@@ -449,7 +450,7 @@ def evaluate_methods(
     rows: list[TableRow] = []
     with open(partial, "w") as log, tqdm(total=total, desc="eval", unit="episode") as bar:
         for m in methods:
-            uniform = None
+            uniform, per_row = None, []
             for i, (prio, w) in enumerate(m.rows):
                 bar.set_postfix_str(f"{m.name} · {prio or 'uniform'}")
                 results = m.runner_for(i).run(w, episodes, seed=seed, progress=bar, starts=starts)
@@ -457,10 +458,14 @@ def evaluate_methods(
                     log.write(json.dumps({"method": m.name, "prioritized": prio, **r.to_json()}) + "\n")
                 log.flush()
                 rows.append(row_from_episodes(m.name, prio, results, reward_weights=w))
+                per_row.append((prio, results))
                 if prio is None:
                     uniform = results
                 elif uniform is not None:
                     rows[-1].changed = changed_episodes(uniform, results)
+            margins = promptability_margins(per_row)
+            for r in rows[len(rows) - len(per_row) :]:
+                r.margin = margins.get(r.prioritized)
     partial.replace(out_dir / "episodes.jsonl")
     return rows
 
@@ -508,7 +513,14 @@ def run_eval(cfg: dict) -> dict:
         "episodes": int(c["episodes"]),
         "promptability": {m: f"{s}/{n}" for m, (s, n) in table.promptability.items()},
         "rows": [
-            {"method": r.method, "prioritized": r.prioritized, "metrics": r.metrics, "changed": r.changed} for r in rows
+            {
+                "method": r.method,
+                "prioritized": r.prioritized,
+                "metrics": r.metrics,
+                "changed": r.changed,
+                "margin": r.margin,
+            }
+            for r in rows
         ],
         "spearman": sweep_data.get("spearman"),
         "effect_size": sweep_data.get("effect_size"),

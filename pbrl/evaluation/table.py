@@ -32,6 +32,7 @@ __all__ = [
     "default_nu",
     "prioritized_weights",
     "promptability",
+    "promptability_margins",
     "row_from_episodes",
     "sweep_weights",
     "z_normalize",
@@ -123,6 +124,7 @@ class TableRow:
     episodes: int = 0
     reward_weights: list[float] | None = None
     changed: int | None = None  # episodes that differ from the method's uniform row's (changed_episodes)
+    margin: dict | None = None  # over the best other row in its objective (promptability_margins)
 
 
 def changed_episodes(reference: Sequence, episodes: Sequence, tol: float = 1e-6) -> int:
@@ -165,6 +167,37 @@ def promptability(rows: Sequence[TableRow], objectives: Sequence[str]) -> dict[s
             score += int(all(prio[0].sub_rewards[obj] > v for v in others))
         if total:
             out[method] = (score, total)
+    return out
+
+
+def promptability_margins(rows: Sequence[tuple[str | None, Sequence]]) -> dict[str, dict]:
+    """How far each prioritised row leads (or trails) in its own objective, beyond the noise.
+
+    ``rows``: one method's ``(prioritized, episodes)`` in table order, every row the same episodes in
+    the same order (one table: same houses, starts and action noise). For the row prioritising k, the
+    rival is the other row with the highest mean of sub-reward k; the margin is the mean of the
+    per-episode differences (row k's episode e minus the rival's episode e) and ``se`` its standard
+    error (sample std / √n; 0 for one episode). A promptability point with ``value`` under ~2 ``se``
+    is a ranking of noise. Returns ``{objective: {"value", "se", "rival"}}`` (rival: its objective,
+    or None for the uniform row)."""
+    out: dict[str, dict] = {}
+    for prio, episodes in rows:
+        if prio is None:
+            continue
+        others = [(p, e) for p, e in rows if p != prio]
+        if not others:
+            continue
+        n = len(episodes)
+        if any(len(e) != n for _, e in others):
+            raise ValueError(f"rows of one table must have the same episodes ({n} in the {prio} row)")
+        mine = torch.tensor([e.sub_rewards[prio] for e in episodes], dtype=torch.float64)
+        rival, theirs = max(
+            ((p, torch.tensor([x.sub_rewards[prio] for x in e], dtype=torch.float64)) for p, e in others),
+            key=lambda pe: float(pe[1].mean()),
+        )
+        diff = mine - theirs
+        se = float(diff.std(unbiased=True) / n**0.5) if n > 1 else 0.0
+        out[prio] = {"value": float(diff.mean()), "se": se, "rival": rival}
     return out
 
 
@@ -221,6 +254,17 @@ class EvalTable:
             lines.append(
                 f"Episodes the prompt changed ({method}; against the uniform row's same episode and action "
                 "noise): " + ", ".join(counts)
+            )
+        for method in dict.fromkeys(r.method for r in self.rows if r.margin is not None):
+            cells = [
+                f"{OBJECTIVE_TITLES.get(r.prioritized, r.prioritized)} {r.margin['value']:+.3f} ± {r.margin['se']:.3f}"
+                f" (vs {OBJECTIVE_TITLES.get(r.margin['rival'], r.margin['rival']) if r.margin['rival'] else 'uniform'})"
+                for r in self.rows
+                if r.method == method and r.margin is not None
+            ]
+            lines.append(
+                f"Lead of each prioritised row in its objective over the best other row ({method}; raw sums, "
+                "paired by episode, ± one standard error): " + ", ".join(cells)
             )
         return "\n".join(lines) + "\n"
 

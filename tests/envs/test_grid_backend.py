@@ -97,6 +97,32 @@ def test_batched_envs_change_houses_independently_and_reproducibly():
     assert max(changes) < 8 and sum(changes) > 8  # houses change, not all envs at once
 
 
+def test_a_step_of_only_some_envs_gives_those_envs_the_full_steps_output():
+    """TorchRL's rollout(break_when_all_done=True) steps only the envs in "_step": the backend then
+    computes visibility and the state of only those envs; their outputs equal a full step's."""
+    cfg = {
+        "task": "objectnav",
+        "backend": "grid",
+        "obs_mode": "state",
+        "num_envs": 6,
+        "max_steps": 40,
+        "house": {"preset": "small", "pool": 6},
+        "seed": 3,
+    }
+    full, part = make_env(cfg), make_env(cfg)
+    tf, tp = full.reset(), part.reset()
+    g = torch.Generator().manual_seed(1)
+    active = torch.tensor([True, False, True, True, False, True])
+    for t in range(25):
+        a = torch.randint(0, 3, (6,), generator=g)  # moves and turns only: no episode ends
+        of = full.step(tf.set("action", a))["next"]
+        op = part.step(tp.set("action", a).set("_step", active))["next"]
+        for key in ("state", "sub_rewards", "task_reward", "pose"):
+            assert torch.equal(of[key][active], op[key][active]), f"{key} at step {t}"
+        assert op["done"][~active].all()  # the others are finished: done, not read
+        tf, tp = of, op
+
+
 def test_per_pose_cache_follows_every_change_of_pose_and_house():
     """``at_agent`` / ``agent_box_distance`` are computed once per pose; they must follow a move, an
     in-place write of ``pos`` and a house change exactly as the uncached lookups do."""

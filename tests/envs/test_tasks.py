@@ -111,7 +111,7 @@ def test_state_observation_layout():
     assert env.single_observation_space["state"].shape == (env.state_dim(),)
     # the reachable patch's centre cell is the agent's own (reachable) cell
     w = env.obj_cfg.safety_window
-    base = 6 + env.STATE_TASK_DIM
+    base = 6 + env.rules.state_task_dim(env.obj_cfg)
     patch = obs["state"][0, base : base + w * w].reshape(w, w)
     assert patch[w // 2, w // 2].item() == 1.0
     env.close()

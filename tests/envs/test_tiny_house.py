@@ -116,3 +116,39 @@ def test_bad_action(env, bad):
     reset(env)
     with pytest.raises(ValueError, match="action"):
         env.step(bad)
+
+
+def test_goal_bearing_by_hand(tiny_house):
+    """``objectives.goal_bearing``: the state's last four task entries locate the ball from the camera.
+    At the start (1.025, 1.525), facing east, horizon 30° down: the ball's centre (3.6, 1.5, 0.12) lies
+    2.5751 m ahead, 0.025 m to the right (agent frame (0.99995, -0.00971)); the camera (0.87 m) looks
+    at it atan2(0.75, 2.5751) = 16.24° down, 13.76° above the horizon: (16.24 - 30) / 60 = -0.2293;
+    its footprint (x from 3.48) is 2.455 m away."""
+    import gymnasium as gym
+
+    import pbrl.envs  # noqa: F401
+
+    e = gym.make(
+        "PBRL-ObjectNav-v0",
+        houses=[tiny_house],
+        obs_mode="state",
+        house_preset="procthor",
+        objectives={"goal_bearing": True},
+    ).unwrapped
+    try:
+        obs, _ = reset(e)
+        rules = e.rules
+        assert obs["state"].shape[-1] == e.state_dim() == 6 + rules.STATE_TASK_DIM + 4 + 4 * 13 * 13
+        bearing = obs["state"][0, 6 + rules.STATE_TASK_DIM : 6 + rules.STATE_TASK_DIM + 4]
+        assert bearing.numpy() == pytest.approx([0.99995, -0.00971, -0.2293, 0.2455], abs=2e-4)
+        # turning left by 30° turns the bearing right by 30° in the agent's frame; looking down 30°
+        # puts the ball 16.24 - 60 = -43.76° from the horizon
+        from pbrl.envs.tasks.navigation import ROTATE_LEFT
+
+        obs, *_ = e.step(ROTATE_LEFT)
+        obs, *_ = e.step(LOOK_DOWN)
+        b = obs["state"][0, 6 + rules.STATE_TASK_DIM : 6 + rules.STATE_TASK_DIM + 4]
+        angle = np.degrees(np.arctan2(b[1].item(), b[0].item()))
+        assert angle == pytest.approx(-30.56, abs=0.05) and b[2].item() == pytest.approx((16.24 - 60) / 60, abs=2e-4)
+    finally:
+        e.close()

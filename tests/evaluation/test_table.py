@@ -195,3 +195,39 @@ def test_changed_episodes_counts_the_episodes_a_prompt_changed():
     assert changed_episodes(ref, [ref[0], other[1]]) == 1
     with pytest.raises(ValueError, match="1 episodes against 2 of the reference row"):
         changed_episodes(ref, ref[:1])
+
+
+def test_promptability_margins_by_hand():
+    """The row prioritising a leads the best other row in a (uniform: mean 2.0, above b's 1.0) by the
+    paired differences 1, 3, 2 -> mean 2, sample std 1, se 1/sqrt(3); b's row trails the uniform row in
+    b by -1, -1, -1 (se 0). The uniform row gets no margin; rows of different lengths are an error."""
+    from types import SimpleNamespace as E
+
+    from pbrl.evaluation.table import TableRow, build_table, promptability_margins
+
+    ep = lambda a, b: E(sub_rewards={"a": a, "b": b}, metrics={"success": 1.0})  # noqa: E731
+    uniform = [ep(1, 2), ep(2, 3), ep(3, 4)]
+    row_a = [ep(2, 0), ep(5, 0), ep(5, 0)]
+    row_b = [ep(1, 1), ep(1, 2), ep(1, 3)]
+    m = promptability_margins([(None, uniform), ("a", row_a), ("b", row_b)])
+    assert set(m) == {"a", "b"}
+    assert m["a"]["value"] == pytest.approx(2.0) and m["a"]["se"] == pytest.approx(1 / 3**0.5)
+    assert m["a"]["rival"] is None
+    assert m["b"] == {"value": pytest.approx(-1.0), "se": pytest.approx(0.0), "rival": None}
+    with pytest.raises(ValueError, match="same episodes"):
+        promptability_margins([(None, uniform), ("a", row_a[:2])])
+    # the table prints them
+    rows = [
+        TableRow(
+            "M",
+            p,
+            {"success": 1.0, "spl": 1.0, "distance_to_goal": 0.0, "episode_length": 5.0},
+            {k: sum(x.sub_rewards[k] for x in e) / 3 for k in "ab"},
+            3,
+        )
+        for p, e in [(None, uniform), ("a", row_a), ("b", row_b)]
+    ]
+    for r in rows:
+        r.margin = m.get(r.prioritized)
+    text = build_table(rows, "objectnav", ("a", "b")).to_markdown()
+    assert "a +2.000 ± 0.577 (vs uniform), b -1.000 ± 0.000 (vs uniform)" in text

@@ -4,11 +4,12 @@ train:
   experiment: cpu_quick
   overrides: []          # extra `pbrl train` overrides, e.g. ["collector.total_frames=100000"]
 eval:                    # in the training backend (grid for cpu_quick): fast, many episodes
-  episodes: 50           # per weight configuration (K+1 rows), same seeds for every row
+  episodes: 500          # per weight configuration (K+1 rows), same episodes for every row; at 50 the rows' leads in
+                         # time, object and safety were within one standard error (docs/evaluation.md)
   plots: [sweep]         # Fig. 4a: each objective's weight swept; Spearman rho per objective
-  overrides: [sweep.points=6, sweep.episodes=32]
+  overrides: [sweep.points=6, sweep.episodes=64]
 transfer:                # the same policy in the SAPIEN env (only for a grid-trained policy)
-  episodes: 50           # as many as the grid table's: the two tables compare row for row (24: one episode moved success by 0.042)
+  episodes: 50           # the grid table's first 50, replayed; the summary also scores the grid table on only these
   plots: [paths]         # Fig. 4b: one episode under uniform and each prioritised w, map + videos
   overrides: []
 record:

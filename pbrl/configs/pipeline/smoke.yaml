@@ -4,7 +4,7 @@ train:
   experiment: smoke_grid
   overrides: []
 eval:
-  episodes: 1
+  episodes: 2            # more than the transfer replays, as in the full pipeline
   plots: []
   overrides: []
 transfer:

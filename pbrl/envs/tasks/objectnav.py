@@ -40,6 +40,11 @@ class ObjectNavRules(NavigationRules):
     OBJECTIVES = O.OBJECTNAV_OBJECTIVES
     METRICS = ("success", "spl", "distance_to_goal", "episode_length", "collisions")
     STATE_TASK_DIM = 7
+    GOAL_BEARING_DIM = 4  # objectives.goal_bearing: bearing (cos, sin), elevation, distance
+
+    @classmethod
+    def state_task_dim(cls, obj_cfg) -> int:
+        return cls.STATE_TASK_DIM + (cls.GOAL_BEARING_DIM if obj_cfg.goal_bearing else 0)
 
     def __init__(
         self, *args, goal_categories: list[str] | None = None, least_sampled_probability: float = 0.8, **kwargs
@@ -243,14 +248,32 @@ class ObjectNavRules(NavigationRules):
         d = torch.where(torch.isfinite(d), d, torch.full_like(d, 50.0))
         geodesic = self.obj_cfg.object_distance == "geodesic"
         v, dn = self._nearest_unseen_geodesic() if geodesic else self._nearest_unseen_euclidean()
+        parts = [
+            (d / 10)[:, None],
+            self._to_agent_frame(world),
+            self.goal_visible().float()[:, None],
+            self._to_agent_frame(v),
+            (dn / 10)[:, None],
+        ]
+        if self.obj_cfg.goal_bearing:
+            parts.append(self._goal_bearing())
+        return torch.cat(parts, -1)
+
+    def _goal_bearing(self) -> torch.Tensor:
+        """[N, 4] (``objectives.goal_bearing``): the nearest goal instance (by footprint distance) seen
+        from the camera: the horizontal direction to its box centre in the agent's frame (unit), the
+        angle of that centre below the camera's current horizon (degrees / 60: 0 when the camera points
+        at it, > 0 when it must look down), and the footprint distance (/10)."""
+        box = torch.where(self.goal_mask(), self.agent_box_distance(), torch.full_like(self.agent_box_distance(), 1e3))
+        near = box.argmin(-1)
+        rows = torch.arange(self.num_envs, device=self.device)
+        centre = self.ht.centres()[rows, near]
+        v = centre[:, :2] - self.pos
+        flat = v.norm(dim=-1)
+        direction = v / flat.clamp(min=1e-6)[:, None]
+        below = torch.rad2deg(torch.atan2(self.camera_height - centre[:, 2], flat))
         return torch.cat(
-            [
-                (d / 10)[:, None],
-                self._to_agent_frame(world),
-                self.goal_visible().float()[:, None],
-                self._to_agent_frame(v),
-                (dn / 10)[:, None],
-            ],
+            [self._to_agent_frame(direction), ((below - self.horizon) / 60)[:, None], (box[rows, near] / 10)[:, None]],
             -1,
         )
 

@@ -369,8 +369,13 @@ class NavigationRules:
     def _state_task_part(self) -> torch.Tensor:
         return torch.zeros(self.num_envs, 0, device=self.device)
 
+    @classmethod
+    def state_task_dim(cls, obj_cfg) -> int:
+        """Entries of the state's task part under the objectives config ``obj_cfg``."""
+        return cls.STATE_TASK_DIM
+
     def state_dim(self) -> int:
-        return 6 + self.STATE_TASK_DIM + 4 * self.obj_cfg.safety_window**2
+        return 6 + self.state_task_dim(self.obj_cfg) + 4 * self.obj_cfg.safety_window**2
 
     # ================================================================== reward shaping
     def has_potential(self) -> bool:
