@@ -25,7 +25,9 @@ def test_pipeline_smoke_end_to_end(tmp_path, capsys):
     )
     assert len(grid) == 12 and len(sapien) == 6  # 2 grid episodes per row, the transfer replays the first
     first = [g for g in grid if g["index"] == 0]
-    assert all((g["house"], g["goal"], g["start"]) == (s["house"], s["goal"], s["start"]) for g, s in zip(first, sapien))
+    assert all(
+        (g["house"], g["goal"], g["start"]) == (s["house"], s["goal"], s["start"]) for g, s in zip(first, sapien)
+    )
     # ... and the same action noise: the summary counts the episodes that came out step for step the same
     same = sum(
         g["steps"] == s["steps"] and g["sub_rewards"] == pytest.approx(s["sub_rewards"], abs=1e-4)

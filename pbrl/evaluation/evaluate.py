@@ -32,9 +32,9 @@ from pbrl.evaluation.table import (
     TableRow,
     build_table,
     changed_episodes,
-    promptability_margins,
     default_nu,
     prioritized_weights,
+    promptability_margins,
     row_from_episodes,
 )
 
