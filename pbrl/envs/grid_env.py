@@ -56,6 +56,9 @@ class GridNavigationEnv(EnvBase):
     """
 
     batch_locked = True
+    #: a step of only some envs (TorchRL's ``_step``) computes visibility and the state for those only;
+    #: False computes them for every env (``benchmarks/eval_throughput.py``'s baseline)
+    partial_steps = True
 
     def __init__(
         self,
@@ -229,7 +232,7 @@ class GridNavigationEnv(EnvBase):
         self.rules.apply_action(a)
         # visibility and the state observation only where it is read: an evaluation's batch runs until its
         # longest episode ends, most envs long done by then (per-env results are independent of the others)
-        partial = active is not None and not bool(active.all())
+        partial = self.partial_steps and active is not None and not bool(active.all())
         out = self.rules.step_rewards(a, self._visibility(active if partial else None))
         td = self._observation(out, active.nonzero().flatten() if partial else None)
         reward = uniform_reward(out["sub_rewards"], out["task_reward"])
