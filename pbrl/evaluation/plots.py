@@ -185,11 +185,19 @@ def run_sweep(method, objectives, c: dict, out_dir: Path, starts: list[dict] | N
     values, chosen, n = _sweep_values(c), sweep_objectives(c, objectives), _episodes(c, "sweep")
     sweeps: dict[str, torch.Tensor] = {}
     ends: dict[str, tuple[list[float], list[float]]] = {}
+    done: dict[tuple, list] = {}  # the same w on the same seeds gives the same episodes: run it once
+
+    def episodes(w, bar):
+        key = tuple(round(float(x), 9) for x in w)
+        if key in done:
+            bar.update(n)
+        else:
+            done[key] = method.runner.run(w, n, seed=int(c["seed"]), progress=bar)
+        return done[key]
+
     with tqdm(total=len(values) * len(chosen) * n, desc="sweep", unit="episode") as bar:
         for o in chosen:
-            runs = [
-                method.runner.run(w, n, seed=int(c["seed"]), progress=bar) for w in sweep_weights(objectives, o, values)
-            ]
+            runs = [episodes(w, bar) for w in sweep_weights(objectives, o, values)]
             sweeps[o] = torch.tensor([_means(r) for r in runs], dtype=torch.float64)
             ends[o] = tuple([float(e.sub_rewards[o]) for e in r] for r in (runs[0], runs[-1]))
     rho = sweep_spearman(values, objectives, sweeps)

@@ -2,6 +2,7 @@
 rows, per-column best, the promptability score, Markdown/CSV output; the Pareto front."""
 
 import csv
+import json
 import io
 import math
 
@@ -231,3 +232,29 @@ def test_promptability_margins_by_hand():
         r.margin = m.get(r.prioritized)
     text = build_table(rows, "objectnav", ("a", "b")).to_markdown()
     assert "a +2.000 ± 0.577 (vs uniform), b -1.000 ± 0.000 (vs uniform)" in text
+
+
+def test_sweep_runs_each_weight_vector_once(tmp_path):
+    """With K = 5 and sweep values starting at 0.2 = 1/K, every objective's first point is the uniform
+    w: the sweep runs it once (the same w on the same seeds gives the same episodes) and reuses it, so
+    5 x 6 points cost 26 runs; the figures are those of running every point."""
+    from types import SimpleNamespace
+
+    from pbrl.evaluation.plots import run_sweep
+
+    objectives = ("a", "b", "c", "d", "e")
+    calls = []
+
+    def run(w, n, seed=0, progress=None):
+        calls.append(tuple(w))
+        if progress is not None:
+            progress.update(n)
+        return [SimpleNamespace(sub_rewards={o: w[i] * (1 + e) for i, o in enumerate(objectives)}) for e in range(n)]
+
+    method = SimpleNamespace(name="M", runner=SimpleNamespace(run=run))
+    c = {"seed": 0, "episodes": 3, "sweep": {"objectives": "all", "low": 0.2, "high": 0.9, "points": 6, "episodes": 3}}
+    run_sweep(method, objectives, c, tmp_path)
+    assert len(calls) == 26 and len(set(calls)) == 26
+    data = json.loads((tmp_path / "sweep.json").read_text())
+    assert data["spearman"] == {o: pytest.approx(1.0) for o in objectives}
+    assert data["sub_rewards"]["e"][0] == pytest.approx([0.4] * 5)  # the shared uniform point: 0.2 x mean(1, 2, 3)

@@ -7,7 +7,7 @@ eval:                    # in the training backend (grid for cpu_quick): fast, m
   episodes: 500          # per weight configuration (K+1 rows), same episodes for every row; at 50 the rows' leads in
                          # time, object and safety were within one standard error (docs/evaluation.md)
   plots: [sweep]         # Fig. 4a: each objective's weight swept; Spearman rho per objective
-  overrides: [sweep.points=6, sweep.episodes=64]
+  overrides: [sweep.points=6, sweep.episodes=256]   # one batch of the table's 256 envs per point, whatever the count
 transfer:                # the same policy in the SAPIEN env (only for a grid-trained policy)
   episodes: 50           # the grid table's first 50, replayed; the summary also scores the grid table on only these
   plots: [paths]         # Fig. 4b: one episode under uniform and each prioritised w, map + videos
