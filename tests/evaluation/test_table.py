@@ -2,8 +2,8 @@
 rows, per-column best, the promptability score, Markdown/CSV output; the Pareto front."""
 
 import csv
-import json
 import io
+import json
 import math
 
 import pytest
