@@ -245,28 +245,30 @@ class EvalTable:
                 "Promptability (objectives whose prioritised row is that method's best in its sub-reward): "
                 + ", ".join(f"{m} {s}/{n}" for m, (s, n) in self.promptability.items())
             )
-        for method in dict.fromkeys(r.method for r in self.rows if r.changed is not None):
-            counts = [
-                f"{OBJECTIVE_TITLES.get(r.prioritized, r.prioritized)} {r.changed}/{r.episodes}"
-                for r in self.rows
-                if r.method == method and r.changed is not None
-            ]
-            lines.append(
-                f"Episodes the prompt changed ({method}; against the uniform row's same episode and action "
-                "noise): " + ", ".join(counts)
-            )
-        for method in dict.fromkeys(r.method for r in self.rows if r.margin is not None):
-            cells = [
-                f"{OBJECTIVE_TITLES.get(r.prioritized, r.prioritized)} {r.margin['value']:+.3f} ± {r.margin['se']:.3f}"
-                f" (vs {OBJECTIVE_TITLES.get(r.margin['rival'], r.margin['rival']) if r.margin['rival'] else 'uniform'})"
-                for r in self.rows
-                if r.method == method and r.margin is not None
-            ]
-            lines.append(
-                f"Lead of each prioritised row in its objective over the best other row ({method}; raw sums, "
-                "paired by episode, ± one standard error): " + ", ".join(cells)
-            )
+        title = lambda o: OBJECTIVE_TITLES.get(o, o) if o else "uniform"  # noqa: E731
+        lines += self._per_method_lines(
+            "changed",
+            lambda r: f"{title(r.prioritized)} {r.changed}/{r.episodes}",
+            "Episodes the prompt changed ({}; against the uniform row's same episode and action noise): ",
+        )
+        lines += self._per_method_lines(
+            "margin",
+            lambda r: (
+                f"{title(r.prioritized)} {r.margin['value']:+.3f} ± {r.margin['se']:.3f} (vs {title(r.margin['rival'])})"
+            ),
+            "Lead of each prioritised row in its objective over the best other row ({}; raw sums, paired by "
+            "episode, ± one standard error): ",
+        )
         return "\n".join(lines) + "\n"
+
+    def _per_method_lines(self, attr: str, cell, head: str) -> list[str]:
+        """One line per method whose rows carry ``attr``: ``head`` (with the method's name) and ``cell(row)``
+        for each of its rows that has it."""
+        out = []
+        for method in dict.fromkeys(r.method for r in self.rows if getattr(r, attr) is not None):
+            cells = [cell(r) for r in self.rows if r.method == method and getattr(r, attr) is not None]
+            out.append(head.format(method) + ", ".join(cells))
+        return out
 
     def to_csv(self) -> str:
         """One line per row: metrics, normalised and raw sub-rewards, and the columns where the row is best."""
