@@ -22,9 +22,10 @@ import time
 import torch
 
 from pbrl.envs.grid_env import GridNavigationEnv
+from pbrl.envs.tasks.objectives import OBJECTNAV_OBJECTIVES
 from pbrl.evaluation.evaluate import EnvPool, env_overrides, load_checkpoint_policy
 from pbrl.evaluation.rollout import EpisodeRunner
-from pbrl.evaluation.table import prioritized_weights
+from pbrl.evaluation.table import default_nu, prioritized_weights
 
 
 def runner(checkpoint: str | None, episodes: int, max_steps: int) -> tuple[EpisodeRunner, list]:
@@ -38,12 +39,11 @@ def runner(checkpoint: str | None, episodes: int, max_steps: int) -> tuple[Episo
         from pbrl.training.env_factory import untrained_policy
 
         cfg = {"task": "objectnav", "obs_mode": "state", "num_envs": episodes, "reward_weights": {"mode": "none"}, **e}
-        cfg["house"] = e["house"]
-        env, ac = untrained_policy(make_env(cfg), {"visual_encoder": {"name": "state_mlp"}}, 5, seed=0)
+        objectives = OBJECTNAV_OBJECTIVES
+        env, ac = untrained_policy(make_env(cfg), {"visual_encoder": {"name": "state_mlp"}}, len(objectives), seed=0)
         policy = ac.get_policy_operator()
-        objectives = ("time_efficiency", "path_efficiency", "house_exploration", "object_exploration", "safety")
     r = EpisodeRunner(env, policy, objectives, deterministic=False, max_steps=max_steps)
-    return r, [w for _, w in prioritized_weights(objectives, 4.0)][:3]
+    return r, [w for _, w in prioritized_weights(objectives, default_nu("objectnav"))][:3]
 
 
 def main() -> None:

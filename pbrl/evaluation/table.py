@@ -182,20 +182,14 @@ def promptability_margins(rows: Sequence[tuple[str | None, Sequence]]) -> dict[s
     or None for the uniform row)."""
     out: dict[str, dict] = {}
     for prio, episodes in rows:
-        if prio is None:
-            continue
-        others = [(p, e) for p, e in rows if p != prio]
-        if not others:
+        if prio is None or len(rows) < 2:
             continue
         n = len(episodes)
-        if any(len(e) != n for _, e in others):
+        if any(len(e) != n for _, e in rows):
             raise ValueError(f"rows of one table must have the same episodes ({n} in the {prio} row)")
-        mine = torch.tensor([e.sub_rewards[prio] for e in episodes], dtype=torch.float64)
-        rival, theirs = max(
-            ((p, torch.tensor([x.sub_rewards[prio] for x in e], dtype=torch.float64)) for p, e in others),
-            key=lambda pe: float(pe[1].mean()),
-        )
-        diff = mine - theirs
+        column = {p: torch.tensor([x.sub_rewards[prio] for x in e], dtype=torch.float64) for p, e in rows}
+        rival = max((p for p, _ in rows if p != prio), key=lambda p: float(column[p].mean()))
+        diff = column[prio] - column[rival]
         se = float(diff.std(unbiased=True) / n**0.5) if n > 1 else 0.0
         out[prio] = {"value": float(diff.mean()), "se": se, "rival": rival}
     return out
