@@ -30,6 +30,7 @@ env:                     # evaluation episodes; a checkpoint keeps its own resol
     preset: null         # null = the checkpoint's (procthor without one); procthor | robothor | small | small_clutter | small_shortcuts
     split: val
 workers: 1               # >1: a TorchRL ParallelEnv of that many env processes (not with scripted / paths)
+processes: 1             # >1 or auto (the usable cores, at most 4): each run's env batches shared out to processes (same episodes)
 out_dir: outputs/eval
 plots: []                # any of: sweep, pareto, paths (for the first method)
 sweep:                   # Fig. 4a: one objective's weight from low to high, the others equal

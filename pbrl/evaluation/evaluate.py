@@ -178,6 +178,19 @@ def _own_weights(bundle, k: int) -> list[float]:
     return [1.0 / k] * k
 
 
+def eval_processes(c: dict) -> int:
+    """``processes``: an int >= 1, or ``auto`` (the cores this process may use, at most 4)."""
+    import os
+
+    value = c.get("processes", 1)
+    if value == "auto":
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        return max(1, min(4, cores))
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"processes must be an integer >= 1 or auto, got {value!r}")
+    return value
+
+
 def check_eval_config(c: dict) -> None:
     """Errors naming the bad entry, before anything is run or written."""
     if c["policy"] not in POLICIES:
@@ -194,6 +207,8 @@ def check_eval_config(c: dict) -> None:
         raise ValueError(f"workers must be >= 1, got {c['workers']}")
     if int(c["workers"]) > 1 and (c["policy"] == "scripted" or "paths" in _as_list(c["plots"])):
         raise ValueError("policy=scripted and plots=[paths] read the task in this process: they need workers=1")
+    if eval_processes(c) > 1 and int(c["workers"]) > 1:
+        raise ValueError("processes > 1 shares episodes out to processes, workers > 1 steps envs in processes: choose one")
     bad = [p for p in _as_list(c["plots"]) if p not in PLOTS]
     if bad:
         raise ValueError(f"unknown plot(s) {bad}; choose from {', '.join(PLOTS)}")
@@ -328,7 +343,7 @@ def build_methods(
         else:
             from pbrl.training.env_factory import untrained_policy
 
-            env, ac = untrained_policy(env, c.get("model"), len(objectives))
+            env, ac = untrained_policy(env, c.get("model"), len(objectives), seed=int(c["seed"]))
             policy = ac.get_policy_operator()
         runner = EpisodeRunner(env, policy, objectives, **run_kw)
         methods.append(Method(c["policy"], runner, prioritized_weights(objectives, nu)))
@@ -478,6 +493,7 @@ def run_eval(cfg: dict) -> dict:
     c = to_plain(cfg)
     check_eval_config(c)
     pool = EnvPool(env_overrides(c["env"]), int(c["workers"]), c["env"].get("num_envs"), int(c["episodes"]))
+    processes = None
     try:
         task, objectives, ck = load_checkpoints(c, pool)
         P.check_plot_config(c, objectives)
@@ -492,6 +508,11 @@ def run_eval(cfg: dict) -> dict:
         methods = build_methods(c, task, objectives, nu, ck, pool)
         if replay is not None:
             check_replay(methods, replay[0])
+        if eval_processes(c) > 1:
+            from pbrl.evaluation.processes import EpisodeProcesses
+
+            processes = EpisodeProcesses(c, eval_processes(c))
+            processes.share(methods)
         out_dir = Path(c["out_dir"])
         out_dir.mkdir(parents=True, exist_ok=True)
         starts = replay[1] if replay is not None else None
@@ -505,6 +526,8 @@ def run_eval(cfg: dict) -> dict:
         for name in _as_list(c["plots"]):
             files.update(P.PLOT_RUNNERS[name](methods[0], objectives, c, out_dir, starts))
     finally:
+        if processes is not None:
+            processes.close()
         pool.close()
     sweep_data = json.loads(Path(files["sweep_data"]).read_text()) if "sweep_data" in files else {}
     return {

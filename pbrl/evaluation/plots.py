@@ -185,21 +185,17 @@ def run_sweep(method, objectives, c: dict, out_dir: Path, starts: list[dict] | N
     values, chosen, n = _sweep_values(c), sweep_objectives(c, objectives), _episodes(c, "sweep")
     sweeps: dict[str, torch.Tensor] = {}
     ends: dict[str, tuple[list[float], list[float]]] = {}
-    done: dict[tuple, list] = {}  # the same w on the same seeds gives the same episodes: run it once
-
-    def episodes(w, bar):
-        key = tuple(round(float(x), 9) for x in w)
-        if key in done:
-            bar.update(n)
-        else:
-            done[key] = method.runner.run(w, n, seed=int(c["seed"]), progress=bar)
-        return done[key]
-
-    with tqdm(total=len(values) * len(chosen) * n, desc="sweep", unit="episode") as bar:
-        for o in chosen:
-            runs = [episodes(w, bar) for w in sweep_weights(objectives, o, values)]
-            sweeps[o] = torch.tensor([_means(r) for r in runs], dtype=torch.float64)
-            ends[o] = tuple([float(e.sub_rewards[o]) for e in r] for r in (runs[0], runs[-1]))
+    weights = {o: sweep_weights(objectives, o, values) for o in chosen}
+    unique: dict[tuple, list[float]] = {}  # the same w on the same seeds gives the same episodes: run it once
+    for o in chosen:
+        for w in weights[o]:
+            unique.setdefault(tuple(round(float(x), 9) for x in w), w)
+    with tqdm(total=len(unique) * n, desc="sweep", unit="episode") as bar:
+        done = dict(zip(unique, method.runner.run_many(list(unique.values()), n, seed=int(c["seed"]), progress=bar)))
+    for o in chosen:
+        runs = [done[tuple(round(float(x), 9) for x in w)] for w in weights[o]]
+        sweeps[o] = torch.tensor([_means(r) for r in runs], dtype=torch.float64)
+        ends[o] = tuple([float(e.sub_rewards[o]) for e in r] for r in (runs[0], runs[-1]))
     rho = sweep_spearman(values, objectives, sweeps)
     effect = sweep_effect_size(ends)
     data = {
@@ -261,7 +257,7 @@ def run_pareto(method, objectives, c: dict, out_dir: Path, starts: list[dict] | 
     labels = [p or "uniform" for p, _ in configs] + [None] * len(drawn)
     with tqdm(total=len(weights) * n, desc="pareto", unit="episode") as bar:
         points = torch.tensor(
-            [_means(method.runner.run(w, n, seed=int(c["seed"]), progress=bar)) for w in weights], dtype=torch.float64
+            [_means(r) for r in method.runner.run_many(weights, n, seed=int(c["seed"]), progress=bar)], dtype=torch.float64
         )
     data = {
         "method": method.name,

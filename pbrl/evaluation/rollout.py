@@ -229,29 +229,17 @@ class EpisodeRunner:
         progress=None,
         max_steps: int | None = None,
         starts: Sequence[dict] | None = None,
+        first: int = 0,
     ) -> list[EpisodeResult]:
         """``episodes`` results under ``w = weights``; ``progress``: a tqdm bar to advance per episode.
         ``starts``: reset options per episode (``episode_options``' keys; e.g. another backend's episodes,
-        ``pbrl eval replay=``), episode ``e`` with reset seed ``seed + e``; needs one env per batch."""
-        if episodes < 1:
-            raise ValueError(f"episodes must be >= 1, got {episodes}")
-        if starts is not None and (self.batch_size != 1 or len(starts) < episodes):
-            raise ValueError(
-                f"replayed starts need one env per batch and one start per episode "
-                f"(batch {self.batch_size}, {len(starts)} starts for {episodes} episodes)"
-            )
-        w = torch.as_tensor(weights, dtype=torch.float32)
-        if w.shape != (len(self.objectives),):
-            raise ValueError(
-                f"reward weights must have K={len(self.objectives)} entries ({', '.join(self.objectives)}), "
-                f"got shape {tuple(w.shape)}"
-            )
-        horizon = max_steps or self.max_steps
-        if horizon is None:
-            raise ValueError("pass max_steps: the episode length cannot be read from this env")
+        ``pbrl eval replay=``), episode ``e`` with reset seed ``seed + e``; needs one env per batch.
+        ``first``: run the table's episodes ``first, first + 1, …`` (a multiple of the batch size: batch
+        ``first / batch_size`` onwards), the same episodes that a run from 0 gives there."""
+        w, horizon = self.check_run(weights, episodes, max_steps, starts, first)
         env = with_fixed_weights(self.env, w)
         results: list[EpisodeResult] = []
-        batch = 0
+        batch = first // self.batch_size
         while len(results) < episodes:
             options = None if starts is None else starts[batch]
             first = batch * self.batch_size  # this batch's episodes of the table: first, first + 1, ...
@@ -266,6 +254,34 @@ class EpisodeRunner:
                     progress.update(1)
             batch += 1
         return results
+
+    def check_run(self, weights, episodes: int, max_steps=None, starts=None, first: int = 0):
+        """:meth:`run`'s checks, before any episode: returns ``w`` as a tensor and the horizon T."""
+        if episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {episodes}")
+        if first < 0 or first % self.batch_size:
+            raise ValueError(f"first episode {first} is not a multiple of the batch size {self.batch_size}")
+        if starts is not None and (self.batch_size != 1 or len(starts) < first + episodes):
+            raise ValueError(
+                f"replayed starts need one env per batch and one start per episode "
+                f"(batch {self.batch_size}, {len(starts)} starts for episodes {first}..{first + episodes - 1})"
+            )
+        w = torch.as_tensor(weights, dtype=torch.float32)
+        if w.shape != (len(self.objectives),):
+            raise ValueError(
+                f"reward weights must have K={len(self.objectives)} entries ({', '.join(self.objectives)}), "
+                f"got shape {tuple(w.shape)}"
+            )
+        horizon = max_steps or self.max_steps
+        if horizon is None:
+            raise ValueError("pass max_steps: the episode length cannot be read from this env")
+        return w, horizon
+
+    def run_many(
+        self, weights: Sequence[Sequence[float]], episodes: int, seed: int = 0, progress=None
+    ) -> list[list[EpisodeResult]]:
+        """:meth:`run` for each ``w`` of ``weights`` in turn (a process-shared runner runs them side by side)."""
+        return [self.run(w, episodes, seed=seed, progress=progress) for w in weights]
 
     def run_each(
         self,

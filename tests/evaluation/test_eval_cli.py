@@ -86,6 +86,8 @@ def test_scripted_end_to_end_writes_table_episodes_and_paths(tmp_path, capsys):
         (["policy=ours"], "policy=ours needs checkpoint=PATH"),
         (["policy=scripted", "plots=[heatmap]"], r"unknown plot\(s\) \['heatmap'\]"),
         (["checkpoint=/nonexistent/last.pt"], "checkpoint /nonexistent/last.pt does not exist"),
+        (["policy=scripted", "processes=0"], "processes must be an integer >= 1 or auto, got 0"),
+        (["policy=random", "processes=2", "workers=2"], "processes > 1 shares episodes out .* choose one"),
     ],
 )
 def test_bad_input_is_a_clear_error_and_keeps_old_results(tmp_path, args, message):
@@ -97,6 +99,45 @@ def test_bad_input_is_a_clear_error_and_keeps_old_results(tmp_path, args, messag
     assert (
         sorted(p.name for p in out.iterdir()) == ["table.md"] and (out / "table.md").read_text() == "an earlier table"
     )
+
+
+GRID_UNTRAINED = [
+    "policy=untrained",
+    "task=objectnav",
+    "env.backend=grid",
+    "env.obs_mode=state",
+    "env.house.preset=small",
+    "env.max_steps=10",
+    "+model.visual_encoder.name=state_mlp",
+    "+model.weight_encoder.name=raw",
+    "+model.recurrent.hidden_size=16",
+]
+
+
+def test_processes_give_the_episodes_of_one_process(tmp_path):
+    """``processes=2`` shares each run's env batches out to a helper process: the table, the sweep and a
+    replay (one env per batch, each episode its own reset options) are those of one process, byte for
+    byte, whichever process ran each batch."""
+    table = ["episodes=5", "env.num_envs=2", "plots=[sweep]", "sweep.points=2", "sweep.episodes=3"]
+    for n in (1, 2):
+        assert main(["eval", *GRID_UNTRAINED, *table, f"processes={n}", f"out_dir={tmp_path / f't{n}'}"]) == 0
+    for name in ("episodes.jsonl", "sweep.json", "table.md"):
+        assert (tmp_path / "t1" / name).read_bytes() == (tmp_path / "t2" / name).read_bytes(), name
+    replay = [f"replay={tmp_path / 't1' / 'episodes.jsonl'}", "episodes=3", "env.num_envs=1"]
+    for n in (1, 2):
+        assert main(["eval", *GRID_UNTRAINED, *replay, f"processes={n}", f"out_dir={tmp_path / f'r{n}'}"]) == 0
+    ran = [json.loads(line) for line in (tmp_path / "r2" / "episodes.jsonl").read_text().splitlines()]
+    replayed = [json.loads(line) for line in (tmp_path / "t1" / "episodes.jsonl").read_text().splitlines()][:3]
+    assert [(e["house"], e["start"], e["goal"]) for e in ran[:3]] == [(e["house"], e["start"], e["goal"]) for e in replayed]
+    assert (tmp_path / "r1" / "episodes.jsonl").read_bytes() == (tmp_path / "r2" / "episodes.jsonl").read_bytes()
+
+
+def test_batch_units_cover_a_run_in_whole_batches():
+    from pbrl.evaluation.processes import batch_units
+
+    assert batch_units(5, 2) == [(0, 2), (2, 2), (4, 1)]
+    assert batch_units(500, 256) == [(0, 256), (256, 244)]
+    assert batch_units(3, 1) == [(0, 1), (1, 1), (2, 1)]
 
 
 def _checkpoint(path, task, baseline=None, objective=0, model=None):

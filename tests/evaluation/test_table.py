@@ -251,7 +251,10 @@ def test_sweep_runs_each_weight_vector_once(tmp_path):
             progress.update(n)
         return [SimpleNamespace(sub_rewards={o: w[i] * (1 + e) for i, o in enumerate(objectives)}) for e in range(n)]
 
-    method = SimpleNamespace(name="M", runner=SimpleNamespace(run=run))
+    def run_many(weights, n, seed=0, progress=None):
+        return [run(w, n, seed, progress) for w in weights]
+
+    method = SimpleNamespace(name="M", runner=SimpleNamespace(run_many=run_many))
     c = {"seed": 0, "episodes": 3, "sweep": {"objectives": "all", "low": 0.2, "high": 0.9, "points": 6, "episodes": 3}}
     run_sweep(method, objectives, c, tmp_path)
     assert len(calls) == 26 and len(set(calls)) == 26

@@ -7,11 +7,12 @@ eval:                    # in the training backend (grid for cpu_quick): fast, m
   episodes: 500          # per weight configuration (K+1 rows), same episodes for every row; at 50 the rows' leads in
                          # time, object and safety were within one standard error (docs/evaluation.md)
   plots: [sweep]         # Fig. 4a: each objective's weight swept; Spearman rho per objective
-  overrides: [sweep.points=6, sweep.episodes=256]   # one batch of the table's 256 envs per point, whatever the count
+  overrides: [sweep.points=6, sweep.episodes=256, processes=auto]   # a sweep point: one batch of the table's 256 envs;
+                         # processes=auto: batches shared out to a process per core (the same episodes)
 transfer:                # the same policy in the SAPIEN env (only for a grid-trained policy)
   episodes: 50           # the grid table's first 50, replayed; the summary also scores the grid table on only these
   plots: [paths]         # Fig. 4b: one episode under uniform and each prioritised w, map + videos
-  overrides: []
+  overrides: [processes=auto]   # the replayed episodes shared out to a SAPIEN env per core
 record:
   episodes: 8            # Dirichlet-drawn w, to MCAP (SAPIEN: camera frames in the file)
   overrides: []
