@@ -208,7 +208,9 @@ def check_eval_config(c: dict) -> None:
     if int(c["workers"]) > 1 and (c["policy"] == "scripted" or "paths" in _as_list(c["plots"])):
         raise ValueError("policy=scripted and plots=[paths] read the task in this process: they need workers=1")
     if eval_processes(c) > 1 and int(c["workers"]) > 1:
-        raise ValueError("processes > 1 shares episodes out to processes, workers > 1 steps envs in processes: choose one")
+        raise ValueError(
+            "processes > 1 shares episodes out to processes, workers > 1 steps envs in processes: choose one"
+        )
     bad = [p for p in _as_list(c["plots"]) if p not in PLOTS]
     if bad:
         raise ValueError(f"unknown plot(s) {bad}; choose from {', '.join(PLOTS)}")

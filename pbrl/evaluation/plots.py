@@ -257,7 +257,8 @@ def run_pareto(method, objectives, c: dict, out_dir: Path, starts: list[dict] | 
     labels = [p or "uniform" for p, _ in configs] + [None] * len(drawn)
     with tqdm(total=len(weights) * n, desc="pareto", unit="episode") as bar:
         points = torch.tensor(
-            [_means(r) for r in method.runner.run_many(weights, n, seed=int(c["seed"]), progress=bar)], dtype=torch.float64
+            [_means(r) for r in method.runner.run_many(weights, n, seed=int(c["seed"]), progress=bar)],
+            dtype=torch.float64,
         )
     data = {
         "method": method.name,

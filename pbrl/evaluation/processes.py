@@ -109,7 +109,9 @@ class EpisodeProcesses:
 
     def run_units(self, runner: SharedEpisodeRunner, jobs: list[tuple], seed: int, max_steps, starts, progress):
         """``jobs``: (w, episodes) each; returns each job's results in episode order."""
-        units = deque((j, first, count) for j, (_, n) in enumerate(jobs) for first, count in batch_units(n, runner.batch_size))
+        units = deque(
+            (j, first, count) for j, (_, n) in enumerate(jobs) for first, count in batch_units(n, runner.batch_size)
+        )
         done: dict[tuple[int, int], list[EpisodeResult]] = {}
         futures: dict[Future, tuple[int, int]] = {}
         bar = _LockedProgress(progress, self.lock)
@@ -120,12 +122,21 @@ class EpisodeProcesses:
             while units or futures:
                 while units and len(futures) < self.n - 1:  # one unit in flight per helper
                     j, first, count = units.popleft()
-                    f = self.pool.submit(_run_unit, runner.key, list(map(float, jobs[j][0])), first, count, seed, max_steps, starts)
+                    f = self.pool.submit(
+                        _run_unit, runner.key, list(map(float, jobs[j][0])), first, count, seed, max_steps, starts
+                    )
                     futures[f] = (j, first)
                 if units:  # the parent takes the next unit itself
                     j, first, count = units.popleft()
                     done[(j, first)] = EpisodeRunner.run(
-                        runner, jobs[j][0], count, seed=seed, progress=bar, max_steps=max_steps, starts=starts, first=first
+                        runner,
+                        jobs[j][0],
+                        count,
+                        seed=seed,
+                        progress=bar,
+                        max_steps=max_steps,
+                        starts=starts,
+                        first=first,
                     )
                     for r in done[(j, first)]:
                         r.trajectory = None

@@ -128,7 +128,9 @@ def test_processes_give_the_episodes_of_one_process(tmp_path):
         assert main(["eval", *GRID_UNTRAINED, *replay, f"processes={n}", f"out_dir={tmp_path / f'r{n}'}"]) == 0
     ran = [json.loads(line) for line in (tmp_path / "r2" / "episodes.jsonl").read_text().splitlines()]
     replayed = [json.loads(line) for line in (tmp_path / "t1" / "episodes.jsonl").read_text().splitlines()][:3]
-    assert [(e["house"], e["start"], e["goal"]) for e in ran[:3]] == [(e["house"], e["start"], e["goal"]) for e in replayed]
+    assert [(e["house"], e["start"], e["goal"]) for e in ran[:3]] == [
+        (e["house"], e["start"], e["goal"]) for e in replayed
+    ]
     assert (tmp_path / "r1" / "episodes.jsonl").read_bytes() == (tmp_path / "r2" / "episodes.jsonl").read_bytes()
 
 
