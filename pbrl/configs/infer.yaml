@@ -50,6 +50,10 @@ comparisons:
   prior_concentration: 1.0   # posterior_mean: Dirichlet prior on w (1 = uniform on the simplex; < 1 expects
                              # sparse weights: with Dirichlet(0.3) users, 0.3 gave +0.01 at N=10, +0.04 at N=25)
   active: false           # active query selection (expected information) instead of random queries
+  num_candidates: 6       # group, active: candidate queries rolled out per round (one batch of 2*M*this envs)
+  recombine: 0            # group, active: also score this many queries assembled from the round's episodes
+  carry_over: false       # group, recombine: episodes not shown stay candidates in later rounds (each shown once)
+  top_pairs: 0            # group, recombine: half the assembled queries from each split's this many most informative pairs
   rollouts: env           # env: episodes of the policy | synthetic: pbrl/preferences/synthetic.py vectors
   episode_steps: 100      # env: episode length cap
   pool_size: null         # env: roll out a pool of this many episodes and answer each query with the nearest prompt

@@ -146,3 +146,88 @@ def select_group_query(
     score = group_information(w, c1, c2, alpha=alpha, rationality=rationality)
     best = int(np.argmax(score))
     return best, float(score[best])
+
+
+def assemble_group_candidates(
+    queries,
+    weights,
+    sub_rewards,
+    *,
+    num_combinations: int = 512,
+    contains=None,
+    posterior_samples=None,
+    top_pairs: int = 0,
+    rationality: float = 1.0,
+    rng: np.random.Generator | int | None = None,
+):
+    """More candidate group queries from the episodes already rolled out (no new episode).
+
+    ``queries`` are the round's proposed :class:`~pbrl.preferences.comparisons.GroupQuery` splits
+    aᵀw ≥ b_high / aᵀw ≤ b_low; ``weights`` (P, K) the prompts of every episode at hand and
+    ``sub_rewards`` (P, K) their summed sub-rewards. For split i, an episode whose prompt lies on
+    the high side is a possible member of G1, one on the low side of G2 (as if its prompt had been
+    drawn there), so a split's two groups can be any M of its high-side and any M of its low-side
+    episodes, row j of one paired with row j of the other. ``contains`` (w (P, K) → bool (P,)), when
+    given, keeps only prompts inside the current feasible set. Returns ``num_combinations`` such
+    candidates drawn at random (distinct episodes within a candidate; splits with fewer than M
+    episodes on a side give none) as (queries, first (C, M, K), second (C, M, K), rows (C, 2, M)),
+    ``rows`` the episode indices of each side. With ``posterior_samples`` and ``top_pairs`` = L,
+    half of the candidates are drawn from each split's L (high, low) episode pairs of the largest
+    pairwise I(y; w) (:func:`pairwise_information`) instead of from all its episodes: in a large
+    set of episodes few random groups would contain the informative pairs.
+    """
+    from pbrl.preferences.comparisons import GroupQuery
+
+    rng = np.random.default_rng(rng)
+    w = np.asarray(weights, dtype=np.float64)
+    r = np.asarray(sub_rewards, dtype=np.float64)
+    if w.ndim != 2 or r.shape != w.shape:
+        raise ValueError(f"weights {w.shape} and sub-rewards {r.shape} must both be (P, K)")
+    ok = np.ones(w.shape[0], dtype=bool) if contains is None else np.asarray(contains(w), dtype=bool)
+    sides = []
+    for q in queries:
+        proj = w @ q.normal
+        high = np.flatnonzero(ok & (proj >= q.b_high - 1e-9))
+        low = np.flatnonzero(ok & (proj <= q.b_low + 1e-9))
+        if len(high) >= q.group_size and len(low) >= q.group_size:
+            sides.append((q, high, low))
+    out_q, rows = [], []
+    guided = []  # per split: its top pairs (high index, low index), best first
+    if posterior_samples is not None and top_pairs > 0:
+        ws = _thin(np.asarray(posterior_samples, dtype=np.float64), 64, rng)  # a cheap pre-screen
+        u = rationality * (r @ ws.T)  # (P, S) utilities
+        for q, high, low in sides:
+            z = u[high][:, None, :] - u[low][None, :, :]  # (A, B, S)
+            p = 0.5 * (1.0 + np.tanh(0.5 * z))
+            info = _binary_entropy(p.mean(-1)) - _binary_entropy(p).mean(-1)
+            order = np.argsort(info, axis=None)[::-1][: max(top_pairs, q.group_size)]
+            ia, ib = np.unravel_index(order, info.shape)
+            guided.append(np.stack([high[ia], low[ib]], axis=1))
+    if sides and num_combinations > 0:
+        for n, i in enumerate(rng.integers(len(sides), size=num_combinations)):
+            q, high, low = sides[i]
+            a = b = None
+            if guided and n % 2 == 0:
+                pick = guided[i][rng.permutation(len(guided[i]))]
+                chosen, used = [], set()
+                for x, y in pick:  # M of the top pairs with distinct episodes
+                    if x not in used and y not in used:
+                        chosen.append((x, y))
+                        used.update((x, y))
+                    if len(chosen) == q.group_size:
+                        break
+                if len(chosen) == q.group_size:
+                    a, b = np.array([c[0] for c in chosen]), np.array([c[1] for c in chosen])
+            if a is None:
+                a = rng.choice(high, q.group_size, replace=False)
+                b = rng.choice(low, q.group_size, replace=False)
+            out_q.append(
+                GroupQuery(normal=q.normal, b_high=q.b_high, b_low=q.b_low, weights_first=w[a], weights_second=w[b])
+            )
+            rows.append((a, b))
+    m = queries[0].group_size if queries else 1
+    rows = np.asarray(rows, dtype=np.int64).reshape(len(rows), 2, m)
+    k = w.shape[1]
+    first = r[rows[:, 0]] if len(rows) else np.zeros((0, m, k))
+    second = r[rows[:, 1]] if len(rows) else np.zeros((0, m, k))
+    return out_q, first, second, rows

@@ -404,7 +404,7 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
         if shared:  # one start's trajectories in one batch: a pair (or the active pairwise pool of 16)
             batch = 16 if (c["active"] and cfg["method"] == "pairwise") else 2
         elif c["active"] and not c["pool_size"]:  # an active round's candidates in one batch
-            batch = 16 if cfg["method"] == "pairwise" else 2 * int(c["group_size"]) * GROUP_CANDIDATES
+            batch = 16 if cfg["method"] == "pairwise" else 2 * int(c["group_size"]) * int(c["num_candidates"])
         rollout = PolicyRollouts(
             policy.runner(c["episode_steps"], num_envs=batch),
             seed=int(cfg["seed"]),
@@ -450,7 +450,10 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
             int(c["num_queries"]),
             int(c["group_size"]),
             active=c["active"],
-            num_candidates=GROUP_CANDIDATES,
+            num_candidates=int(c["num_candidates"]),
+            recombine=int(c["recombine"]),
+            carry_over=bool(c["carry_over"]),
+            top_pairs=int(c["top_pairs"]),
             seed=int(cfg["seed"]),
             objectives=tuple(objectives),
         )

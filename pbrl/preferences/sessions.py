@@ -20,7 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
-from pbrl.preferences.active import select_group_query, select_pairwise_query
+from pbrl.preferences.active import assemble_group_candidates, select_group_query, select_pairwise_query
 from pbrl.preferences.bradley_terry import pairwise_log_likelihood, signed_pairwise_differences
 from pbrl.preferences.comparisons import GroupComparisons, PairwiseComparisons
 from pbrl.preferences.estimate import WeightEstimate
@@ -135,6 +135,9 @@ def run_group_session(
     checkpoints: Sequence[int] | None = None,
     active: bool = False,
     num_candidates: int = 6,
+    recombine: int = 0,
+    carry_over: bool = False,
+    top_pairs: int = 0,
     gap: float = 0.1,
     num_objectives: int | None = None,
     seed: int | None = None,
@@ -145,7 +148,11 @@ def run_group_session(
     Each round: the generator draws two weight groups inside the current feasible set, the policy
     is rolled out at the 2M weights, the labeller labels the group pair, the constraint buffer is
     rebuilt. Active: ``num_candidates`` group queries are rolled out (one split proposed from the
-    posterior, the rest random) and the one with the largest I(y; w) is shown.
+    posterior, the rest random) and the one with the largest I(y; w) is shown. ``recombine`` > 0 also
+    scores that many queries assembled from the round's episodes
+    (:func:`~pbrl.preferences.active.assemble_group_candidates`; with ``carry_over`` from every episode
+    not yet shown, ``top_pairs`` guiding half of them); off by default: it did not raise the urgent
+    user's cosine on the trained demo policy (docs/weight_inference.md).
     """
     k = num_objectives or (len(objectives) if objectives else None)
     if k is None:
@@ -155,6 +162,7 @@ def run_group_session(
     cps = sorted(set(checkpoints or [num_queries]))
     data = GroupComparisons.empty(k, group_size, objectives)
     result = SessionResult(data)
+    bank_w = bank_r = None  # recombine: episodes rolled out and not yet shown (prompts, sub-rewards)
     for n in range(1, num_queries + 1):
         constraints = learner.constraint_report(data).constraints if len(data) else None
         if constraints is not None and len(constraints) == 0:
@@ -173,10 +181,39 @@ def run_group_session(
             queries += [gen.propose(constraints) for _ in range(num_candidates - 1)]
             pairs = _rollout_candidates(rollout, queries)
             r1s, r2s = np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
+            if recombine > 0:
+                new_w = np.concatenate([w for q in queries for w in (q.weights_first, q.weights_second)])
+                new_r = np.concatenate([r for p in pairs for r in p])
+                bank_w = new_w if bank_w is None else np.concatenate([bank_w, new_w])
+                bank_r = new_r if bank_r is None else np.concatenate([bank_r, new_r])
+                extra_q, e1, e2, rows = assemble_group_candidates(
+                    queries,
+                    bank_w,
+                    bank_r,
+                    num_combinations=recombine,
+                    contains=None if constraints is None else constraints.contains,
+                    posterior_samples=post.samples,
+                    top_pairs=top_pairs,
+                    rationality=learner.rationality,
+                    rng=rng,
+                )
+                offset = len(bank_w) - len(new_w)
+                own = offset + np.arange(len(new_w)).reshape(len(queries), 2, group_size)
+                all_q, r1s, r2s = queries + extra_q, np.concatenate([r1s, e1]), np.concatenate([r2s, e2])
+                all_rows = np.concatenate([own, rows])
+            else:
+                all_q = queries
             best, _ = select_group_query(
                 post.samples, r1s, r2s, alpha=learner.alpha, rationality=learner.rationality, rng=rng
             )
-            query, r1, r2 = queries[best], r1s[best], r2s[best]
+            query, r1, r2 = all_q[best], r1s[best], r2s[best]
+            if recombine > 0:
+                keep = np.ones(len(bank_w), dtype=bool)
+                if carry_over:
+                    keep[all_rows[best].ravel()] = False  # an episode is shown once
+                else:
+                    keep[:] = False
+                bank_w, bank_r = bank_w[keep], bank_r[keep]
         else:
             query = gen.propose(constraints)
             r1, r2 = _rollout_groups(rollout, query)
