@@ -45,7 +45,6 @@ from pbrl.configs import to_plain
 from pbrl.preferences.estimate import WeightEstimate
 
 METHODS = ("demonstration", "pairwise", "group", "language")
-GROUP_CANDIDATES = 6  # active group queries: candidates rolled out per round (run_group_session's default)
 log = logging.getLogger(__name__)
 
 
@@ -284,6 +283,9 @@ def _check_comparison_options(cfg) -> None:
 
     if c["estimator"] not in ESTIMATORS:
         raise InferInputError(f"comparisons.estimator={c['estimator']} is not one of {'|'.join(ESTIMATORS)}")
+    for key, low in (("num_candidates", 1), ("recombine", 0), ("top_pairs", 0)):
+        if key in c and int(c[key]) < low:
+            raise InferInputError(f"comparisons.{key} must be >= {low}, got {c[key]}")
     try:
         _comparison_learner(cfg)
     except ValueError as e:

@@ -104,6 +104,11 @@ def test_bad_input(tmp_path, capsys):
         )
     with pytest.raises(ValueError, match="needs instruction"):
         main(["infer", "method=language", f"out={tmp_path / 'a.json'}"])
+    for bad, message in (("num_candidates=0", "must be >= 1, got 0"), ("top_pairs=-1", "must be >= 0, got -1")):
+        with pytest.raises(SystemExit) as stop:
+            main(["infer", "method=group", "scenario=urgent", f"comparisons.{bad}", f"out={tmp_path / 'a.json'}"])
+        assert stop.value.code == 2
+        assert f"pbrl infer: comparisons.{bad.split('=')[0]} {message}" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="bad override"):
         main(["infer", "methd=pairwise"])
     empty = tmp_path / "empty"
