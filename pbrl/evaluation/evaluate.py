@@ -180,12 +180,11 @@ def _own_weights(bundle, k: int) -> list[float]:
 
 def eval_processes(c: dict) -> int:
     """``processes``: an int >= 1, or ``auto`` (the cores this process may use, at most 4)."""
-    import os
+    from pbrl.evaluation.processes import usable_cores
 
     value = c.get("processes", 1)
     if value == "auto":
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-        return max(1, min(4, cores))
+        return max(1, min(4, usable_cores()))
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ValueError(f"processes must be an integer >= 1 or auto, got {value!r}")
     return value

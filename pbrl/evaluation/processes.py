@@ -30,6 +30,11 @@ from pbrl.evaluation.rollout import EpisodeResult, EpisodeRunner
 __all__ = ["EpisodeProcesses", "SharedEpisodeRunner", "batch_units"]
 
 
+def usable_cores() -> int:
+    """The CPU cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def batch_units(episodes: int, batch_size: int) -> list[tuple[int, int]]:
     """``(first, count)`` per env batch of a run of ``episodes``: the units processes share out."""
     return [(f, min(batch_size, episodes - f)) for f in range(0, episodes, batch_size)]
@@ -89,8 +94,7 @@ class EpisodeProcesses:
         if processes < 2:
             raise ValueError(f"EpisodeProcesses needs >= 2 processes, got {processes}")
         self.n = int(processes)
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-        self.threads = max(1, cores // self.n)  # torch threads per process: the cores shared out
+        self.threads = max(1, usable_cores() // self.n)  # torch threads per process: the cores shared out
         ctx = mp.get_context("spawn")
         self.progress_queue = ctx.Queue()
         self.pool = ProcessPoolExecutor(
