@@ -20,6 +20,7 @@ seed: 0
 device: auto             # auto | cpu | cuda (the learner and policy; envs follow env.sim_backend)
 resume: false            # continue from run_dir/checkpoints/last.pt
 torch_threads: null      # torch CPU threads of the learner (and in-process envs); null = torch's default
+update_threads: null     # torch CPU threads during the PPO update (in-process envs idle then); null = torch_threads
 
 env:
   num_envs: 1            # envs per worker process (ManiSkill's GPU backend: many; CPU: 1)

@@ -48,6 +48,9 @@ def check_train_config(c: dict) -> None:
         for point in a[key]:
             if len(point) != 2 or not float(point[0]) >= 0 or not float(point[1]) >= 0:
                 raise ValueError(f"algo.{key} must be [[frames, {what}], ...] with frames, {what} >= 0; got {point}")
+    threads = c.get("update_threads")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise ValueError(f"update_threads must be a positive integer or null (= torch_threads), got {threads!r}")
     col = c["collector"]
     if int(col["num_workers"]) < 1 or int(col["total_frames"]) < 1:
         raise ValueError(f"collector.num_workers and collector.total_frames must be >= 1, got {col}")

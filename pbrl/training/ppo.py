@@ -57,6 +57,10 @@ def train(cfg) -> dict:
     check_train_config(c)
     if c.get("torch_threads"):
         torch.set_num_threads(int(c["torch_threads"]))
+    # The update may use more threads than collection: the in-process envs are idle while it runs, and its
+    # matmuls and reductions below torch's parallel grain give the same bits on any thread count.
+    collect_threads = torch.get_num_threads()
+    update_threads = int(c.get("update_threads") or collect_threads)
     a, col = c["algo"], c["collector"]
     device = torch.device(
         "cuda"
@@ -206,6 +210,7 @@ def train(cfg) -> dict:
                 coef = a["entropy_coef"] + (a["entropy_coef_final"] - a["entropy_coef"]) * min(progress, 1.0)
                 loss_module.entropy_coeff.fill_(coef)
             losses = []
+            torch.set_num_threads(update_threads)
             with set_recurrent_mode(True):
                 with torch.no_grad():
                     gae(data)
@@ -243,6 +248,7 @@ def train(cfg) -> dict:
                                 ]
                             ).detach()
                         )
+            torch.set_num_threads(collect_threads)
             collector.update_policy_weights_()
 
             new_frames = int(ctx.sum(data.numel()))
@@ -270,6 +276,7 @@ def train(cfg) -> dict:
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        torch.set_num_threads(collect_threads)
         _restore_sigterm(previous_sigterm)
         saved = checkpoint() if (c["checkpoint"]["at_exit"] and counters["updates"] > 0) else None
         collector.shutdown()

@@ -45,3 +45,15 @@ def test_same_seed_same_checkpoint(tmp_path):
     for part in ("optimizer", "counters", "rng"):
         assert _equal(a[part], b[part]), f"the checkpoints' {part} differ between two runs with the same seed"
     assert any(not torch.equal(a["model"][k], c["model"][k]) for k in a["model"]), "another seed gave the same model"
+
+
+def test_update_threads_same_seed_same_checkpoint(tmp_path):
+    """``update_threads=2`` (the PPO update on two threads, collection on one) is reproducible too, and
+    leaves the process's thread count as it found it."""
+    before = torch.get_num_threads()
+    a = _train(tmp_path / "a", "seed=3", "torch_threads=1", "update_threads=2")
+    assert torch.get_num_threads() == 1
+    b = _train(tmp_path / "b", "seed=3", "torch_threads=1", "update_threads=2")
+    torch.set_num_threads(before)
+    for part in ("model", "optimizer", "counters"):
+        assert _equal(a[part], b[part]), f"the checkpoints' {part} differ between two update_threads=2 runs"

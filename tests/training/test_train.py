@@ -144,6 +144,7 @@ BAD_CONFIGS = [
     ("algo.objective_scales={saftey:2}", "algo.objective_scales names unknown objective(s) ['saftey']"),
     ("algo.objective_scale_schedule=[[0,-1]]", "algo.objective_scale_schedule must be [[frames, factor], ...]"),
     ("algo.entropy_coef_schedule=[[0]]", "algo.entropy_coef_schedule must be [[frames, coef], ...]"),
+    ("update_threads=0", "update_threads must be a positive integer or null (= torch_threads), got 0"),
 ]
 
 
