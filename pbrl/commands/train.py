@@ -38,7 +38,19 @@ def run(c: dict) -> dict:
     os.environ.setdefault("MS_RENDERER_LOG_LEVEL", "error")
     from pbrl.training.ppo import train
 
-    summary = train(c)
+    ranks = int(c.get("ranks") or 1)
+    if ranks > 1 and "WORLD_SIZE" not in os.environ:  # launch the ranks here (under torchrun they exist)
+        import json
+        from pathlib import Path
+
+        from pbrl.training.config import check_train_config
+        from pbrl.training.distributed import launch_local
+
+        check_train_config(c)  # bad input: one error here, not one per rank
+        launch_local(train, c, ranks)
+        summary = json.loads((Path(c["run_dir"]) / "summary.json").read_text())
+    else:
+        summary = train(c)
     print(f"pbrl train: {summary['frames']} frames, {summary['updates']} updates; checkpoint {summary['checkpoint']}")
     return summary
 

@@ -21,6 +21,7 @@ device: auto             # auto | cpu | cuda (the learner and policy; envs follo
 resume: false            # continue from run_dir/checkpoints/last.pt
 torch_threads: null      # torch CPU threads of the learner (and in-process envs); null = torch's default
 update_threads: null     # torch CPU threads during the PPO update (in-process envs idle then); null = torch_threads
+ranks: 1                 # learner processes on this machine (DD-PPO over gloo, each with its own envs); >1 spawns them (torchrun: its own)
 
 env:
   num_envs: 1            # envs per worker process (ManiSkill's GPU backend: many; CPU: 1)

@@ -51,6 +51,9 @@ def check_train_config(c: dict) -> None:
     threads = c.get("update_threads")
     if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
         raise ValueError(f"update_threads must be a positive integer or null (= torch_threads), got {threads!r}")
+    ranks = c.get("ranks", 1)
+    if isinstance(ranks, bool) or not isinstance(ranks, int) or ranks < 1:
+        raise ValueError(f"ranks must be a positive integer (learner processes on this machine), got {ranks!r}")
     col = c["collector"]
     if int(col["num_workers"]) < 1 or int(col["total_frames"]) < 1:
         raise ValueError(f"collector.num_workers and collector.total_frames must be >= 1, got {col}")

@@ -12,6 +12,7 @@ NCCL alone cannot reduce CPU tensors. On CPU: gloo.
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 from dataclasses import dataclass
 
@@ -87,6 +88,25 @@ class DistributedContext:
     def close(self) -> None:
         if self.enabled and dist.is_initialized():
             dist.destroy_process_group()
+
+
+def launch_local(fn, arg, ranks: int) -> None:
+    """Run ``fn(arg)`` in ``ranks`` spawned processes of this machine, each with the environment that
+    ``torchrun --nproc_per_node=ranks`` would give it (``RANK``, ``WORLD_SIZE``, ``LOCAL_RANK`` and a free
+    loopback port), and wait for all of them. A rank's exception is raised here."""
+    import torch.multiprocessing as mp
+
+    with socket.socket() as s:  # a free port on loopback: the ranks meet there and nowhere else
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    mp.start_processes(_local_rank, args=(fn, arg, ranks, port), nprocs=ranks, join=True, start_method="spawn")
+
+
+def _local_rank(rank: int, fn, arg, ranks: int, port: int) -> None:
+    os.environ.update(
+        RANK=str(rank), LOCAL_RANK=str(rank), WORLD_SIZE=str(ranks), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port)
+    )
+    fn(arg)
 
 
 def process_group_backend(device: torch.device) -> str:

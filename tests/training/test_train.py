@@ -145,6 +145,7 @@ BAD_CONFIGS = [
     ("algo.objective_scale_schedule=[[0,-1]]", "algo.objective_scale_schedule must be [[frames, factor], ...]"),
     ("algo.entropy_coef_schedule=[[0]]", "algo.entropy_coef_schedule must be [[frames, coef], ...]"),
     ("update_threads=0", "update_threads must be a positive integer or null (= torch_threads), got 0"),
+    ("ranks=0", "ranks must be a positive integer (learner processes on this machine), got 0"),
 ]
 
 
@@ -217,3 +218,16 @@ def test_torchrun_two_ranks_on_gloo_end_with_identical_parameters(tmp_path):
     assert summary["world_size"] == 2 and summary["frames"] == 128 and summary["updates"] == 2
     a, b = summary["rank_param_checksums"]
     assert a == b
+
+
+def test_ranks_two_spawns_dd_ppo_with_identical_parameters(tmp_path):
+    """``ranks=2``: ``pbrl train`` launches the two DD-PPO ranks itself (as torchrun would), on the grid
+    backend; each collects its own envs' frames, gradients are averaged, parameters stay identical."""
+    run = tmp_path / "ranks"
+    args = ["experiment=smoke_grid", "ranks=2", "collector.total_frames=1024", "logging.wandb=false"]
+    pbrl(["train", f"hydra.run.dir={run}", "logging.progress=false", *args])
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["world_size"] == 2 and summary["frames"] == 1024
+    a, b = summary["rank_param_checksums"]
+    assert a == b
+    load_policy(run / "checkpoints")  # rank 0 saved a whole checkpoint
