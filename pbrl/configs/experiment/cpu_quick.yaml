@@ -19,6 +19,7 @@ env:
     path_distance: euclidean   # the release's path efficiency (3-D distance to the nearest goal box centre)
     stop_when_target_seen: true  # the paper's rule: no house-exploration reward once a goal was seen
 torch_threads: 1         # the envs and the learner share one process: one thread each step is faster here
+update_threads: 2        # the PPO update on both cores (the envs idle then): 1.21x training (docs/training.md)
 model:
   weight_encoder:
     standardize: true    # feed (w - 1/K)/sigma_K: fed raw, the codebook's mixing stayed uniform (docs/training.md)
