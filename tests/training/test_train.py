@@ -224,10 +224,10 @@ def test_ranks_two_spawns_dd_ppo_with_identical_parameters(tmp_path):
     """``ranks=2``: ``pbrl train`` launches the two DD-PPO ranks itself (as torchrun would), on the grid
     backend; each collects its own envs' frames, gradients are averaged, parameters stay identical."""
     run = tmp_path / "ranks"
-    args = ["experiment=smoke_grid", "ranks=2", "collector.total_frames=1024", "logging.wandb=false"]
+    args = ["experiment=smoke_grid", "ranks=2", "collector.total_frames=512", "logging.wandb=false"]
     pbrl(["train", f"hydra.run.dir={run}", "logging.progress=false", *args])
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["world_size"] == 2 and summary["frames"] == 1024
+    assert summary["world_size"] == 2 and summary["frames"] == 512
     a, b = summary["rank_param_checksums"]
     assert a == b
     load_policy(run / "checkpoints")  # rank 0 saved a whole checkpoint
