@@ -57,8 +57,8 @@ def train(cfg) -> dict:
     check_train_config(c)
     if c.get("torch_threads"):
         torch.set_num_threads(int(c["torch_threads"]))
-    # The update may use more threads than collection: the in-process envs are idle while it runs, and its
-    # matmuls and reductions below torch's parallel grain give the same bits on any thread count.
+    # The update may use more threads than collection: the in-process envs are idle while it runs. Another
+    # thread count trains other (reproducible) bits: large sigmoid/tanh ops round per chunk (docs/training.md).
     collect_threads = torch.get_num_threads()
     update_threads = int(c.get("update_threads") or collect_threads)
     a, col = c["algo"], c["collector"]
