@@ -75,12 +75,12 @@ def train_fps(cfg, skip_frames: int = 0) -> float:
     summary = run(to_plain(cfg))  # as `pbrl train` does: ranks > 1 are launched here
     wall = time.perf_counter() - summary_t0
     rows = [json.loads(x) for x in open(os.path.join(summary["run_dir"], "metrics.jsonl"))]
-    # steady state: skip the first update (spawn, first reset), as for the bare run, and --skip-frames
-    rows = rows[:1] + [r for r in rows[1:] if r["frames"] > skip_frames] if skip_frames else rows
-    frames = sum(r2["frames"] - r1["frames"] for r1, r2 in zip(rows, rows[1:]))
-    seconds = sum(r2["time"] - r1["time"] for r1, r2 in zip(rows, rows[1:]))
+    # steady state: from the end of the first update (spawn, first reset), as for the bare run, or from
+    # the first logged update at or past --skip-frames, to the last one
+    start = next(r for r in rows if r["frames"] >= skip_frames) if skip_frames else rows[0]
+    end = rows[-1]
     print(f"  train wall {wall:.1f}s for {summary['frames']} frames (incl. start-up)")
-    return frames / seconds
+    return (end["frames"] - start["frames"]) / (end["time"] - start["time"])
 
 
 def main() -> None:
