@@ -32,7 +32,7 @@ class PPOConfig:
     max_grad_norm: float = MISSING
     gamma: float = MISSING
     lmbda: float = MISSING
-    normalize_advantage: Any = MISSING  # batch | minibatch | none | true | false
+    normalize_advantage: Any = MISSING  # batch | prompt | minibatch | none | true | false
     reward_scale: float = MISSING
     objective_scales: Any = MISSING  # null | [K numbers] | {objective: number}
     objective_scale_schedule: Any = MISSING  # [[frames, factor], ...]

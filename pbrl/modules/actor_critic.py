@@ -11,7 +11,7 @@ Data flow, as TensorDict keys (defaults; observation keys are configurable under
     [visual_embedding, weight_embedding]       → policy_input     [..., 1568 + E]
     policy_input, recurrent_state, is_init
         → GRU (TorchRL GRUModule, 512)         → recurrent_output [..., 512], ("next", recurrent_state)
-    recurrent_output → actor head → logits [..., A] → action (+ action log-prob)
+    recurrent_output (+ reward_weights: weight_gated head) → actor head → logits [..., A] → action (+ log-prob)
     recurrent_output → critic head          → state_value [..., 1] (or [..., 1 + K]: per objective)
 
 Trunk, actor and critic form a TorchRL :class:`~torchrl.modules.ActorValueOperator` (the trunk is
@@ -47,7 +47,13 @@ from pbrl.modules.goal_fusion import EmbCLIPGoalFusion, VectorGoalFusion
 from pbrl.modules.visual_encoders import make_visual_encoder
 from pbrl.modules.weight_encoders import make_weight_encoder
 
-__all__ = ["DEFAULT_MODEL_CONFIG", "PromptableActorCritic", "make_actor_critic", "resolve_model_config"]
+__all__ = [
+    "DEFAULT_MODEL_CONFIG",
+    "PromptableActorCritic",
+    "WeightGatedHead",
+    "make_actor_critic",
+    "resolve_model_config",
+]
 
 #: The model config and its defaults (the paper's architecture with the CPU-sized visual encoder).
 DEFAULT_MODEL_CONFIG: dict = {
@@ -73,6 +79,10 @@ DEFAULT_MODEL_CONFIG: dict = {
     # Used when no action spec is given: number of actions and their encoding (one_hot | categorical).
     "num_actions": None,
     "action_encoding": "one_hot",
+    # The actor head: "linear" (the paper: one linear layer on the GRU output) or "weight_gated" (also
+    # Σ_k ŵ_k L_k(h), one zero-initialised linear map per objective gated by the standardised weight
+    # ŵ = (w − 1/K)/σ_K: a direct path from w to the logits, zero under uniform w).
+    "actor_head": "linear",
     # Initial actor logits (the head's bias), one per action; null = zeros (a uniform first policy).
     # A negative entry for Done keeps early random Dones from ending episodes before anything is learnt.
     "initial_action_logits": None,
@@ -145,6 +155,27 @@ class FiLMConcatenate(nn.Module):
     def forward(self, visual: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
         gamma, beta = self.film(weight).chunk(2, dim=-1)
         return torch.cat([visual * (1.0 + gamma) + beta, weight], dim=-1)
+
+
+class WeightGatedHead(nn.Module):
+    """Logits ``L_0(h) + Σ_k ŵ_k L_k(h)`` with ``ŵ = (w − 1/K)/σ_K`` (the standardised prompt): beside the
+    shared linear head, one linear map of the GRU output per objective, scaled by how far w puts that
+    objective above or below uniform. The per-objective maps start at zero (the paper's head at init),
+    so a prompt can steer the action without passing through the GRU; differentiable in w."""
+
+    def __init__(self, hidden: int, num_objectives: int, num_actions: int):
+        super().__init__()
+        self.shared = nn.Linear(hidden, num_actions)
+        self.gated = nn.Linear(hidden, num_objectives * num_actions, bias=False)
+        nn.init.zeros_(self.gated.weight)
+        k = int(num_objectives)
+        self.num_objectives, self.num_actions = k, int(num_actions)
+        self._std = ((k - 1) / (k * k * (k + 1))) ** 0.5 if k > 1 else 1.0
+
+    def forward(self, hidden: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+        w_hat = (weights.to(hidden.dtype) - 1.0 / self.num_objectives) / self._std
+        per_objective = self.gated(hidden).unflatten(-1, (self.num_objectives, self.num_actions))
+        return self.shared(hidden) + (w_hat.unsqueeze(-1) * per_objective).sum(-2)
 
 
 class PromptableActorCritic(ActorValueOperator):
@@ -339,7 +370,15 @@ def make_actor_critic(
     trunk = TensorDictSequential(visual, fused, weights, concat, gru, selected_out_keys=selected)
 
     # -- heads (orthogonal init: small actor gain for a near-uniform initial policy)
-    actor_linear = nn.Linear(rec["hidden_size"], num_actions)
+    if config["actor_head"] == "linear":
+        actor_head = actor_linear = nn.Linear(rec["hidden_size"], num_actions)
+        actor_in_keys = ["recurrent_output"]
+    elif config["actor_head"] == "weight_gated":
+        actor_head = WeightGatedHead(rec["hidden_size"], num_objectives, num_actions)
+        actor_linear = actor_head.shared
+        actor_in_keys = ["recurrent_output", keys["reward_weights"]]
+    else:
+        raise ValueError(f"model.actor_head must be 'linear' or 'weight_gated', got {config['actor_head']!r}")
     nn.init.orthogonal_(actor_linear.weight, gain=0.01)
     nn.init.zeros_(actor_linear.bias)
     if config["initial_action_logits"] is not None:
@@ -355,7 +394,7 @@ def make_actor_critic(
     nn.init.orthogonal_(critic_linear.weight, gain=1.0)
     nn.init.zeros_(critic_linear.bias)
     actor = ProbabilisticActor(
-        TensorDictModule(actor_linear, in_keys=["recurrent_output"], out_keys=["logits"]),
+        TensorDictModule(actor_head, in_keys=actor_in_keys, out_keys=["logits"]),
         in_keys=["logits"],
         out_keys=[keys["action"]],
         spec=action_spec,

@@ -227,6 +227,8 @@ def train(cfg) -> dict:
                 if adv_norm == "batch":
                     adv = data["advantage"]
                     data["advantage"] = (adv - adv.mean()) / adv.std().clamp(min=1e-8)
+                elif adv_norm == "prompt":
+                    data["advantage"] = normalize_per_prompt(data["advantage"], data["reward_weights"])
                 for _ in range(int(a["epochs"])):
                     for idx in torch.randperm(n_envs, device=data.device).chunk(int(a["minibatches"])):
                         mb = trunk(data[idx].clone(False))
@@ -304,12 +306,32 @@ def train(cfg) -> dict:
 
 
 def advantage_normalization(value) -> str:
-    """``normalize_advantage``: ``batch`` (true) over all envs and steps of an update, ``minibatch``
-    (TorchRL's ClipPPOLoss, per minibatch), or ``none`` (false)."""
+    """``normalize_advantage``: ``batch`` (true) over all envs and steps of an update, ``prompt`` (per
+    group of prompts, :func:`normalize_per_prompt`), ``minibatch`` (TorchRL's ClipPPOLoss, per
+    minibatch), or ``none`` (false)."""
     value = {True: "batch", False: "none"}.get(value, value)
-    if value not in ("batch", "minibatch", "none"):
-        raise ValueError(f"algo.normalize_advantage must be true/batch, minibatch or false/none, got {value!r}")
+    if value not in ("batch", "prompt", "minibatch", "none"):
+        raise ValueError(f"algo.normalize_advantage must be true/batch, prompt, minibatch or false/none, got {value!r}")
     return value
+
+
+def normalize_per_prompt(advantages: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Advantages standardised within each group of samples whose prompt ``w`` has the same largest
+    objective (K groups; a group with one sample is only centred).
+
+    With one mean and std over the whole batch, the prompts whose returns spread most (a house-heavy
+    w, where every new cell pays) set the scale, and the steps of the others get a smaller step size
+    than a policy trained on their prompt alone would give them. Per group, each prompt family is
+    normalised as a fixed-prompt policy's batch would be. Sums by one-hot matmul: deterministic."""
+    k = weights.shape[-1]
+    flat = advantages.reshape(-1, 1).to(torch.float64)
+    onehot = torch.nn.functional.one_hot(weights.reshape(-1, k).argmax(-1), k).to(torch.float64)  # [M, K]
+    count = onehot.sum(0)
+    mean = (onehot.T @ flat).squeeze(-1) / count.clamp(min=1)
+    centred = flat.squeeze(-1) - onehot @ mean
+    var = (onehot.T @ centred.unsqueeze(-1) ** 2).squeeze(-1) / (count - 1).clamp(min=1)
+    std = torch.where(count > 1, var.sqrt(), torch.ones_like(var)).clamp(min=1e-8)
+    return (centred / (onehot @ std)).reshape(advantages.shape).to(advantages.dtype)
 
 
 def objective_scales(value, objectives, device, key: str = "objective_scales") -> torch.Tensor:

@@ -10,6 +10,7 @@ from torchrl.data import Bounded, Categorical, Composite, OneHot
 from torchrl.modules import set_recurrent_mode
 
 from pbrl.modules import make_actor_critic
+from pbrl.modules.actor_critic import WeightGatedHead
 
 warnings.filterwarnings("ignore", category=UserWarning)
 
@@ -82,6 +83,34 @@ def test_action_distribution_depends_on_reward_weights(encoder):
     assert (probs[0] - probs[1]).abs().max() > 1e-6  # same observation, different w → different policy
     probs[:, 0].log().sum().backward()
     assert w.grad is not None and w.grad.abs().sum() > 0
+
+
+def test_weight_gated_head_is_the_linear_head_at_uniform_w_and_steers_by_w():
+    """logits = L_0(h) + Σ_k ŵ_k L_k(h), ŵ = (w − 1/K)/σ_K: a hand computation of the gated term."""
+    torch.manual_seed(0)
+    cfg = {"visual_encoder": {"name": "state_mlp"}, "actor_head": "weight_gated"}
+    model = make_actor_critic(cfg, num_objectives=K, num_actions=A, state_dim=7, num_goals=None)
+    (head,) = [m for m in model.modules() if isinstance(m, WeightGatedHead)]
+    assert head.gated.weight.abs().max() == 0  # zero-initialised: the paper's head at first
+    with torch.no_grad():
+        head.gated.weight.normal_()
+    h = torch.randn(2, 512)
+    uniform = torch.full((2, K), 1.0 / K)
+    torch.testing.assert_close(head(h, uniform), head.shared(h))  # ŵ = 0
+    w = torch.tensor([[0.5, 0.125, 0.125, 0.125, 0.125], [0.0, 0.0, 0.2, 0.0, 0.8]], requires_grad=True)
+    sigma = ((K - 1) / (K * K * (K + 1))) ** 0.5
+    w_hat = (w - 1.0 / K) / sigma
+    gated = head.gated.weight.view(K, A, 512)
+    expected = head.shared(h) + torch.einsum("bk,kah,bh->ba", w_hat, gated, h)
+    got = head(h, w)
+    torch.testing.assert_close(got, expected, rtol=1e-4, atol=1e-4)
+    got[:, 0].sum().backward()
+    assert w.grad is not None and w.grad.abs().sum() > 0  # differentiable in w (demonstration inference)
+    td = TensorDict(
+        {"state": torch.randn(2, 7), "reward_weights": w.detach(), "is_init": torch.ones(2, 1, dtype=torch.bool)},
+        [2],
+    )
+    assert model.get_policy_operator()(td)["logits"].shape == (2, A)
 
 
 def test_recurrent_state_resets_at_episode_start(small_model):
@@ -161,6 +190,7 @@ def test_sizes_from_specs_objectnav_and_fleenav():
         ({"recurrent": {"hidden": 256}}, "unknown entries"),
         ({"weight_encoder": {"name": "codebook", "n_codes": 3}}, "no option"),
         ({"goal": {"enabled": True, "num_goals": None}}, "number of goal categories"),
+        ({"actor_head": "mixture"}, "model.actor_head must be 'linear' or 'weight_gated'"),
     ],
 )
 def test_config_errors(cfg, match):

@@ -7,6 +7,8 @@ from tensordict import TensorDict
 from pbrl.training.config import spiked_weights
 from pbrl.training.ppo import (
     EpisodeWindow,
+    advantage_normalization,
+    normalize_per_prompt,
     potential_shaping,
     relabel_prompts,
     rollout_length,
@@ -239,3 +241,22 @@ def test_potential_shaping_telescopes_to_minus_the_start_potential():
     r = training_reward(data, torch.tensor([1.0, 2.0]), 0.1, gamma)[0, :, 0]
     assert torch.allclose(r, 0.1 * 0.75 * 2.0 * f)
     assert torch.equal(training_reward(data, torch.tensor([1.0, 2.0]), 0.1), torch.zeros(1, 5, 1))
+
+
+def test_per_prompt_advantage_normalisation_standardises_each_largest_objective_group():
+    """Groups by argmax w: [a, a, b, b, b, c] → each group's mean 0 and sample std 1; one sample: centred only."""
+    w = torch.tensor(
+        [[0.6, 0.2, 0.2], [0.5, 0.4, 0.1], [0.1, 0.8, 0.1], [0.2, 0.7, 0.1], [0.0, 0.9, 0.1], [0.1, 0.1, 0.8]]
+    )
+    adv = torch.tensor([1.0, 3.0, 10.0, 20.0, 60.0, 5.0]).reshape(6, 1)
+    out = normalize_per_prompt(adv, w).squeeze(-1)
+    # group 0: mean 2, sample std sqrt(2); group 1: mean 30, sample std sqrt((400 + 100 + 900) / 2)
+    s1 = (1400 / 2) ** 0.5
+    expected = torch.tensor([-1 / 2**0.5, 1 / 2**0.5, -20 / s1, -10 / s1, 30 / s1, 0.0])
+    torch.testing.assert_close(out, expected)
+    # the batch shape [envs, time, 1] is kept, and a house-heavy group's spread no longer sets the others' scale
+    batch = normalize_per_prompt(adv.reshape(2, 3, 1), w.reshape(2, 3, 3))
+    torch.testing.assert_close(batch.reshape(-1), expected)
+    assert advantage_normalization("prompt") == "prompt"
+    with pytest.raises(ValueError, match="algo.normalize_advantage must be true/batch, prompt"):
+        advantage_normalization("per_env")
