@@ -1,4 +1,4 @@
-"""The benchmark scripts are not imported by the suite, so a moved library name would break them
+"""The benchmark and diagnostic scripts (benchmarks/, scripts/) are not imported by the suite, so a moved library name would break them
 silently (it did once: pbrl.preferences.simplex → pbrl.modules.simplex). Resolve every ``pbrl`` name
 they import, from their sources."""
 
@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-BENCHMARKS = sorted((Path(__file__).parent.parent / "benchmarks").glob("*.py"))
+ROOT = Path(__file__).parent.parent
+BENCHMARKS = sorted((ROOT / "benchmarks").glob("*.py")) + sorted((ROOT / "scripts").glob("*.py"))
 
 
 @pytest.mark.parametrize("script", BENCHMARKS, ids=lambda p: p.name)
