@@ -19,13 +19,8 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import set_recurrent_mode
 
+from pbrl.evaluation.table import prioritized_weights
 from pbrl.training.checkpoint import load_policy
-from pbrl.training.config import spiked_weights
-
-
-def row_weights(k: int, nu: float = 4.0) -> dict[str, list[float]]:
-    """The K+1 table's prompts: uniform, then objective j spiked (``spiked_weights``)."""
-    return {"uniform": [1.0 / k] * k, **{str(j): spiked_weights(k, j, nu) for j in range(k)}}
 
 
 def log_probs_under(policy, rollout, weights: list[float]) -> torch.Tensor:
@@ -46,8 +41,7 @@ def main() -> None:
     args = p.parse_args()
     torch.manual_seed(args.seed)
     bundle = load_policy(args.checkpoint)
-    k = len(bundle.objectives)
-    rows = row_weights(k)
+    rows = {name or "uniform": w for name, w in prioritized_weights(bundle.objectives, nu=4.0)}
     env = bundle.make_env(
         num_envs=args.envs,
         max_steps=args.steps,
@@ -65,8 +59,7 @@ def main() -> None:
         lp = log_probs_under(policy, rollout, w)
         kl = (lp.exp() * (lp - base)).sum(-1).mean().item()
         changed = (lp.argmax(-1) != base.argmax(-1)).float().mean().item()
-        label = name if name == "uniform" else bundle.objectives[int(name)]
-        print(f"{label:20s} {kl:19.4f} {changed:15.3f}")
+        print(f"{name:20s} {kl:19.4f} {changed:15.3f}")
 
 
 if __name__ == "__main__":

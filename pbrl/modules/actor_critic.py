@@ -45,7 +45,7 @@ from torchrl.modules import (
 
 from pbrl.modules.goal_fusion import EmbCLIPGoalFusion, VectorGoalFusion
 from pbrl.modules.visual_encoders import make_visual_encoder
-from pbrl.modules.weight_encoders import make_weight_encoder
+from pbrl.modules.weight_encoders import make_weight_encoder, standardized_weights
 
 __all__ = [
     "DEFAULT_MODEL_CONFIG",
@@ -168,12 +168,10 @@ class WeightGatedHead(nn.Module):
         self.shared = nn.Linear(hidden, num_actions)
         self.gated = nn.Linear(hidden, num_objectives * num_actions, bias=False)
         nn.init.zeros_(self.gated.weight)
-        k = int(num_objectives)
-        self.num_objectives, self.num_actions = k, int(num_actions)
-        self._std = ((k - 1) / (k * k * (k + 1))) ** 0.5 if k > 1 else 1.0
+        self.num_objectives, self.num_actions = int(num_objectives), int(num_actions)
 
     def forward(self, hidden: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-        w_hat = (weights.to(hidden.dtype) - 1.0 / self.num_objectives) / self._std
+        w_hat = standardized_weights(weights.to(hidden.dtype), self.num_objectives)
         per_objective = self.gated(hidden).unflatten(-1, (self.num_objectives, self.num_actions))
         return self.shared(hidden) + (w_hat.unsqueeze(-1) * per_objective).sum(-2)
 

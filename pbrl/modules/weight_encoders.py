@@ -33,7 +33,15 @@ __all__ = [
     "RawWeightEncoder",
     "WEIGHT_ENCODERS",
     "make_weight_encoder",
+    "standardized_weights",
 ]
+
+
+def standardized_weights(weights: torch.Tensor, num_objectives: int) -> torch.Tensor:
+    """``(w − 1/K) / σ_K``, σ_K the per-component std of Dirichlet(1) on Δ_K (see the module docstring)."""
+    k = int(num_objectives)
+    std = ((k - 1) / (k * k * (k + 1))) ** 0.5 if k > 1 else 1.0
+    return (weights - 1.0 / k) / std
 
 
 class _WeightEncoder(nn.Module):
@@ -55,11 +63,7 @@ class _WeightEncoder(nn.Module):
     def _input(self, weights: torch.Tensor) -> torch.Tensor:
         """The checked weights, standardised when ``self.standardize`` (see the module docstring)."""
         weights = self._checked(weights)
-        if not self.standardize:
-            return weights
-        k = self.num_objectives
-        std = ((k - 1) / (k * k * (k + 1))) ** 0.5 if k > 1 else 1.0
-        return (weights - 1.0 / k) / std
+        return standardized_weights(weights, self.num_objectives) if self.standardize else weights
 
 
 class CodebookWeightEncoder(_WeightEncoder):

@@ -324,12 +324,11 @@ def normalize_per_prompt(advantages: torch.Tensor, weights: torch.Tensor) -> tor
     than a policy trained on their prompt alone would give them. Per group, each prompt family is
     normalised as a fixed-prompt policy's batch would be. Sums by one-hot matmul: deterministic."""
     k = weights.shape[-1]
-    flat = advantages.reshape(-1, 1).to(torch.float64)
+    flat = advantages.reshape(-1).to(torch.float64)
     onehot = torch.nn.functional.one_hot(weights.reshape(-1, k).argmax(-1), k).to(torch.float64)  # [M, K]
     count = onehot.sum(0)
-    mean = (onehot.T @ flat).squeeze(-1) / count.clamp(min=1)
-    centred = flat.squeeze(-1) - onehot @ mean
-    var = (onehot.T @ centred.unsqueeze(-1) ** 2).squeeze(-1) / (count - 1).clamp(min=1)
+    centred = flat - onehot @ ((flat @ onehot) / count.clamp(min=1))
+    var = (centred**2 @ onehot) / (count - 1).clamp(min=1)
     std = torch.where(count > 1, var.sqrt(), torch.ones_like(var)).clamp(min=1e-8)
     return (centred / (onehot @ std)).reshape(advantages.shape).to(advantages.dtype)
 
