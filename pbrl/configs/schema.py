@@ -41,6 +41,9 @@ class PPOConfig:
     relabel_fraction: float = MISSING
     rollout_length: int = MISSING
     rollout_schedule: Any = MISSING  # [[frames, length], ...]
+    teachers: Any = MISSING  # {objective: checkpoint}
+    teacher_min_weight: float = MISSING
+    teacher_coef_schedule: Any = MISSING  # [[frames, coef], ...]
 
 
 @dataclass

@@ -44,7 +44,11 @@ def check_train_config(c: dict) -> None:
             raise ValueError(
                 f"algo.rollout_schedule length {length} is not a multiple of rollout_length {a['rollout_length']}"
             )
-    for key, what in (("objective_scale_schedule", "factor"), ("entropy_coef_schedule", "coef")):
+    for key, what in (
+        ("objective_scale_schedule", "factor"),
+        ("entropy_coef_schedule", "coef"),
+        ("teacher_coef_schedule", "coef"),
+    ):
         for point in a[key]:
             if len(point) != 2 or not float(point[0]) >= 0 or not float(point[1]) >= 0:
                 raise ValueError(f"algo.{key} must be [[frames, {what}], ...] with frames, {what} >= 0; got {point}")
@@ -65,6 +69,12 @@ def check_train_config(c: dict) -> None:
         )
     if c["baseline"]["name"] not in BASELINES:
         raise ValueError(f"unknown baseline {c['baseline']['name']!r}; known: {BASELINES}")
+    if not isinstance(a["teachers"], dict):
+        raise ValueError(
+            f"algo.teachers must map objectives to checkpoints, e.g. {{object_exploration: run/last.pt}}; got {a['teachers']!r}"
+        )
+    if not 0.0 < float(a["teacher_min_weight"]) <= 1.0:
+        raise ValueError(f"algo.teacher_min_weight must lie in (0, 1], got {a['teacher_min_weight']}")
     if not 0.0 <= float(a["relabel_fraction"]) <= 1.0:
         raise ValueError(f"algo.relabel_fraction must lie in [0, 1], got {a['relabel_fraction']}")
     if float(a["relabel_fraction"]) > 0 and c["baseline"]["name"] != "promptable":

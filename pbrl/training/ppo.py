@@ -46,6 +46,7 @@ from pbrl.training.checkpoint import (
     software_versions,
 )
 from pbrl.training.config import apply_baseline, check_train_config, to_plain
+from pbrl.training.distillation import PromptTeachers
 from pbrl.training.distributed import DistributedContext
 from pbrl.training.env_factory import make_policy_env, objective_names
 from pbrl.training.run_logger import RunLogger
@@ -103,7 +104,6 @@ def train(cfg) -> dict:
     objectives = objective_names(probe)
     c = apply_baseline(c, len(objectives))
     model = make_actor_critic(c["model"], probe.observation_spec, probe.action_spec)
-    probe.close()
     if state:
         check_compatible(state, model, task=c["env"]["task"])
         model.load_state_dict(state["model"])
@@ -113,7 +113,7 @@ def train(cfg) -> dict:
     adv_norm = advantage_normalization(a["normalize_advantage"])
     # The loss sees the heads only: each minibatch runs the shared trunk (encoders + GRU) once and both
     # heads read its output, instead of the actor and the critic each running the whole trunk.
-    trunk = model.trunk
+    trunk, policy_head = model.trunk, model.get_policy_head()
     loss_module = ClipPPOLoss(
         model.get_policy_head(),
         model.get_value_head(),
@@ -130,6 +130,10 @@ def train(cfg) -> dict:
     gae = (ObjectiveGAE if per_objective else GAE)(
         gamma=a["gamma"], lmbda=a["lmbda"], value_network=value, shifted=True
     )
+    # per-prompt distillation (algo.teachers; none by default): loaded and checked before anything is written
+    n_envs = int(col["num_workers"]) * int(c["env"].get("num_envs", 1))
+    teachers = PromptTeachers(a, objectives, c["env"]["task"], probe, n_envs, device)
+    probe.close()
     params = [p for p in model.parameters() if p.requires_grad]
     optim = torch.optim.Adam(params, lr=a["lr"])
     if state:
@@ -142,7 +146,6 @@ def train(cfg) -> dict:
     n_workers = int(col["num_workers"])
     env_fn = functools.partial(make_policy_env, c["env"], model.recurrent_state_primer())
     env = ParallelEnv(n_workers, env_fn, mp_start_method="spawn") if n_workers > 1 else env_fn()
-    n_envs = n_workers * int(c["env"].get("num_envs", 1))
     base_len = int(a["rollout_length"])
     collector = Collector(env, policy, frames_per_batch=n_envs * base_len, total_frames=-1, device=device)
     collector.set_seed(int(c["seed"]) + 7919 * ctx.rank + counters["frames"])
@@ -209,7 +212,7 @@ def train(cfg) -> dict:
             elif a["entropy_coef_final"] is not None:  # linear from entropy_coef to entropy_coef_final
                 coef = a["entropy_coef"] + (a["entropy_coef_final"] - a["entropy_coef"]) * min(progress, 1.0)
                 loss_module.entropy_coeff.fill_(coef)
-            losses = []
+            losses, taught = [], []
             torch.set_num_threads(update_threads)
             with set_recurrent_mode(True):
                 with torch.no_grad():
@@ -229,11 +232,18 @@ def train(cfg) -> dict:
                     data["advantage"] = (adv - adv.mean()) / adv.std().clamp(min=1e-8)
                 elif adv_norm == "prompt":
                     data["advantage"] = normalize_per_prompt(data["advantage"], data["reward_weights"])
+                if teachers:
+                    teachers.annotate(data)
+                    t_coef = schedule_factor(counters["frames"], a["teacher_coef_schedule"])
                 for _ in range(int(a["epochs"])):
                     for idx in torch.randperm(n_envs, device=data.device).chunk(int(a["minibatches"])):
                         mb = trunk(data[idx].clone(False))
                         out = loss_module(mb)
                         loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                        if teachers:
+                            kl, kl_taught = teachers.loss(mb, policy_head.get_dist(mb).logits)
+                            loss = loss + t_coef * kl
+                            taught.append(kl_taught)
                         optim.zero_grad(set_to_none=True)
                         loss.backward()
                         ctx.average_gradients(params)
@@ -271,6 +281,9 @@ def train(cfg) -> dict:
                 "train/rollout_length": m * base_len,
                 **window.summary(),
             }
+            if teachers:  # KL(teacher ‖ policy) on the samples a teacher prioritises, and its coefficient
+                metrics["loss/teacher_kl"] = float(torch.stack(taught).mean())
+                metrics["train/teacher_coef"] = t_coef
             logger.log(counters["frames"], metrics, new_frames)
             if counters["frames"] - last_saved >= int(c["checkpoint"]["every_frames"]):
                 checkpoint()

@@ -27,3 +27,9 @@ objective_advantage_gains: null  # with objective_advantage_norm: K multipliers 
 relabel_fraction: 0.0    # share of each update's env sequences given a fresh w' ~ Dirichlet(1) (ppo.relabel_prompts)
 rollout_length: 32       # steps per env per update
 rollout_schedule: []     # [[frames, length], ...]: longer rollouts later (paper: [[1e7, 64], [2e7, 128]])
+# per-prompt distillation (pbrl/training/distillation.py; beyond the paper, off): {objective: checkpoint of a policy, e.g.
+# its Prioritized EmbCLIP specialist}; samples whose largest weight is that objective's, at >= teacher_min_weight, add
+# coef * KL(teacher || policy) to the loss, coef piecewise linear in frames
+teachers: {}
+teacher_min_weight: 0.5
+teacher_coef_schedule: [[0, 1.0]]

@@ -1,0 +1,114 @@
+"""Per-prompt distillation from specialist teachers (beyond the paper; off by default).
+
+``algo.teachers: {objective: checkpoint}`` names, per objective, a trained policy (typically the
+Prioritized EmbCLIP specialist of that objective, ``pbrl train baseline=prioritized
+baseline.objective=k``). Every training sample whose prompt prioritises objective k — its largest
+weight is w_k and w_k ≥ ``algo.teacher_min_weight`` — adds
+
+    coef · KL(π_teacher_k(· | o_≤t) ‖ π_θ(· | o_≤t, w))
+
+to the PPO loss, averaged over all samples of the minibatch (so ``coef`` weighs a teacher's sample
+as the PPO objective weighs any sample), with ``coef`` piecewise linear in frames
+(``algo.teacher_coef_schedule``). Why: a fixed-prompt specialist learns behaviours (the object
+detour) that the promptable policy, trained on one scalarised advantage over all prompts, does not
+find at the same incentive (docs/training.md, sessions 18–20); the KL shows it the behaviour under
+the prompts it belongs to, and PPO keeps what pays.
+
+The teachers are recurrent: :meth:`PromptTeachers.annotate` runs each teacher over an update's
+``[envs, time]`` batch once (no grad), carrying its own GRU state across batches per env and
+zeroing it where ``is_init`` is set, exactly as its own rollout would have.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.modules import set_recurrent_mode
+
+from pbrl.training.checkpoint import CheckpointError, load_policy
+
+TEACHER_LOG_PROBS = "teacher_log_probs"
+TEACHER_MASK = "teacher_mask"
+
+
+def teacher_kl(student_logits: torch.Tensor, teacher_log_probs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Per-sample KL(teacher ‖ student) over the last (action) dim, zero where ``mask`` is false."""
+    log_s = torch.log_softmax(student_logits, dim=-1)
+    kl = (teacher_log_probs.exp() * (teacher_log_probs - log_s)).sum(-1)
+    return torch.where(mask, kl, torch.zeros_like(kl))
+
+
+class PromptTeachers:
+    """The teachers of ``algo.teachers``, their GRU states per env, and the loss term they add."""
+
+    def __init__(self, algo: dict, objectives: list[str], task: str, probe_env, n_envs: int, device):
+        spec = algo.get("teachers") or {}  # its type and teacher_min_weight: pbrl.training.config.check_train_config
+        self.min_weight = float(algo.get("teacher_min_weight", 0.5))
+        self.teachers = []  # (objective index, actor-critic, recurrent-state key, GRU state [envs, L, H])
+        first = probe_env.reset()  # a real observation (a fake one has w = 0, off the simplex)
+        first.set("is_init", torch.ones(*first.shape, 1, dtype=torch.bool))
+        for name, path in spec.items():
+            if name not in objectives:
+                raise ValueError(f"algo.teachers: {name!r} is not an objective of task {task!r} ({objectives})")
+            if not Path(str(path)).exists():
+                raise FileNotFoundError(f"algo.teachers.{name}: no checkpoint at {path}")
+            bundle = load_policy(path, map_location=device)
+            if bundle.task != task or bundle.objectives != list(objectives):
+                raise CheckpointError(
+                    f"algo.teachers.{name}: {path} was trained on {bundle.task} {bundle.objectives}, "
+                    f"not {task} {list(objectives)}"
+                )
+            model = bundle.actor_critic.to(device)
+            try:  # reads this env's observation (a teacher of another obs_mode or state layout cannot)
+                with torch.no_grad():
+                    model.get_policy_operator()(first.to(device))
+            except Exception as e:  # noqa: BLE001 - the message names the mismatch
+                raise CheckpointError(
+                    f"algo.teachers.{name}: {path} cannot read this env's observations ({type(e).__name__}: "
+                    f"{str(e).splitlines()[0] if str(e) else ''})"
+                ) from None
+            core = model.recurrent_core
+            gru = core.gru
+            state = torch.zeros(n_envs, gru.num_layers, gru.hidden_size, device=device)
+            self.teachers.append((objectives.index(name), model, core.in_keys[1], state))
+
+    def __bool__(self) -> bool:
+        return bool(self.teachers)
+
+    def mask(self, weights: torch.Tensor, k: int) -> torch.Tensor:
+        """Samples whose prompt prioritises objective k: w_k is the largest weight and ≥ min_weight."""
+        return (weights.argmax(-1) == k) & (weights[..., k] >= self.min_weight)
+
+    @torch.no_grad()
+    def annotate(self, data: TensorDictBase) -> None:
+        """Write each sample's teacher log-probabilities and mask into the ``[envs, time]`` batch."""
+        weights = data["reward_weights"]
+        is_init = data["is_init"].squeeze(-1)
+        log_probs = None
+        any_mask = torch.zeros(weights.shape[:-1], dtype=torch.bool, device=weights.device)
+        for i, (k, model, key, state) in enumerate(self.teachers):
+            keys = [key_ for key_ in model.trunk.in_keys if key_ != key and key_ in data.keys(True)]
+            td = data.select(*keys, "is_init").clone(False)
+            hidden = torch.zeros(*data.shape, *state.shape[1:], device=state.device)
+            hidden[:, 0] = torch.where(is_init[:, 0, None, None], torch.zeros_like(state), state)
+            td.set(key, hidden)
+            with set_recurrent_mode(True):
+                model.trunk(td)
+            logits = model.get_policy_head().get_dist(td).logits
+            # the teacher's state after the batch's last step is its state at the next batch's first
+            self.teachers[i] = (k, model, key, td.get(("next", key))[:, -1].clone())
+            lp = torch.log_softmax(logits, dim=-1)
+            m = self.mask(weights, k)
+            log_probs = torch.zeros_like(lp) if log_probs is None else log_probs
+            log_probs = torch.where(m[..., None], lp, log_probs)
+            any_mask |= m
+        data.set(TEACHER_LOG_PROBS, log_probs)
+        data.set(TEACHER_MASK, any_mask)
+
+    def loss(self, mb: TensorDictBase, student_logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean over the minibatch's samples of the masked KL, mean KL over the masked samples)."""
+        mask = mb[TEACHER_MASK]
+        kl = teacher_kl(student_logits, mb[TEACHER_LOG_PROBS], mask)
+        return kl.mean(), kl.sum().detach() / mask.sum().clamp(min=1)

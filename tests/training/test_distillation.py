@@ -1,0 +1,110 @@
+"""Per-prompt distillation (``algo.teachers``): the KL by hand, the teacher's recurrent replay, a run."""
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from pbrl.cli import main as pbrl
+from pbrl.training.checkpoint import load_policy
+from pbrl.training.distillation import TEACHER_LOG_PROBS, TEACHER_MASK, PromptTeachers, teacher_kl
+
+GRID = ["env.backend=grid", "env.num_envs=4", "env.max_steps=12"]  # episodes end inside a batch
+
+
+def _train(run_dir: Path, *overrides: str) -> dict:
+    pbrl(["train", "experiment=smoke", f"hydra.run.dir={run_dir}", "logging.progress=false", *overrides])
+    return json.loads((run_dir / "summary.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def teacher(tmp_path_factory) -> Path:
+    """A Prioritized EmbCLIP object-exploration specialist, trained for a few updates."""
+    run = tmp_path_factory.mktemp("teacher") / "run"
+    _train(run, *GRID, "baseline=prioritized", "baseline.objective=3", "collector.total_frames=128")
+    return run / "checkpoints" / "last.pt"
+
+
+def test_teacher_kl_is_the_kl_of_the_teacher_to_the_policy_where_masked():
+    student = torch.tensor([[0.0, 1.0, 2.0], [1.0, 1.0, 1.0]])
+    p = torch.tensor([[0.5, 0.25, 0.25], [0.2, 0.3, 0.5]])
+    kl = teacher_kl(student, p.log(), torch.tensor([True, False]))
+    q = torch.softmax(student[0], -1)
+    by_hand = sum(p[0, a] * (p[0, a].log() - q[a].log()) for a in range(3))
+    assert kl[0].item() == pytest.approx(by_hand.item(), rel=1e-6) and kl[1].item() == 0.0
+    assert teacher_kl(p.log(), p.log(), torch.tensor([True, True])).abs().max() < 1e-6  # a copy costs nothing
+
+
+def test_annotate_replays_the_teacher_as_its_own_rollout_across_batches_and_resets(teacher):
+    """Two consecutive [envs, T] batches, annotated in order, give the log-probabilities the teacher
+    computed step by step in its own rollout: its GRU state carries over the batch boundary and is
+    zeroed at each episode start (episodes of ≤ 12 steps in 2 × 16 steps)."""
+    bundle = load_policy(teacher)
+    objectives = bundle.objectives
+    prompt = [0.125, 0.125, 0.125, 0.5, 0.125]
+    env = bundle.make_env(backend="grid", num_envs=4, max_steps=12, reward_weights={"mode": "fixed", "weights": prompt})
+    torch.manual_seed(0)
+    ref = env.rollout(32, bundle.actor_critic.get_policy_operator(), break_when_any_done=False)
+    assert ref["is_init"][:, 1:].any()  # resets inside the sequence
+    teachers = PromptTeachers(
+        {"teachers": {"object_exploration": str(teacher)}, "teacher_min_weight": 0.5},
+        objectives,
+        "objectnav",
+        env,
+        4,
+        "cpu",
+    )
+    for half in (slice(0, 16), slice(16, 32)):
+        batch = ref[:, half].clone()
+        batch.set("recurrent_state", torch.randn_like(batch["recurrent_state"]))  # the student's: not read
+        teachers.annotate(batch)
+        assert batch[TEACHER_MASK].all()
+        want = torch.log_softmax(ref[:, half]["logits"], -1)
+        torch.testing.assert_close(batch[TEACHER_LOG_PROBS], want, atol=1e-5, rtol=1e-5)
+    env.close()
+
+
+def test_mask_selects_prompts_that_prioritise_the_teachers_objective(teacher, tmp_path):
+    env = load_policy(teacher).make_env(backend="grid", num_envs=1)
+    names = ["time_efficiency", "path_efficiency", "house_exploration", "object_exploration", "safety"]
+    t = PromptTeachers(
+        {"teachers": {"object_exploration": str(teacher)}, "teacher_min_weight": 0.4}, names, "objectnav", env, 1, "cpu"
+    )
+    w = torch.tensor(
+        [
+            [0.1, 0.1, 0.1, 0.6, 0.1],  # prioritised
+            [0.2, 0.1, 0.1, 0.4, 0.2],  # exactly at the threshold
+            [0.1, 0.1, 0.35, 0.35, 0.1],  # a tie with house: argmax is house
+            [0.3, 0.2, 0.1, 0.3, 0.1],  # below the threshold
+        ]
+    )
+    assert t.mask(w, 3).tolist() == [True, True, False, False]
+    env.close()
+
+
+def test_training_with_a_teacher_adds_its_kl_and_bad_teachers_are_named(teacher, tmp_path, capsys):
+    run = tmp_path / "student"
+    _train(
+        run,
+        *GRID,
+        f"+algo.teachers.object_exploration={teacher}",
+        "env.reward_weights.spiked_fraction=1.0",
+        "algo.teacher_coef_schedule=[[0,2.0],[64,2.0],[128,0.5]]",
+        "algo.rollout_length=8",
+        "collector.total_frames=128",
+    )
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert [r["train/teacher_coef"] for r in rows] == pytest.approx([2.0, 2.0, 2.0, 1.25])
+    assert all(r["loss/teacher_kl"] > 0 for r in rows)  # the random student is not the teacher
+
+    for override, message in [
+        (f"+algo.teachers.safty={teacher}", "algo.teachers: 'safty' is not an objective of task 'objectnav'"),
+        ("+algo.teachers.safety=/nonexistent/last.pt", "algo.teachers.safety: no checkpoint at /nonexistent/last.pt"),
+        ("algo.teacher_min_weight=0", "algo.teacher_min_weight must lie in (0, 1], got 0"),
+        ("algo.teacher_coef_schedule=[[0]]", "algo.teacher_coef_schedule must be [[frames, coef], ...]"),
+    ]:
+        with pytest.raises(SystemExit):
+            _train(tmp_path / "bad", *GRID, override, "collector.total_frames=32")
+        assert message in capsys.readouterr().err, override
+        assert not (tmp_path / "bad" / "checkpoints").exists()
