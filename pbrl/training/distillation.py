@@ -47,6 +47,8 @@ class PromptTeachers:
         spec = algo.get("teachers") or {}  # its type and teacher_min_weight: pbrl.training.config.check_train_config
         self.min_weight = float(algo.get("teacher_min_weight", 0.5))
         self.teachers = []  # (objective index, actor-critic, recurrent-state key, GRU state [envs, L, H])
+        if not spec:  # no reset of the probe env either: the default path draws no extra random numbers
+            return
         first = probe_env.reset()  # a real observation (a fake one has w = 0, off the simplex)
         first.set("is_init", torch.ones(*first.shape, 1, dtype=torch.bool))
         for name, path in spec.items():

@@ -36,6 +36,18 @@ def test_teacher_kl_is_the_kl_of_the_teacher_to_the_policy_where_masked():
     assert teacher_kl(p.log(), p.log(), torch.tensor([True, True])).abs().max() < 1e-6  # a copy costs nothing
 
 
+def test_no_teachers_touch_nothing():
+    """Without ``algo.teachers`` the probe env is not reset (a reset would draw random numbers and
+    change the default run's checkpoint) and the loss term is off."""
+
+    class NoReset:
+        def reset(self):
+            raise AssertionError("the probe env was reset without teachers")
+
+    teachers = PromptTeachers({"teachers": {}}, ["time_efficiency"], "objectnav", NoReset(), 4, "cpu")
+    assert not teachers
+
+
 def test_annotate_replays_the_teacher_as_its_own_rollout_across_batches_and_resets(teacher):
     """Two consecutive [envs, T] batches, annotated in order, give the log-probabilities the teacher
     computed step by step in its own rollout: its GRU state carries over the batch boundary and is
