@@ -115,7 +115,7 @@ def train(cfg) -> dict:
     # heads read its output, instead of the actor and the critic each running the whole trunk.
     trunk, policy_head = model.trunk, model.get_policy_head()
     loss_module = ClipPPOLoss(
-        model.get_policy_head(),
+        policy_head,
         model.get_value_head(),
         clip_epsilon=a["clip_epsilon"],
         entropy_coeff=a["entropy_coef"],
