@@ -65,3 +65,57 @@ def test_pipeline_smoke_fleenav(tmp_path):
     assert len(summary["expert_weights"]) == 3 and len(summary["inferred"]["group"]["w"]) == 3
     assert "language" not in summary["inferred"]  # FleeNav scenarios have weights, not instructions
     assert summary["transfer"]["promptability"]  # the grid-trained policy was also evaluated in SAPIEN
+
+
+DISTILL = (  # Hydra's override grammar: values holding "=" are quoted
+    "+train.distill.objectnav={frames:64,fine_tune:['algo.rollout_length=8'],"
+    "specialists:{object_exploration:['algo.lr=0.002']},"
+    "base_teaches:[house_exploration],student:['algo.lr=0.003']}"
+)
+
+
+def test_pipeline_distillation_stages_fine_tune_a_specialist_then_the_student(tmp_path, capsys):
+    """``train.distill.<task>``: the trained policy, a copy fine-tuned at the object row's prompt, then
+    the student fine-tuned from the first with both as teachers; every later stage uses the student."""
+    from pbrl.training.checkpoint import load_checkpoint
+
+    out = tmp_path / "demo"
+    assert pbrl(["demo", "pipeline=smoke", f"out_dir={out}", DISTILL]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    base, spec, student = (
+        out / d / "checkpoints" / "last.pt" for d in ("train", "train_object_exploration", "train_student")
+    )
+    assert summary["outputs"]["checkpoint"] == str(student)
+    s = load_checkpoint(spec)
+    assert s["config"]["init_from"] == str(base) and s["counters"]["frames"] == 64
+    assert s["config"]["env"]["reward_weights"] == {
+        **s["config"]["env"]["reward_weights"],
+        "mode": "fixed",
+        "weights": [0.125, 0.125, 0.125, 0.5, 0.125],  # the K+1 table's object row (nu = 4)
+    }
+    assert s["config"]["algo"]["lr"] == 0.002
+    t = load_checkpoint(student)["config"]
+    assert t["init_from"] == str(base) and t["env"]["reward_weights"]["mode"] == "dirichlet"
+    assert t["algo"]["teachers"] == {"object_exploration": str(spec), "house_exploration": str(base)}
+    assert t["algo"]["lr"] == 0.003 and t["algo"]["rollout_length"] == 8
+    printed = capsys.readouterr().out
+    assert "[1/6] train (specialist object_exploration): 64 frames" in printed and "[1/6] train (student)" in printed
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("+train.distill.objectnav={frames:64,specialists:{objects:[]}}", "'objects' is not an objective of objectnav"),
+        ("+train.distill.objectnav={frames:64,teachers:[]}", "train.distill.objectnav: unknown entries ['teachers']"),
+        ("+train.distill.objectnav={frames:64,student:['algo.lr_typo=1']}", "lr_typo"),
+    ],
+)
+def test_pipeline_distillation_plan_is_checked_before_anything_runs(tmp_path, capsys, monkeypatch, override, message):
+    from pbrl.cli import command_line
+
+    monkeypatch.delenv("PBRL_DEBUG", raising=False)
+    out = tmp_path / "demo"
+    assert command_line(["demo", "pipeline=smoke", f"out_dir={out}", override]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.startswith("pbrl demo:") and len(err.strip().splitlines()) == 1
+    assert not (out / "train").exists()

@@ -51,11 +51,81 @@ def _scenario(c: dict):
 
 
 def check(c: dict) -> None:
-    """The scenario and the output folder, before training starts."""
+    """The scenario, the output folder and every training run's config, before training starts."""
     from pbrl.configs.checks import check_writable
+    from pbrl.training.config import check_train_config
 
     _scenario(c)
     check_writable(c["out_dir"], "out_dir", directory=True)
+    for _name, _run_dir, cfg in train_runs(c, str(c["env"]["task"]), int(c["seed"]), Path(c["out_dir"])):
+        check_train_config(cfg)
+
+
+def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path, dict]]:
+    """The demo's training runs in order, as (name, run dir, composed train config).
+
+    Without ``train.distill.<task>``: the one run of ``train.experiment``. With it (per-prompt
+    distillation, docs/training.md): that run, then for each objective of ``specialists`` a copy of it
+    fine-tuned at the K+1 table's prompt for that objective (``init_from``, fixed ``w``), then the
+    student — the first run fine-tuned with those specialists (and itself, for ``base_teaches``) as
+    ``algo.teachers``. Every config is composed here, so a bad key is refused before any run starts."""
+    from pbrl.commands import train as train_command
+    from pbrl.evaluation.evaluate import task_objectives
+    from pbrl.evaluation.table import default_nu
+    from pbrl.training.config import spiked_weights
+
+    common_overrides = [f"experiment={c['train']['experiment']}", f"task={task}", f"seed={seed}"]
+    base_dir = out / "train"
+    base = train_command.compose([*common_overrides, *c["train"]["overrides"]], base_dir)
+    runs = [("train", base_dir, base)]
+    plan = (c["train"].get("distill") or {}).get(task)
+    if not plan:
+        return runs
+    unknown = set(plan) - {"frames", "fine_tune", "specialists", "base_teaches", "student"}
+    if unknown:
+        raise ValueError(f"train.distill.{task}: unknown entries {sorted(unknown)}")
+    objectives = list(task_objectives(task, base["env"]))
+    base_ckpt = base_dir / "checkpoints" / LAST
+    tune = [
+        *common_overrides,
+        *c["train"]["overrides"],
+        f"init_from={base_ckpt}",
+        f"collector.total_frames={int(plan['frames'])}",
+        *plan.get("fine_tune", []),
+    ]
+    nu = default_nu(task, base["env"]["house"].get("preset"))
+    teachers = {}
+    for name, extra in (plan.get("specialists") or {}).items():
+        if name not in objectives:
+            raise ValueError(f"train.distill.{task}.specialists: {name!r} is not an objective of {task} ({objectives})")
+        w = spiked_weights(len(objectives), objectives.index(name), nu)
+        run_dir = out / f"train_{name}"
+        fixed = ["env.reward_weights.mode=fixed", "env.reward_weights.weights=[" + ",".join(map(str, w)) + "]"]
+        runs.append((f"specialist {name}", run_dir, train_command.compose([*tune, *fixed, *extra], run_dir)))
+        teachers[name] = run_dir / "checkpoints" / LAST
+    for name in plan.get("base_teaches") or []:
+        if name not in objectives:
+            raise ValueError(
+                f"train.distill.{task}.base_teaches: {name!r} is not an objective of {task} ({objectives})"
+            )
+        teachers[name] = base_ckpt
+    run_dir = out / "train_student"
+    taught = [f"+algo.teachers.{name}={path}" for name, path in teachers.items()]
+    runs.append(("student", run_dir, train_command.compose([*tune, *taught, *plan.get("student", [])], run_dir)))
+    return runs
+
+
+def _run_what(cfg: dict) -> str:
+    """What a training run is, in a few words, for the stage line."""
+    what = f"{cfg['collector']['total_frames']} frames"
+    if cfg.get("init_from"):
+        what += f", from {cfg['init_from']}"
+    rw = cfg["env"].get("reward_weights") or {}
+    if rw.get("mode") == "fixed":
+        what += ", w = [" + ", ".join(f"{x:.3f}" for x in rw["weights"]) + "]"
+    if cfg["algo"].get("teachers"):
+        what += ", teachers " + ", ".join(cfg["algo"]["teachers"])
+    return what
 
 
 def run_pipeline(c: dict) -> dict:
@@ -71,26 +141,20 @@ def run_pipeline(c: dict) -> dict:
     scenario = _scenario(c)
     key = scenario.key
 
-    # 1. train (or reuse / resume)
-    run_dir = out / "train"
+    # 1. train (or reuse / resume), then the distillation runs where the pipeline has them for this task
+    runs = train_runs(c, task, seed, out)
+    for name, run_dir, cfg in runs:
+        ckpt = run_dir / "checkpoints" / LAST
+        _stage(
+            1,
+            "train" if name == "train" else f"train ({name})",
+            f"{_run_what(cfg)} → {run_dir}" + (" (resuming / reusing the checkpoint there)" if ckpt.exists() else ""),
+        )
+        if ckpt.exists():
+            cfg["resume"] = True
+        train_command.run(cfg)
+    run_dir = runs[-1][1]  # the policy every later stage uses: the student where there is one
     ckpt = run_dir / "checkpoints" / LAST
-    _stage(
-        1,
-        "train",
-        f"experiment={c['train']['experiment']} task={task} → {run_dir}"
-        + (" (resuming / reusing the checkpoint there)" if ckpt.exists() else ""),
-    )
-    train_cfg = train_command.compose(
-        [
-            f"experiment={c['train']['experiment']}",
-            f"task={task}",
-            f"seed={seed}",
-            *(["resume=true"] if ckpt.exists() else []),
-            *c["train"]["overrides"],
-        ],
-        run_dir,
-    )
-    train_command.run(train_cfg)
     trained = load_checkpoint(ckpt, mmap=True)  # its config
     env_cfg = trained["config"]["env"]
     max_steps = int(env_cfg["max_steps"])
@@ -226,7 +290,7 @@ def run_pipeline(c: dict) -> dict:
             ),
         },
         "outputs": {
-            "train": str(run_dir),
+            **{("train" if name == "train" else f"train {name}"): str(d) for name, d, _ in runs},
             "checkpoint": str(ckpt),
             "eval": str(out / "eval"),
             **({"eval_sapien": str(out / "eval_sapien")} if transfer is not None else {}),

@@ -19,6 +19,7 @@ run_dir: ${hydra:runtime.output_dir}
 seed: 0
 device: auto             # auto | cpu | cuda (the learner and policy; envs follow env.sim_backend)
 resume: false            # continue from run_dir/checkpoints/last.pt
+init_from: null          # a checkpoint of the same architecture to start the weights from (fine-tuning; fresh optimizer and counters)
 torch_threads: null      # torch CPU threads of the learner (and in-process envs); null = torch's default
 update_threads: null     # torch CPU threads during the PPO update (in-process envs idle then); null = torch_threads
 ranks: 1                 # learner processes on this machine (DD-PPO over gloo, each with its own envs); >1 spawns them (torchrun: its own)

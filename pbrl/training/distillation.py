@@ -31,6 +31,18 @@ from pbrl.training.checkpoint import CheckpointError, load_policy
 
 TEACHER_LOG_PROBS = "teacher_log_probs"
 TEACHER_MASK = "teacher_mask"
+WEIGHTS_KEY = "reward_weights"
+
+
+def _own_prompt(bundle, model, device) -> torch.Tensor | None:
+    """The fixed w a weight-reading teacher was trained at (``env.reward_weights.mode: fixed``), else None.
+
+    A promptable network fine-tuned at one prompt (``init_from`` + a fixed w) is a specialist of that
+    prompt: it is run at that w, not at the student's sample's w, which it was not trained on."""
+    rw = bundle.config["env"].get("reward_weights") or {}
+    if rw.get("mode") != "fixed" or WEIGHTS_KEY not in model.trunk.in_keys:
+        return None
+    return torch.as_tensor(rw["weights"], dtype=torch.float32, device=device)
 
 
 def teacher_kl(student_logits: torch.Tensor, teacher_log_probs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -47,6 +59,7 @@ class PromptTeachers:
         spec = algo.get("teachers") or {}  # its type and teacher_min_weight: pbrl.training.config.check_train_config
         self.min_weight = float(algo.get("teacher_min_weight", 0.5))
         self.teachers = []  # (objective index, actor-critic, recurrent-state key, GRU state [envs, L, H])
+        self.own_prompts = []  # per teacher: the fixed w it was trained at when it reads w, else None
         if not spec:  # no reset of the probe env either: the default path draws no extra random numbers
             return
         first = probe_env.reset()  # a real observation (a fake one has w = 0, off the simplex)
@@ -75,6 +88,7 @@ class PromptTeachers:
             gru = core.gru
             state = torch.zeros(n_envs, gru.num_layers, gru.hidden_size, device=device)
             self.teachers.append((objectives.index(name), model, core.in_keys[1], state))
+            self.own_prompts.append(_own_prompt(bundle, model, device))
 
     def __bool__(self) -> bool:
         return bool(self.teachers)
@@ -86,13 +100,15 @@ class PromptTeachers:
     @torch.no_grad()
     def annotate(self, data: TensorDictBase) -> None:
         """Write each sample's teacher log-probabilities and mask into the ``[envs, time]`` batch."""
-        weights = data["reward_weights"]
+        weights = data[WEIGHTS_KEY]
         is_init = data["is_init"].squeeze(-1)
         log_probs = None
         any_mask = torch.zeros(weights.shape[:-1], dtype=torch.bool, device=weights.device)
         for i, (k, model, key, state) in enumerate(self.teachers):
             keys = [key_ for key_ in model.trunk.in_keys if key_ != key and key_ in data.keys(True)]
             td = data.select(*keys, "is_init").clone(False)
+            if self.own_prompts[i] is not None:  # a promptable net fine-tuned at one w is shown that w
+                td.set(WEIGHTS_KEY, self.own_prompts[i].expand_as(weights))
             hidden = torch.zeros(*data.shape, *state.shape[1:], device=state.device)
             hidden[:, 0] = torch.where(is_init[:, 0, None, None], torch.zeros_like(state), state)
             td.set(key, hidden)

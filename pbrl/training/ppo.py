@@ -97,6 +97,11 @@ def train(cfg) -> dict:
         _write_summary(run_dir, summary, ctx)
         ctx.close()
         return summary
+    init = None
+    if state is None and c.get("init_from"):  # read (and refused) before anything is written
+        if not Path(str(c["init_from"])).is_file():
+            raise FileNotFoundError(f"init_from: no checkpoint at {c['init_from']}")
+        init = load_checkpoint(c["init_from"])
     seed_rngs(int(c["seed"]) + 1000 * ctx.rank + counters["updates"])
 
     # -- 2. model and loss (sizes from the env's specs; baselines fix w and drop the weight input)
@@ -107,6 +112,9 @@ def train(cfg) -> dict:
     if state:
         check_compatible(state, model, task=c["env"]["task"])
         model.load_state_dict(state["model"])
+    elif init:  # fine-tuning: the weights only; optimizer, counters and RNG start fresh
+        check_compatible(init, model, task=c["env"]["task"])
+        model.load_state_dict(init["model"])
     model.to(device)
     ctx.broadcast_parameters(model)
     policy, value = model.get_policy_operator(), model.get_value_operator()
