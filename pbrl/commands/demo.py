@@ -1,6 +1,9 @@
 """``pbrl demo``: the whole idea on one machine, stage by stage (each is also its own command).
 
 1. train   ``pbrl train experiment=cpu_quick`` — reused when its checkpoint is complete, resumed when not;
+           with ``train.distill.<task>`` (ObjectNav's default) then a specialist fine-tuned from it at
+           one objective's prompt and the student fine-tuned from it with teachers (:func:`train_runs`),
+           which every later stage uses;
 2. eval    ``pbrl eval`` — the paper's K+1 table (uniform w and each objective prioritised ν×) and the
            weight sweep (Spearman ρ per objective), in the backend the policy trained in;
    transfer the same table in the SAPIEN env (rendered camera, segmentation visibility) for a policy
@@ -354,9 +357,9 @@ def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
     for method, r in summary["inferred"].items():
         print(f"  {method:<24}{fmt(r['w'])}  cosine similarity {r['cosine']:.3f}")
     print("written:")
-    for k, v in summary["outputs"].items():
-        print(f"  {k:<10} {v}")
-    print(f"  summary    {out / 'summary.json'}")
+    width = max(len(k) for k in [*summary["outputs"], "summary"])
+    for k, v in [*summary["outputs"].items(), ("summary", out / "summary.json")]:
+        print(f"  {k:<{width}} {v}")
 
 
 def _transfer_pairing(grid: Path, sapien: Path) -> dict:

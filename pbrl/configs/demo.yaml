@@ -1,5 +1,6 @@
 # pbrl demo: the whole pipeline on this machine (README's main command).
-#   train cpu_quick (or reuse/resume the checkpoint it made before) → the K+1 prioritisation table
+#   train cpu_quick (or reuse/resume the checkpoint it made before; ObjectNav: + a specialist and a distilled
+#   student, fine-tuned from it) → the K+1 prioritisation table
 #   → episodes to MCAP → a simulated user's weights inferred by group comparison and from language.
 #   pbrl demo                      ~20 min on 2 CPU cores
 #   pbrl demo pipeline=smoke       seconds (CI)
