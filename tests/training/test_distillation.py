@@ -6,16 +6,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from pbrl.cli import main as pbrl
 from pbrl.training.checkpoint import load_policy
 from pbrl.training.distillation import TEACHER_LOG_PROBS, TEACHER_MASK, PromptTeachers, teacher_kl
-
-GRID = ["env.backend=grid", "env.num_envs=4", "env.max_steps=12"]  # episodes end inside a batch
-
-
-def _train(run_dir: Path, *overrides: str) -> dict:
-    pbrl(["train", "experiment=smoke", f"hydra.run.dir={run_dir}", "logging.progress=false", *overrides])
-    return json.loads((run_dir / "summary.json").read_text())
+from tests.training.smoke import GRID
+from tests.training.smoke import train_smoke as _train
 
 
 @pytest.fixture(scope="module")

@@ -2,23 +2,17 @@
 
 And a promptable teacher fine-tuned at one fixed prompt is shown that prompt, not the student's."""
 
-import json
 from pathlib import Path
 
 import pytest
 import torch
 
-from pbrl.cli import main as pbrl
 from pbrl.training.checkpoint import load_checkpoint, load_policy
 from pbrl.training.distillation import TEACHER_LOG_PROBS, TEACHER_MASK, PromptTeachers
+from tests.training.smoke import GRID
+from tests.training.smoke import train_smoke as _train
 
-GRID = ["env.backend=grid", "env.num_envs=4", "env.max_steps=12"]
 OBJECT_ROW = [0.125, 0.125, 0.125, 0.5, 0.125]
-
-
-def _train(run_dir: Path, *overrides: str) -> dict:
-    pbrl(["train", "experiment=smoke", f"hydra.run.dir={run_dir}", "logging.progress=false", *overrides])
-    return json.loads((run_dir / "summary.json").read_text())
 
 
 @pytest.fixture(scope="module")

@@ -13,11 +13,7 @@ import torch
 from pbrl.cli import main as pbrl
 from pbrl.evaluation.evaluate import load_checkpoint_policy
 from pbrl.training.checkpoint import CheckpointError, load_checkpoint, load_policy, software_differences
-
-
-def _train(run_dir: Path, *overrides: str) -> dict:
-    pbrl(["train", "experiment=smoke", f"hydra.run.dir={run_dir}", "logging.progress=false", *overrides])
-    return json.loads((run_dir / "summary.json").read_text())
+from tests.training.smoke import train_smoke as _train
 
 
 def _rows(run_dir: Path) -> list[dict]:
