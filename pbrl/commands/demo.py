@@ -97,21 +97,22 @@ def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path
         *plan.get("fine_tune", []),
     ]
     nu = default_nu(task, base["env"]["house"].get("preset"))
+
+    def objective(entry: str, name: str) -> str:
+        if name not in objectives:
+            raise ValueError(f"train.distill.{task}.{entry}: {name!r} is not an objective of {task} ({objectives})")
+        return name
+
     teachers = {}
     for name, extra in (plan.get("specialists") or {}).items():
-        if name not in objectives:
-            raise ValueError(f"train.distill.{task}.specialists: {name!r} is not an objective of {task} ({objectives})")
+        objective("specialists", name)
         w = spiked_weights(len(objectives), objectives.index(name), nu)
         run_dir = out / f"train_{name}"
         fixed = ["env.reward_weights.mode=fixed", "env.reward_weights.weights=[" + ",".join(map(str, w)) + "]"]
         runs.append((f"specialist {name}", run_dir, train_command.compose([*tune, *fixed, *extra], run_dir)))
         teachers[name] = run_dir / "checkpoints" / LAST
     for name in plan.get("base_teaches") or []:
-        if name not in objectives:
-            raise ValueError(
-                f"train.distill.{task}.base_teaches: {name!r} is not an objective of {task} ({objectives})"
-            )
-        teachers[name] = base_ckpt
+        teachers[objective("base_teaches", name)] = base_ckpt
     run_dir = out / "train_student"
     taught = [f"+algo.teachers.{name}={path}" for name, path in teachers.items()]
     runs.append(("student", run_dir, train_command.compose([*tune, *taught, *plan.get("student", [])], run_dir)))
