@@ -32,6 +32,7 @@ class PPOConfig:
     max_grad_norm: float = MISSING
     gamma: float = MISSING
     lmbda: float = MISSING
+    time_limit_terminal: bool = MISSING
     normalize_advantage: Any = MISSING  # batch | prompt | minibatch | none | true | false
     reward_scale: float = MISSING
     objective_scales: Any = MISSING  # null | [K numbers] | {objective: number}

@@ -203,6 +203,8 @@ def train(cfg) -> dict:
             window.add(data)
             if float(a["relabel_fraction"]) > 0:
                 relabel_prompts(data, float(a["relabel_fraction"]))
+            if bool(a["time_limit_terminal"]):
+                end_returns_at_time_limit(data)
             # the objectives' share of the reward may ramp up (algo.objective_scale_schedule): the task first
             s_factor = schedule_factor(counters["frames"], a["objective_scale_schedule"])
             s_now = scales * s_factor
@@ -395,6 +397,16 @@ def _reward_parts(data, gamma: float | None = None) -> tuple[torch.Tensor, torch
     if gamma is not None and "potential" in data.keys():
         sub = sub + potential_shaping(data, gamma)
     return task, sub
+
+
+def end_returns_at_time_limit(data) -> None:
+    """Mark the steps where an episode was cut at ``env.max_steps`` as terminations (in place), so GAE
+    does not bootstrap past them (``algo.time_limit_terminal``). The state observation holds the
+    elapsed fraction of the episode, so a time-out is part of the task's MDP: touring until the limit
+    ends with nothing, as in the eval, where it is a failure (a rollout storage that masks the return
+    at every episode end does the same). Left bootstrapped (the default), a policy is never taught
+    that the step limit exists: its value at the limit still holds the success it will not reach."""
+    data.set(("next", "terminated"), data["next", "terminated"] | data["next", "truncated"])
 
 
 def potential_shaping(data, gamma: float) -> torch.Tensor:

@@ -260,3 +260,33 @@ def test_per_prompt_advantage_normalisation_standardises_each_largest_objective_
     assert advantage_normalization("prompt") == "prompt"
     with pytest.raises(ValueError, match="algo.normalize_advantage must be true/batch, prompt"):
         advantage_normalization("per_env")
+
+
+def test_time_limit_terminal_stops_the_bootstrap_at_a_time_out_only():
+    """GAE on one episode cut at the step limit: bootstrapped (default), the last advantage is
+    r + γ V(s') − V(s); with the time-out marked terminal it is r − V(s). A real termination is
+    unchanged either way, and steps that did not end stay bootstrapped."""
+    from torchrl.objectives.value import GAE
+
+    from pbrl.training.ppo import end_returns_at_time_limit
+
+    gamma, lmbda = 0.9, 1.0
+    reward = torch.tensor([[[1.0], [0.0], [2.0]], [[0.5], [0.5], [0.5]]])
+    value = torch.tensor([[[0.3], [0.2], [0.4]], [[0.1], [0.1], [0.1]]])
+    next_value = torch.tensor([[[0.2], [0.4], [5.0]], [[0.1], [0.1], [7.0]]])
+    done = torch.tensor([[False, False, True], [False, False, True]])
+    truncated = torch.tensor([[False, False, True], [False, False, False]])  # env 0 timed out, env 1 terminated
+
+    def last_advantages(cut: bool) -> torch.Tensor:
+        td = _gae_batch(reward, value, next_value, done, truncated)
+        if cut:
+            end_returns_at_time_limit(td)
+        GAE(gamma=gamma, lmbda=lmbda, value_network=None)(td)
+        return td["advantage"][:, -1, 0]
+
+    boot, cut = last_advantages(False), last_advantages(True)
+    assert torch.allclose(boot, torch.tensor([2.0 + 0.9 * 5.0 - 0.4, 0.5 - 0.1]))
+    assert torch.allclose(cut, torch.tensor([2.0 - 0.4, 0.5 - 0.1]))
+    td = _gae_batch(reward, value, next_value, done, truncated)
+    end_returns_at_time_limit(td)
+    assert td["next", "terminated"][..., 0].tolist() == done.tolist()

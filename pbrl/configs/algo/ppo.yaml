@@ -18,6 +18,7 @@ minibatches: 1           # split along envs (whole sequences stay together for t
 max_grad_norm: 0.5
 gamma: 0.99
 lmbda: 0.95
+time_limit_terminal: false  # true: an episode cut at env.max_steps ends its return there (no bootstrap; the state holds the time)
 normalize_advantage: minibatch  # batch (= true: over the whole update) | prompt (per largest objective of w) | minibatch (the release) | false
 reward_scale: 1.0        # the training reward is reward_scale * (task reward + w·(objective_scales ⊙ r))
 objective_scales: null   # null = the paper's w·r; or K positive multipliers, one per objective
