@@ -358,7 +358,8 @@ def normalize_per_prompt(advantages: torch.Tensor, weights: torch.Tensor) -> tor
 
 def objective_scales(value, objectives, device, key: str = "objective_scales") -> torch.Tensor:
     """Per-objective multipliers of the sub-rewards in the training reward (``algo.objective_scales``):
-    null = ones (the paper's w·r); a list of K positive numbers; or ``{objective name: scale}`` (names
+    null = ones (the paper's w·r); a list of K numbers >= 0 (0 takes the objective out of this run's
+    training reward, e.g. a time specialist that ignores safety); or ``{objective name: scale}`` (names
     of other tasks' objectives are skipped, so one preset serves ObjectNav and FleeNav; unnamed = 1).
     ``algo.objective_advantage_gains`` (the multipliers of the normalised advantage columns) is read
     the same way; ``key`` names the entry in errors."""
@@ -373,8 +374,8 @@ def objective_scales(value, objectives, device, key: str = "objective_scales") -
         if unknown:
             raise ValueError(f"algo.{key} names unknown objective(s) {unknown}; known: {sorted(known)}")
         value = [value.get(name, 1.0) for name in objectives]
-    if len(value) != k or not all(float(x) > 0 for x in value):
-        raise ValueError(f"algo.{key} must be {k} positive numbers (one per objective), got {value}")
+    if len(value) != k or not all(math.isfinite(float(x)) and float(x) >= 0 for x in value):
+        raise ValueError(f"algo.{key} must be {k} numbers >= 0 (one per objective), got {value}")
     return torch.as_tensor([float(x) for x in value], dtype=torch.float32, device=device)
 
 

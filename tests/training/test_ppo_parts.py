@@ -13,6 +13,7 @@ from pbrl.training.ppo import (
     relabel_prompts,
     rollout_length,
     schedule_factor,
+    objective_scales,
     training_reward,
 )
 
@@ -50,6 +51,21 @@ def test_objective_scale_schedule_is_piecewise_linear_and_held_at_the_ends():
     scales = torch.tensor([2.0, 4.0]) * schedule_factor(500_000, sched)
     r = training_reward(data, scales, 0.1)
     assert r.item() == pytest.approx(0.1 * (10.0 + 0.55 * (0.25 * 2 * 1 + 0.75 * 4 * 2)))
+
+
+def test_a_zero_objective_scale_takes_that_objective_out_of_the_training_reward():
+    """A specialist that ignores an objective (the demo's time specialist: safety 0) keeps the others."""
+    names = ["time_efficiency", "safety"]
+    scales = objective_scales({"safety": 0.0, "time_efficiency": 3.0}, names, "cpu")
+    assert scales.tolist() == [3.0, 0.0]
+    sub = torch.tensor([[[-0.01, -0.4]]])
+    w = torch.tensor([[[0.5, 0.5]]])
+    data = _batch(sub, torch.zeros(1, 1, dtype=torch.bool), w, torch.zeros(1, 1, dtype=torch.bool))
+    data["next", "task_reward"] = torch.tensor([[[0.0]]])
+    assert training_reward(data, scales, 1.0).item() == pytest.approx(0.5 * 3.0 * -0.01)
+    for bad in ([1.0, -1.0], [1.0, float("nan")], [1.0, float("inf")]):
+        with pytest.raises(ValueError, match="must be 2 numbers >= 0"):
+            objective_scales(bad, names, "cpu")
 
 
 def _batch(sub, done, w, success):

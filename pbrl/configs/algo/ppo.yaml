@@ -21,7 +21,7 @@ lmbda: 0.95
 time_limit_terminal: false  # true: an episode cut at env.max_steps ends its return there (no bootstrap; the state holds the time)
 normalize_advantage: minibatch  # batch (= true: over the whole update) | prompt (per largest objective of w) | minibatch (the release) | false
 reward_scale: 1.0        # the training reward is reward_scale * (task reward + w·(objective_scales ⊙ r))
-objective_scales: null   # null = the paper's w·r; or K positive multipliers, one per objective
+objective_scales: null   # null = the paper's w·r; or K multipliers >= 0, one per objective (0: left out)
 objective_scale_schedule: []  # [[frames, factor], ...]: piecewise-linear factor on objective_scales (task first, then w)
 objective_advantage_norm: false  # model.critic=per_objective only: scale each objective's advantages to unit std before w weighs them
 objective_advantage_gains: null  # with objective_advantage_norm: K multipliers of the normalised columns (as objective_scales)
