@@ -9,11 +9,11 @@ from pbrl.training.ppo import (
     EpisodeWindow,
     advantage_normalization,
     normalize_per_prompt,
+    objective_scales,
     potential_shaping,
     relabel_prompts,
     rollout_length,
     schedule_factor,
-    objective_scales,
     training_reward,
 )
 
