@@ -137,7 +137,10 @@ BAD_CONFIGS = [
     ("algo.objective_advantage_norm=true", "algo.objective_advantage_norm needs model.critic=per_objective"),
     ("algo.objective_advantage_gains=[2,1,1,1,1]", "algo.objective_advantage_gains weigh the normalised advantage"),
     ("algo.objective_scales=[1,2]", "algo.objective_scales must be 5 numbers >= 0 (one per objective), got [1, 2]"),
-    ("algo.objective_scales=[1,1,1,1,-1]", "algo.objective_scales must be 5 numbers >= 0 (one per objective), got [1, 1, 1, 1, -1]"),
+    (
+        "algo.objective_scales=[1,1,1,1,-1]",
+        "algo.objective_scales must be 5 numbers >= 0 (one per objective), got [1, 1, 1, 1, -1]",
+    ),
     ("algo.objective_scales={saftey:2}", "algo.objective_scales names unknown objective(s) ['saftey']"),
     ("algo.objective_scale_schedule=[[0,-1]]", "algo.objective_scale_schedule must be [[frames, factor], ...]"),
     ("algo.entropy_coef_schedule=[[0]]", "algo.entropy_coef_schedule must be [[frames, coef], ...]"),
