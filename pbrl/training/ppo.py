@@ -374,9 +374,10 @@ def objective_scales(value, objectives, device, key: str = "objective_scales") -
         if unknown:
             raise ValueError(f"algo.{key} names unknown objective(s) {unknown}; known: {sorted(known)}")
         value = [value.get(name, 1.0) for name in objectives]
-    if len(value) != k or not all(math.isfinite(float(x)) and float(x) >= 0 for x in value):
+    numbers = [float(x) for x in value]
+    if len(numbers) != k or not all(math.isfinite(x) and x >= 0 for x in numbers):
         raise ValueError(f"algo.{key} must be {k} numbers >= 0 (one per objective), got {value}")
-    return torch.as_tensor([float(x) for x in value], dtype=torch.float32, device=device)
+    return torch.as_tensor(numbers, dtype=torch.float32, device=device)
 
 
 def training_reward(data, scales: torch.Tensor, reward_scale: float, gamma: float | None = None) -> torch.Tensor:

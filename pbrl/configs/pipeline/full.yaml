@@ -3,7 +3,7 @@
 train:
   experiment: cpu_quick
   overrides: []          # extra `pbrl train` overrides, e.g. ["collector.total_frames=100000"]
-  distill:               # per task: per-prompt distillation after the run above (docs/training.md, session 21);
+  distill:               # per task: per-prompt distillation after the run above (docs/training.md, sessions 21 and 23);
     objectnav:           # a task not listed here trains the one run. Off: train.distill={}
       frames: 400000     # each of the four fine-tunes below (~2.5 min each on a normal hour here)
       fine_tune: ["algo.objective_scale_schedule=[[0,1.0]]", checkpoint.every_frames=100000]  # all: full scales
