@@ -44,6 +44,8 @@ class PPOConfig:
     rollout_schedule: Any = MISSING  # [[frames, length], ...]
     teachers: Any = MISSING  # {objective: checkpoint}
     teacher_min_weight: float = MISSING
+    teacher_blend: bool = MISSING
+    teacher_blend_power: float = MISSING
     teacher_coef_schedule: Any = MISSING  # [[frames, coef], ...]
 
 

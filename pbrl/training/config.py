@@ -75,6 +75,8 @@ def check_train_config(c: dict) -> None:
         )
     if not 0.0 < float(a["teacher_min_weight"]) <= 1.0:
         raise ValueError(f"algo.teacher_min_weight must lie in (0, 1], got {a['teacher_min_weight']}")
+    if not 0.0 < float(a["teacher_blend_power"]) < float("inf"):
+        raise ValueError(f"algo.teacher_blend_power must be a finite number > 0, got {a['teacher_blend_power']}")
     if not 0.0 <= float(a["relabel_fraction"]) <= 1.0:
         raise ValueError(f"algo.relabel_fraction must lie in [0, 1], got {a['relabel_fraction']}")
     if float(a["relabel_fraction"]) > 0 and c["baseline"]["name"] != "promptable":

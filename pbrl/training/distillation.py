@@ -14,6 +14,14 @@ detour) that the promptable policy, trained on one scalarised advantage over all
 find at the same incentive (docs/training.md, sessions 18–20); the KL shows it the behaviour under
 the prompts it belongs to, and PPO keeps what pays.
 
+With ``algo.teacher_blend: true`` every sample is taught instead, by the mixture of its prompt's
+teachers, each at its weight: the target is Σ_k ŵ_k π_teacher_k with ŵ_k ∝ w_k^p over the taught
+objectives (p = ``algo.teacher_blend_power``), and the sample's KL counts with the taught share
+Σ_taught w_k^p / Σ_all w_k^p. Why: the prioritised mask teaches the specialist's behaviour as a step
+at w_k = 0.5, and the student copies it at every prompt near it, so a sweep over w_k sees a flat
+response above w_k ≈ 0.4 (docs/training.md, session 23); the mixture grows the specialist's share
+with w_k, so the taught response grows with it.
+
 The teachers are recurrent: :meth:`PromptTeachers.annotate` runs each teacher over an update's
 ``[envs, time]`` batch once (no grad), carrying its own GRU state across batches per env and
 zeroing it where ``is_init`` is set, exactly as its own rollout would have.
@@ -31,6 +39,7 @@ from pbrl.training.checkpoint import CheckpointError, load_policy
 
 TEACHER_LOG_PROBS = "teacher_log_probs"
 TEACHER_MASK = "teacher_mask"
+TEACHER_WEIGHT = "teacher_weight"
 WEIGHTS_KEY = "reward_weights"
 
 
@@ -52,14 +61,34 @@ def teacher_kl(student_logits: torch.Tensor, teacher_log_probs: torch.Tensor, ma
     return torch.where(mask, kl, torch.zeros_like(kl))
 
 
+def blend_teachers(
+    weights: torch.Tensor, taught: list[int], log_probs: list[torch.Tensor], power: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The prompt-weighted mixture of the teachers and the share of the prompt it covers.
+
+    ``weights`` [..., K]; ``taught[i]`` the objective of ``log_probs[i]`` [..., A]. Returns
+    (log Σ_i ŵ_i π_i [..., A], Σ_taught w_k^p / Σ_all w_k^p [...]), ŵ_i = w_{k_i}^p / Σ_taught w_k^p."""
+    wp = weights.clamp(min=0).pow(power)
+    mine = wp[..., taught]  # [..., n_teachers]
+    mass = mine.sum(-1)
+    mine = torch.where(mass[..., None] > 0, mine, torch.ones_like(mine))  # untaught (share 0): a finite target
+    log_w = torch.log(mine / mine.sum(-1, keepdim=True))
+    mixed = torch.logsumexp(log_w[..., None] + torch.stack(log_probs, dim=-2), dim=-2)
+    return mixed, mass / wp.sum(-1).clamp(min=1e-12)
+
+
 class PromptTeachers:
     """The teachers of ``algo.teachers``, their GRU states per env, and the loss term they add."""
 
     def __init__(self, algo: dict, objectives: list[str], task: str, probe_env, n_envs: int, device):
         spec = algo.get("teachers") or {}  # its type and teacher_min_weight: pbrl.training.config.check_train_config
         self.min_weight = float(algo.get("teacher_min_weight", 0.5))
+        self.blend = bool(algo.get("teacher_blend", False))
+        self.blend_power = float(algo.get("teacher_blend_power", 1.0))
         self.teachers = []  # (objective index, actor-critic, recurrent-state key, GRU state [envs, L, H])
         self.own_prompts = []  # per teacher: the fixed w it was trained at when it reads w, else None
+        self.same_as = []  # per teacher: the index of an earlier teacher of the same checkpoint (run once), else None
+        loaded = {}
         if not spec:  # no reset of the probe env either: the default path draws no extra random numbers
             return
         first = probe_env.reset()  # a real observation (a fake one has w = 0, off the simplex)
@@ -69,6 +98,14 @@ class PromptTeachers:
                 raise ValueError(f"algo.teachers: {name!r} is not an objective of task {task!r} ({objectives})")
             if not Path(str(path)).exists():
                 raise FileNotFoundError(f"algo.teachers.{name}: no checkpoint at {path}")
+            resolved = Path(str(path)).resolve()
+            if resolved in loaded:  # e.g. the first run teaching two prompts: one model, one forward pass
+                j = loaded[resolved]
+                self.teachers.append((objectives.index(name), *self.teachers[j][1:]))
+                self.own_prompts.append(self.own_prompts[j])
+                self.same_as.append(j)
+                continue
+            loaded[resolved] = len(self.teachers)
             bundle = load_policy(path, map_location=device)
             if bundle.task != task or bundle.objectives != list(objectives):
                 raise CheckpointError(
@@ -89,6 +126,7 @@ class PromptTeachers:
             state = torch.zeros(n_envs, gru.num_layers, gru.hidden_size, device=device)
             self.teachers.append((objectives.index(name), model, core.in_keys[1], state))
             self.own_prompts.append(_own_prompt(bundle, model, device))
+            self.same_as.append(None)
 
     def __bool__(self) -> bool:
         return bool(self.teachers)
@@ -99,12 +137,14 @@ class PromptTeachers:
 
     @torch.no_grad()
     def annotate(self, data: TensorDictBase) -> None:
-        """Write each sample's teacher log-probabilities and mask into the ``[envs, time]`` batch."""
+        """Write each sample's teacher log-probabilities, mask and KL weight into the ``[envs, time]`` batch."""
         weights = data[WEIGHTS_KEY]
         is_init = data["is_init"].squeeze(-1)
-        log_probs = None
-        any_mask = torch.zeros(weights.shape[:-1], dtype=torch.bool, device=weights.device)
+        per_teacher = []
         for i, (k, model, key, state) in enumerate(self.teachers):
+            if self.same_as[i] is not None:
+                per_teacher.append(per_teacher[self.same_as[i]])
+                continue
             keys = [key_ for key_ in model.trunk.in_keys if key_ != key and key_ in data.keys(True)]
             td = data.select(*keys, "is_init").clone(False)
             if self.own_prompts[i] is not None:  # a promptable net fine-tuned at one w is shown that w
@@ -117,16 +157,24 @@ class PromptTeachers:
             logits = model.get_policy_head().get_dist(td).logits
             # the teacher's state after the batch's last step is its state at the next batch's first
             self.teachers[i] = (k, model, key, td.get(("next", key))[:, -1].clone())
-            lp = torch.log_softmax(logits, dim=-1)
-            m = self.mask(weights, k)
-            log_probs = torch.zeros_like(lp) if log_probs is None else log_probs
-            log_probs = torch.where(m[..., None], lp, log_probs)
-            any_mask |= m
+            per_teacher.append(torch.log_softmax(logits, dim=-1))
+        if self.blend:
+            log_probs, share = blend_teachers(weights, [t[0] for t in self.teachers], per_teacher, self.blend_power)
+            any_mask = share > 0
+        else:
+            log_probs = torch.zeros_like(per_teacher[0])
+            any_mask = torch.zeros(weights.shape[:-1], dtype=torch.bool, device=weights.device)
+            for (k, *_), lp in zip(self.teachers, per_teacher):
+                m = self.mask(weights, k)
+                log_probs = torch.where(m[..., None], lp, log_probs)
+                any_mask |= m
+            share = any_mask.float()
         data.set(TEACHER_LOG_PROBS, log_probs)
         data.set(TEACHER_MASK, any_mask)
+        data.set(TEACHER_WEIGHT, share)
 
     def loss(self, mb: TensorDictBase, student_logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(mean over the minibatch's samples of the masked KL, mean KL over the masked samples)."""
+        """(mean over the minibatch's samples of the weighted KL, mean KL over the taught samples)."""
         mask = mb[TEACHER_MASK]
         kl = teacher_kl(student_logits, mb[TEACHER_LOG_PROBS], mask)
-        return kl.mean(), kl.sum().detach() / mask.sum().clamp(min=1)
+        return (kl * mb[TEACHER_WEIGHT]).mean(), kl.sum().detach() / mask.sum().clamp(min=1)

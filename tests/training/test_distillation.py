@@ -7,7 +7,14 @@ import pytest
 import torch
 
 from pbrl.training.checkpoint import load_policy
-from pbrl.training.distillation import TEACHER_LOG_PROBS, TEACHER_MASK, PromptTeachers, teacher_kl
+from pbrl.training.distillation import (
+    TEACHER_LOG_PROBS,
+    TEACHER_MASK,
+    TEACHER_WEIGHT,
+    PromptTeachers,
+    blend_teachers,
+    teacher_kl,
+)
 from tests.training.smoke import GRID
 from tests.training.smoke import train_smoke as _train
 
@@ -28,6 +35,23 @@ def test_teacher_kl_is_the_kl_of_the_teacher_to_the_policy_where_masked():
     by_hand = sum(p[0, a] * (p[0, a].log() - q[a].log()) for a in range(3))
     assert kl[0].item() == pytest.approx(by_hand.item(), rel=1e-6) and kl[1].item() == 0.0
     assert teacher_kl(p.log(), p.log(), torch.tensor([True, True])).abs().max() < 1e-6  # a copy costs nothing
+
+
+def test_blend_is_the_prompt_weighted_mixture_of_the_teachers_by_hand():
+    """Two teachers (objectives 0 and 2 of K = 3): at w = [0.6, 0.1, 0.3] and power 1 the target is
+    (0.6 π_0 + 0.3 π_2) / 0.9 and the KL counts with the taught share 0.9; at power 2 the weights are
+    0.36 and 0.09 of 0.46."""
+    p0 = torch.tensor([0.7, 0.2, 0.1])
+    p2 = torch.tensor([0.1, 0.3, 0.6])
+    w = torch.tensor([[0.6, 0.1, 0.3], [0.0, 1.0, 0.0]])
+    lp = [p0.log().expand(2, 3), p2.log().expand(2, 3)]
+    mixed, share = blend_teachers(w, [0, 2], lp, 1.0)
+    torch.testing.assert_close(mixed[0].exp(), (0.6 * p0 + 0.3 * p2) / 0.9)
+    assert share.tolist() == pytest.approx([0.9, 0.0])  # a prompt on the untaught objective only: not taught
+    assert torch.isfinite(mixed[1]).all()
+    mixed, share = blend_teachers(w, [0, 2], lp, 2.0)
+    torch.testing.assert_close(mixed[0].exp(), (0.36 * p0 + 0.09 * p2) / 0.45)
+    assert share[0].item() == pytest.approx(0.45 / 0.46)
 
 
 def test_no_teachers_touch_nothing():
@@ -89,6 +113,34 @@ def test_mask_selects_prompts_that_prioritise_the_teachers_objective(teacher, tm
     env.close()
 
 
+def test_blended_annotation_teaches_every_prompt_by_its_share(teacher):
+    """With ``teacher_blend`` the target is the teacher itself wherever only it teaches, and the
+    sample's weight is its objectives' share of the prompt (power 1). One checkpoint teaching two
+    objectives is loaded and run once, and counts with both weights."""
+    bundle = load_policy(teacher)
+    env = bundle.make_env(backend="grid", num_envs=4, max_steps=12)
+    torch.manual_seed(0)
+    batch = env.rollout(8, bundle.actor_critic.get_policy_operator(), break_when_any_done=False)
+    algo = {
+        "teachers": {"object_exploration": str(teacher), "safety": str(teacher)},
+        "teacher_blend": True,
+        "teacher_blend_power": 1.0,
+    }
+    t = PromptTeachers(algo, bundle.objectives, "objectnav", env, 4, "cpu")
+    assert t.same_as == [None, 0] and t.teachers[1][1] is t.teachers[0][1]
+    t.annotate(batch)
+    w = batch["reward_weights"]
+    share = w[..., 3] + w[..., 4]
+    torch.testing.assert_close(batch[TEACHER_WEIGHT], share)
+    assert batch[TEACHER_MASK].all()  # Dirichlet draws are > 0 everywhere
+    torch.testing.assert_close(batch[TEACHER_LOG_PROBS], torch.log_softmax(batch["logits"], -1), atol=1e-5, rtol=1e-5)
+    kl, _ = t.loss(batch, torch.zeros_like(batch["logits"]))  # a uniform student: KL = log A - H(teacher)
+    lp = batch[TEACHER_LOG_PROBS]
+    per = (lp.exp() * (lp - torch.log(torch.tensor(1.0 / lp.shape[-1])))).sum(-1)
+    assert kl.item() == pytest.approx((per * share).mean().item(), rel=1e-5)
+    env.close()
+
+
 def test_training_with_a_teacher_adds_its_kl_and_bad_teachers_are_named(teacher, tmp_path, capsys):
     run = tmp_path / "student"
     _train(
@@ -109,6 +161,8 @@ def test_training_with_a_teacher_adds_its_kl_and_bad_teachers_are_named(teacher,
         ("+algo.teachers.safety=/nonexistent/last.pt", "algo.teachers.safety: no checkpoint at /nonexistent/last.pt"),
         ("algo.teacher_min_weight=0", "algo.teacher_min_weight must lie in (0, 1], got 0"),
         ("algo.teacher_coef_schedule=[[0]]", "algo.teacher_coef_schedule must be [[frames, coef], ...]"),
+        ("algo.teacher_blend_power=0", "algo.teacher_blend_power must be a finite number > 0, got 0"),
+        ("algo.teacher_blend_power=nan", "algo.teacher_blend_power must be a finite number > 0, got nan"),
     ]:
         with pytest.raises(SystemExit):
             _train(tmp_path / "bad", *GRID, override, "collector.total_frames=32")

@@ -33,4 +33,6 @@ rollout_schedule: []     # [[frames, length], ...]: longer rollouts later (paper
 # coef * KL(teacher || policy) to the loss, coef piecewise linear in frames
 teachers: {}
 teacher_min_weight: 0.5
+teacher_blend: false     # true: every sample is taught by the mixture of its prompt's teachers, teacher k at weight
+teacher_blend_power: 1.0 # ∝ w_k^power (teacher_min_weight unused); graded in w_k rather than a step at 0.5
 teacher_coef_schedule: [[0, 1.0]]
