@@ -53,6 +53,13 @@ def test_pipeline_smoke_end_to_end(tmp_path, capsys):
     assert (
         "=== pbrl demo: done ===" in printed and "cosine similarity" in printed and str(out / "summary.json") in printed
     )
+    # the wall seconds of every stage line, and their total
+    sec = summary["seconds"]
+    assert {"train", "eval", "transfer", "record", "infer group", "infer language", "total"} <= set(sec)
+    assert all(v >= 0 for v in sec.values()) and sec["total"] == pytest.approx(
+        sum(sec.values()) - sec["total"], abs=0.5
+    )
+    assert "wall time:" in printed
 
 
 def test_pipeline_smoke_fleenav(tmp_path):

@@ -22,6 +22,7 @@ summary printed at the end says where.
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import hydra
@@ -33,8 +34,21 @@ from pbrl.training.checkpoint import LAST
 STAGES = ("train", "eval", "transfer", "record", "infer group", "infer language")
 
 
-def _stage(i: int, name: str, what: str) -> None:
-    print(f"\n[{i}/{len(STAGES)}] {name}: {what}", flush=True)
+class _Stages:
+    """Prints each stage's line and keeps the wall seconds per line (summary.json ``seconds``)."""
+
+    def __init__(self):
+        self.seconds: dict[str, float] = {}
+        self._label, self._t0 = None, time.perf_counter()
+
+    def __call__(self, i: int | None, name: str | None, what: str = "") -> None:
+        """Start stage ``name`` (None: stop the clock), ending the one before."""
+        now = time.perf_counter()
+        if self._label is not None:
+            self.seconds[self._label] = round(self.seconds.get(self._label, 0.0) + now - self._t0, 1)
+        self._label, self._t0 = name, now
+        if name is not None:
+            print(f"\n[{i}/{len(STAGES)}] {name}: {what}", flush=True)
 
 
 def _compose(name: str, overrides: list) -> dict:
@@ -140,6 +154,7 @@ def run_pipeline(c: dict) -> dict:
     from pbrl.commands import train as train_command
     from pbrl.training.checkpoint import load_checkpoint
 
+    _stage = _Stages()
     out = Path(c["out_dir"])
     task, seed = str(c["env"]["task"]), int(c["seed"])
     scenario = _scenario(c)
@@ -269,7 +284,9 @@ def run_pipeline(c: dict) -> dict:
     else:  # the paper gives FleeNav scenarios weights, not instructions
         _stage(6, "infer language", f"skipped: scenario {key!r} of {task} has no instruction")
 
+    _stage(None, None)
     summary = {
+        "seconds": {**_stage.seconds, "total": round(sum(_stage.seconds.values()), 1)},
         "table": ev.get("files", {}).get("table_md") if isinstance(ev, dict) else None,
         "promptability": ev.get("promptability") if isinstance(ev, dict) else None,
         "success": _successes(ev),
@@ -357,6 +374,9 @@ def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
     print(f"  expert (simulated user) {fmt(summary['expert_weights'])}")
     for method, r in summary["inferred"].items():
         print(f"  {method:<24}{fmt(r['w'])}  cosine similarity {r['cosine']:.3f}")
+    sec = summary.get("seconds") or {}
+    if sec:
+        print("wall time: " + ", ".join(f"{k} {v:.0f} s" for k, v in sec.items()))
     print("written:")
     width = max(len(k) for k in [*summary["outputs"], "summary"])
     for k, v in [*summary["outputs"].items(), ("summary", out / "summary.json")]:

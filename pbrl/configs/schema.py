@@ -70,6 +70,7 @@ class RewardWeightsConfig:
     seed: int | None = None
     spiked_fraction: float | None = None  # share of training prompts that prioritise one objective
     spiked_nu: float | None = None
+    spiked_top: Any = None  # [low, high]: spiked prompts' top weight ~ U(low, high), the others equal (not nu)
     alpha: float | None = None  # Dirichlet concentration (default 1)
 
 

@@ -60,6 +60,12 @@ class RewardWeightTransform(Transform):
             moved to ``sub_rewards_key`` (data and spec) before scalarising. See
             :meth:`for_mo_gymnasium`.
         reset_key: the partial-reset key; defaults to the parent env's only reset key.
+        spiked_fraction: ``"dirichlet"`` only: the share of episodes whose w prioritises one objective
+            (drawn uniformly) instead of a Dirichlet draw.
+        spiked_nu: that objective's weight is ν times each other one (the eval table's w).
+        spiked_top: ``[low, high]`` instead of ν: its weight is drawn from U(low, high) and the others
+            share the rest equally, the lines the eval sweep walks (``plots=[sweep]``).
+        alpha: the Dirichlet concentration (1: uniform on Δ_K).
     """
 
     MODES = ("dirichlet", "fixed", "list")
@@ -81,6 +87,7 @@ class RewardWeightTransform(Transform):
         reset_key: NestedKey | None = None,
         spiked_fraction: float = 0.0,
         spiked_nu: float = 4.0,
+        spiked_top: Sequence[float] | None = None,
         alpha: float = 1.0,
     ):
         if not (float(alpha) > 0 and float(alpha) < float("inf")):
@@ -91,6 +98,12 @@ class RewardWeightTransform(Transform):
         if not float(spiked_nu) > 0:
             raise ValueError(f"spiked_nu must be > 0, got {spiked_nu}")
         self.spiked_fraction, self.spiked_nu = float(spiked_fraction), float(spiked_nu)
+        self.spiked_top = None
+        if spiked_top is not None:
+            lo_hi = [float(x) for x in spiked_top]
+            if len(lo_hi) != 2 or not 0.0 <= lo_hi[0] <= lo_hi[1] <= 1.0:
+                raise ValueError(f"spiked_top must be [low, high] with 0 <= low <= high <= 1, got {list(spiked_top)}")
+            self.spiked_top = tuple(lo_hi)
         if mode not in self.MODES:
             raise ValueError(f"unknown reward-weight mode {mode!r}; valid modes: {', '.join(self.MODES)}")
         if list_order not in self.LIST_ORDERS:
@@ -187,8 +200,14 @@ class RewardWeightTransform(Transform):
             ):  # a share of episodes under one objective prioritised nu x (the eval table's w)
                 spiked = torch.rand(n, generator=self._generator) < self.spiked_fraction
                 which = torch.randint(k, (n,), generator=self._generator)
-                raw = torch.ones(n, k).scatter_(1, which[:, None], self.spiked_nu)
-                w = torch.where(spiked[:, None], raw / raw.sum(-1, keepdim=True), w)
+                if self.spiked_top is None:
+                    raw = torch.ones(n, k).scatter_(1, which[:, None], self.spiked_nu)
+                    line = raw / raw.sum(-1, keepdim=True)
+                else:  # the eval sweep's lines: w_k ~ U(low, high), the others equal
+                    lo, hi = self.spiked_top
+                    top = lo + (hi - lo) * torch.rand(n, generator=self._generator)
+                    line = ((1 - top) / (k - 1))[:, None].expand(n, k).clone().scatter_(1, which[:, None], top[:, None])
+                w = torch.where(spiked[:, None], line, w)
             return w
         table = self._weight_table
         if self.mode == "fixed":

@@ -326,6 +326,7 @@ def _with_reward_weights(env: EnvBase, c: dict, k: int) -> EnvBase:
             num_objectives=k,
             spiked_fraction=float(rw.get("spiked_fraction") or 0.0),
             spiked_nu=float(rw.get("spiked_nu") or 4.0),
+            spiked_top=rw.get("spiked_top"),
             alpha=float(rw.get("alpha") or 1.0),
         ),
     )

@@ -257,6 +257,29 @@ def test_spiked_fraction_mixes_prioritised_weights_into_dirichlet_draws():
         RewardWeightTransform("dirichlet", num_objectives=5, spiked_fraction=1.5)
 
 
+def test_spiked_top_draws_prompts_on_the_sweep_lines():
+    """``spiked_top=[low, high]``: a spiked prompt's top weight is uniform on [low, high] and the other
+    K - 1 share the rest equally (the eval sweep's lines); a range outside [0, 1] is refused."""
+    from pbrl.envs.reward_weights import RewardWeightTransform
+
+    w = RewardWeightTransform("dirichlet", num_objectives=5, seed=3, spiked_fraction=1.0, spiked_top=[0.2, 0.9]).draw(
+        4000
+    )
+    assert torch.allclose(w.sum(-1), torch.ones(4000))
+    top, k = w.max(-1)
+    rest = (1 - top) / 4
+    others = w.masked_fill(torch.nn.functional.one_hot(k, 5).bool(), float("nan"))
+    assert torch.allclose(others.nan_to_num(0).sum(-1), 1 - top) and torch.allclose(
+        torch.where(others.isnan(), rest[:, None], others), rest[:, None].expand(-1, 5)
+    )
+    assert 0.2 <= top.min() and top.max() <= 0.9 and top.mean().item() == pytest.approx(0.55, abs=0.01)
+    assert (top > 0.8).float().mean().item() == pytest.approx(1 / 7, abs=0.02)  # uniform on [0.2, 0.9]
+    assert set(k.tolist()) == set(range(5))
+    for bad in ([0.9, 0.2], [0.2, 1.5], [0.5]):
+        with pytest.raises(ValueError, match="spiked_top must be"):
+            RewardWeightTransform("dirichlet", num_objectives=5, spiked_fraction=0.5, spiked_top=bad)
+
+
 def test_dirichlet_concentration_alpha():
     """alpha < 1 puts the draws near the simplex's vertices (E[w_k^2] = (α+1)/(K(Kα+1)) by hand),
     alpha = 1 keeps the default stream, and the same seed gives the same draws without touching
