@@ -99,6 +99,7 @@ def navigation_specs(cfg: dict) -> tuple[Composite, Categorical, tuple[str, ...]
     from pbrl.envs.tasks.fleenav import FleeNavRules, fleenav_objectives
     from pbrl.envs.tasks.objectives import OBJECTNAV_OBJECTIVES, ObjectiveConfig
     from pbrl.envs.tasks.objectnav import ObjectNavRules
+    from pbrl.envs.tasks.rules import state_dim as state_layout_dim
 
     cfg = env_config(cfg)
     task = cfg.get("task", "objectnav")
@@ -111,7 +112,7 @@ def navigation_specs(cfg: dict) -> tuple[Composite, Categorical, tuple[str, ...]
     rules = ObjectNavRules if task == "objectnav" else FleeNavRules
     objectives = OBJECTNAV_OBJECTIVES if task == "objectnav" else fleenav_objectives(bool(cfg.get("weighted_distance")))
     preset = get_preset((cfg.get("house") or {}).get("preset", "procthor"))
-    state_dim = 6 + rules.state_task_dim(objective_cfg) + 4 * window**2
+    state_dim = state_layout_dim(rules.state_task_dim(objective_cfg), window)
     obs = observation_specs(
         1,
         torch.device("cpu"),

@@ -138,7 +138,7 @@ def test_goal_bearing_by_hand(tiny_house):
     try:
         obs, _ = reset(e)
         rules = e.rules
-        assert obs["state"].shape[-1] == e.state_dim() == 6 + rules.STATE_TASK_DIM + 4 + 4 * 13 * 13
+        assert obs["state"].shape[-1] == e.state_dim() == 6 + rules.STATE_TASK_DIM + 4 + 4 * 13 * 13 + 1
         bearing = obs["state"][0, 6 + rules.STATE_TASK_DIM : 6 + rules.STATE_TASK_DIM + 4]
         assert bearing.numpy() == pytest.approx([0.99995, -0.00971, -0.2293, 0.2455], abs=2e-4)
         # turning left by 30° turns the bearing right by 30° in the agent's frame; looking down 30°
@@ -152,3 +152,27 @@ def test_goal_bearing_by_hand(tiny_house):
         assert angle == pytest.approx(-30.56, abs=0.05) and b[2].item() == pytest.approx((16.24 - 60) / 60, abs=2e-4)
     finally:
         e.close()
+
+
+def test_state_ends_with_the_blocked_flag(tiny_house):
+    """The state's last entry is 1 right after a MoveAhead that did not move (every other entry is
+    then what it was), 0 after any other step and at a reset."""
+    import gymnasium as gym
+
+    import pbrl.envs  # noqa: F401
+    from pbrl.envs.tasks.navigation import ROTATE_LEFT
+
+    e = gym.make("PBRL-ObjectNav-v0", houses=[tiny_house], obs_mode="state", house_preset="procthor").unwrapped
+    obs, _ = reset(e, start_position=(0.275, 1.525), start_heading=6)  # facing west, at the wall
+    assert obs["state"][0, -1].item() == 0.0
+    blocked, *_ = e.step(MOVE_AHEAD)
+    assert blocked["state"][0, -1].item() == 1.0
+    assert torch.equal(blocked["state"][0, :5], obs["state"][0, :5])  # same pose: only the flag tells
+    turned, *_ = e.step(ROTATE_LEFT)
+    assert turned["state"][0, -1].item() == 0.0
+    e.step(MOVE_AHEAD)
+    obs, _ = reset(e, start_position=(0.275, 1.525), start_heading=6)
+    e.step(MOVE_AHEAD)
+    obs, _ = reset(e)
+    assert obs["state"][0, -1].item() == 0.0
+    e.close()

@@ -98,6 +98,7 @@ class NavigationRules:
         self.mirrored = z(n, dtype=torch.bool)
         self.elapsed = z(n, dtype=torch.long)
         self.path_length, self.collisions = z(n), z(n, dtype=torch.long)
+        self.blocked = z(n, dtype=torch.bool)  # the last action was a MoveAhead that did not move
         self.visited = z(n, 1, 1, dtype=torch.bool)
         self.target_cells = torch.full((n, 1, 1), -1, dtype=torch.long, device=d)  # target slot per 0.25 m cell
         self.visited_extent = z(n, 2, dtype=torch.long)
@@ -152,7 +153,7 @@ class NavigationRules:
         self.horizon[idx] = self.start_horizon
         for t in (self.path_length, self.collisions, self.elapsed):
             t[idx] = 0
-        for t in (self.visited, self.seen, self.visible, self.ever_saw_goal, self.episode_done):
+        for t in (self.visited, self.seen, self.visible, self.ever_saw_goal, self.episode_done, self.blocked):
             t[idx] = False
         self._mark_visited(idx)
         self._reset_task_state(idx)
@@ -212,6 +213,7 @@ class NavigationRules:
         self.pos = torch.where(ok[:, None], self.pos + delta, self.pos)
         self.path_length = self.path_length + ok.float() * self.step_size
         blocked = move & ~free
+        self.blocked = blocked
         self.collisions = self.collisions + blocked.long()
         self.elapsed = self.elapsed + 1
         return blocked
@@ -337,7 +339,9 @@ class NavigationRules:
 
     def state_obs(self, envs: torch.Tensor | None = None) -> torch.Tensor:
         """Compact state: pose, heading, horizon, time, task part, then egocentric patches (13x13 at
-        0.25 m, agent-aligned): reachable, visited, unseen target instances, seen target instances.
+        0.25 m, agent-aligned): reachable, visited, unseen target instances, seen target instances;
+        last, whether the last action was a blocked MoveAhead (after one, every other entry is what it
+        was, so without it a policy cannot tell that it is pushing into a wall).
         ``envs`` (long [k]): only those envs' rows [k, D] (the new episodes of a partial reset)."""
         e = slice(None) if envs is None else envs
         h = self.heading()[e]
@@ -364,7 +368,8 @@ class NavigationRules:
             ],
             -1,
         )
-        return torch.cat([base, self._state_task_part()[e], reach, vis, unseen, seen], -1)
+        blocked = self.blocked[e].float()[:, None]
+        return torch.cat([base, self._state_task_part()[e], reach, vis, unseen, seen, blocked], -1)
 
     def _state_task_part(self) -> torch.Tensor:
         return torch.zeros(self.num_envs, 0, device=self.device)
@@ -375,7 +380,7 @@ class NavigationRules:
         return cls.STATE_TASK_DIM
 
     def state_dim(self) -> int:
-        return 6 + self.state_task_dim(self.obj_cfg) + 4 * self.obj_cfg.safety_window**2
+        return state_dim(self.state_task_dim(self.obj_cfg), self.obj_cfg.safety_window)
 
     # ================================================================== reward shaping
     def has_potential(self) -> bool:
@@ -402,6 +407,11 @@ def _target_raster(house: House, target_categories, res: float, h: int, w: int) 
         c0, c1 = max(int(np.floor(lo[0] / res)), 0), min(int(np.floor(hi[0] / res)) + 1, w)
         out[r0:r1, c0:c1] = k
     return out
+
+
+def state_dim(task_dim: int, window: int) -> int:
+    """Entries of ``state_obs``: 6 pose and time, the task part, 4 patches of window², the blocked flag."""
+    return 6 + task_dim + 4 * window**2 + 1
 
 
 def _egocentric_grid(window: int, cell: float, device) -> torch.Tensor:
