@@ -328,8 +328,8 @@ class NavigationRules:
         return {}
 
     def egocentric_points(self, envs: torch.Tensor | None = None) -> torch.Tensor:
-        """[N, W*W, 2] world xy of the egocentric patch cells (forward = +row of the patch); ``envs``
-        (long [k]): those envs' only."""
+        """[N, W*W, 2] world xy of the egocentric patch cells (the patch as [W, W]: forward = +column,
+        left = +row); ``envs`` (long [k]): those envs' only."""
         e = slice(None) if envs is None else envs
         h = self.heading()[e]
         c, s = torch.cos(h)[:, None], torch.sin(h)[:, None]
