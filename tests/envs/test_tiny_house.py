@@ -170,9 +170,8 @@ def test_state_ends_with_the_blocked_flag(tiny_house):
     assert torch.equal(blocked["state"][0, :5], obs["state"][0, :5])  # same pose: only the flag tells
     turned, *_ = e.step(ROTATE_LEFT)
     assert turned["state"][0, -1].item() == 0.0
-    e.step(MOVE_AHEAD)
-    obs, _ = reset(e, start_position=(0.275, 1.525), start_heading=6)
-    e.step(MOVE_AHEAD)
+    reset(e, start_position=(0.275, 1.525), start_heading=6)
+    e.step(MOVE_AHEAD)  # blocked again: the flag is 1 when the next episode starts
     obs, _ = reset(e)
     assert obs["state"][0, -1].item() == 0.0
     e.close()

@@ -1,5 +1,5 @@
 # @package _global_
-# The default pipeline: about 18 minutes on a 2-core CPU machine with no GPU at its normal speed, 31 in a slow hour (README).
+# The default pipeline: 19.4 minutes on a 2-core CPU machine with no GPU in a fast hour, about 30 in a slow one (README).
 train:
   experiment: cpu_quick
   overrides: []          # extra `pbrl train` overrides, e.g. ["collector.total_frames=100000"]
