@@ -76,21 +76,23 @@ def test_pipeline_smoke_fleenav(tmp_path):
 
 DISTILL = (  # Hydra's override grammar: values holding "=" are quoted
     "+train.distill.objectnav={frames:64,fine_tune:['algo.rollout_length=8'],"
-    "specialists:{object_exploration:['algo.lr=0.002']},"
+    "specialists:{object_exploration:['algo.lr=0.002'],safety:['collector.total_frames=128']},"
     "base_teaches:[house_exploration],student:['algo.lr=0.003']}"
 )
 
 
 def test_pipeline_distillation_stages_fine_tune_a_specialist_then_the_student(tmp_path, capsys):
-    """``train.distill.<task>``: the trained policy, a copy fine-tuned at the object row's prompt, then
-    the student fine-tuned from the first with both as teachers; every later stage uses the student."""
+    """``train.distill.<task>``: the trained policy, copies fine-tuned at the object and safety rows' prompts
+    (the safety one for its own number of frames), then the student fine-tuned from the first with all three
+    as teachers; every later stage uses the student."""
     from pbrl.training.checkpoint import load_checkpoint
 
     out = tmp_path / "demo"
     assert pbrl(["demo", "pipeline=smoke", f"out_dir={out}", DISTILL]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    base, spec, student = (
-        out / d / "checkpoints" / "last.pt" for d in ("train", "train_object_exploration", "train_student")
+    base, spec, safe, student = (
+        out / d / "checkpoints" / "last.pt"
+        for d in ("train", "train_object_exploration", "train_safety", "train_student")
     )
     assert summary["outputs"]["checkpoint"] == str(student)
     s = load_checkpoint(spec)
@@ -101,12 +103,18 @@ def test_pipeline_distillation_stages_fine_tune_a_specialist_then_the_student(tm
         "weights": [0.125, 0.125, 0.125, 0.5, 0.125],  # the K+1 table's object row (nu = 4)
     }
     assert s["config"]["algo"]["lr"] == 0.002
+    assert load_checkpoint(safe)["counters"]["frames"] == 128  # its own overrides come after the plan's frames
     t = load_checkpoint(student)["config"]
     assert t["init_from"] == str(base) and t["env"]["reward_weights"]["mode"] == "dirichlet"
-    assert t["algo"]["teachers"] == {"object_exploration": str(spec), "house_exploration": str(base)}
+    assert t["algo"]["teachers"] == {
+        "object_exploration": str(spec),
+        "safety": str(safe),
+        "house_exploration": str(base),
+    }
     assert t["algo"]["lr"] == 0.003 and t["algo"]["rollout_length"] == 8
     printed = capsys.readouterr().out
-    assert "[1/6] train (specialist object_exploration): 64 frames" in printed and "[1/6] train (student)" in printed
+    assert "[1/6] train (specialist object_exploration): 64 frames" in printed
+    assert "[1/6] train (specialist safety): 128 frames" in printed and "[1/6] train (student)" in printed
 
 
 @pytest.mark.parametrize(

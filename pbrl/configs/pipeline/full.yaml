@@ -5,13 +5,15 @@ train:
   overrides: []          # extra `pbrl train` overrides, e.g. ["collector.total_frames=100000"]
   distill:               # per task: per-prompt distillation after the run above (docs/training.md, sessions 21 and 23);
     objectnav:           # a task not listed here trains the one run. Off: train.distill={}
-      frames: 400000     # each of the four fine-tunes below (~2.5 min each on a normal hour here)
+      frames: 400000     # each fine-tune below unless its own overrides say otherwise (~2 min per 400k on a fast hour here)
       fine_tune: ["algo.objective_scale_schedule=[[0,1.0]]", checkpoint.every_frames=100000]  # all: full scales
       specialists:       # objective: overrides of its copy fine-tuned at the K+1 table's prompt for it (fixed w)
         object_exploration: [algo.objective_scales.object_exploration=23.4]   # 2x: the scale where it tours
-        time_efficiency: [algo.objective_scales.safety=0.0]   # ignores safety: the short, exposed route
-        safety: [algo.objective_scales.safety=9.0]            # 4x: the longer, safer route (session 23)
-      base_teaches: [house_exploration]   # the first run teaches these prompts itself: keeps their response
+        house_exploration: [collector.total_frames=100000]   # 1x, stopped while it tours and still finds the goal:
+                                                              # by 200k it tours until the time limit (session 25)
+        time_efficiency: [algo.objective_scales.safety=0.0, collector.total_frames=200000]  # the short, exposed route
+        safety: [algo.objective_scales.safety=9.0, collector.total_frames=200000]           # 4x: the longer, safer route
+      base_teaches: []   # prompts the first run teaches itself (house exploration until session 25)
       student: [algo.objective_scales.object_exploration=17.55, "algo.teacher_coef_schedule=[[0,4.0]]",
                 algo.entropy_coef=0.002, algo.entropy_coef_final=0.002]
 eval:                    # in the training backend (grid for cpu_quick): fast, many episodes
