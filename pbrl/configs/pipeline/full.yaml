@@ -1,9 +1,9 @@
 # @package _global_
-# The default pipeline: 19.4 minutes on a 2-core CPU machine with no GPU in a fast hour, about 30 in a slow one (README).
+# The default pipeline: 17.1 minutes on a 2-core CPU machine with no GPU in a fast hour, about 27 in a slow one (README).
 train:
   experiment: cpu_quick
   overrides: []          # extra `pbrl train` overrides, e.g. ["collector.total_frames=100000"]
-  distill:               # per task: per-prompt distillation after the run above (docs/training.md, sessions 21 and 23);
+  distill:               # per task: per-prompt distillation after the run above (docs/training.md, sessions 21, 23, 25);
     objectnav:           # a task not listed here trains the one run. Off: train.distill={}
       frames: 400000     # each fine-tune below unless its own overrides say otherwise (~2 min per 400k on a fast hour here)
       fine_tune: ["algo.objective_scale_schedule=[[0,1.0]]", checkpoint.every_frames=100000]  # all: full scales
