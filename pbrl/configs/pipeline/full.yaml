@@ -15,7 +15,8 @@ train:
         safety: [algo.objective_scales.safety=9.0, collector.total_frames=200000]           # 4x: the longer, safer route
       base_teaches: []   # prompts the first run teaches itself (house exploration until session 25)
       student: [algo.objective_scales.object_exploration=17.55, "algo.teacher_coef_schedule=[[0,4.0]]",
-                algo.entropy_coef=0.002, algo.entropy_coef_final=0.002]
+                algo.entropy_coef=0.002, algo.entropy_coef_final=0.002,
+                algo.objective_scales.safety=4.5]   # 2x: the safety response graded below w_safety = 0.5 (session 25)
 eval:                    # in the training backend (grid for cpu_quick): fast, many episodes
   episodes: 500          # per weight configuration (K+1 rows), same episodes for every row; at 50 the rows' leads in
                          # time, object and safety were within one standard error (docs/evaluation.md)
