@@ -83,7 +83,8 @@ def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path
 
     Without ``train.distill.<task>``: the one run of ``train.experiment``. With it (per-prompt
     distillation, docs/training.md): that run, then for each objective of ``specialists`` a copy of it
-    fine-tuned at the K+1 table's prompt for that objective (``init_from``, fixed ``w``), then the
+    fine-tuned at the K+1 table's prompt for that objective (``init_from``, fixed ``w``; its own overrides
+    come last, so they may set its ``collector.total_frames`` instead of ``frames``), then the
     student — the first run fine-tuned with those specialists (and itself, for ``base_teaches``) as
     ``algo.teachers``. Every config is composed here, so a bad key is refused before any run starts."""
     from pbrl.commands import train as train_command
