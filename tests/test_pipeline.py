@@ -123,6 +123,11 @@ def test_pipeline_distillation_stages_fine_tune_a_specialist_then_the_student(tm
         ("+train.distill.objectnav={frames:64,specialists:{objects:[]}}", "'objects' is not an objective of objectnav"),
         ("+train.distill.objectnav={frames:64,teachers:[]}", "train.distill.objectnav: unknown entries ['teachers']"),
         ("+train.distill.objectnav={frames:64,student:['algo.lr_typo=1']}", "lr_typo"),
+        ("+train.distill.objectnav={frames:64,student:['algo.lr=-1']}", "algo.lr must be > 0, got -1"),
+        (
+            "+train.distill.objectnav={frames:64,specialists:{safety:['collector.stop_when={metric:houses,at_least:1}']}}",
+            "collector.stop_when.metric: 'houses' is not a logged episode metric",
+        ),
     ],
 )
 def test_pipeline_distillation_plan_is_checked_before_anything_runs(tmp_path, capsys, monkeypatch, override, message):

@@ -21,6 +21,7 @@ summary printed at the end says where.
 
 from __future__ import annotations
 
+import copy
 import json
 import time
 from pathlib import Path
@@ -90,7 +91,7 @@ def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path
     from pbrl.commands import train as train_command
     from pbrl.evaluation.evaluate import task_objectives
     from pbrl.evaluation.table import default_nu
-    from pbrl.training.config import spiked_weights
+    from pbrl.training.config import check_train_config, spiked_weights
 
     common_overrides = [f"experiment={c['train']['experiment']}", f"task={task}", f"seed={seed}"]
     base_dir = out / "train"
@@ -131,12 +132,17 @@ def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path
     run_dir = out / "train_student"
     taught = [f"+algo.teachers.{name}={path}" for name, path in teachers.items()]
     runs.append(("student", run_dir, train_command.compose([*tune, *taught, *plan.get("student", [])], run_dir)))
+    for _, _, cfg in runs[1:]:  # a bad value in a later run's overrides is refused before the first run trains
+        check_train_config(copy.deepcopy(cfg))  # (a copy: the check normalises some values in place)
     return runs
 
 
 def _run_what(cfg: dict) -> str:
     """What a training run is, in a few words, for the stage line."""
     what = f"{cfg['collector']['total_frames']} frames"
+    stop = cfg["collector"].get("stop_when")
+    if stop:
+        what += f" or until {stop['metric']} >= {stop['at_least']}"
     if cfg.get("init_from"):
         what += f", from {cfg['init_from']}"
     rw = cfg["env"].get("reward_weights") or {}

@@ -33,6 +33,8 @@ env:
 collector:
   num_workers: 2         # env processes (TorchRL ParallelEnv); 1 = in-process
   total_frames: 1000000  # over all workers and ranks
+  stop_when: null        # or {metric: sub_return/house_exploration, at_least: 2.5}: end the run early once the mean
+                         # of a logged episode metric over a full window (logging.episode_window) reaches at_least
 
 checkpoint:
   every_frames: 50000

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from pbrl.configs import to_plain
 from pbrl.configs.schema import PPOConfig, check_known_keys, field_names
 
@@ -10,6 +12,8 @@ __all__ = [
     "BASELINES",
     "to_plain",
     "check_train_config",
+    "check_stop_when",
+    "episode_metric_names",
     "check_clip_weights",
     "spiked_weights",
     "apply_baseline",
@@ -61,6 +65,7 @@ def check_train_config(c: dict) -> None:
     col = c["collector"]
     if int(col["num_workers"]) < 1 or int(col["total_frames"]) < 1:
         raise ValueError(f"collector.num_workers and collector.total_frames must be >= 1, got {col}")
+    check_stop_when(col.get("stop_when"))  # its metric: below, where the task's objectives are known here
     n_envs = int(col["num_workers"]) * int(c["env"].get("num_envs", 1))
     if n_envs % int(a["minibatches"]):
         raise ValueError(
@@ -102,7 +107,39 @@ def check_train_config(c: dict) -> None:
         names = OBJECTNAV_OBJECTIVES if c["env"]["task"] == "objectnav" else FLEENAV_OBJECTIVES
         for key in ("objective_scales", "objective_advantage_gains"):
             objective_scales(a[key], names, "cpu", key=key)
+        check_stop_when(col.get("stop_when"), episode_metric_names(c["env"]["task"], list(names)))
     check_clip_weights(c)
+
+
+def episode_metric_names(task: str | None, objectives: list[str]) -> list[str]:
+    """The names the training loop logs per episode window for a task (``respond/*`` once 8 episodes ended)."""
+    from pbrl.envs.tasks import EPISODE_METRICS
+
+    return (
+        ["train/episodes", "train/return"]
+        + [f"train/{m}" for m in EPISODE_METRICS.get(task, ())]
+        + [f"{kind}/{name}" for kind in ("sub_return", "respond") for name in objectives]
+    )
+
+
+def check_stop_when(stop, metrics: list[str] | None = None) -> None:
+    """``collector.stop_when``: null, or ``{metric: <a logged episode metric>, at_least: <finite number>}``;
+    with ``metrics`` (the names the run logs) the metric must be one of them."""
+    if stop is None:
+        return
+    example = "e.g. collector.stop_when={metric:sub_return/house_exploration,at_least:2.5}"
+    if not isinstance(stop, dict) or set(stop) != {"metric", "at_least"}:
+        raise ValueError(f"collector.stop_when must be null or {{metric, at_least}} ({example}), got {stop!r}")
+    try:
+        ok = math.isfinite(float(stop["at_least"])) and not isinstance(stop["at_least"], bool)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"collector.stop_when.at_least must be a finite number, got {stop['at_least']!r}")
+    if metrics is not None and stop["metric"] not in metrics:
+        raise ValueError(
+            f"collector.stop_when.metric: {stop['metric']!r} is not a logged episode metric; known: {metrics}"
+        )
 
 
 def check_clip_weights(c: dict) -> None:

@@ -45,7 +45,7 @@ from pbrl.training.checkpoint import (
     set_rng_state,
     software_versions,
 )
-from pbrl.training.config import apply_baseline, check_train_config, to_plain
+from pbrl.training.config import apply_baseline, check_stop_when, check_train_config, episode_metric_names, to_plain
 from pbrl.training.distillation import PromptTeachers
 from pbrl.training.distributed import DistributedContext
 from pbrl.training.env_factory import make_policy_env, objective_names
@@ -84,7 +84,8 @@ def train(cfg) -> dict:
             )
         state = load_checkpoint(ckpt_path)
     counters = dict(state["counters"]) if state else {"frames": 0, "updates": 0, "episodes": 0}
-    if state and counters["frames"] >= int(col["total_frames"]):  # resuming a finished run: nothing to do
+    finished = counters["frames"] >= int(col["total_frames"]) or counters.get("stopped", 0)
+    if state and finished:  # resuming a finished (or early-stopped) run: nothing to do
         summary = {
             "run_dir": str(run_dir),
             "checkpoint": str(ckpt_path),
@@ -107,6 +108,8 @@ def train(cfg) -> dict:
     # -- 2. model and loss (sizes from the env's specs; baselines fix w and drop the weight input)
     probe = make_env({**c["env"], "num_envs": 1})
     objectives = objective_names(probe)
+    stop_when = col.get("stop_when")
+    check_stop_when(stop_when, episode_metric_names(c["env"].get("task"), objectives))
     c = apply_baseline(c, len(objectives))
     model = make_actor_critic(c["model"], probe.observation_spec, probe.action_spec)
     if state:
@@ -191,6 +194,7 @@ def train(cfg) -> dict:
 
     previous_sigterm = _raise_on_sigterm()
     interrupted = False
+    stopped = None
     last_saved = counters["frames"]
     try:
         # -- 4. the loop
@@ -295,6 +299,15 @@ def train(cfg) -> dict:
                 metrics["loss/teacher_kl"] = float(torch.stack(taught).mean())
                 metrics["train/teacher_coef"] = t_coef
             logger.log(counters["frames"], metrics, new_frames)
+            # collector.stop_when: every rank stops once any rank's full window reaches the threshold
+            if stop_when and ctx.sum(float(window.reached(stop_when))) > 0:
+                counters["stopped"] = 1
+                stopped = {"metric": stop_when["metric"], "value": window.summary()[stop_when["metric"]]}
+                logger.message(
+                    f"pbrl train: stopped at {counters['frames']} frames: {stopped['metric']} = "
+                    f"{stopped['value']:.3f} >= {float(stop_when['at_least'])} (collector.stop_when)"
+                )
+                break
             if counters["frames"] - last_saved >= int(c["checkpoint"]["every_frames"]):
                 checkpoint()
                 last_saved = counters["frames"]
@@ -321,6 +334,7 @@ def train(cfg) -> dict:
         "rank_param_checksums": checksums,
         "software": software,
         "last": window.summary(),
+        "stopped_when": stopped,  # collector.stop_when's metric and value where it ended the run, else None
     }
     _write_summary(run_dir, summary, ctx)
     if interrupted:
@@ -569,6 +583,13 @@ class EpisodeWindow:
             self.sub[ended] = 0
             self.ret[ended] = 0
             self.episodes_total += len(ended)
+
+    def reached(self, stop: dict) -> bool:
+        """Whether the window is full and its mean of ``stop["metric"]`` is at least ``stop["at_least"]``."""
+        if len(self.rows) < self.rows.maxlen:
+            return False
+        value = self.summary().get(stop["metric"])
+        return value is not None and value >= float(stop["at_least"])
 
     def summary(self) -> dict:
         if not self.rows:

@@ -105,6 +105,12 @@ class RunLogger:
             }
             self._bar.set_postfix(shown, refresh=False)
 
+    def message(self, text: str) -> None:
+        """One line to the terminal, above the progress bar (the JSONL keeps metrics only)."""
+        if not self.enabled:
+            return
+        (self._bar.write if self._bar is not None else print)(text)
+
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()

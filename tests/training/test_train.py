@@ -13,6 +13,7 @@ import torch
 from pbrl.cli import main as pbrl
 from pbrl.evaluation.evaluate import load_checkpoint_policy
 from pbrl.training.checkpoint import CheckpointError, load_checkpoint, load_policy, software_differences
+from tests.training.smoke import GRID
 from tests.training.smoke import train_smoke as _train
 
 
@@ -146,6 +147,12 @@ BAD_CONFIGS = [
     ("algo.entropy_coef_schedule=[[0]]", "algo.entropy_coef_schedule must be [[frames, coef], ...]"),
     ("update_threads=0", "update_threads must be a positive integer or null (= torch_threads), got 0"),
     ("ranks=0", "ranks must be a positive integer (learner processes on this machine), got 0"),
+    ("collector.stop_when={metric:train/return}", "collector.stop_when must be null or {metric, at_least}"),
+    ("collector.stop_when={metric:train/return,at_least:soon}", "collector.stop_when.at_least must be a finite"),
+    (
+        "collector.stop_when={metric:sub_return/saftey,at_least:1}",
+        "collector.stop_when.metric: 'sub_return/saftey' is not a logged episode metric",
+    ),
 ]
 
 
@@ -153,6 +160,34 @@ def test_bad_config_is_named(tmp_path, capsys):
     for k, (override, message) in enumerate(BAD_CONFIGS):
         assert message in _fails(capsys, tmp_path / f"run{k}", override), override
         assert not (tmp_path / f"run{k}" / "checkpoints").exists()
+
+
+def test_stop_when_ends_the_run_at_the_first_full_window_that_reaches_the_threshold(tmp_path):
+    """``collector.stop_when`` ends training after the first update whose full episode window has the
+    metric's mean >= at_least: the checkpoint and the JSONL end there, a resume is a no-op, and a
+    threshold that is never reached trains every frame."""
+    stop = "collector.stop_when={metric:train/episode_length,at_least:%s}"
+    full = _train(tmp_path / "full", *GRID, "logging.episode_window=6", "collector.total_frames=512")
+    rows = _rows(tmp_path / "full")
+    assert full["frames"] == 512 and full["stopped_when"] is None
+    # the first update at which 6 episodes have ended, and the longest window mean after it
+    first = next(i for i, r in enumerate(rows) if r.get("train/episodes", 0) >= 6)
+    threshold = max(r["train/episode_length"] for r in rows[first:])
+    hit = next(r for r in rows[first:] if r["train/episode_length"] >= threshold)
+
+    run = tmp_path / "stop"
+    args = (*GRID, "logging.episode_window=6", "collector.total_frames=512")
+    summary = _train(run, *args, stop % threshold)
+    assert summary["frames"] == hit["frames"] and summary["stopped"] == 1
+    assert summary["stopped_when"]["metric"] == "train/episode_length"
+    assert summary["stopped_when"]["value"] == pytest.approx(hit["train/episode_length"])
+    kept = [(r["frames"], r.get("train/episodes")) for r in _rows(run)]
+    assert kept == [(r["frames"], r.get("train/episodes")) for r in rows if r["frames"] <= hit["frames"]]
+    assert load_checkpoint(run / "checkpoints" / "last.pt")["counters"]["frames"] == hit["frames"]
+    assert _train(run, *args, stop % threshold, "resume=true")["already_done"]  # stopped: a no-op
+
+    never = _train(tmp_path / "never", *args, stop % 1e9)
+    assert never["frames"] == 512 and never["stopped_when"] is None
 
 
 def test_entropy_coefficient_follows_its_schedule(tmp_path):
