@@ -139,3 +139,32 @@ def test_pipeline_distillation_plan_is_checked_before_anything_runs(tmp_path, ca
     err = capsys.readouterr().err
     assert message in err and err.startswith("pbrl demo:") and len(err.strip().splitlines()) == 1
     assert not (out / "train").exists()
+
+
+def test_the_default_pipeline_composes_its_runs_and_stops_the_house_specialist_on_touring(tmp_path):
+    """The shipped ``pipeline=full``: the first run, four specialists and the student compose and pass the
+    train checks; the house specialist is capped at 100k frames and stops once its training episodes
+    tour 2.4 house exploration on average (docs/training.md, session 26)."""
+    from pbrl.commands.demo import _compose, train_runs
+
+    c = _compose("demo", [f"out_dir={tmp_path}"])
+    runs = {name: cfg for name, _, cfg in train_runs(c, "objectnav", 0, tmp_path)}
+    assert list(runs) == [
+        "train",
+        "specialist object_exploration",
+        "specialist house_exploration",
+        "specialist time_efficiency",
+        "specialist safety",
+        "student",
+    ]
+    house = runs["specialist house_exploration"]
+    assert house["collector"]["total_frames"] == 100000
+    assert house["collector"]["stop_when"] == {"metric": "sub_return/house_exploration", "at_least": 2.4}
+    assert house["env"]["reward_weights"]["weights"] == [0.125, 0.125, 0.5, 0.125, 0.125]
+    assert all(runs[n]["collector"]["stop_when"] is None for n in runs if n != "specialist house_exploration")
+    assert set(runs["student"]["algo"]["teachers"]) == {
+        "object_exploration",
+        "house_exploration",
+        "time_efficiency",
+        "safety",
+    }
