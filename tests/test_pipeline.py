@@ -144,7 +144,7 @@ def test_pipeline_distillation_plan_is_checked_before_anything_runs(tmp_path, ca
 def test_the_default_pipeline_composes_its_runs_and_stops_the_house_specialist_on_touring(tmp_path):
     """The shipped ``pipeline=full``: the first run, four specialists and the student compose and pass the
     train checks; the house specialist is capped at 100k frames and stops once its training episodes
-    tour 2.4 house exploration on average (docs/training.md, session 26)."""
+    tour 2.6 house exploration on average (docs/training.md, session 26)."""
     from pbrl.commands.demo import _compose, train_runs
 
     c = _compose("demo", [f"out_dir={tmp_path}"])
@@ -159,7 +159,7 @@ def test_the_default_pipeline_composes_its_runs_and_stops_the_house_specialist_o
     ]
     house = runs["specialist house_exploration"]
     assert house["collector"]["total_frames"] == 100000
-    assert house["collector"]["stop_when"] == {"metric": "sub_return/house_exploration", "at_least": 2.4}
+    assert house["collector"]["stop_when"] == {"metric": "sub_return/house_exploration", "at_least": 2.6}
     assert house["env"]["reward_weights"]["weights"] == [0.125, 0.125, 0.5, 0.125, 0.125]
     assert all(runs[n]["collector"]["stop_when"] is None for n in runs if n != "specialist house_exploration")
     assert set(runs["student"]["algo"]["teachers"]) == {

@@ -10,9 +10,9 @@ train:
       specialists:       # objective: overrides of its copy fine-tuned at the K+1 table's prompt for it (fixed w)
         object_exploration: [algo.objective_scales.object_exploration=23.4]   # 2x: the scale where it tours
         house_exploration: [collector.total_frames=100000,    # 1x, stopped while it tours and still finds the goal
-                            "collector.stop_when={metric:sub_return/house_exploration,at_least:2.4}"]
+                            "collector.stop_when={metric:sub_return/house_exploration,at_least:2.6}"]
                             # (session 26): touring runs away at this prompt, at a pace that differs by seed (seed 0
-                            # reaches 2.4 at 102k frames, seed 1 at 8k, seed 2 at 37k); by 200k it tours until T.
+                            # ends at its cap, 102k frames, at 2.5; seed 1 stops at 8k, seed 2 at 53k); by 200k it tours until T.
                             # The cap also sets the entropy schedule (linear over collector.total_frames)
         time_efficiency: [algo.objective_scales.safety=0.0, collector.total_frames=200000]  # the short, exposed route
         safety: [algo.objective_scales.safety=9.0, collector.total_frames=200000]           # 4x: the longer, safer route
