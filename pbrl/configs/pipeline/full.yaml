@@ -1,5 +1,5 @@
 # @package _global_
-# The default pipeline: 17.6 minutes on a 2-core CPU machine with no GPU in a fast hour, about 27 in a slow one (README).
+# The default pipeline: 16.3 minutes on a 2-core CPU machine with no GPU in a fast hour, 24.9 in a slower one (README).
 train:
   experiment: cpu_quick
   overrides: []          # extra `pbrl train` overrides, e.g. ["collector.total_frames=100000"]
