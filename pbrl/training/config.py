@@ -65,7 +65,6 @@ def check_train_config(c: dict) -> None:
     col = c["collector"]
     if int(col["num_workers"]) < 1 or int(col["total_frames"]) < 1:
         raise ValueError(f"collector.num_workers and collector.total_frames must be >= 1, got {col}")
-    check_stop_when(col.get("stop_when"))  # its metric: below, where the task's objectives are known here
     n_envs = int(col["num_workers"]) * int(c["env"].get("num_envs", 1))
     if n_envs % int(a["minibatches"]):
         raise ValueError(
@@ -107,7 +106,10 @@ def check_train_config(c: dict) -> None:
         names = OBJECTNAV_OBJECTIVES if c["env"]["task"] == "objectnav" else FLEENAV_OBJECTIVES
         for key in ("objective_scales", "objective_advantage_gains"):
             objective_scales(a[key], names, "cpu", key=key)
-        check_stop_when(col.get("stop_when"), episode_metric_names(c["env"]["task"], list(names)))
+        logged = episode_metric_names(c["env"]["task"], list(names))
+    else:  # mo_gym: the objectives come from the env; train() checks the metric once it has them
+        logged = None
+    check_stop_when(col.get("stop_when"), logged)
     check_clip_weights(c)
 
 

@@ -300,9 +300,9 @@ def train(cfg) -> dict:
                 metrics["train/teacher_coef"] = t_coef
             logger.log(counters["frames"], metrics, new_frames)
             # collector.stop_when: every rank stops once any rank's full window reaches the threshold
-            if stop_when and ctx.sum(float(window.reached(stop_when))) > 0:
+            if stop_when and ctx.sum(float(window.reached(stop_when, metrics))) > 0:
                 counters["stopped"] = 1
-                stopped = {"metric": stop_when["metric"], "value": window.summary()[stop_when["metric"]]}
+                stopped = {"metric": stop_when["metric"], "value": metrics.get(stop_when["metric"])}
                 logger.message(
                     f"pbrl train: stopped at {counters['frames']} frames: {stopped['metric']} = "
                     f"{stopped['value']:.3f} >= {float(stop_when['at_least'])} (collector.stop_when)"
@@ -584,12 +584,11 @@ class EpisodeWindow:
             self.ret[ended] = 0
             self.episodes_total += len(ended)
 
-    def reached(self, stop: dict) -> bool:
-        """Whether the window is full and its mean of ``stop["metric"]`` is at least ``stop["at_least"]``."""
-        if len(self.rows) < self.rows.maxlen:
-            return False
-        value = self.summary().get(stop["metric"])
-        return value is not None and value >= float(stop["at_least"])
+    def reached(self, stop: dict, summary: dict) -> bool:
+        """Whether the window is full and ``summary`` (this update's :meth:`summary`) has a mean of
+        ``stop["metric"]`` of at least ``stop["at_least"]``."""
+        value = summary.get(stop["metric"])
+        return len(self.rows) == self.rows.maxlen and value is not None and value >= float(stop["at_least"])
 
     def summary(self) -> dict:
         if not self.rows:
