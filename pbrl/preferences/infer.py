@@ -70,6 +70,7 @@ class Policy:
                     f"checkpoint {cfg['checkpoint']} is a {bundle.task!r} policy, but task={cfg['task']!r}"
                 )
             self.actor_critic, self.task, self.objectives = bundle.actor_critic, bundle.task, tuple(bundle.objectives)
+            self.bundle = bundle
             # one env per rollout (the runner's episodes are one per call): a grid-trained checkpoint's
             # training batch of envs would roll out all of them for each episode
             self._make_env = lambda **over: bundle.make_env(**{"num_envs": 1, **over})
@@ -87,6 +88,7 @@ class Policy:
             self._model_cfg = to_plain(cfg["random_policy"]["model"])
             self._seed = int(cfg["seed"])
             self.actor_critic = None  # built on the first env (its specs give the sizes)
+            self.bundle = None
             self._make_env = self._random_policy_env
             self.max_batch = 1
             self.metadata = {
@@ -218,6 +220,24 @@ def _user(cfg, scenario):
     )
 
 
+UNITS = ("policy", "raw")
+
+
+def _objective_units(cfg, bundle, objectives, meta) -> np.ndarray:
+    """(K,) multipliers of the summed sub-rewards that the simulated user and the learner compare
+    (``comparisons.units``): ``policy``, the checkpoint's training-reward units (so w* and the
+    inferred w weigh the objectives as a prompt does); ones for ``raw`` or without a trained policy."""
+    units = np.ones(len(objectives))
+    mode = cfg["comparisons"]["units"]
+    if mode == "policy" and bundle is not None:
+        units = bundle.objective_units()
+    meta["units"] = {
+        "mode": mode if mode == "raw" or bundle is not None else "raw (no checkpoint: no training reward)",
+        "multipliers": dict(zip(objectives, units.tolist())),
+    }
+    return units
+
+
 # ----------------------------------------------------------------------------- methods
 def _demonstration(cfg, meta) -> WeightEstimate:
     from pbrl.preferences.demonstration import DemonstrationLearner, NoisyPolicy, PolicyDemonstrator
@@ -283,6 +303,8 @@ def _check_comparison_options(cfg) -> None:
 
     if c["estimator"] not in ESTIMATORS:
         raise InferInputError(f"comparisons.estimator={c['estimator']} is not one of {'|'.join(ESTIMATORS)}")
+    if c["units"] not in UNITS:
+        raise InferInputError(f"comparisons.units={c['units']} is not one of {'|'.join(UNITS)}")
     for key, low in (("num_candidates", 1), ("recombine", 0), ("top_pairs", 0)):
         if key in c and int(c[key]) < low:
             raise InferInputError(f"comparisons.{key} must be >= {low}, got {c[key]}")
@@ -312,6 +334,8 @@ class _LabelledData:
             self.dataset = DatasetEpisodes.read(cfg["dataset"])
             for w in self.dataset.warnings:
                 log.warning("%s", w)
+            self.units = self._units(cfg)
+            self.dataset.sub_rewards = {key: r * self.units for key, r in self.dataset.sub_rewards.items()}
             self.pooled = comparisons_from_labels(self.labels, self.dataset, cfg["method"])
             labellers = self.labels.labellers
             self.by_labeller = (
@@ -336,11 +360,34 @@ class _LabelledData:
                 f"{cfg['labels']}: all {len(self.pooled)} queries are skipped: no label to learn from with this estimator"
             )
 
+    def _units(self, cfg) -> np.ndarray:
+        """The learner reads the episodes in ``checkpoint``'s training-reward units (``units=policy``),
+        so that w is a prompt of that policy; raw sums without a checkpoint."""
+        self.units_meta: dict = {}
+        bundle = None
+        if cfg["checkpoint"] and cfg["comparisons"]["units"] == "policy":
+            from pbrl.training.checkpoint import load_policy
+
+            try:
+                bundle = load_policy(cfg["checkpoint"])
+            except (ValueError, FileNotFoundError) as e:
+                raise InferInputError(f"checkpoint {cfg['checkpoint']}: {e}") from None
+            if tuple(bundle.objectives) != tuple(self.dataset.objectives):
+                raise InferInputError(
+                    f"checkpoint {cfg['checkpoint']} has objectives {bundle.objectives}, the dataset "
+                    f"{list(self.dataset.objectives)}"
+                )
+        try:
+            return _objective_units(cfg, bundle, self.dataset.objectives, self.units_meta)
+        except ValueError as e:
+            raise InferInputError(str(e)) from None
+
 
 def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
     """One estimate from all labels (returned) and, for several labellers, one per labeller (in meta)."""
     learner = _comparison_learner(cfg)
     ds, lab = data.dataset, data.labels
+    meta.update(data.units_meta)
     meta.update(
         data=f"labels {cfg['labels']} on the episodes of dataset {cfg['dataset']}",
         dataset={
@@ -407,13 +454,15 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
             batch = 16 if (c["active"] and cfg["method"] == "pairwise") else 2
         elif c["active"] and not c["pool_size"]:  # an active round's candidates in one batch
             batch = 16 if cfg["method"] == "pairwise" else 2 * int(c["group_size"]) * int(c["num_candidates"])
+        runner = policy.runner(c["episode_steps"], num_envs=batch)
+        task, objectives = policy.task, policy.objectives
         rollout = PolicyRollouts(
-            policy.runner(c["episode_steps"], num_envs=batch),
+            runner,
             seed=int(cfg["seed"]),
             pool_size=c["pool_size"],
             shared_start=shared,
+            units=_objective_units(cfg, policy.bundle, objectives, meta),
         )
-        task, objectives = policy.task, policy.objectives
         meta["trajectories"] = (
             f"episodes of the policy ({c['episode_steps']} steps max)"
             + (f", nearest of a pool of {c['pool_size']}" if c["pool_size"] else ", one per query weight")
@@ -424,6 +473,7 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
 
         model = {"objectnav": objectnav_model, "fleenav": fleenav_model}[cfg["task"]]()
         task, objectives = cfg["task"], model.objectives
+        _objective_units(cfg, None, objectives, meta)
         rng = np.random.default_rng(int(cfg["seed"]))
         rollout = lambda w: model.sample(w, rng)  # noqa: E731
         meta["trajectories"] = "synthetic sub-reward vectors (pbrl/preferences/synthetic.py), not policy rollouts"

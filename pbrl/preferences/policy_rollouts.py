@@ -18,6 +18,10 @@ the group rule pairs), a new start per pair. Their sub-reward sums then differ o
 prompts make the policy do, not by where the episodes began, which is the difference a label is
 meant to be about (with random starts the start-to-start spread is 2-45x the prompt-to-prompt one on
 the trained policy, benchmarks/RESULTS.md). Needs a runner batched to the call's size and no pool.
+
+``units`` (K,) multiplies every summed sub-reward vector before anyone sees it: the policy's
+training-reward units (:meth:`pbrl.training.checkpoint.PolicyBundle.objective_units`), in which a
+prompt w weighs the objectives, so that the user's w* and the inferred w mean what a prompt means.
 """
 
 from __future__ import annotations
@@ -32,10 +36,20 @@ class PolicyRollouts:
     """``rollouts(weights (n, K)) -> (n, K)`` summed sub-rewards of policy episodes (see module docstring)."""
 
     def __init__(
-        self, runner, *, seed: int = 0, pool_size: int | None = None, progress: bool = True, shared_start: bool = False
+        self,
+        runner,
+        *,
+        seed: int = 0,
+        pool_size: int | None = None,
+        progress: bool = True,
+        shared_start: bool = False,
+        units=None,
     ):
         self.runner, self.seed, self.episodes = runner, int(seed), 0
         self.objectives = tuple(runner.objectives)
+        self.units = np.ones(len(self.objectives)) if units is None else np.asarray(units, dtype=np.float64)
+        if self.units.shape != (len(self.objectives),) or not np.all(np.isfinite(self.units) & (self.units >= 0)):
+            raise ValueError(f"units must be {len(self.objectives)} finite numbers >= 0, got {units}")
         self.shared_start = bool(shared_start)
         if self.shared_start and pool_size is not None:
             raise ValueError("shared_start rolls out every query from its own start: it cannot use a trajectory pool")
@@ -65,7 +79,7 @@ class PolicyRollouts:
         if not np.all(np.isfinite(r)):
             raise ValueError(f"episodes from {self.episodes} returned non-finite sub-rewards {r.tolist()}")
         self.episodes += len(w)
-        return r
+        return r * self.units
 
     def query(self, weights_first, weights_second) -> tuple[np.ndarray, np.ndarray]:
         """The two groups (M, K) of one group query: their summed sub-rewards; with ``shared_start``

@@ -171,8 +171,8 @@ class ComparisonSession:
             information = None
             best = 0
             if use_active:
-                r1s = np.stack([[t.sub_rewards for t in g[0]] for g in rolled])
-                r2s = np.stack([[t.sub_rewards for t in g[1]] for g in rolled])
+                r1s = np.stack([self._sums(g[0]) for g in rolled])
+                r2s = np.stack([self._sums(g[1]) for g in rolled])
                 best, information = select_group_query(
                     samples,
                     r1s,
@@ -193,6 +193,12 @@ class ComparisonSession:
         except Exception as e:  # shown on the page; the data collected so far is kept
             with self._lock:
                 self.status, self.error = "error", f"{type(e).__name__}: {e}"
+
+    def _sums(self, trajectories) -> np.ndarray:
+        """(M, K) sub-reward sums in the policy's training-reward units (raw where it has none)."""
+        r = np.stack([t.sub_rewards for t in trajectories])
+        units = getattr(getattr(self.runner, "policy", None), "units", None)
+        return r if units is None else r * units
 
     def _finish(self, reason: str):
         self.status, self.stop_reason, self.shown = "done", reason, None
@@ -215,8 +221,7 @@ class ComparisonSession:
             if self.shown is None or self.shown.index != query_index:
                 raise AnswerError(f"query {query_index + 1} is not on the page yet (status: {self.status})")
             s = self.shown
-            r1 = np.stack([t.sub_rewards for t in s.first])
-            r2 = np.stack([t.sub_rewards for t in s.second])
+            r1, r2 = self._sums(s.first), self._sums(s.second)
             self.data = self.data.append(r1, r2, CHOICES[choice], s.query)
             self.shown = None
             self.estimate = self._fit()

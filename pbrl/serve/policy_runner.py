@@ -51,6 +51,10 @@ class ServedPolicy:
     checkpoint: str | None = None
     sha256: str | None = None
     step: int | None = None
+    #: (K,) the learners read sub-reward sums in the policy's training-reward units
+    #: (``PolicyBundle.objective_units``), so that a person's inferred w is a prompt of this policy;
+    #: None: raw sums (a random policy, or one trained with normalised advantage columns)
+    units: np.ndarray | None = None
 
     @property
     def randomly_initialised(self) -> bool:
@@ -78,6 +82,13 @@ def display_overrides(env_cfg: dict) -> dict:
     return out
 
 
+def _units_or_none(bundle) -> np.ndarray | None:
+    try:
+        return bundle.objective_units()
+    except ValueError:  # normalised advantage columns: no fixed units, raw sums
+        return None
+
+
 def load_served_policy(checkpoint: str | None, env_cfg, model_cfg=None) -> ServedPolicy:
     """The checkpoint's policy (``load_policy``), or without one a randomly initialised policy on ``env_cfg``.
     Either way its env renders the camera for the page (:func:`display_overrides`)."""
@@ -96,6 +107,7 @@ def load_served_policy(checkpoint: str | None, env_cfg, model_cfg=None) -> Serve
             checkpoint=str(checkpoint),
             sha256=bundle.sha256,
             step=bundle.step,
+            units=_units_or_none(bundle),
         )
     from pbrl.training.env_factory import build_actor_critic, make_policy_env
 

@@ -272,6 +272,13 @@ class PolicyBundle:
         cfg.setdefault("reward_weights", {"mode": "dirichlet"})
         return cfg
 
+    def objective_units(self) -> np.ndarray:
+        """(K,) multipliers of the sub-rewards in this policy's training reward at its last frame
+        (:func:`pbrl.training.ppo.objective_units`)."""
+        from pbrl.training.ppo import objective_units
+
+        return objective_units(self.config.get("algo") or {}, self.objectives, self.step).numpy().astype(np.float64)
+
     def make_env(self, **env_overrides):
         """The TorchRL env (with InitTracker and this policy's recurrent-state primer)."""
         from pbrl.training.env_factory import make_policy_env

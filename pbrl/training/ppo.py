@@ -394,6 +394,23 @@ def objective_scales(value, objectives, device, key: str = "objective_scales") -
     return torch.as_tensor(numbers, dtype=torch.float32, device=device)
 
 
+def objective_units(algo: dict, objectives, frames: int) -> torch.Tensor:
+    """What one unit of each sub-reward is worth in a run's training reward after ``frames``:
+    ``reward_scale · s_k · schedule factor``, so that the prompt w weighs ``w·(units ⊙ r)`` there
+    (the paper's ``w·r`` in this run's units; ones for the paper presets). Comparison learners read
+    trajectories in these units (``comparisons.units=policy``), so an inferred w is a prompt of this
+    policy. A run that normalises its advantage columns (``objective_advantage_norm``) has no fixed
+    units: refused."""
+    if bool(algo.get("objective_advantage_norm", False)):
+        raise ValueError(
+            "this policy was trained with algo.objective_advantage_norm (each objective's advantages "
+            "normalised over the batch): its sub-rewards have no fixed units; use comparisons.units=raw"
+        )
+    factor = schedule_factor(int(frames), algo.get("objective_scale_schedule") or [])
+    scales = objective_scales(algo.get("objective_scales"), objectives, "cpu")
+    return float(algo.get("reward_scale", 1.0)) * factor * scales
+
+
 def training_reward(data, scales: torch.Tensor, reward_scale: float, gamma: float | None = None) -> torch.Tensor:
     """``reward_scale * (task_reward + Σ_k w_k s_k r_k)`` for every step of ``data`` [envs, T]: the
     paper's scalarisation w·r with each objective's sub-reward scaled by s_k (ones by default), where

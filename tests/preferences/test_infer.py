@@ -208,3 +208,41 @@ def test_a_malicious_pt_demonstration_is_refused_and_does_not_run(tmp_path, caps
     ok = tmp_path / "ok.pt"
     torch.save([TensorDict({"action": torch.zeros(3, dtype=torch.int64)}, [3])], ok)
     assert load_demonstrations(ok)[0]["action"].shape == (3,)
+
+
+def test_comparisons_read_trajectories_in_the_policys_training_reward_units(tmp_path, capsys):
+    """comparisons.units=policy: user and learner see reward_scale · s_k · r_k, the checkpoint's units;
+    units=raw: the env's sums. The same episodes either way, so the two differ by exactly the units."""
+    from pbrl.preferences.infer import Policy
+    from pbrl.preferences.policy_rollouts import PolicyRollouts
+    from tests.training.smoke import GRID, train_smoke
+
+    run_dir = tmp_path / "run"
+    scales = [2.0, 1.0, 1.0, 4.0, 0.5]
+    train_smoke(run_dir, *GRID, "algo.reward_scale=0.5", f"algo.objective_scales={scales}")
+    ckpt = run_dir / "checkpoints" / "last.pt"
+    args = ["method=group", f"checkpoint={ckpt}", "scenario=urgent", "comparisons.num_queries=3"]
+    args += ["comparisons.episode_steps=6", "comparisons.group_size=1"]
+    saved = run(tmp_path, capsys, *args)
+    units = saved["metadata"]["units"]
+    assert units["mode"] == "policy"
+    assert list(units["multipliers"].values()) == pytest.approx([0.5 * s for s in scales])
+    (tmp_path / "w.json").unlink()
+    raw = run(tmp_path, capsys, *args, "comparisons.units=raw")["metadata"]["units"]
+    assert raw["mode"] == "raw" and list(raw["multipliers"].values()) == [1.0] * 5
+
+    cfg = {"checkpoint": str(ckpt), "task": "objectnav"}
+    policy = Policy(cfg)
+    w = np.full((2, 5), 0.2)
+    plain = PolicyRollouts(policy.runner(6, num_envs=2), seed=3, progress=False)(w)
+    scaled = PolicyRollouts(
+        policy.runner(6, num_envs=2), seed=3, progress=False, units=policy.bundle.objective_units()
+    )(w)
+    assert np.abs(plain).sum() > 0
+    np.testing.assert_allclose(scaled, plain * np.array([0.5 * s for s in scales]), rtol=1e-6)
+    with pytest.raises(ValueError, match="units must be 5 finite numbers"):
+        PolicyRollouts(policy.runner(6), units=[1.0, -1.0, 1.0, 1.0, 1.0])
+    with pytest.raises(SystemExit) as stop:
+        main(["infer", *args, "comparisons.units=scaled", f"out={tmp_path / 'x.json'}"])
+    assert stop.value.code == 2 and not (tmp_path / "x.json").exists()
+    assert "comparisons.units=scaled is not one of policy|raw" in capsys.readouterr().err

@@ -1,10 +1,15 @@
 """``pbrl serve checkpoint=...`` serves the checkpoint's policy through ``load_policy`` (no warning)."""
 
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
 import torch
 from fastapi.testclient import TestClient
 
 from pbrl.cli import load_config
 from pbrl.serve import create_app
+from pbrl.serve.comparison import ComparisonSession
 from pbrl.serve.policy_runner import load_served_policy
 from pbrl.training.checkpoint import file_sha256, save_checkpoint
 
@@ -21,7 +26,7 @@ def test_checkpoint_policy_is_served(tmp_path):
         model=untrained.actor_critic,
         optimizer=None,
         counters={"frames": 1234},
-        config={"env": env, "model": {}},
+        config={"env": env, "model": {}, "algo": {"reward_scale": 0.1, "objective_scales": [2.0, 1.0, 4.0]}},
     )
     cfg = load_config(
         "serve", [f"data_dir={tmp_path / 'data'}", f"checkpoint={path}", "env.resolution=32", "env.max_steps=5"]
@@ -29,6 +34,11 @@ def test_checkpoint_policy_is_served(tmp_path):
     app = create_app(cfg)
     served = app.state.pbrl.policy
     assert not served.randomly_initialised and served.task == "fleenav"
+    # the comparison learners read the sums in the policy's training-reward units (0.1 · s_k)
+    assert served.units.tolist() == pytest.approx([0.2, 0.1, 0.4]) and untrained.units is None
+    session = SimpleNamespace(runner=SimpleNamespace(policy=served))
+    sums = ComparisonSession._sums(session, [SimpleNamespace(sub_rewards=np.array([1.0, 2.0, -3.0]))])
+    assert sums[0].tolist() == pytest.approx([0.2, 0.2, -1.2])
     for a, b in zip(served.actor_critic.parameters(), untrained.actor_critic.parameters()):
         assert torch.equal(a, b)
     status = TestClient(app, base_url="http://127.0.0.1").get("/api/status").json()
