@@ -171,6 +171,22 @@ def test_wall_hides_an_object_from_both_methods():
     assert got["walled"] == (False, False), got
 
 
+def test_the_top_of_an_object_over_a_shelf_edge_is_visible_to_both_methods():
+    """A pose where the demo policy's grid and SAPIEN episodes parted (session 27): from 0.87 m an
+    apple on a 1.05 m shelf shows its top over the edge; one occlusion ray per face (at the face's
+    centroid, below the edge) hid it from the geometric method."""
+    import pbrl.envs  # noqa: F401
+
+    env = gym.make("PBRL-ObjectNav-v0", obs_mode="rgb+state", house_preset="small", resolution=64).unwrapped
+    view = sapien_view(env, seed=0, options={"house_seed": 1000082, "goal_category": "Apple"})
+    v = sapien_view(env, ((3.217, 0.709), 6, 0.0))
+    apple = [i for i, o in enumerate(view["house"].objects) if o.category == "Apple"][0]
+    assert view["house"].objects[view["house"].objects[apple].parent].category == "Shelf"
+    geo = geometric(view["house"], view["ht"], v["pos"], v["heading"], v["horizon"], view["params"])
+    env.close()
+    assert bool(v["visible"][0, apple]) and bool(geo[0, apple])
+
+
 def test_batched_call_equals_one_call_per_env_and_candidates_restrict():
     """No SAPIEN: envs in different houses in one call give what each gives alone; ``candidates``
     only removes pairs."""

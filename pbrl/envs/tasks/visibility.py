@@ -18,7 +18,8 @@ without rendering, for every (env, object) pair at once:
    corners, focal length 1) times the fraction of its projected bounding rectangle inside the image
    square ``[-tan(fov/2), tan(fov/2)]^2``, so a thin sliver at the image border counts with roughly
    its true area, as pixels do.
-4. **Occlusion on the height map.** Patches are grouped into ``occlusion_patches^2`` blocks per face;
+4. **Occlusion on the height map.** Patches are grouped into ``occlusion_patches^2`` blocks per face
+   (2 x 2 by default: one ray per face missed the top of an apple seen over a shelf's edge);
    each block with a share of the image is tested once, at its in-view centroid: the camera -> point
    ray is marched over the grid (half-cell steps, like ``NavigationGrid.line_of_sight``) and is
    blocked where a cell's height (wall or furniture top) rises above the ray. The object's own
@@ -84,18 +85,26 @@ def object_visual_tops(house: House) -> np.ndarray:
     return tops
 
 
+#: a curved primitive's box across its round section: the square of the disc's area (half side
+#: r·√π/2 = 0.886 r), not the disc's bounding square, whose corners reach past the drawn shape at
+#: the image border and over the edges of occluders (docs/visibility.md, session 27)
+CURVED_EXTENT = math.sqrt(math.pi) / 2
+
+
 def _part_box(kind: str, dims, pos) -> tuple[np.ndarray, np.ndarray]:
-    """Local-frame (centre, half extents) of one ``object_parts`` primitive's bounding box."""
+    """Local-frame (centre, half extents) of the box that stands for one ``object_parts`` primitive:
+    its bounding box for a box, the equal-area square across a round section (:data:`CURVED_EXTENT`)."""
+    k = CURVED_EXTENT
     if kind == "box":
         half = np.asarray(dims, np.float64)
     elif kind == "sphere":
-        half = np.full(3, float(dims))
+        half = np.full(3, k * float(dims))
     elif kind == "cylinder_z":
-        half = np.array([dims[0], dims[0], dims[1]], np.float64)
+        half = np.array([k * dims[0], k * dims[0], dims[1]], np.float64)
     elif kind == "capsule_x":
-        half = np.array([dims[1] + dims[0], dims[0], dims[0]], np.float64)
+        half = np.array([dims[1] + k * dims[0], k * dims[0], k * dims[0]], np.float64)
     else:  # capsule_y
-        half = np.array([dims[0], dims[1] + dims[0], dims[0]], np.float64)
+        half = np.array([k * dims[0], dims[1] + k * dims[0], k * dims[0]], np.float64)
     return np.asarray(pos, np.float64), half
 
 
@@ -270,7 +279,7 @@ def visible_image_fraction(
     visual_top: torch.Tensor | None = None,
     parts: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
     patches: int = 4,
-    occlusion_patches: int = 1,
+    occlusion_patches: int = 2,
     ignore_receptacle: bool = False,
 ) -> torch.Tensor:
     """float [N, O]: the fraction of the camera image that each object's unoccluded shape covers; 0
