@@ -305,6 +305,14 @@ def _check_comparison_options(cfg) -> None:
         raise InferInputError(f"comparisons.estimator={c['estimator']} is not one of {'|'.join(ESTIMATORS)}")
     if c["units"] not in UNITS:
         raise InferInputError(f"comparisons.units={c['units']} is not one of {'|'.join(UNITS)}")
+    if c["units"] == "policy" and cfg["checkpoint"]:  # a run without fixed units: refused before any episode
+        from pbrl.training.checkpoint import load_checkpoint
+        from pbrl.training.ppo import require_fixed_units
+
+        try:
+            require_fixed_units(load_checkpoint(cfg["checkpoint"], mmap=True).get("config", {}).get("algo") or {})
+        except ValueError as e:
+            raise InferInputError(f"checkpoint {cfg['checkpoint']}: {e}") from None
     for key, low in (("num_candidates", 1), ("recombine", 0), ("top_pairs", 0)):
         if key in c and int(c[key]) < low:
             raise InferInputError(f"comparisons.{key} must be >= {low}, got {c[key]}")

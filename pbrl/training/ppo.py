@@ -400,15 +400,21 @@ def objective_units(algo: dict, objectives, frames: int) -> torch.Tensor:
     (the paper's ``w·r`` in this run's units; ones for the paper presets). Comparison learners read
     trajectories in these units (``comparisons.units=policy``), so an inferred w is a prompt of this
     policy. A run that normalises its advantage columns (``objective_advantage_norm``) has no fixed
-    units: refused."""
+    units: refused (:func:`require_fixed_units`)."""
+    require_fixed_units(algo)
+    factor = schedule_factor(int(frames), algo.get("objective_scale_schedule") or [])
+    scales = objective_scales(algo.get("objective_scales"), objectives, "cpu")
+    return float(algo.get("reward_scale", 1.0)) * factor * scales
+
+
+def require_fixed_units(algo: dict) -> None:
+    """A ``ValueError`` for a run whose objectives have no fixed units: one that normalised each
+    objective's advantage column over the batch (``algo.objective_advantage_norm``)."""
     if bool(algo.get("objective_advantage_norm", False)):
         raise ValueError(
             "this policy was trained with algo.objective_advantage_norm (each objective's advantages "
             "normalised over the batch): its sub-rewards have no fixed units; use comparisons.units=raw"
         )
-    factor = schedule_factor(int(frames), algo.get("objective_scale_schedule") or [])
-    scales = objective_scales(algo.get("objective_scales"), objectives, "cpu")
-    return float(algo.get("reward_scale", 1.0)) * factor * scales
 
 
 def training_reward(data, scales: torch.Tensor, reward_scale: float, gamma: float | None = None) -> torch.Tensor:

@@ -246,3 +246,18 @@ def test_comparisons_read_trajectories_in_the_policys_training_reward_units(tmp_
         main(["infer", *args, "comparisons.units=scaled", f"out={tmp_path / 'x.json'}"])
     assert stop.value.code == 2 and not (tmp_path / "x.json").exists()
     assert "comparisons.units=scaled is not one of policy|raw" in capsys.readouterr().err
+
+
+def test_a_policy_without_fixed_units_is_refused_before_any_episode(tmp_path, capsys):
+    """objective_advantage_norm runs have no fixed units: units=policy is one line, exit 2, nothing written."""
+    from pbrl.modules import make_actor_critic
+    from pbrl.training.checkpoint import save_checkpoint
+
+    model = make_actor_critic({"visual_encoder": {"name": "state_mlp"}}, num_objectives=5, num_actions=6, state_dim=3)
+    cfg = {"env": {"task": "objectnav", "obs_mode": "state"}, "algo": {"objective_advantage_norm": True}}
+    path = save_checkpoint(tmp_path / "c.pt", model=model, optimizer=None, counters={"frames": 0}, config=cfg)
+    args = ["infer", "method=group", f"checkpoint={path}", "scenario=urgent", f"out={tmp_path / 'a.json'}"]
+    with pytest.raises(SystemExit) as stop:
+        main(args)
+    assert stop.value.code == 2 and not (tmp_path / "a.json").exists()
+    assert "no fixed units; use comparisons.units=raw" in capsys.readouterr().err
