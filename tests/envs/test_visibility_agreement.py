@@ -171,20 +171,23 @@ def test_wall_hides_an_object_from_both_methods():
     assert got["walled"] == (False, False), got
 
 
-def test_the_top_of_an_object_over_a_shelf_edge_is_visible_to_both_methods():
-    """A pose where the demo policy's grid and SAPIEN episodes parted (session 27): from 0.87 m an
-    apple on a 1.05 m shelf shows its top over the edge; one occlusion ray per face (at the face's
-    centroid, below the edge) hid it from the geometric method."""
+def test_the_top_of_an_object_over_a_shelf_edge_needs_more_than_one_occlusion_ray_per_face():
+    """A pose where the demo policy's grid and SAPIEN episodes part (session 27): from 0.87 m an apple
+    on a 1.05 m shelf shows its top over the edge. The default model's one occlusion ray per face (to
+    the face's centroid, below the edge) hides it; 2 x 2 rays per face see it, as segmentation does."""
     import pbrl.envs  # noqa: F401
 
     env = gym.make("PBRL-ObjectNav-v0", obs_mode="rgb+state", house_preset="small", resolution=64).unwrapped
     view = sapien_view(env, seed=0, options={"house_seed": 1000082, "goal_category": "Apple"})
     v = sapien_view(env, ((3.217, 0.709), 6, 0.0))
-    apple = [i for i, o in enumerate(view["house"].objects) if o.category == "Apple"][0]
-    assert view["house"].objects[view["house"].objects[apple].parent].category == "Shelf"
-    geo = geometric(view["house"], view["ht"], v["pos"], v["heading"], v["horizon"], view["params"])
+    house = view["house"]
+    apple = [i for i, o in enumerate(house.objects) if o.category == "Apple"][0]
+    assert house.objects[house.objects[apple].parent].category == "Shelf"
+    pose = (v["pos"], v["heading"], v["horizon"])
+    one_ray = geometric(house, view["ht"], *pose, view["params"])[0, apple]
+    four_rays = geometric(house, view["ht"], *pose, {**view["params"], "occlusion_patches": 2})[0, apple]
     env.close()
-    assert bool(v["visible"][0, apple]) and bool(geo[0, apple])
+    assert (bool(v["visible"][0, apple]), bool(one_ray), bool(four_rays)) == (True, False, True)
 
 
 def test_batched_call_equals_one_call_per_env_and_candidates_restrict():

@@ -19,7 +19,8 @@ without rendering, for every (env, object) pair at once:
    square ``[-tan(fov/2), tan(fov/2)]^2``, so a thin sliver at the image border counts with roughly
    its true area, as pixels do.
 4. **Occlusion on the height map.** Patches are grouped into ``occlusion_patches^2`` blocks per face
-   (2 x 2 by default: one ray per face missed the top of an apple seen over a shelf's edge);
+   (1 by default; 2 sees the top of an apple over a shelf's edge, which one ray at the face's
+   centroid misses, but the demo's recipe does not train on it: docs/visibility.md, session 27);
    each block with a share of the image is tested once, at its in-view centroid: the camera -> point
    ray is marched over the grid (half-cell steps, like ``NavigationGrid.line_of_sight``) and is
    blocked where a cell's height (wall or furniture top) rises above the ray. The object's own
@@ -85,16 +86,16 @@ def object_visual_tops(house: House) -> np.ndarray:
     return tops
 
 
-#: a curved primitive's box across its round section: the square of the disc's area (half side
-#: r·√π/2 = 0.886 r), not the disc's bounding square, whose corners reach past the drawn shape at
-#: the image border and over the edges of occluders (docs/visibility.md, session 27)
-CURVED_EXTENT = math.sqrt(math.pi) / 2
+#: ``round_extent`` of the square with a round section's area (half side r·√π/2 = 0.886 r): closer to
+#: segmentation than the bounding square on the poses a policy visits, not the default because the
+#: demo's recipe does not train on it (docs/visibility.md, session 27)
+EQUAL_AREA_EXTENT = math.sqrt(math.pi) / 2
 
 
-def _part_box(kind: str, dims, pos) -> tuple[np.ndarray, np.ndarray]:
+def _part_box(kind: str, dims, pos, k: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Local-frame (centre, half extents) of the box that stands for one ``object_parts`` primitive:
-    its bounding box for a box, the equal-area square across a round section (:data:`CURVED_EXTENT`)."""
-    k = CURVED_EXTENT
+    its bounding box, with the half extents across a round section (sphere, cylinder, capsule)
+    ``k`` times its radius (1: the bounding box; :data:`EQUAL_AREA_EXTENT`: the equal-area square)."""
     if kind == "box":
         half = np.asarray(dims, np.float64)
     elif kind == "sphere":
@@ -108,9 +109,12 @@ def _part_box(kind: str, dims, pos) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(pos, np.float64), half
 
 
-def object_visual_parts(house: House, max_parts: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def object_visual_parts(
+    house: House, max_parts: int | None = None, round_extent: float = 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World-frame boxes of the primitives the scene builder draws each object with
-    (``scene_builder.object_parts``, turned by the object's yaw, a multiple of 90 degrees).
+    (``scene_builder.object_parts``, turned by the object's yaw, a multiple of 90 degrees; round
+    sections at ``round_extent`` of their radius, :func:`_part_box`).
 
     Returns lo, hi float32 [O, P, 3] and valid bool [O, P] (P = the most parts of any object, or
     ``max_parts``). Objects the procedural builder does not draw (AI2-THOR meshes, unknown
@@ -128,7 +132,7 @@ def object_visual_parts(house: House, max_parts: int | None = None) -> tuple[np.
         base = np.asarray(ob.position, np.float64)
         mine = []
         for kind, dims, pos, _ in object_parts(ob):
-            centre, half = _part_box(kind, dims, pos)
+            centre, half = _part_box(kind, dims, pos, round_extent)
             world = base + np.array([c * centre[0] - s * centre[1], s * centre[0] + c * centre[1], centre[2]])
             if s != 0:  # a quarter turn swaps the x and y extents
                 half = half[[1, 0, 2]]
@@ -279,7 +283,7 @@ def visible_image_fraction(
     visual_top: torch.Tensor | None = None,
     parts: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
     patches: int = 4,
-    occlusion_patches: int = 2,
+    occlusion_patches: int = 1,
     ignore_receptacle: bool = False,
 ) -> torch.Tensor:
     """float [N, O]: the fraction of the camera image that each object's unoccluded shape covers; 0
