@@ -32,6 +32,7 @@ Input errors (a labels file that does not fit its dataset, an existing ``out`` w
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
@@ -342,17 +343,23 @@ class _LabelledData:
             self.dataset = DatasetEpisodes.read(cfg["dataset"])
             for w in self.dataset.warnings:
                 log.warning("%s", w)
-            self.units = self._units(cfg)
-            self.dataset.sub_rewards = {key: r * self.units for key, r in self.dataset.sub_rewards.items()}
-            self.pooled = comparisons_from_labels(self.labels, self.dataset, cfg["method"])
+            units = self._units(cfg)
+            self.pooled = _in_units(comparisons_from_labels(self.labels, self.dataset, cfg["method"]), units)
             labellers = self.labels.labellers
             self.by_labeller = (
                 {
-                    name: comparisons_from_labels(self.labels, self.dataset, cfg["method"], labeller=name)
+                    name: _in_units(
+                        comparisons_from_labels(self.labels, self.dataset, cfg["method"], labeller=name), units
+                    )
                     for name in labellers
                 }
                 if len(labellers) > 1
                 else {}
+            )
+            #: the episodes in the learner's units, for suggested next queries (the labels file's
+            #: fingerprint is of the raw sums, checked above on ``dataset``)
+            self.dataset_in_units = dataclasses.replace(
+                self.dataset, sub_rewards={key: r * units for key, r in self.dataset.sub_rewards.items()}
             )
         except LabelsFileError as e:
             raise InferInputError(str(e)) from None
@@ -370,25 +377,36 @@ class _LabelledData:
 
     def _units(self, cfg) -> np.ndarray:
         """The learner reads the episodes in ``checkpoint``'s training-reward units (``units=policy``),
-        so that w is a prompt of that policy; raw sums without a checkpoint."""
+        so that w is a prompt of that policy; raw sums without a checkpoint. Only the checkpoint's
+        config and counters are read (no policy is built)."""
         self.units_meta: dict = {}
-        bundle = None
+        objectives = self.dataset.objectives
+        units = _objective_units(cfg, None, objectives, self.units_meta)
         if cfg["checkpoint"] and cfg["comparisons"]["units"] == "policy":
-            from pbrl.training.checkpoint import load_policy
+            from pbrl.training.checkpoint import load_checkpoint
+            from pbrl.training.ppo import objective_units
 
             try:
-                bundle = load_policy(cfg["checkpoint"])
-            except (ValueError, FileNotFoundError) as e:
+                state = load_checkpoint(cfg["checkpoint"], mmap=True)
+                task = (state.get("config", {}).get("env") or {}).get("task")
+                if task != self.dataset.task:
+                    raise ValueError(f"a {task!r} policy, but the dataset records task {self.dataset.task!r}")
+                algo = state["config"].get("algo") or {}
+                units = objective_units(algo, objectives, int(state["counters"].get("frames", 0)))
+            except ValueError as e:
                 raise InferInputError(f"checkpoint {cfg['checkpoint']}: {e}") from None
-            if tuple(bundle.objectives) != tuple(self.dataset.objectives):
-                raise InferInputError(
-                    f"checkpoint {cfg['checkpoint']} has objectives {bundle.objectives}, the dataset "
-                    f"{list(self.dataset.objectives)}"
-                )
-        try:
-            return _objective_units(cfg, bundle, self.dataset.objectives, self.units_meta)
-        except ValueError as e:
-            raise InferInputError(str(e)) from None
+            units = units.numpy().astype(np.float64)
+            self.units_meta["units"] = {"mode": "policy", "multipliers": dict(zip(objectives, units.tolist()))}
+        return units
+
+
+def _in_units(comparisons, units: np.ndarray):
+    """A comparison set with both sides' sub-reward sums multiplied by ``units`` (K,)."""
+    return dataclasses.replace(
+        comparisons,
+        sub_rewards_first=comparisons.sub_rewards_first * units,
+        sub_rewards_second=comparisons.sub_rewards_second * units,
+    )
 
 
 def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
@@ -440,7 +458,7 @@ def _from_labels(cfg, meta, data: _LabelledData) -> WeightEstimate:
         from pbrl.preferences.dataset_queries import suggest_queries
 
         meta["suggested_queries"] = suggest_queries(
-            ds, lab, cfg["method"], num=int(cfg["suggest"]), learner=learner, seed=int(cfg["seed"])
+            data.dataset_in_units, lab, cfg["method"], num=int(cfg["suggest"]), learner=learner, seed=int(cfg["seed"])
         )
     return learner.fit(data.pooled)
 

@@ -422,3 +422,35 @@ def test_suggested_next_queries_are_new_and_most_informative(synthetic, tmp_path
         ids = q["first"] + q["second"]
         assert len(q["first"]) == 2 and len(set(ids)) == 4
         assert {frozenset(q["first"]), frozenset(q["second"])} != {frozenset((0, 1)), frozenset((2, 3))}
+
+
+def test_labels_are_read_in_the_checkpoints_units(synthetic, tmp_path, capsys):
+    """dataset= labels= checkpoint=: the learner reads reward_scale · s_k · r_k of the dataset's
+    episodes (the prompt's units); without checkpoint= the raw sums."""
+    from pbrl.modules import make_actor_critic
+    from pbrl.training.checkpoint import save_checkpoint
+
+    model = make_actor_critic({"visual_encoder": {"name": "state_mlp"}}, num_objectives=5, num_actions=6, state_dim=3)
+    scales = [4.0, 1.0, 2.0, 1.0, 0.5]
+    cfg = {"env": {"task": "objectnav"}, "algo": {"reward_scale": 0.5, "objective_scales": scales}}
+    ckpt = save_checkpoint(tmp_path / "c.pt", model=model, optimizer=None, counters={"frames": 10}, config=cfg)
+    ds = DatasetEpisodes.read(synthetic)
+    ids = sorted(int(k.rpartition(":")[2]) for k in ds.sub_rewards)
+    queries = [{"first": [ids[0]], "second": [ids[1]], "label": "first"}]
+    queries += [{"first": [ids[2]], "second": [ids[3]], "label": "second"}]
+    labels = write_labels_file(tmp_path / "l.json", task="objectnav", objectives=OBJECTNAV, queries=queries, dataset=ds)
+    args = ["method=pairwise", f"dataset={synthetic}", f"labels={labels}", "comparisons.num_particles=300"]
+    units = 0.5 * np.array(scales)
+    r = {i: ds.sub_rewards[f"{synthetic.name}:{i}"] for i in ids}
+    for extra, u, mode in (
+        ([f"checkpoint={ckpt}"], units, "policy"),
+        ([], np.ones(5), "raw (no checkpoint: no training reward)"),
+    ):
+        saved = _infer(tmp_path, capsys, *args, *extra, "overwrite=true")
+        assert saved["metadata"]["units"]["mode"] == mode
+        direct = PairwiseLearner(num_particles=300, seed=0).fit(
+            PairwiseComparisons(
+                np.stack([r[ids[0]], r[ids[2]]]) * u, np.stack([r[ids[1]], r[ids[3]]]) * u, np.array([1, 0]), OBJECTNAV
+            )
+        )
+        np.testing.assert_allclose(saved["w"], direct.weights, atol=1e-12)
