@@ -224,16 +224,20 @@ def _user(cfg, scenario):
 UNITS = ("policy", "raw")
 
 
-def _objective_units(cfg, bundle, objectives, meta) -> np.ndarray:
+def _objective_units(cfg, objectives, meta, algo: dict | None = None, frames: int = 0) -> np.ndarray:
     """(K,) multipliers of the summed sub-rewards that the simulated user and the learner compare
-    (``comparisons.units``): ``policy``, the checkpoint's training-reward units (so w* and the
-    inferred w weigh the objectives as a prompt does); ones for ``raw`` or without a trained policy."""
+    (``comparisons.units``): with ``policy``, the training-reward units of the run whose ``algo``
+    config and ``frames`` are given (:func:`pbrl.training.ppo.objective_units`: w* and the inferred
+    w weigh the objectives as a prompt does); ones for ``raw`` or without a trained policy
+    (``algo`` None). Recorded in ``meta["units"]``."""
+    from pbrl.training.ppo import objective_units
+
     units = np.ones(len(objectives))
     mode = cfg["comparisons"]["units"]
-    if mode == "policy" and bundle is not None:
-        units = bundle.objective_units()
+    if mode == "policy" and algo is not None:
+        units = objective_units(algo, objectives, frames).numpy().astype(np.float64)
     meta["units"] = {
-        "mode": mode if mode == "raw" or bundle is not None else "raw (no checkpoint: no training reward)",
+        "mode": mode if mode == "raw" or algo is not None else "raw (no checkpoint: no training reward)",
         "multipliers": dict(zip(objectives, units.tolist())),
     }
     return units
@@ -380,24 +384,22 @@ class _LabelledData:
         so that w is a prompt of that policy; raw sums without a checkpoint. Only the checkpoint's
         config and counters are read (no policy is built)."""
         self.units_meta: dict = {}
-        objectives = self.dataset.objectives
-        units = _objective_units(cfg, None, objectives, self.units_meta)
+        algo, frames = None, 0
         if cfg["checkpoint"] and cfg["comparisons"]["units"] == "policy":
             from pbrl.training.checkpoint import load_checkpoint
-            from pbrl.training.ppo import objective_units
 
-            try:
-                state = load_checkpoint(cfg["checkpoint"], mmap=True)
-                task = (state.get("config", {}).get("env") or {}).get("task")
-                if task != self.dataset.task:
-                    raise ValueError(f"a {task!r} policy, but the dataset records task {self.dataset.task!r}")
-                algo = state["config"].get("algo") or {}
-                units = objective_units(algo, objectives, int(state["counters"].get("frames", 0)))
-            except ValueError as e:
-                raise InferInputError(f"checkpoint {cfg['checkpoint']}: {e}") from None
-            units = units.numpy().astype(np.float64)
-            self.units_meta["units"] = {"mode": "policy", "multipliers": dict(zip(objectives, units.tolist()))}
-        return units
+            state = load_checkpoint(cfg["checkpoint"], mmap=True)
+            task = (state.get("config", {}).get("env") or {}).get("task")
+            if task != self.dataset.task:
+                raise InferInputError(
+                    f"checkpoint {cfg['checkpoint']}: a {task!r} policy, but the dataset records task "
+                    f"{self.dataset.task!r}"
+                )
+            algo, frames = state["config"].get("algo") or {}, int(state["counters"].get("frames", 0))
+        try:
+            return _objective_units(cfg, self.dataset.objectives, self.units_meta, algo, frames)
+        except ValueError as e:
+            raise InferInputError(f"checkpoint {cfg['checkpoint']}: {e}") from None
 
 
 def _in_units(comparisons, units: np.ndarray):
@@ -481,13 +483,14 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
         elif c["active"] and not c["pool_size"]:  # an active round's candidates in one batch
             batch = 16 if cfg["method"] == "pairwise" else 2 * int(c["group_size"]) * int(c["num_candidates"])
         runner = policy.runner(c["episode_steps"], num_envs=batch)
-        task, objectives = policy.task, policy.objectives
+        task, objectives, b = policy.task, policy.objectives, policy.bundle
+        trained = {} if b is None else {"algo": b.config.get("algo") or {}, "frames": b.step}
         rollout = PolicyRollouts(
             runner,
             seed=int(cfg["seed"]),
             pool_size=c["pool_size"],
             shared_start=shared,
-            units=_objective_units(cfg, policy.bundle, objectives, meta),
+            units=_objective_units(cfg, objectives, meta, **trained),
         )
         meta["trajectories"] = (
             f"episodes of the policy ({c['episode_steps']} steps max)"
@@ -499,7 +502,7 @@ def _comparisons(cfg, meta, labelled: _LabelledData | None = None) -> WeightEsti
 
         model = {"objectnav": objectnav_model, "fleenav": fleenav_model}[cfg["task"]]()
         task, objectives = cfg["task"], model.objectives
-        _objective_units(cfg, None, objectives, meta)
+        _objective_units(cfg, objectives, meta)
         rng = np.random.default_rng(int(cfg["seed"]))
         rollout = lambda w: model.sample(w, rng)  # noqa: E731
         meta["trajectories"] = "synthetic sub-reward vectors (pbrl/preferences/synthetic.py), not policy rollouts"
