@@ -109,6 +109,8 @@ class EnvConfig:
     randomize_materials: float | None = None
     visibility_distance: float | None = None
     visible_pixel_fraction: float | None = None
+    occlusion_rays: int | None = None  # backend grid: occlusion rays per side of an object face (1 | 2 | 4)
+    round_parts: str | None = None  # backend grid: round parts as their bbox | equal_area square
     success_distance: float | None = None
     goal_categories: list[str] | None = None
     weighted_distance: bool | None = None

@@ -25,7 +25,7 @@ from pbrl.envs.houses.house import House
 from pbrl.envs.houses.presets import get_preset
 from pbrl.envs.tasks import RULES
 from pbrl.envs.tasks.rules import NavigationRules, parse_actions, uniform_reward
-from pbrl.envs.tasks.visibility import geometric_visibility
+from pbrl.envs.tasks.visibility import ROUND_PART_EXTENTS, geometric_visibility
 from pbrl.envs.torchrl_env import action_indices, reset_output, set_navigation_specs
 
 
@@ -53,6 +53,8 @@ class GridNavigationEnv(EnvBase):
 
     ``house_pool``: draw training houses from the first ``house_pool`` seeds of the split (a finite
     house set, as ProcTHOR-10k is; they are generated once and cached), or from the whole split.
+    ``occlusion_rays`` (1, 2 or 4 per side of a face) and ``round_parts`` (``bbox`` | ``equal_area``)
+    choose the geometric visibility model (``visibility.py``; docs/visibility.md compares them).
     """
 
     batch_locked = True
@@ -72,6 +74,8 @@ class GridNavigationEnv(EnvBase):
         house_change_every: int = 10,
         house_pool: int | None = None,
         visible_pixel_fraction: float = 0.001,
+        occlusion_rays: int = 1,
+        round_parts: str = "bbox",
         device="cpu",
         seed: int | None = None,
         **rule_kwargs,
@@ -93,6 +97,11 @@ class GridNavigationEnv(EnvBase):
         self._explicit = [h if isinstance(h, House) else House.from_json(h) for h in (houses or [])]
         self.house_change_every = max(int(house_change_every), 1)
         self.visible_pixel_fraction = visible_pixel_fraction
+        if int(occlusion_rays) not in (1, 2, 4):
+            raise ValueError(f"env.occlusion_rays must be 1, 2 or 4 (rays per side of a face), got {occlusion_rays}")
+        if round_parts not in ROUND_PART_EXTENTS:
+            raise ValueError(f"env.round_parts must be one of {sorted(ROUND_PART_EXTENTS)}, got {round_parts!r}")
+        self.occlusion_rays, self.round_parts = int(occlusion_rays), round_parts
         self._houses = HouseCache(self.preset, max_items=max(512, 2 * int(num_envs)))
         n = int(num_envs)
         self.rules: NavigationRules = RULES[task](
@@ -102,6 +111,7 @@ class GridNavigationEnv(EnvBase):
             grid_resolution=self.preset.grid_resolution,
             **rule_kwargs,
         )
+        self.rules.ht.round_extent = ROUND_PART_EXTENTS[round_parts]
         # every (house, goal) field of the pool stays cached (a field costs ~20 ms, a reset needs one)
         pool = len(self._explicit) or len(self._seeds)
         self.rules.field_cache.max_items = max(self.rules.field_cache.max_items, 8 * n, 17 * min(pool, 1000))
@@ -171,6 +181,7 @@ class GridNavigationEnv(EnvBase):
             visibility_distance=r.visibility_distance,
             candidates=candidates,
             visible_fraction=self.visible_pixel_fraction,
+            occlusion_patches=self.occlusion_rays,
         )
 
     def _observation(self, out: dict | None, envs: torch.Tensor | None = None) -> dict:

@@ -355,7 +355,14 @@ def _make_grid_env(task: str, c: dict, house: dict) -> EnvBase:
         objectives=c.get("objectives"),
         seed=None if c.get("seed") is None else int(c["seed"]),
     )
-    for k in ("mirror_probability", "visibility_distance", "visible_pixel_fraction", "success_distance"):
+    for k in (
+        "mirror_probability",
+        "visibility_distance",
+        "visible_pixel_fraction",
+        "success_distance",
+        "occlusion_rays",
+        "round_parts",
+    ):
         if c.get(k) is not None:
             kw[k] = c[k]
     if task == "objectnav" and c.get("goal_categories") is not None:

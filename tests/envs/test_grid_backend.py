@@ -292,3 +292,38 @@ def test_geodesic_object_distance_is_the_walk_to_where_an_instance_is_seen():
         td = env.step(td)["next"]
     assert checked > 20
     env.close()
+
+
+def test_visibility_model_is_chosen_by_config():
+    """``env.occlusion_rays`` and ``env.round_parts`` reach the grid env's visibility: at the shelf
+    pose of ``test_visibility_agreement`` the default model hides the apple and 2 x 2 rays per face
+    see it; equal-area round parts shrink a sphere's box to 0.886 of its radius; bad values are refused."""
+    from pbrl.envs.tasks.visibility import EQUAL_AREA_EXTENT
+
+    opts = {"house_seed": 1000082, "goal_category": "Apple", "start_position": [3.217, 0.709], "start_heading": 6}
+    base = {"task": "objectnav", "backend": "grid", "house": {"preset": "small"}, "reward_weights": {"mode": "none"}}
+    seen = {}
+    for rays in (1, 2):
+        env = make_env({**base, "occlusion_rays": rays})
+        env.reset(options=dict(opts))
+        r = env.rules
+        apple = [i for i, o in enumerate(r.houses[0].objects) if o.category == "Apple"][0]
+        r.horizon[0] = 0.0  # level camera (episodes start looking 30 degrees down)
+        seen[rays] = bool(env._visibility()[0, apple])
+    assert seen == {1: False, 2: True}
+
+    sizes = {}
+    for parts in ("bbox", "equal_area"):
+        env = make_env({**base, "round_parts": parts})
+        env.reset(options=dict(opts))
+        ht = env.rules.ht
+        sizes[parts] = (ht.obj_part_hi - ht.obj_part_lo)[ht.obj_part_valid]
+    assert sizes["bbox"].shape == sizes["equal_area"].shape
+    ratio = sizes["equal_area"] / sizes["bbox"]
+    assert torch.all(((ratio - 1).abs() < 1e-5) | ((ratio - EQUAL_AREA_EXTENT).abs() < 1e-5))
+    assert torch.any((ratio - EQUAL_AREA_EXTENT).abs() < 1e-5)  # the house has round parts, and they shrank
+
+    with pytest.raises(ValueError, match="occlusion_rays must be 1, 2 or 4"):
+        make_env({**base, "occlusion_rays": 3})
+    with pytest.raises(ValueError, match="round_parts must be one of"):
+        make_env({**base, "round_parts": "disc"})

@@ -47,6 +47,7 @@ class HouseTensors:
     obj_part_hi: torch.Tensor  # float [N, O, P, 3]
     obj_part_valid: torch.Tensor  # bool [N, O, P]
     target_categories: tuple[str, ...] = ()
+    round_extent: float = 1.0  # object_visual_parts' round sections (visibility.ROUND_PART_EXTENTS)
     generation: int = 0  # bumped by every set_house: what the rules cache per pose is keyed on it
     _derived: dict = field(default_factory=dict, repr=False)  # per_house(): emptied by every set_house
     _last_cell: dict = field(default_factory=dict, repr=False)  # (h, w) -> tensor [h - 1, w - 1]
@@ -134,7 +135,8 @@ class HouseTensors:
 
         cached = self._parts.get(id(house))
         if cached is None or cached[0]() is not house:  # a pure function of the house: once per house
-            cached = self._parts[id(house)] = (weakref.ref(house), object_visual_parts(house))
+            parts = object_visual_parts(house, round_extent=self.round_extent)
+            cached = self._parts[id(house)] = (weakref.ref(house), parts)
             if len(self._parts) > self.PARTS_CACHE:
                 self._parts.pop(next(iter(self._parts)))
         plo, phi, pvalid = cached[1]

@@ -91,6 +91,9 @@ def object_visual_tops(house: House) -> np.ndarray:
 #: demo's recipe does not train on it (docs/visibility.md, session 27)
 EQUAL_AREA_EXTENT = math.sqrt(math.pi) / 2
 
+#: the grid env's ``round_parts`` choices -> ``round_extent`` (``HouseTensors.round_extent``)
+ROUND_PART_EXTENTS = {"bbox": 1.0, "equal_area": EQUAL_AREA_EXTENT}
+
 
 def _part_box(kind: str, dims, pos, k: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Local-frame (centre, half extents) of the box that stands for one ``object_parts`` primitive:
