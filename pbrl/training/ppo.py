@@ -395,16 +395,17 @@ def objective_scales(value, objectives, device, key: str = "objective_scales") -
 
 
 def objective_units(algo: dict, objectives, frames: int) -> torch.Tensor:
-    """What one unit of each sub-reward is worth in a run's training reward after ``frames``:
-    ``reward_scale · s_k · schedule factor``, so that the prompt w weighs ``w·(units ⊙ r)`` there
-    (the paper's ``w·r`` in this run's units; ones for the paper presets). Comparison learners read
-    trajectories in these units (``comparisons.units=policy``), so an inferred w is a prompt of this
-    policy. A run that normalises its advantage columns (``objective_advantage_norm``) has no fixed
-    units: refused (:func:`require_fixed_units`)."""
+    """What one unit of each sub-reward is worth, against the task reward, in a run's training reward
+    after ``frames``: ``s_k · schedule factor``, so that the prompt w weighs ``w·(units ⊙ r)`` there
+    (the paper's ``w·r`` in this run's units; ones for the paper presets). The anchor is the task
+    reward, as large as the paper's (success +10); ``reward_scale`` multiplies the whole reward,
+    which leaves the best policy unchanged, so it is an optimiser setting, not part of the units.
+    Comparison learners read trajectories in these units (``comparisons.units=policy``), so an
+    inferred w is a prompt of this policy. A run that normalises its advantage columns
+    (``objective_advantage_norm``) has no fixed units: refused (:func:`require_fixed_units`)."""
     require_fixed_units(algo)
     factor = schedule_factor(int(frames), algo.get("objective_scale_schedule") or [])
-    scales = objective_scales(algo.get("objective_scales"), objectives, "cpu")
-    return float(algo.get("reward_scale", 1.0)) * factor * scales
+    return factor * objective_scales(algo.get("objective_scales"), objectives, "cpu")
 
 
 def require_fixed_units(algo: dict) -> None:

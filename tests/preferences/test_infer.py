@@ -211,7 +211,7 @@ def test_a_malicious_pt_demonstration_is_refused_and_does_not_run(tmp_path, caps
 
 
 def test_comparisons_read_trajectories_in_the_policys_training_reward_units(tmp_path, capsys):
-    """comparisons.units=policy: user and learner see reward_scale · s_k · r_k, the checkpoint's units;
+    """comparisons.units=policy: user and learner see s_k · r_k, the checkpoint's units (not reward_scale);
     units=raw: the env's sums. The same episodes either way, so the two differ by exactly the units."""
     from pbrl.preferences.infer import Policy
     from pbrl.preferences.policy_rollouts import PolicyRollouts
@@ -226,7 +226,7 @@ def test_comparisons_read_trajectories_in_the_policys_training_reward_units(tmp_
     saved = run(tmp_path, capsys, *args)
     units = saved["metadata"]["units"]
     assert units["mode"] == "policy"
-    assert list(units["multipliers"].values()) == pytest.approx([0.5 * s for s in scales])
+    assert list(units["multipliers"].values()) == pytest.approx(scales)
     (tmp_path / "w.json").unlink()
     raw = run(tmp_path, capsys, *args, "comparisons.units=raw")["metadata"]["units"]
     assert raw["mode"] == "raw" and list(raw["multipliers"].values()) == [1.0] * 5
@@ -239,7 +239,7 @@ def test_comparisons_read_trajectories_in_the_policys_training_reward_units(tmp_
         policy.runner(6, num_envs=2), seed=3, progress=False, units=policy.bundle.objective_units()
     )(w)
     assert np.abs(plain).sum() > 0
-    np.testing.assert_allclose(scaled, plain * np.array([0.5 * s for s in scales]), rtol=1e-6)
+    np.testing.assert_allclose(scaled, plain * np.array(scales), rtol=1e-6)
     with pytest.raises(ValueError, match="units must be 5 finite numbers"):
         PolicyRollouts(policy.runner(6), units=[1.0, -1.0, 1.0, 1.0, 1.0])
     with pytest.raises(SystemExit) as stop:

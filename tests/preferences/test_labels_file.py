@@ -425,8 +425,8 @@ def test_suggested_next_queries_are_new_and_most_informative(synthetic, tmp_path
 
 
 def test_labels_are_read_in_the_checkpoints_units(synthetic, tmp_path, capsys):
-    """dataset= labels= checkpoint=: the learner reads reward_scale · s_k · r_k of the dataset's
-    episodes (the prompt's units); without checkpoint= the raw sums."""
+    """dataset= labels= checkpoint=: the learner reads s_k · r_k of the dataset's episodes (the
+    prompt's units; reward_scale is not part of them); without checkpoint= the raw sums."""
     from pbrl.modules import make_actor_critic
     from pbrl.training.checkpoint import save_checkpoint
 
@@ -440,7 +440,7 @@ def test_labels_are_read_in_the_checkpoints_units(synthetic, tmp_path, capsys):
     queries += [{"first": [ids[2]], "second": [ids[3]], "label": "second"}]
     labels = write_labels_file(tmp_path / "l.json", task="objectnav", objectives=OBJECTNAV, queries=queries, dataset=ds)
     args = ["method=pairwise", f"dataset={synthetic}", f"labels={labels}", "comparisons.num_particles=300"]
-    units = 0.5 * np.array(scales)
+    units = np.array(scales)
     r = {i: ds.sub_rewards[f"{synthetic.name}:{i}"] for i in ids}
     for extra, u, mode in (
         ([f"checkpoint={ckpt}"], units, "policy"),

@@ -34,11 +34,12 @@ def test_checkpoint_policy_is_served(tmp_path):
     app = create_app(cfg)
     served = app.state.pbrl.policy
     assert not served.randomly_initialised and served.task == "fleenav"
-    # the comparison learners read the sums in the policy's training-reward units (0.1 · s_k)
-    assert served.units.tolist() == pytest.approx([0.2, 0.1, 0.4]) and untrained.units is None
+    # the comparison learners read the sums in the policy's training-reward units (s_k; reward_scale
+    # 0.1 multiplies the task reward too, so it is not part of them)
+    assert served.units.tolist() == pytest.approx([2.0, 1.0, 4.0]) and untrained.units is None
     session = SimpleNamespace(runner=SimpleNamespace(policy=served))
     sums = ComparisonSession._sums(session, [SimpleNamespace(sub_rewards=np.array([1.0, 2.0, -3.0]))])
-    assert sums[0].tolist() == pytest.approx([0.2, 0.2, -1.2])
+    assert sums[0].tolist() == pytest.approx([2.0, 2.0, -12.0])
     for a, b in zip(served.actor_critic.parameters(), untrained.actor_critic.parameters()):
         assert torch.equal(a, b)
     status = TestClient(app, base_url="http://127.0.0.1").get("/api/status").json()

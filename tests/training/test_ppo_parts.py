@@ -70,7 +70,8 @@ def test_a_zero_objective_scale_takes_that_objective_out_of_the_training_reward(
 
 
 def test_objective_units_are_what_a_prompt_weighs_in_the_training_reward():
-    """units ⊙ r, weighed by w, is the objectives' part of training_reward at the same frames."""
+    """units ⊙ r, weighed by w, is the objectives' part of training_reward at the same frames, in the
+    units of its task reward (reward_scale multiplies both: it is left out of the units)."""
     names = ["time_efficiency", "safety"]
     algo = {
         "reward_scale": 0.1,
@@ -78,15 +79,15 @@ def test_objective_units_are_what_a_prompt_weighs_in_the_training_reward():
         "objective_scale_schedule": [[0, 0.5], [100, 1.0]],
     }
     units = objective_units(algo, names, 50)
-    assert units.tolist() == pytest.approx([0.1 * 0.75 * 20.0, 0.1 * 0.75 * 4.0])
+    assert units.tolist() == pytest.approx([0.75 * 20.0, 0.75 * 4.0])
     sub = torch.tensor([[[-0.01, -0.4]]])
     w = torch.tensor([[[0.3, 0.7]]])
     data = _batch(sub, torch.zeros(1, 1, dtype=torch.bool), w, torch.zeros(1, 1, dtype=torch.bool))
-    data["next", "task_reward"] = torch.tensor([[[0.0]]])
+    data["next", "task_reward"] = torch.tensor([[[10.0]]])
     scales = objective_scales(algo["objective_scales"], names, "cpu") * schedule_factor(
         50, algo["objective_scale_schedule"]
     )
-    assert training_reward(data, scales, 0.1).item() == pytest.approx((w * units * sub).sum().item())
+    assert training_reward(data, scales, 0.1).item() == pytest.approx(0.1 * (10.0 + (w * units * sub).sum().item()))
     assert objective_units({}, names, 0).tolist() == [1.0, 1.0]  # the paper presets: raw sums
     with pytest.raises(ValueError, match="no fixed units"):
         objective_units({**algo, "objective_advantage_norm": True}, names, 50)
