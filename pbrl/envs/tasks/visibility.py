@@ -87,8 +87,8 @@ def object_visual_tops(house: House) -> np.ndarray:
 
 
 #: ``round_extent`` of the square with a round section's area (half side r·√π/2 = 0.886 r): closer to
-#: segmentation than the bounding square on the poses a policy visits, not the default because the
-#: demo's recipe does not train on it (docs/visibility.md, session 27)
+#: segmentation than the bounding square on the poses a policy visits; not the default, because the
+#: demo's cascade tuned for the default loses two sweep columns on it (docs/visibility.md, sessions 27-28)
 EQUAL_AREA_EXTENT = math.sqrt(math.pi) / 2
 
 #: the grid env's ``round_parts`` choices -> ``round_extent`` (``HouseTensors.round_extent``)
