@@ -173,7 +173,11 @@ def run(args) -> str:
         source = RandomPolicySource()
         speed_source = lambda: RandomPolicySource(obs_mode="rgb", encoder="small_cnn")  # noqa: E731
     scenarios = load_scenarios("objectnav")
-    pool = PolicyRollouts(runner(source, args.episode_steps), seed=10_000, pool_size=args.pool)
+    # the users and learners read the sums in the checkpoint's units, as `pbrl infer` does (comparisons.units)
+    units = source.bundle.objective_units() if args.checkpoint and args.units == "policy" else None
+    pool = PolicyRollouts(runner(source, args.episode_steps), seed=10_000, pool_size=args.pool, units=units)
+    if units is not None:
+        source.description += ", sums in its units " + " / ".join(f"{u:g}" for u in units)
     t_pool = time.perf_counter() - t0
     if args.random_users_only:  # e.g. to compare active-query settings without the paper rows
         ru = env_random_users(args, source, pool)
@@ -516,6 +520,12 @@ def main(argv=None):
     ap.add_argument("--particles", type=int, default=1000, help="SMC particles of the posterior (default 1000)")
     ap.add_argument("--starts", type=int, default=4, help="demonstration learner's Adam starts (default 4)")
     ap.add_argument("--rationality", type=float, default=1.0, help="simulated users' Bradley–Terry β")
+    ap.add_argument(
+        "--units",
+        choices=("policy", "raw"),
+        default="policy",
+        help="checkpoint: sub-reward sums in the policy's units (default, as pbrl infer) or raw",
+    )
     ap.add_argument("--speed-demo-steps", type=int, default=30, help="speed test: demonstration length cap")
     ap.add_argument("--speed-demos", type=int, default=6, help="speed test: number of demonstrations")
     ap.add_argument("--speed-adam-steps", type=int, default=10, help="speed test: Adam steps per path")
