@@ -97,7 +97,7 @@ class GridNavigationEnv(EnvBase):
         self._explicit = [h if isinstance(h, House) else House.from_json(h) for h in (houses or [])]
         self.house_change_every = max(int(house_change_every), 1)
         self.visible_pixel_fraction = visible_pixel_fraction
-        if int(occlusion_rays) not in (1, 2, 4):
+        if occlusion_rays not in (1, 2, 4) or isinstance(occlusion_rays, bool):
             raise ValueError(f"env.occlusion_rays must be 1, 2 or 4 (rays per side of a face), got {occlusion_rays}")
         if round_parts not in ROUND_PART_EXTENTS:
             raise ValueError(f"env.round_parts must be one of {sorted(ROUND_PART_EXTENTS)}, got {round_parts!r}")
