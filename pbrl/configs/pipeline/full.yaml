@@ -38,5 +38,5 @@ infer:
   group_size: 2          # M
   pool_size: null        # null: a fresh episode per query weight (a pool of 48 answered each query from the nearest prompts)
   active: true           # each query the most informative of 6 candidates under the posterior (docs/weight_inference.md:
-                         # urgent user, 10 seeds, mean cosine 0.813 against 0.749 for random queries on a pool of 48)
+                         # urgent user, 10 seeds, raw units: mean cosine 0.813 against 0.749 for random queries on a pool of 48)
   overrides: []
