@@ -20,7 +20,7 @@ without rendering, for every (env, object) pair at once:
    its true area, as pixels do.
 4. **Occlusion on the height map.** Patches are grouped into ``occlusion_patches^2`` blocks per face
    (1 by default; 2 sees the top of an apple over a shelf's edge, which one ray at the face's
-   centroid misses, but the demo's recipe does not train on it: docs/visibility.md, session 27);
+   centroid misses; the grid env's ``env.occlusion_rays``, docs/visibility.md says why 1 stays the default);
    each block with a share of the image is tested once, at its in-view centroid: the camera -> point
    ray is marched over the grid (half-cell steps, like ``NavigationGrid.line_of_sight``) and is
    blocked where a cell's height (wall or furniture top) rises above the ray. The object's own
