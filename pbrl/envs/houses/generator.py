@@ -682,16 +682,26 @@ def _room_reachable(grid, room: Room) -> bool:
 
 
 def visible_goal_cells(house: House, obj: ObjectInstance, radius: float = SUCCESS_DISTANCE) -> np.ndarray:
-    """Reachable cells within ``radius`` of ``obj`` from which the camera has a line of sight to it."""
+    """Reachable cells within ``radius`` of ``obj`` from which the camera has a line of sight to it.
+
+    Read-only; computed once per grid and box (a house's generation, its goal fields and its object
+    fields each ask for the same masks, and the line-of-sight tests are most of a house's set-up)."""
     grid = house.grid
     lo, hi = obj.bbox_min, obj.bbox_max
-    near = grid.cells_near_box(lo, hi, radius)
-    cells = np.argwhere(near)
-    ignore = np.zeros(grid.shape, bool)
     boxes = [(lo, hi)]
     if obj.parent >= 0:
         par = house.objects[_index_of(house, obj.parent)]
         boxes.append((par.bbox_min, par.bbox_max))
+    key = (float(radius), *(np.asarray(b, np.float64).tobytes() for box in boxes for b in box))
+    if key not in grid._sight:
+        grid._sight[key] = _visible_goal_cells(grid, boxes, radius)
+    return grid._sight[key]
+
+
+def _visible_goal_cells(grid, boxes: list, radius: float) -> np.ndarray:
+    lo, hi = boxes[0]
+    cells = np.argwhere(grid.cells_near_box(lo, hi, radius))
+    ignore = np.zeros(grid.shape, bool)
     res = grid.resolution
     for blo, bhi in boxes:
         r0, r1 = max(int(blo[1] / res) - 1, 0), int(bhi[1] / res) + 2
@@ -703,6 +713,7 @@ def visible_goal_cells(house: House, obj: ObjectInstance, radius: float = SUCCES
         vis |= grid.line_of_sight(cells, np.array([centre[0], centre[1], z]), ignore)
     out = np.zeros(grid.shape, bool)
     out[cells[vis, 0], cells[vis, 1]] = True
+    out.setflags(write=False)
     return out
 
 

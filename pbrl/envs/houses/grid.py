@@ -29,6 +29,8 @@ class NavigationGrid:
     agent_radius: float
     _graph: csr_matrix | None = field(default=None, repr=False)
     _index: np.ndarray | None = field(default=None, repr=False)
+    # per-object goal-visibility masks on this grid (``visible_goal_cells``); a changed house builds a new grid
+    _sight: dict = field(default_factory=dict, repr=False, compare=False)
 
     # ------------------------------------------------------------------ construction
     @classmethod
