@@ -112,6 +112,7 @@ def test_pipeline_distillation_stages_fine_tune_a_specialist_then_the_student(tm
         "house_exploration": str(base),
     }
     assert t["algo"]["lr"] == 0.003 and t["algo"]["rollout_length"] == 8
+    assert t["algo"]["teacher_base"] == str(base)  # what algo.teacher_guide moves the targets away from
     printed = capsys.readouterr().out
     assert "[1/6] train (specialist object_exploration): 64 frames" in printed
     assert "[1/6] train (specialist safety): 128 frames" in printed and "[1/6] train (student)" in printed

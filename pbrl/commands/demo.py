@@ -87,7 +87,8 @@ def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path
     fine-tuned at the K+1 table's prompt for that objective (``init_from``, fixed ``w``; its own overrides
     come last, so they may set its ``collector.total_frames`` instead of ``frames``), then the
     student — the first run fine-tuned with those specialists (and itself, for ``base_teaches``) as
-    ``algo.teachers``. Every config is composed here, so a bad key is refused before any run starts."""
+    ``algo.teachers``, and the first run as ``algo.teacher_base`` (read only where the student's overrides
+    set ``algo.teacher_guide``). Every config is composed here, so a bad key is refused before any run starts."""
     from pbrl.commands import train as train_command
     from pbrl.evaluation.evaluate import task_objectives
     from pbrl.evaluation.table import default_nu
@@ -131,6 +132,7 @@ def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path
         teachers[objective("base_teaches", name)] = base_ckpt
     run_dir = out / "train_student"
     taught = [f"+algo.teachers.{name}={path}" for name, path in teachers.items()]
+    taught.append(f"algo.teacher_base={base_ckpt}")  # the reference of algo.teacher_guide: the run it starts from
     runs.append(("student", run_dir, train_command.compose([*tune, *taught, *plan.get("student", [])], run_dir)))
     for _, _, cfg in runs[1:]:  # a bad value in a later run's overrides is refused before the first run trains
         check_train_config(copy.deepcopy(cfg))  # (a copy: the check normalises some values in place)

@@ -46,6 +46,10 @@ class PPOConfig:
     teacher_min_weight: float = MISSING
     teacher_blend: bool = MISSING
     teacher_blend_power: float = MISSING
+    teacher_sharpen: float = MISSING
+    teacher_fade: float = MISSING
+    teacher_guide: Any = MISSING  # a number | {objective: number}
+    teacher_base: Any = MISSING  # null | checkpoint
     teacher_coef_schedule: Any = MISSING  # [[frames, coef], ...]
 
 

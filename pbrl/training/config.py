@@ -81,6 +81,24 @@ def check_train_config(c: dict) -> None:
         raise ValueError(f"algo.teacher_min_weight must lie in (0, 1], got {a['teacher_min_weight']}")
     if not 0.0 < float(a["teacher_blend_power"]) < float("inf"):
         raise ValueError(f"algo.teacher_blend_power must be a finite number > 0, got {a['teacher_blend_power']}")
+    if not 0.0 <= float(a["teacher_sharpen"]) < float("inf"):
+        raise ValueError(f"algo.teacher_sharpen must be a finite number >= 0, got {a['teacher_sharpen']}")
+    if not 0.0 <= float(a["teacher_fade"]) <= 1.0:
+        raise ValueError(f"algo.teacher_fade must lie in [0, 1], got {a['teacher_fade']}")
+    guide = a["teacher_guide"]  # a number, or {objective: number} (the names: PromptTeachers, before any work)
+    values = list(guide.values()) if isinstance(guide, dict) else [guide]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v < math.inf for v in values):
+        raise ValueError(f"algo.teacher_guide must be a number >= 0 or {{objective: number >= 0}}, got {guide!r}")
+    guided = any(values)
+    if guided and not a["teachers"]:
+        raise ValueError("algo.teacher_guide moves the targets of algo.teachers, and there are none")
+    if guided and not a["teacher_base"]:
+        raise ValueError("algo.teacher_guide needs algo.teacher_base: the checkpoint the guided targets move away from")
+    if bool(a["teacher_blend"]) and (float(a["teacher_sharpen"]) or float(a["teacher_fade"]) or guided):
+        raise ValueError(
+            "algo.teacher_sharpen, algo.teacher_fade and algo.teacher_guide grade the prioritised teachers: "
+            "set algo.teacher_blend=false"
+        )
     if not 0.0 <= float(a["relabel_fraction"]) <= 1.0:
         raise ValueError(f"algo.relabel_fraction must lie in [0, 1], got {a['relabel_fraction']}")
     if float(a["relabel_fraction"]) > 0 and c["baseline"]["name"] != "promptable":

@@ -41,6 +41,7 @@ TEACHER_LOG_PROBS = "teacher_log_probs"
 TEACHER_MASK = "teacher_mask"
 TEACHER_WEIGHT = "teacher_weight"
 WEIGHTS_KEY = "reward_weights"
+BASE = "<base>"  # the entry of ``algo.teacher_base`` among the loaded teachers (objective index -1)
 
 
 def _own_prompt(bundle, model, device) -> torch.Tensor | None:
@@ -52,6 +53,23 @@ def _own_prompt(bundle, model, device) -> torch.Tensor | None:
     if rw.get("mode") != "fixed" or WEIGHTS_KEY not in model.trunk.in_keys:
         return None
     return torch.as_tensor(rw["weights"], dtype=torch.float32, device=device)
+
+
+def guide_per_objective(guide, objectives: list[str]) -> list[float]:
+    """``algo.teacher_guide`` per objective: one number for all, or ``{objective: number}`` (others 0)."""
+    if isinstance(guide, (int, float)) and not isinstance(guide, bool):
+        values = [float(guide)] * len(objectives)
+    elif hasattr(guide, "items"):
+        unknown = sorted(set(guide) - set(objectives))
+        if unknown:
+            raise ValueError(f"algo.teacher_guide: {unknown} are not objectives ({objectives})")
+        values = [float(guide.get(o, 0.0)) for o in objectives]
+    else:
+        raise ValueError(f"algo.teacher_guide must be a number or {{objective: number}}, got {guide!r}")
+    bad = [v for v in values if not 0.0 <= v < float("inf")]
+    if bad:
+        raise ValueError(f"algo.teacher_guide must be a number >= 0 or {{objective: number >= 0}}, got {guide!r}")
+    return values
 
 
 def teacher_kl(student_logits: torch.Tensor, teacher_log_probs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -85,6 +103,9 @@ class PromptTeachers:
         self.min_weight = float(algo.get("teacher_min_weight", 0.5))
         self.blend = bool(algo.get("teacher_blend", False))
         self.blend_power = float(algo.get("teacher_blend_power", 1.0))
+        self.sharpen = float(algo.get("teacher_sharpen", 0.0))
+        self.fade = float(algo.get("teacher_fade", 0.0))
+        self.guide = guide_per_objective(algo.get("teacher_guide", 0.0), objectives)  # [K] lambdas
         self.teachers = []  # (objective index, actor-critic, recurrent-state key, GRU state [envs, L, H])
         self.own_prompts = []  # per teacher: the fixed w it was trained at when it reads w, else None
         self.same_as = []  # per teacher: the index of an earlier teacher of the same checkpoint (run once), else None
@@ -93,15 +114,20 @@ class PromptTeachers:
             return
         first = probe_env.reset()  # a real observation (a fake one has w = 0, off the simplex)
         first.set("is_init", torch.ones(*first.shape, 1, dtype=torch.bool))
-        for name, path in spec.items():
-            if name not in objectives:
+        items = list(spec.items())
+        if any(self.guide):  # the reference the guided targets extrapolate away from, run at each sample's own w
+            items.append((BASE, algo.get("teacher_base")))
+        for name, path in items:
+            label = "algo.teacher_base" if name is BASE else f"algo.teachers.{name}"
+            if name is not BASE and name not in objectives:
                 raise ValueError(f"algo.teachers: {name!r} is not an objective of task {task!r} ({objectives})")
             if not Path(str(path)).exists():
-                raise FileNotFoundError(f"algo.teachers.{name}: no checkpoint at {path}")
+                raise FileNotFoundError(f"{label}: no checkpoint at {path}")
             resolved = Path(str(path)).resolve()
+            k = -1 if name is BASE else objectives.index(name)
             if resolved in loaded:  # e.g. the first run teaching two prompts: one model, one forward pass
                 j = loaded[resolved]
-                self.teachers.append((objectives.index(name), *self.teachers[j][1:]))
+                self.teachers.append((k, *self.teachers[j][1:]))
                 self.own_prompts.append(self.own_prompts[j])
                 self.same_as.append(j)
                 continue
@@ -109,8 +135,7 @@ class PromptTeachers:
             bundle = load_policy(path, map_location=device)
             if bundle.task != task or bundle.objectives != list(objectives):
                 raise CheckpointError(
-                    f"algo.teachers.{name}: {path} was trained on {bundle.task} {bundle.objectives}, "
-                    f"not {task} {list(objectives)}"
+                    f"{label}: {path} was trained on {bundle.task} {bundle.objectives}, not {task} {list(objectives)}"
                 )
             model = bundle.actor_critic.to(device)
             try:  # reads this env's observation (a teacher of another obs_mode or state layout cannot)
@@ -118,14 +143,14 @@ class PromptTeachers:
                     model.get_policy_operator()(first.to(device))
             except Exception as e:  # noqa: BLE001 - the message names the mismatch
                 raise CheckpointError(
-                    f"algo.teachers.{name}: {path} cannot read this env's observations ({type(e).__name__}: "
+                    f"{label}: {path} cannot read this env's observations ({type(e).__name__}: "
                     f"{str(e).splitlines()[0] if str(e) else ''})"
                 ) from None
             core = model.recurrent_core
             gru = core.gru
             state = torch.zeros(n_envs, gru.num_layers, gru.hidden_size, device=device)
-            self.teachers.append((objectives.index(name), model, core.in_keys[1], state))
-            self.own_prompts.append(_own_prompt(bundle, model, device))
+            self.teachers.append((k, model, core.in_keys[1], state))
+            self.own_prompts.append(None if name is BASE else _own_prompt(bundle, model, device))
             self.same_as.append(None)
 
     def __bool__(self) -> bool:
@@ -134,6 +159,10 @@ class PromptTeachers:
     def mask(self, weights: torch.Tensor, k: int) -> torch.Tensor:
         """Samples whose prompt prioritises objective k: w_k is the largest weight and ≥ min_weight."""
         return (weights.argmax(-1) == k) & (weights[..., k] >= self.min_weight)
+
+    def excess(self, weights: torch.Tensor, k: int) -> torch.Tensor:
+        """(w_k − m) / (1 − m), clamped at 0: how far a prompt goes beyond the teachers' threshold m."""
+        return ((weights[..., k] - self.min_weight) / max(1.0 - self.min_weight, 1e-6)).clamp(min=0.0)
 
     @torch.no_grad()
     def annotate(self, data: TensorDictBase) -> None:
@@ -164,11 +193,19 @@ class PromptTeachers:
         else:
             log_probs = torch.zeros_like(per_teacher[0])
             any_mask = torch.zeros(weights.shape[:-1], dtype=torch.bool, device=weights.device)
+            share = torch.zeros(weights.shape[:-1], device=weights.device)
+            base = per_teacher[-1] if any(self.guide) else None
             for (k, *_), lp in zip(self.teachers, per_teacher):
-                m = self.mask(weights, k)
+                if k < 0:  # the guide's reference teaches nothing itself
+                    continue
+                m, beyond = self.mask(weights, k), self.excess(weights, k)
+                if self.sharpen:  # a stronger prompt than the teacher's: a more decided copy of it
+                    lp = torch.log_softmax(lp * (1.0 + self.sharpen * beyond)[..., None], dim=-1)
+                if self.guide[k]:  # ... or more of what sets the teacher apart from the reference
+                    lp = torch.log_softmax(lp + (self.guide[k] * beyond)[..., None] * (lp - base), dim=-1)
                 log_probs = torch.where(m[..., None], lp, log_probs)
+                share = torch.where(m, 1.0 - self.fade * beyond, share)  # fade: PPO alone takes over
                 any_mask |= m
-            share = any_mask.float()
         data.set(TEACHER_LOG_PROBS, log_probs)
         data.set(TEACHER_MASK, any_mask)
         data.set(TEACHER_WEIGHT, share)

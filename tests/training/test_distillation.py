@@ -141,6 +141,64 @@ def test_blended_annotation_teaches_every_prompt_by_its_share(teacher):
     env.close()
 
 
+def test_sharpen_and_fade_grade_the_taught_prompts_beyond_the_threshold(teacher):
+    """``teacher_sharpen`` g: a prompt at w_k beyond the threshold m is taught softmax(tau log pi),
+    tau = 1 + g (w_k - m)/(1 - m); ``teacher_fade`` f: its KL counts 1 - f (w_k - m)/(1 - m). At m
+    itself both leave the teacher as it is, and an untaught prompt stays untaught."""
+    bundle = load_policy(teacher)
+    env = bundle.make_env(backend="grid", num_envs=4, max_steps=12)
+    torch.manual_seed(0)
+    batch = env.rollout(8, bundle.actor_critic.get_policy_operator(), break_when_any_done=False)
+    w = torch.tensor(
+        [
+            [0.025, 0.025, 0.025, 0.9, 0.025],  # (0.9 - 0.5) / 0.5 = 0.8 beyond
+            [0.125, 0.125, 0.125, 0.5, 0.125],  # at the threshold
+            [0.075, 0.075, 0.075, 0.7, 0.075],  # 0.4 beyond
+            [0.2, 0.2, 0.2, 0.2, 0.2],  # untaught
+        ]
+    )
+    batch.set("reward_weights", w[:, None].expand(4, batch.shape[1], 5).clone())
+    algo = {"teachers": {"object_exploration": str(teacher)}, "teacher_sharpen": 1.0, "teacher_fade": 0.5}
+    t = PromptTeachers(algo, bundle.objectives, "objectnav", env, 4, "cpu")
+    t.annotate(batch)
+    tau = torch.tensor([1.8, 1.0, 1.4, 1.0])[:, None, None]
+    expected = torch.log_softmax(tau * torch.log_softmax(batch["logits"], -1), -1)
+    taught = batch[TEACHER_MASK]
+    assert taught.tolist() == [[True] * 8, [True] * 8, [True] * 8, [False] * 8]
+    torch.testing.assert_close(batch[TEACHER_LOG_PROBS][:3], expected[:3], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(batch[TEACHER_WEIGHT][:, 0], torch.tensor([0.6, 1.0, 0.8, 0.0]))
+    assert not torch.allclose(batch[TEACHER_LOG_PROBS][0], torch.log_softmax(batch["logits"][0], -1), atol=1e-3)
+    env.close()
+
+
+def test_guide_moves_the_target_away_from_the_base_by_the_prompts_excess(teacher, tmp_path):
+    """``teacher_guide`` l: beyond the threshold the target is softmax(log pi_k + l e (log pi_k -
+    log pi_base)), e = (w_k - m)/(1 - m), with the base replayed at each sample's own w; at m it is
+    the teacher. The base's log-probs come from the same annotation with the base as a teacher."""
+    base_run = tmp_path / "base"
+    _train(base_run, *GRID, "collector.total_frames=128", "seed=3")
+    base = base_run / "checkpoints" / "last.pt"
+    bundle = load_policy(teacher)
+    env = bundle.make_env(backend="grid", num_envs=2, max_steps=12)
+    torch.manual_seed(0)
+    batch = env.rollout(8, bundle.actor_critic.get_policy_operator(), break_when_any_done=False)
+    w = torch.tensor([[0.025, 0.025, 0.025, 0.9, 0.025], [0.125, 0.125, 0.125, 0.5, 0.125]])
+    batch.set("reward_weights", w[:, None].expand(2, batch.shape[1], 5).clone())
+    names = bundle.objectives
+    alone = batch.clone()
+    PromptTeachers({"teachers": {"object_exploration": str(base)}}, names, "objectnav", env, 2, "cpu").annotate(alone)
+    algo = {"teachers": {"object_exploration": str(teacher)}, "teacher_guide": 2.0, "teacher_base": str(base)}
+    t = PromptTeachers(algo, names, "objectnav", env, 2, "cpu")
+    assert len(t.teachers) == 2 and t.teachers[-1][0] == -1  # the base, loaded after the teachers
+    t.annotate(batch)
+    lp_k, lp_b = torch.log_softmax(batch["logits"], -1), alone[TEACHER_LOG_PROBS]
+    expected = torch.log_softmax(lp_k + 2.0 * 0.8 * (lp_k - lp_b), -1)
+    torch.testing.assert_close(batch[TEACHER_LOG_PROBS][0], expected[0], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(batch[TEACHER_LOG_PROBS][1], lp_k[1], atol=1e-5, rtol=1e-5)
+    assert batch[TEACHER_MASK].all() and (batch[TEACHER_WEIGHT] == 1).all()
+    env.close()
+
+
 def test_training_with_a_teacher_adds_its_kl_and_bad_teachers_are_named(teacher, tmp_path, capsys):
     run = tmp_path / "student"
     _train(
@@ -164,8 +222,24 @@ def test_training_with_a_teacher_adds_its_kl_and_bad_teachers_are_named(teacher,
         ("algo.teacher_coef_schedule=[[0]]", "algo.teacher_coef_schedule must be [[frames, coef], ...]"),
         ("algo.teacher_blend_power=0", "algo.teacher_blend_power must be a finite number > 0, got 0"),
         ("algo.teacher_blend_power=nan", "algo.teacher_blend_power must be a finite number > 0, got nan"),
+        ("algo.teacher_sharpen=-1", "algo.teacher_sharpen must be a finite number >= 0, got -1"),
+        ("algo.teacher_fade=1.5", "algo.teacher_fade must lie in [0, 1], got 1.5"),
+        ("algo.teacher_guide=1", "algo.teacher_guide moves the targets of algo.teachers, and there are none"),
+        (f"+algo.teachers.safety={teacher} algo.teacher_guide=1", "algo.teacher_guide needs algo.teacher_base"),
+        (
+            f"+algo.teachers.safety={teacher} algo.teacher_guide={{safty:1}} algo.teacher_base={teacher}",
+            "algo.teacher_guide: ['safty'] are not objectives",
+        ),
+        (
+            f"+algo.teachers.safety={teacher} algo.teacher_guide=1 algo.teacher_base={teacher}.missing",
+            "algo.teacher_base: no checkpoint at",
+        ),
+        (
+            "algo.teacher_blend=true algo.teacher_fade=0.5",
+            "algo.teacher_sharpen, algo.teacher_fade and algo.teacher_guide grade",
+        ),
     ]:
         with pytest.raises(SystemExit):
-            _train(tmp_path / "bad", *GRID, override, "collector.total_frames=32")
+            _train(tmp_path / "bad", *GRID, *override.split(), "collector.total_frames=32")
         assert message in capsys.readouterr().err, override
         assert not (tmp_path / "bad" / "checkpoints").exists()

@@ -19,7 +19,11 @@ train:
       base_teaches: []   # prompts the first run teaches itself (house exploration until session 25)
       student: [algo.objective_scales.object_exploration=17.55, "algo.teacher_coef_schedule=[[0,4.0]]",
                 algo.entropy_coef=0.002, algo.entropy_coef_final=0.002,
-                algo.objective_scales.safety=4.5]   # 2x: the safety response graded below w_safety = 0.5 (session 25)
+                algo.objective_scales.safety=4.5,   # 2x: the safety response graded below w_safety = 0.5 (session 25)
+                env.reward_weights.spiked_fraction=0.25, "env.reward_weights.spiked_top=[0.2,0.9]",  # a quarter of
+                # its episodes on the sweep's lines, and beyond a specialist's prompt more of what sets it apart
+                # from the first run (not for safety, whose response then falls): session 29
+                "algo.teacher_guide={time_efficiency:1.0,house_exploration:1.0,object_exploration:1.0}"]
 eval:                    # in the training backend (grid for cpu_quick): fast, many episodes
   episodes: 500          # per weight configuration (K+1 rows), same episodes for every row; at 50 the rows' leads in
                          # time, object and safety were within one standard error (docs/evaluation.md)
