@@ -22,6 +22,13 @@ at w_k = 0.5, and the student copies it at every prompt near it, so a sweep over
 response above w_k ≈ 0.4 (docs/training.md, session 23); the mixture grows the specialist's share
 with w_k, so the taught response grows with it.
 
+Above the threshold m the prioritised target can be graded in e = (w_k − m)/(1 − m), since one
+specialist trained at w_k = m otherwise teaches every stronger prompt the same behaviour:
+``algo.teacher_guide`` λ moves it to softmax(log π_k + λ·e·(log π_k − log π_base)), more of what sets
+the specialist apart from ``algo.teacher_base`` (the run it was fine-tuned from, replayed at the
+sample's own w); ``teacher_sharpen`` g to softmax((1 + g·e) log π_k); ``teacher_fade`` f weighs the
+KL by 1 − f·e (docs/training.md, session 29).
+
 The teachers are recurrent: :meth:`PromptTeachers.annotate` runs each teacher over an update's
 ``[envs, time]`` batch once (no grad), carrying its own GRU state across batches per env and
 zeroing it where ``is_init`` is set, exactly as its own rollout would have.
