@@ -23,6 +23,16 @@ ALGO_KEYS = field_names(PPOConfig)  # Hydra checks composed configs; this checks
 BASELINES = ("promptable", "embclip", "prioritized")
 
 
+def guide_values(guide) -> dict:
+    """``algo.teacher_guide`` checked: ``{objective: λ}`` as given, or ``{None: λ}`` for one λ for all."""
+    values = dict(guide) if isinstance(guide, dict) else {None: guide}
+    if not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v < math.inf for v in values.values()
+    ):
+        raise ValueError(f"algo.teacher_guide must be a number >= 0 or {{objective: number >= 0}}, got {guide!r}")
+    return values
+
+
 def check_train_config(c: dict) -> None:
     """Errors that name the bad entry, before anything is built or written."""
     a = c["algo"]
@@ -85,11 +95,7 @@ def check_train_config(c: dict) -> None:
         raise ValueError(f"algo.teacher_sharpen must be a finite number >= 0, got {a['teacher_sharpen']}")
     if not 0.0 <= float(a["teacher_fade"]) <= 1.0:
         raise ValueError(f"algo.teacher_fade must lie in [0, 1], got {a['teacher_fade']}")
-    guide = a["teacher_guide"]  # a number, or {objective: number} (the names: PromptTeachers, before any work)
-    values = list(guide.values()) if isinstance(guide, dict) else [guide]
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v < math.inf for v in values):
-        raise ValueError(f"algo.teacher_guide must be a number >= 0 or {{objective: number >= 0}}, got {guide!r}")
-    guided = any(values)
+    guided = any(guide_values(a["teacher_guide"]).values())  # its names: PromptTeachers, before any work
     if guided and not a["teachers"]:
         raise ValueError("algo.teacher_guide moves the targets of algo.teachers, and there are none")
     if guided and not a["teacher_base"]:

@@ -43,6 +43,7 @@ from tensordict import TensorDictBase
 from torchrl.modules import set_recurrent_mode
 
 from pbrl.training.checkpoint import CheckpointError, load_policy
+from pbrl.training.config import guide_values
 
 TEACHER_LOG_PROBS = "teacher_log_probs"
 TEACHER_MASK = "teacher_mask"
@@ -64,19 +65,13 @@ def _own_prompt(bundle, model, device) -> torch.Tensor | None:
 
 def guide_per_objective(guide, objectives: list[str]) -> list[float]:
     """``algo.teacher_guide`` per objective: one number for all, or ``{objective: number}`` (others 0)."""
-    if isinstance(guide, (int, float)) and not isinstance(guide, bool):
-        values = [float(guide)] * len(objectives)
-    elif hasattr(guide, "items"):
-        unknown = sorted(set(guide) - set(objectives))
-        if unknown:
-            raise ValueError(f"algo.teacher_guide: {unknown} are not objectives ({objectives})")
-        values = [float(guide.get(o, 0.0)) for o in objectives]
-    else:
-        raise ValueError(f"algo.teacher_guide must be a number or {{objective: number}}, got {guide!r}")
-    bad = [v for v in values if not 0.0 <= v < float("inf")]
-    if bad:
-        raise ValueError(f"algo.teacher_guide must be a number >= 0 or {{objective: number >= 0}}, got {guide!r}")
-    return values
+    values = guide_values(guide)
+    if None in values:
+        return [float(values[None])] * len(objectives)
+    unknown = sorted(set(values) - set(objectives))
+    if unknown:
+        raise ValueError(f"algo.teacher_guide: {unknown} are not objectives ({objectives})")
+    return [float(values.get(o, 0.0)) for o in objectives]
 
 
 def teacher_kl(student_logits: torch.Tensor, teacher_log_probs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
