@@ -216,16 +216,28 @@ class HouseTensors:
 
 
 class DistanceFieldCache:
-    """Geodesic distance fields per (house, goal), computed once with the house's grid."""
+    """Geodesic distance fields per (house, goal), computed once with the house's grid.
+
+    The fields are shared by every cache of this process (``shared``; the houses themselves are shared
+    by ``grid_env.HouseCache``), oldest first out beyond the largest ``max_items`` any cache asked for.
+    An entry holds its house, so the ``id(house)`` in its key cannot be reused by another house."""
+
+    shared: dict = {}
+    shared_max_items = 0
 
     def __init__(self, max_items: int = 256):
-        self._cache: dict = {}
+        self._cache = self.shared
         self.max_items = max_items
 
-    def _put(self, key, value):
-        if len(self._cache) >= self.max_items:
+    def _get(self, key, house):
+        entry = self._cache.get(key)
+        return None if entry is None or entry[0] is not house else entry[1]
+
+    def _put(self, key, house, value):
+        limit = DistanceFieldCache.shared_max_items = max(DistanceFieldCache.shared_max_items, int(self.max_items))
+        while len(self._cache) >= limit:
             self._cache.pop(next(iter(self._cache)))
-        self._cache[key] = value
+        self._cache[key] = (house, value)
         return value
 
     def to_category_with_starts(self, house: House, category: str, success_distance: float):
@@ -233,7 +245,8 @@ class DistanceFieldCache:
         ObjectNav start cells it allows (reachable, not already at the goal; in a room so small that
         every cell sees the goal, every reachable cell)."""
         key = (house.preset, house.seed, id(house), "cat", category, success_distance)
-        if key not in self._cache:
+        hit = self._get(key, house)
+        if hit is None:
             src = np.zeros(house.grid.shape, bool)
             for ob in house.targets(category):
                 src |= visible_goal_cells(house, ob, success_distance)
@@ -241,15 +254,16 @@ class DistanceFieldCache:
             starts = np.argwhere(np.isfinite(field) & (field > 0))
             if len(starts) == 0:
                 starts = np.argwhere(np.isfinite(field))
-            self._put(key, (field, starts))
-        return self._cache[key]
+            hit = self._put(key, house, (field, starts))
+        return hit
 
     def to_instances(self, house: House, counted: np.ndarray, success_distance: float, cell: float) -> np.ndarray:
         """float32 [len(house.objects), h, w]: per object, the geodesic distance (m) to the cells that see
         it within ``success_distance``, as the minimum over each ``cell``-sized block of the grid (the
         0.25 m exploration raster, h × w); inf for objects not ``counted`` and where unreachable."""
         key = (house.preset, house.seed, id(house), "inst", success_distance, cell, counted.tobytes())
-        if key not in self._cache:
+        hit = self._get(key, house)
+        if hit is None:
             grid = house.grid
             f = int(round(cell / grid.resolution))
             if abs(f * grid.resolution - cell) > 1e-6:
@@ -261,14 +275,15 @@ class DistanceFieldCache:
                 field = grid.distance_field(visible_goal_cells(house, house.objects[j], success_distance))
                 fine[: min(field.shape[0], h * f), : min(field.shape[1], w * f)] = field[: h * f, : w * f]
                 out[j] = fine.reshape(h, f, w, f).min(axis=(1, 3))
-            self._put(key, out)
-        return self._cache[key]
+            hit = self._put(key, house, out)
+        return hit
 
     def to_point(self, house: House, xy) -> np.ndarray:
         rc = tuple(int(v) for v in house.grid.world_to_cell(np.asarray(xy)))
         key = (house.preset, house.seed, id(house), "pt", rc)
-        if key not in self._cache:
+        hit = self._get(key, house)
+        if hit is None:
             src = np.zeros(house.grid.shape, bool)
             src[rc] = True
-            self._put(key, house.grid.distance_field(src))
-        return self._cache[key]
+            hit = self._put(key, house, house.grid.distance_field(src))
+        return hit
