@@ -50,6 +50,7 @@ class PPOConfig:
     teacher_fade: float = MISSING
     teacher_guide: Any = MISSING  # a number | {objective: number}
     teacher_base: Any = MISSING  # null | checkpoint
+    teacher_base_prompt: str = MISSING  # teacher | sample
     teacher_coef_schedule: Any = MISSING  # [[frames, coef], ...]
 
 

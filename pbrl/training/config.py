@@ -100,6 +100,8 @@ def check_train_config(c: dict) -> None:
         raise ValueError("algo.teacher_guide moves the targets of algo.teachers, and there are none")
     if guided and not a["teacher_base"]:
         raise ValueError("algo.teacher_guide needs algo.teacher_base: the checkpoint the guided targets move away from")
+    if a["teacher_base_prompt"] not in ("teacher", "sample"):
+        raise ValueError(f"algo.teacher_base_prompt must be teacher or sample, got {a['teacher_base_prompt']!r}")
     if bool(a["teacher_blend"]) and (float(a["teacher_sharpen"]) or float(a["teacher_fade"]) or guided):
         raise ValueError(
             "algo.teacher_sharpen, algo.teacher_fade and algo.teacher_guide grade the prioritised teachers: "

@@ -26,7 +26,8 @@ Above the threshold m the prioritised target can be graded in e = (w_k − m)/(1
 specialist trained at w_k = m otherwise teaches every stronger prompt the same behaviour:
 ``algo.teacher_guide`` λ moves it to softmax(log π_k + λ·e·(log π_k − log π_base)), more of what sets
 the specialist apart from ``algo.teacher_base`` (the run it was fine-tuned from, replayed at the
-sample's own w); ``teacher_sharpen`` g to softmax((1 + g·e) log π_k); ``teacher_fade`` f weighs the
+specialist's own w: what fine-tuning changed; ``algo.teacher_base_prompt=sample``, session 29's, replays
+it at the sample's w, which also subtracts the base's own response to w_k); ``teacher_sharpen`` g to softmax((1 + g·e) log π_k); ``teacher_fade`` f weighs the
 KL by 1 − f·e (docs/training.md, session 29).
 
 The teachers are recurrent: :meth:`PromptTeachers.annotate` runs each teacher over an update's
@@ -49,7 +50,6 @@ TEACHER_LOG_PROBS = "teacher_log_probs"
 TEACHER_MASK = "teacher_mask"
 TEACHER_WEIGHT = "teacher_weight"
 WEIGHTS_KEY = "reward_weights"
-BASE = "<base>"  # the entry of ``algo.teacher_base`` among the loaded teachers (objective index -1)
 
 
 def _own_prompt(bundle, model, device) -> torch.Tensor | None:
@@ -108,32 +108,45 @@ class PromptTeachers:
         self.sharpen = float(algo.get("teacher_sharpen", 0.0))
         self.fade = float(algo.get("teacher_fade", 0.0))
         self.guide = guide_per_objective(algo.get("teacher_guide", 0.0), objectives)  # [K] lambdas
+        self.base_prompt = str(algo.get("teacher_base_prompt", "teacher"))
         self.teachers = []  # (objective index, actor-critic, recurrent-state key, GRU state [envs, L, H])
-        self.own_prompts = []  # per teacher: the fixed w it was trained at when it reads w, else None
-        self.same_as = []  # per teacher: the index of an earlier teacher of the same checkpoint (run once), else None
-        loaded = {}
+        self.own_prompts = []  # per teacher: the w it is shown (its own fixed w, or a guided teacher's), else None
+        self.same_as = []  # per teacher: the index of an earlier teacher of the same checkpoint and w (run once), else None
+        self.base_of = {}  # guided objective k -> the index of the base replayed for its guide
         if not spec:  # no reset of the probe env either: the default path draws no extra random numbers
             return
         first = probe_env.reset()  # a real observation (a fake one has w = 0, off the simplex)
         first.set("is_init", torch.ones(*first.shape, 1, dtype=torch.bool))
-        items = list(spec.items())
-        if any(self.guide):  # the reference the guided targets extrapolate away from, run at each sample's own w
-            items.append((BASE, algo.get("teacher_base")))
-        for name, path in items:
-            label = "algo.teacher_base" if name is BASE else f"algo.teachers.{name}"
-            if name is not BASE and name not in objectives:
+        self._loaded = {}  # (resolved path, w shown or None) -> teacher index
+        self._models = {}  # resolved path -> (model, its own fixed w or None): one load per checkpoint
+        for name, path in spec.items():
+            if name not in objectives:
                 raise ValueError(f"algo.teachers: {name!r} is not an objective of task {task!r} ({objectives})")
-            if not Path(str(path)).exists():
-                raise FileNotFoundError(f"{label}: no checkpoint at {path}")
-            resolved = Path(str(path)).resolve()
-            k = -1 if name is BASE else objectives.index(name)
-            if resolved in loaded:  # e.g. the first run teaching two prompts: one model, one forward pass
-                j = loaded[resolved]
-                self.teachers.append((k, *self.teachers[j][1:]))
-                self.own_prompts.append(self.own_prompts[j])
-                self.same_as.append(j)
-                continue
-            loaded[resolved] = len(self.teachers)
+            self._add(objectives.index(name), f"algo.teachers.{name}", path, task, objectives, first, n_envs, device)
+        if any(self.guide):  # the reference the guided targets extrapolate away from
+            for i, (k, *_) in enumerate(list(self.teachers)):
+                if self.guide[k] and k not in self.base_of:  # at teacher k's own w, or (sample) at each sample's
+                    prompt = self.own_prompts[i] if self.base_prompt == "teacher" else None
+                    self.base_of[k] = self._add(
+                        -1,
+                        "algo.teacher_base",
+                        algo.get("teacher_base"),
+                        task,
+                        objectives,
+                        first,
+                        n_envs,
+                        device,
+                        prompt,
+                    )
+
+    def _add(self, k, label, path, task, objectives, first, n_envs, device, shown=False) -> int:
+        """Load (once per checkpoint) and append a teacher of objective k (-1: the guide's base); its index.
+
+        ``shown``: the w it is run at, None for each sample's own; False (teachers): its own fixed w."""
+        if not Path(str(path)).exists():
+            raise FileNotFoundError(f"{label}: no checkpoint at {path}")
+        resolved = Path(str(path)).resolve()
+        if resolved not in self._models:
             bundle = load_policy(path, map_location=device)
             if bundle.task != task or bundle.objectives != list(objectives):
                 raise CheckpointError(
@@ -148,12 +161,23 @@ class PromptTeachers:
                     f"{label}: {path} cannot read this env's observations ({type(e).__name__}: "
                     f"{str(e).splitlines()[0] if str(e) else ''})"
                 ) from None
-            core = model.recurrent_core
-            gru = core.gru
-            state = torch.zeros(n_envs, gru.num_layers, gru.hidden_size, device=device)
-            self.teachers.append((k, model, core.in_keys[1], state))
-            self.own_prompts.append(None if name is BASE else _own_prompt(bundle, model, device))
-            self.same_as.append(None)
+            self._models[resolved] = (model, _own_prompt(bundle, model, device))
+        model, own = self._models[resolved]
+        prompt = own if shown is False else shown
+        key = (resolved, None if prompt is None else tuple(prompt.tolist()))
+        if key in self._loaded:  # e.g. the first run teaching two prompts: one forward pass
+            j = self._loaded[key]
+            self.teachers.append((k, *self.teachers[j][1:]))
+            self.own_prompts.append(self.own_prompts[j])
+            self.same_as.append(j)
+            return len(self.teachers) - 1
+        self._loaded[key] = len(self.teachers)
+        core = model.recurrent_core
+        state = torch.zeros(n_envs, core.gru.num_layers, core.gru.hidden_size, device=device)
+        self.teachers.append((k, model, core.in_keys[1], state))
+        self.own_prompts.append(prompt)
+        self.same_as.append(None)
+        return len(self.teachers) - 1
 
     def __bool__(self) -> bool:
         return bool(self.teachers)
@@ -196,7 +220,6 @@ class PromptTeachers:
             log_probs = torch.zeros_like(per_teacher[0])
             any_mask = torch.zeros(weights.shape[:-1], dtype=torch.bool, device=weights.device)
             share = torch.zeros(weights.shape[:-1], device=weights.device)
-            base = per_teacher[-1] if any(self.guide) else None
             for (k, *_), lp in zip(self.teachers, per_teacher):
                 if k < 0:  # the guide's reference teaches nothing itself
                     continue
@@ -204,6 +227,7 @@ class PromptTeachers:
                 if self.sharpen:  # a stronger prompt than the teacher's: a more decided copy of it
                     lp = torch.log_softmax(lp * (1.0 + self.sharpen * beyond)[..., None], dim=-1)
                 if self.guide[k]:  # ... or more of what sets the teacher apart from the reference
+                    base = per_teacher[self.base_of[k]]
                     lp = torch.log_softmax(lp + (self.guide[k] * beyond)[..., None] * (lp - base), dim=-1)
                 log_probs = torch.where(m[..., None], lp, log_probs)
                 share = torch.where(m, 1.0 - self.fade * beyond, share)  # fade: PPO alone takes over

@@ -173,29 +173,43 @@ def test_sharpen_and_fade_grade_the_taught_prompts_beyond_the_threshold(teacher)
 
 def test_guide_moves_the_target_away_from_the_base_by_the_prompts_excess(teacher, tmp_path):
     """``teacher_guide`` l: beyond the threshold the target is softmax(log pi_k + l e (log pi_k -
-    log pi_base)), e = (w_k - m)/(1 - m), with the base replayed at each sample's own w; at m it is
-    the teacher. The base's log-probs come from the same annotation with the base as a teacher."""
+    log pi_base)), e = (w_k - m)/(1 - m); at m it is the teacher. The base (a promptable run) is shown
+    the specialist's own fixed w (``teacher_base_prompt: teacher``, the default: the direction is what
+    fine-tuning changed), or each sample's own w (``sample``). Its log-probs come from the same
+    annotation with the base as the only teacher, shown that w."""
     base_run = tmp_path / "base"
     _train(base_run, *GRID, "collector.total_frames=128", "seed=3")
     base = base_run / "checkpoints" / "last.pt"
     bundle = load_policy(teacher)
+    own = bundle.config["env"]["reward_weights"]["weights"]  # the fixture's specialist: fixed w, w read
     env = bundle.make_env(backend="grid", num_envs=2, max_steps=12)
     torch.manual_seed(0)
     batch = env.rollout(8, bundle.actor_critic.get_policy_operator(), break_when_any_done=False)
     w = torch.tensor([[0.025, 0.025, 0.025, 0.9, 0.025], [0.125, 0.125, 0.125, 0.5, 0.125]])
     batch.set("reward_weights", w[:, None].expand(2, batch.shape[1], 5).clone())
     names = bundle.objectives
-    alone = batch.clone()
-    PromptTeachers({"teachers": {"object_exploration": str(base)}}, names, "objectnav", env, 2, "cpu").annotate(alone)
-    algo = {"teachers": {"object_exploration": str(teacher)}, "teacher_guide": 2.0, "teacher_base": str(base)}
-    t = PromptTeachers(algo, names, "objectnav", env, 2, "cpu")
-    assert len(t.teachers) == 2 and t.teachers[-1][0] == -1  # the base, loaded after the teachers
-    t.annotate(batch)
-    lp_k, lp_b = torch.log_softmax(batch["logits"], -1), alone[TEACHER_LOG_PROBS]
-    expected = torch.log_softmax(lp_k + 2.0 * 0.8 * (lp_k - lp_b), -1)
-    torch.testing.assert_close(batch[TEACHER_LOG_PROBS][0], expected[0], atol=1e-5, rtol=1e-5)
-    torch.testing.assert_close(batch[TEACHER_LOG_PROBS][1], lp_k[1], atol=1e-5, rtol=1e-5)
-    assert batch[TEACHER_MASK].all() and (batch[TEACHER_WEIGHT] == 1).all()
+
+    def alone(path, weights):  # a checkpoint's log-probs on the batch as the only teacher, shown ``weights``
+        b = batch.clone()
+        b.set("reward_weights", weights)
+        PromptTeachers({"teachers": {"object_exploration": str(path)}}, names, "objectnav", env, 2, "cpu").annotate(b)
+        return b[TEACHER_LOG_PROBS]
+
+    lp_k = torch.log_softmax(batch["logits"], -1)
+    at_own = alone(base, torch.tensor(own).expand_as(batch["reward_weights"]))
+    at_sample = alone(base, batch["reward_weights"])
+    assert not torch.allclose(at_own[0], at_sample[0], atol=1e-4)  # the base reads w: the two choices differ
+    for mode, lp_b in (("teacher", at_own), ("sample", at_sample)):
+        b = batch.clone()
+        algo = {"teachers": {"object_exploration": str(teacher)}, "teacher_guide": 2.0, "teacher_base": str(base)}
+        algo["teacher_base_prompt"] = mode
+        t = PromptTeachers(algo, names, "objectnav", env, 2, "cpu")
+        assert len(t.teachers) == 2 and t.teachers[t.base_of[3]][0] == -1  # the base, loaded after the teachers
+        t.annotate(b)
+        expected = torch.log_softmax(lp_k + 2.0 * 0.8 * (lp_k - lp_b), -1)
+        torch.testing.assert_close(b[TEACHER_LOG_PROBS][0], expected[0], atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(b[TEACHER_LOG_PROBS][1], lp_k[1], atol=1e-5, rtol=1e-5)
+        assert b[TEACHER_MASK].all() and (b[TEACHER_WEIGHT] == 1).all()
     env.close()
 
 
@@ -234,6 +248,7 @@ def test_training_with_a_teacher_adds_its_kl_and_bad_teachers_are_named(teacher,
             f"+algo.teachers.safety={teacher} algo.teacher_guide=1 algo.teacher_base={teacher}.missing",
             "algo.teacher_base: no checkpoint at",
         ),
+        ("algo.teacher_base_prompt=own", "algo.teacher_base_prompt must be teacher or sample, got 'own'"),
         (
             "algo.teacher_blend=true algo.teacher_fade=0.5",
             "algo.teacher_sharpen, algo.teacher_fade and algo.teacher_guide grade",

@@ -23,13 +23,15 @@ train:
                 algo.objective_scales.safety=4.5,   # 2x: the safety response graded below w_safety = 0.5 (session 25)
                 env.reward_weights.spiked_fraction=0.25, "env.reward_weights.spiked_top=[0.2,0.9]",  # a quarter of
                 # its episodes on the sweep's lines, and beyond a specialist's prompt more of what sets it apart
-                # from the first run (not for safety, whose response then falls): session 29
+                # from the first run at the specialist's own w (not for safety, whose response then falls):
+                # sessions 29-30 (algo.teacher_base_prompt: teacher, its default)
                 "algo.teacher_guide={time_efficiency:1.0,house_exploration:1.0,object_exploration:1.0}"]
 eval:                    # in the training backend (grid for cpu_quick): fast, many episodes
   episodes: 500          # per weight configuration (K+1 rows), same episodes for every row; at 50 the rows' leads in
                          # time, object and safety were within one standard error (docs/evaluation.md)
   plots: [sweep]         # Fig. 4a: each objective's weight swept; Spearman rho per objective
-  overrides: [sweep.points=6, sweep.episodes=256, processes=auto]   # a sweep point: one batch of the table's 256 envs;
+  overrides: [sweep.points=6, sweep.episodes=512, processes=auto]   # 512 episodes per sweep point
+                         # (at 256 one time-out more moved a time point by more than the step between points: session 30);
                          # processes=auto: batches shared out to a process per core (the same episodes)
 transfer:                # the same policy in the SAPIEN env (only for a grid-trained policy)
   episodes: 50           # the grid table's first 50, replayed; the summary also scores the grid table on only these
