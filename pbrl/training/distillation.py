@@ -26,9 +26,10 @@ Above the threshold m the prioritised target can be graded in e = (w_k − m)/(1
 specialist trained at w_k = m otherwise teaches every stronger prompt the same behaviour:
 ``algo.teacher_guide`` λ moves it to softmax(log π_k + λ·e·(log π_k − log π_base)), more of what sets
 the specialist apart from ``algo.teacher_base`` (the run it was fine-tuned from, replayed at the
-specialist's own w: what fine-tuning changed; ``algo.teacher_base_prompt=sample``, session 29's, replays
-it at the sample's w, which also subtracts the base's own response to w_k); ``teacher_sharpen`` g to softmax((1 + g·e) log π_k); ``teacher_fade`` f weighs the
-KL by 1 − f·e (docs/training.md, session 29).
+specialist's own w: what fine-tuning changed; ``algo.teacher_base_prompt=sample``, session 29's,
+replays it at the sample's w, which also subtracts the base's own response to w_k);
+``teacher_sharpen`` g to softmax((1 + g·e) log π_k); ``teacher_fade`` f weighs the KL by 1 − f·e
+(docs/training.md, sessions 29 and 30).
 
 The teachers are recurrent: :meth:`PromptTeachers.annotate` runs each teacher over an update's
 ``[envs, time]`` batch once (no grad), carrying its own GRU state across batches per env and
@@ -119,30 +120,22 @@ class PromptTeachers:
         first.set("is_init", torch.ones(*first.shape, 1, dtype=torch.bool))
         self._loaded = {}  # (resolved path, w shown or None) -> teacher index
         self._models = {}  # resolved path -> (model, its own fixed w or None): one load per checkpoint
+        self._context = (task, list(objectives), first, n_envs, device)
         for name, path in spec.items():
             if name not in objectives:
                 raise ValueError(f"algo.teachers: {name!r} is not an objective of task {task!r} ({objectives})")
-            self._add(objectives.index(name), f"algo.teachers.{name}", path, task, objectives, first, n_envs, device)
+            self._add(objectives.index(name), f"algo.teachers.{name}", path)
         if any(self.guide):  # the reference the guided targets extrapolate away from
             for i, (k, *_) in enumerate(list(self.teachers)):
                 if self.guide[k] and k not in self.base_of:  # at teacher k's own w, or (sample) at each sample's
-                    prompt = self.own_prompts[i] if self.base_prompt == "teacher" else None
-                    self.base_of[k] = self._add(
-                        -1,
-                        "algo.teacher_base",
-                        algo.get("teacher_base"),
-                        task,
-                        objectives,
-                        first,
-                        n_envs,
-                        device,
-                        prompt,
-                    )
+                    shown = self.own_prompts[i] if self.base_prompt == "teacher" else None
+                    self.base_of[k] = self._add(-1, "algo.teacher_base", algo.get("teacher_base"), shown)
 
-    def _add(self, k, label, path, task, objectives, first, n_envs, device, shown=False) -> int:
+    def _add(self, k: int, label: str, path, shown=False) -> int:
         """Load (once per checkpoint) and append a teacher of objective k (-1: the guide's base); its index.
 
         ``shown``: the w it is run at, None for each sample's own; False (teachers): its own fixed w."""
+        task, objectives, first, n_envs, device = self._context
         if not Path(str(path)).exists():
             raise FileNotFoundError(f"{label}: no checkpoint at {path}")
         resolved = Path(str(path)).resolve()
