@@ -32,23 +32,19 @@ from pbrl.envs.torchrl_env import action_indices, reset_output, set_navigation_s
 class HouseCache:
     """Generated houses by seed, least recently used dropped first (a house and its grid cost ~50 ms).
 
-    Every cache of this process shares the houses it has generated (``shared``, keyed by the whole
-    preset and the seed; a house is not changed once built): the demo's five fine-tunes of its first
+    The houses live in one store for the whole process (``shared``, keyed by the whole preset and the
+    seed; a house is not changed once built), which every cache reads: the demo's five fine-tunes of its first
     run draw the same 200 training houses, and generate them (and their distance fields, which
     ``DistanceFieldCache`` keeps per house) once instead of six times."""
 
     shared: OrderedDict[tuple[str, int], House] = OrderedDict()
-    shared_max_items = 2048
+    shared_max_items = 2048  # at least: a cache asking for more (``max_items``) raises the bound
 
     def __init__(self, preset, max_items: int = 512):
         self.preset, self.max_items = preset, max_items
         self._key = repr(preset)  # a frozen dataclass: every generation parameter, the splits included
-        self._houses: OrderedDict[int, House] = OrderedDict()
 
     def get(self, seed: int) -> House:
-        if seed in self._houses:
-            self._houses.move_to_end(seed)
-            return self._houses[seed]
         key = (self._key, int(seed))
         house = self.shared.get(key)
         if house is None:
@@ -58,9 +54,6 @@ class HouseCache:
             while len(self.shared) > max(self.shared_max_items, self.max_items):
                 self.shared.popitem(last=False)
         self.shared.move_to_end(key)
-        self._houses[seed] = house
-        if len(self._houses) > self.max_items:
-            self._houses.popitem(last=False)
         return house
 
 
