@@ -42,6 +42,16 @@ def test_pipeline_smoke_end_to_end(tmp_path, capsys):
     rows = [row_from_episodes("Promptable Behaviors", g["prioritized"], [SimpleNamespace(**g)]) for g in first]
     a, b = promptability(rows, [r.prioritized for r in rows[1:]])["Promptable Behaviors"]
     assert summary["transfer"]["grid_promptability_same_episodes"] == {"Promptable Behaviors": f"{a}/{b}"}
+    # ... and each row's lead in the transfer against its lead in the grid on those episodes (one each)
+    gaps = summary["transfer"]["lead_gaps"]["Promptable Behaviors"]
+    assert set(gaps) == {r.prioritized for r in rows[1:]}
+    by_row = {g["prioritized"]: g for g in first}
+    sap = {s["prioritized"]: s for s in sapien}
+    for k, v in gaps.items():
+        rival = v["rival"]
+        assert v["reference"] == pytest.approx(by_row[k]["sub_rewards"][k] - by_row[rival]["sub_rewards"][k])
+        assert v["other"] == pytest.approx(sap[k]["sub_rewards"][k] - sap[rival]["sub_rewards"][k])
+        assert v["gap"] == pytest.approx(v["other"] - v["reference"]) and v["se"] == 0.0
     episodes = list(EpisodeDataset(out / "record" / "episodes.mcap", task="objectnav", num_objectives=5))
     assert len(episodes) == 2
     for method in ("group", "language"):

@@ -377,6 +377,15 @@ def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
                 + "; the grid table's same episodes "
                 + ", ".join(f"{m} {v}" for m, v in grid_same.items())
             )
+        for method, gaps in (t.get("lead_gaps") or {}).items():
+            if not gaps:
+                continue
+            within = sum(abs(v["gap"]) <= 2 * v["se"] for v in gaps.values())
+            print(
+                f"{method}: each row's lead in SAPIEN minus its lead in the grid on these episodes (same rival), "
+                + ", ".join(f"{k} {v['gap']:+.3f} ± {v['se']:.3f}" for k, v in gaps.items())
+                + f"; {within} of {len(gaps)} within 2 standard errors of 0"
+            )
     names = ", ".join(scenario.objectives)
     fmt = lambda w: "[" + ", ".join(f"{x:.2f}" for x in w) + "]"  # noqa: E731
     print(f"scenario {summary['scenario']!r} — weights over ({names}):")
@@ -397,10 +406,12 @@ def _transfer_pairing(grid: Path, sapien: Path) -> dict:
     start, goal and action noise, and the grid table may hold more episodes than the transfer replays):
     ``same_episodes``, how many episodes are the grid's step for step, row by row; and
     ``grid_promptability_same_episodes``, the grid table's promptability on only those episodes (what
-    the transfer's promptability compares with like for like)."""
+    the transfer's promptability compares with like for like); and ``lead_gaps``, per objective the
+    transfer's margin minus the grid's on those episodes against the grid's rival row, with its standard
+    error (``margin_gaps``: whether a promptability point that differs is more than noise)."""
     from types import SimpleNamespace
 
-    from pbrl.evaluation.table import changed_episodes, promptability, row_from_episodes
+    from pbrl.evaluation.table import changed_episodes, margin_gaps, promptability, row_from_episodes
 
     def rows(path: Path) -> dict:
         out: dict = {}
@@ -419,9 +430,15 @@ def _transfer_pairing(grid: Path, sapien: Path) -> dict:
             paired.append(row_from_episodes(key[0], key[1], g[key][: len(episodes)]))
     objectives = list(dict.fromkeys(r.prioritized for r in paired if r.prioritized is not None))
     score = promptability(paired, objectives)
+    gaps = {}
+    for method in dict.fromkeys(m for m, _ in s):
+        keys = [k for k in s if k[0] == method and k in g and len(g[k]) >= len(s[k])]
+        reference = [(k[1], g[k][: len(s[k])]) for k in keys]
+        gaps[method] = margin_gaps(reference, [(k[1], s[k]) for k in keys])
     return {
         "same_episodes": {"same": same, "of": total},
         "grid_promptability_same_episodes": {m: f"{a}/{b}" for m, (a, b) in score.items()},
+        "lead_gaps": gaps,
     }
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_type
 
@@ -110,6 +111,46 @@ class ScriptedPolicy:
         return td.set("action", self.agent.act().to(td.device).reshape(td.batch_size))
 
 
+def _active_rows(td: TensorDictBase) -> torch.Tensor | None:
+    """long [k]: the envs that TorchRL's ``rollout(break_when_all_done=True)`` still steps (its
+    ``"_step"`` mask), or None when it steps them all."""
+    mask = td.get("_step", None)
+    if mask is None:
+        return None
+    mask = mask.reshape(-1)
+    return None if bool(mask.all()) else mask.nonzero().flatten()
+
+
+def on_active_rows(fn: Callable[[TensorDictBase, torch.Tensor | None], TensorDictBase], td: TensorDictBase):
+    """``fn(td, rows)`` on only the rows of ``td`` that the rollout still steps, written back in place.
+
+    An evaluation batch runs until its longest episode ends (a time-out: T steps), by when most of its
+    envs are long done; their actions are ignored and the rollout keeps their last step, so the policy
+    need not run on them. The finished rows keep what they held (new keys: zeros). ``rows`` is None when
+    every row is active (``fn`` then gets ``td`` itself)."""
+    rows = _active_rows(td)
+    if rows is None:
+        return fn(td, None)
+    out = fn(td[rows], rows)
+    for key in out.keys(True, True):
+        if key not in td.keys(True, True):
+            v = out.get(key)
+            td.set(key, torch.zeros((*td.batch_size, *v.shape[1:]), dtype=v.dtype, device=v.device))
+    td[rows] = out
+    return td
+
+
+class ActiveRows:
+    """A TensorDict policy run on only the envs that the rollout still steps (:func:`on_active_rows`);
+    per env the same outputs as on the whole batch (up to float rounding of very small batches)."""
+
+    def __init__(self, policy: Callable[[TensorDictBase], TensorDictBase]):
+        self.policy = policy
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        return on_active_rows(lambda sub, rows: self.policy(sub), td)
+
+
 class EpisodeNoise:
     """Sampled actions by the Gumbel-max trick from per-episode noise streams.
 
@@ -122,9 +163,15 @@ class EpisodeNoise:
     """
 
     def __init__(
-        self, policy: Callable[[TensorDictBase], TensorDictBase], seed: int, episodes: Sequence[int], steps: int
+        self,
+        policy: Callable[[TensorDictBase], TensorDictBase],
+        seed: int,
+        episodes: Sequence[int],
+        steps: int,
+        active_only: bool = False,
     ):
         self.policy, self.seed, self.episodes, self.steps = policy, int(seed), [int(e) for e in episodes], int(steps)
+        self.active_only = active_only  # the policy on the rollout's active envs only (on_active_rows)
         self.noise: torch.Tensor | None = None  # [B, steps, A], drawn at the first call (A from the logits)
         self.t = 0
 
@@ -138,6 +185,13 @@ class EpisodeNoise:
         return torch.stack(rows).float()
 
     def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        if self.active_only:
+            return on_active_rows(self._sample, td)
+        return self._sample(td, None)
+
+    def _sample(self, td: TensorDictBase, rows: torch.Tensor | None) -> TensorDictBase:
+        """The policy's output on ``td`` with its action drawn from the noise of the envs ``rows``
+        (None: all envs of the batch)."""
         td = self.policy(td)
         if "logits" not in td.keys():
             return td
@@ -145,11 +199,13 @@ class EpisodeNoise:
         flat = logits.reshape(-1, logits.shape[-1])
         if self.noise is None:
             self.noise = self._draw(flat.shape[-1]).to(flat.device)
-        if self.t >= self.steps or flat.shape[0] != self.noise.shape[0]:
+        n = self.noise.shape[0] if rows is None else len(rows)
+        if self.t >= self.steps or flat.shape[0] != n:
             raise RuntimeError(
                 f"episode noise for {self.noise.shape[0]} envs x {self.steps} steps, asked for step {self.t}"
             )
-        idx = (flat + self.noise[:, self.t]).argmax(-1)
+        noise = self.noise[:, self.t] if rows is None else self.noise[rows, self.t]
+        idx = (flat + noise).argmax(-1)
         self.t += 1
         logp = torch.log_softmax(flat, -1).gather(-1, idx[:, None]).squeeze(-1)
         action = td["action"]
@@ -337,7 +393,13 @@ class EpisodeRunner:
         """One batch reset with ``seed``; ``noise_keys`` = (table seed, its episodes' numbers) keys the
         sampled actions' :class:`EpisodeNoise` (sampling only)."""
         exploration = ExplorationType.DETERMINISTIC if self.deterministic else ExplorationType.RANDOM
-        policy = self.policy if self.deterministic else EpisodeNoise(self.policy, *noise_keys, horizon)
+        # a network (a TensorDict module) steps only the envs still in an episode; the scripted and random
+        # policies act on the whole batch (they read the env or draw from one RNG stream)
+        active_only = isinstance(self.policy, TensorDictModuleBase)
+        if self.deterministic:
+            policy = ActiveRows(self.policy) if active_only else self.policy
+        else:
+            policy = EpisodeNoise(self.policy, *noise_keys, horizon, active_only=active_only)
         with torch.random.fork_rng(devices=[]), set_exploration_type(exploration), torch.no_grad():
             torch.manual_seed(seed)
             if hasattr(self.policy, "reseed"):

@@ -30,6 +30,7 @@ __all__ = [
     "TableRow",
     "build_table",
     "default_nu",
+    "margin_gaps",
     "prioritized_weights",
     "promptability",
     "promptability_margins",
@@ -192,6 +193,46 @@ def promptability_margins(rows: Sequence[tuple[str | None, Sequence]]) -> dict[s
         diff = column[prio] - column[rival]
         se = float(diff.std(unbiased=True) / n**0.5) if n > 1 else 0.0
         out[prio] = {"value": float(diff.mean()), "se": se, "rival": rival}
+    return out
+
+
+def margin_gaps(
+    reference: Sequence[tuple[str | None, Sequence]], other: Sequence[tuple[str | None, Sequence]]
+) -> dict[str, dict]:
+    """How far each prioritised row's margin in table ``other`` is from its margin in ``reference``,
+    on the same episodes: e.g. a SAPIEN replay of a grid table, where most episodes come out step for
+    step the same and a promptability point can flip on a margin that is noise in both tables.
+
+    Both arguments as :func:`promptability_margins`' ``rows``, with the same rows and the same episodes
+    in the same order. For the row prioritising k and the reference's rival r, per episode e the gap is
+    ``(other_k,e − other_r,e) − (reference_k,e − reference_r,e)``. Returns ``{objective: {"reference",
+    "other", "gap", "se", "rival"}}``: both margins against that rival, the mean gap and its standard
+    error (a gap within ~2 ``se`` of 0: the two tables rank the row alike, up to noise)."""
+    ref_margins = promptability_margins(reference)
+    theirs = dict(other)
+    out: dict[str, dict] = {}
+    for prio, episodes in reference:
+        if prio not in ref_margins:
+            continue
+        if prio not in theirs or len(theirs[prio]) != len(episodes):
+            raise ValueError(f"the {prio} row must have the same {len(episodes)} episodes in both tables")
+        rival = ref_margins[prio]["rival"]
+
+        def lead(rows: dict, k=prio, r=rival) -> torch.Tensor:
+            own = torch.tensor([x.sub_rewards[k] for x in rows[k]], dtype=torch.float64)
+            return own - torch.tensor([x.sub_rewards[k] for x in rows[r]], dtype=torch.float64)
+
+        mine, ref = lead(theirs), lead(dict(reference))
+        gap = mine - ref
+        n = len(gap)
+        se = float(gap.std(unbiased=True) / n**0.5) if n > 1 else 0.0
+        out[prio] = {
+            "reference": float(ref.mean()),
+            "other": float(mine.mean()),
+            "gap": float(gap.mean()),
+            "se": se,
+            "rival": rival,
+        }
     return out
 
 

@@ -356,3 +356,35 @@ def test_episode_noise_samples_the_policy_and_is_keyed_by_episode():
     assert torch.equal(some["action"], out["action"][[5, 17, 123]])
     other_seed = EpisodeNoise(policy, seed=4, episodes=range(200), steps=1)(TensorDict({}, batch_size=[200]))
     assert not torch.equal(other_seed["action"], out["action"][:200])
+
+
+def test_the_network_steps_only_the_envs_still_in_an_episode():
+    """An evaluation batch runs until its longest episode ends; the policy network then runs on only
+    the envs that TorchRL's rollout still steps (``on_active_rows``), and every episode comes out as
+    with the network on the whole batch (a plain callable, which the runner cannot subset), for sampled
+    and argmax actions."""
+    from tensordict.nn import TensorDictModuleBase
+
+    from pbrl.training.env_factory import untrained_policy
+
+    class Recording(TensorDictModuleBase):
+        def __init__(self, inner):
+            super().__init__()
+            self.inner, self.in_keys, self.out_keys, self.sizes = inner, inner.in_keys, inner.out_keys, []
+
+        def forward(self, td):
+            self.sizes.append(td.batch_size[0])
+            return self.inner(td)
+
+    cfg, model = _tiny_grid(num_envs=16, pool=8)
+    cfg["max_steps"] = 40
+    env, ac = untrained_policy(make_env(cfg), model, 5, seed=3)
+    op = ac.get_policy_operator()
+    for deterministic in (False, True):
+        rec = Recording(op)
+        subset = EpisodeRunner(env, rec, env.base_env.objectives, deterministic=deterministic).run(SAFETY, 16, seed=5)
+        whole = EpisodeRunner(env, lambda td: op(td), env.base_env.objectives, deterministic=deterministic)
+        full = whole.run(SAFETY, 16, seed=5)
+        assert _summary(subset) == _summary(full)
+        assert len({r.steps for r in full}) > 1  # episodes of different lengths: some steps were partial
+        assert rec.sizes[0] == 16 and min(rec.sizes) < 16, rec.sizes

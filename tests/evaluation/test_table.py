@@ -234,6 +234,28 @@ def test_promptability_margins_by_hand():
     assert "a +2.000 ± 0.577 (vs uniform), b -1.000 ± 0.000 (vs uniform)" in text
 
 
+def test_margin_gaps_by_hand():
+    """A replay of the table above where a's second episode leads by 1 less (its margins 1, 2, 2 against
+    the reference's 1, 3, 2: gaps 0, -1, 0, mean -1/3, sample std 1/sqrt(3), se 1/3) and b is unchanged
+    (gap 0, se 0). The rival is the reference's (uniform for both), also where the replay's would differ."""
+    from types import SimpleNamespace as E
+
+    from pbrl.evaluation.table import margin_gaps
+
+    ep = lambda a, b: E(sub_rewards={"a": a, "b": b})  # noqa: E731
+    uniform = [ep(1, 2), ep(2, 3), ep(3, 4)]
+    row_a, row_b = [ep(2, 0), ep(5, 0), ep(5, 0)], [ep(1, 1), ep(1, 2), ep(1, 3)]
+    replay_a = [ep(2, 0), ep(4, 0), ep(5, 0)]
+    ref = [(None, uniform), ("a", row_a), ("b", row_b)]
+    g = margin_gaps(ref, [(None, uniform), ("a", replay_a), ("b", row_b)])
+    assert set(g) == {"a", "b"}
+    assert g["a"]["reference"] == pytest.approx(2.0) and g["a"]["other"] == pytest.approx(5 / 3)
+    assert g["a"]["gap"] == pytest.approx(-1 / 3) and g["a"]["se"] == pytest.approx(1 / 3)
+    assert g["b"] == {"reference": -1.0, "other": -1.0, "gap": 0.0, "se": 0.0, "rival": None}
+    with pytest.raises(ValueError, match="the a row must have the same 3 episodes"):
+        margin_gaps(ref, [(None, uniform), ("a", replay_a[:2]), ("b", row_b)])
+
+
 def test_sweep_runs_each_weight_vector_once(tmp_path):
     """With K = 5 and sweep values starting at 0.2 = 1/K, every objective's first point is the uniform
     w: the sweep runs it once (the same w on the same seeds gives the same episodes) and reuses it, so
