@@ -301,6 +301,7 @@ def run_pipeline(c: dict) -> dict:
         "success": _successes(ev),
         "spearman": ev.get("spearman") if isinstance(ev, dict) else None,
         "effect_size": ev.get("effect_size") if isinstance(ev, dict) else None,
+        "slope": ev.get("slope") if isinstance(ev, dict) else None,
         "transfer": None
         if transfer is None
         else {
@@ -356,6 +357,11 @@ def _print_summary(out: Path, ev, summary: dict, scenario) -> None:
         print(
             "weight sweep, effect size d (objective k's return at the highest vs lowest w_k, in per-episode stds): "
             + ", ".join(f"{k} {v:+.2f}" for k, v in summary["effect_size"].items())
+        )
+    if summary.get("slope"):
+        print(
+            "weight sweep, slope (objective k's return per unit of w_k, each episode's fit, mean ± s.e.): "
+            + ", ".join(f"{k} {v['value']:+.3f} ± {v['se']:.3f}" for k, v in summary["slope"].items())
         )
     t = summary.get("transfer")
     if t:

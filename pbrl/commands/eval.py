@@ -37,14 +37,19 @@ def run(c: dict) -> dict:
 
 
 def sweep_lines(sweep: dict) -> str:
-    """The sweep's Spearman rho and effect size d per objective, as ``pbrl eval`` prints them."""
+    """The sweep's Spearman rho, effect size d and slope per objective, as ``pbrl eval`` prints them."""
     v = sweep["values"]
     head = (
         f"sweep ({sweep['method']}): Spearman rho between w_k and the mean episode return of objective k over "
         f"{len(v)} weights; effect size d = (mean at w_k={v[-1]:.2f} - mean at w_k={v[0]:.2f}) / pooled "
-        "per-episode std:"
+        "per-episode std; slope = objective k's return per unit of w_k (each episode's fit, mean ± s.e.):"
     )
-    rows = [f"  {o:<20} rho {r:+.3f}   d {sweep['effect_size'][o]:+.2f}" for o, r in sweep["spearman"].items()]
+    slope = sweep.get("slope") or {}
+    rows = [
+        f"  {o:<20} rho {r:+.3f}   d {sweep['effect_size'][o]:+.2f}"
+        + (f"   slope {slope[o]['value']:+.3f} ± {slope[o]['se']:.3f}" if o in slope else "")
+        for o, r in sweep["spearman"].items()
+    ]
     return "\n".join([head, *rows])
 
 

@@ -548,6 +548,7 @@ def run_eval(cfg: dict) -> dict:
         ],
         "spearman": sweep_data.get("spearman"),
         "effect_size": sweep_data.get("effect_size"),
+        "slope": sweep_data.get("slope"),
         "checkpoints": [m.checkpoint for m in methods if m.checkpoint],
         "files": {k: str(v) for k, v in files.items()},
     }

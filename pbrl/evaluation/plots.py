@@ -185,6 +185,7 @@ def run_sweep(method, objectives, c: dict, out_dir: Path, starts: list[dict] | N
     values, chosen, n = _sweep_values(c), sweep_objectives(c, objectives), _episodes(c, "sweep")
     sweeps: dict[str, torch.Tensor] = {}
     ends: dict[str, tuple[list[float], list[float]]] = {}
+    returns: dict[str, list[list[float]]] = {}  # objective k's return per sweep point and episode
     weights = {o: sweep_weights(objectives, o, values) for o in chosen}
     unique: dict[tuple, list[float]] = {}  # the same w on the same seeds gives the same episodes: run it once
     for o in chosen:
@@ -196,8 +197,10 @@ def run_sweep(method, objectives, c: dict, out_dir: Path, starts: list[dict] | N
         runs = [done[tuple(round(float(x), 9) for x in w)] for w in weights[o]]
         sweeps[o] = torch.tensor([_means(r) for r in runs], dtype=torch.float64)
         ends[o] = tuple([float(e.sub_rewards[o]) for e in r] for r in (runs[0], runs[-1]))
+        returns[o] = [[float(e.sub_rewards[o]) for e in r] for r in runs]
     rho = sweep_spearman(values, objectives, sweeps)
     effect = sweep_effect_size(ends)
+    slope = {o: sweep_slope(values, y) for o, y in returns.items()}
     data = {
         "method": method.name,
         "values": values,
@@ -205,6 +208,7 @@ def run_sweep(method, objectives, c: dict, out_dir: Path, starts: list[dict] | N
         "sub_rewards": {o: v.tolist() for o, v in sweeps.items()},
         "spearman": rho,
         "effect_size": effect,
+        "slope": slope,
     }
     (out_dir / "sweep.json").write_text(json.dumps(data, indent=1))
     return {
@@ -224,6 +228,25 @@ def sweep_spearman(values: Sequence[float], objectives: Sequence[str], sweeps: d
         r = spearmanr(values, y).statistic if np.ptp(y) > 0 else float("nan")
         out[o] = float(r)
     return out
+
+
+def sweep_slope(values: Sequence[float], returns: Sequence[Sequence[float]]) -> dict[str, float]:
+    """How fast objective k's return rises with w_k, and whether that is more than noise: ``returns``
+    [point][episode] (every point the same episodes, in order). Each episode's least-squares slope of its
+    return on w over the points, ``Σ_p (w_p − w̄)(y_pe − ȳ_e) / Σ_p (w_p − w̄)²``; returns their mean
+    ``value`` (return per unit of w_k) and its standard error ``se`` over episodes.
+
+    Spearman's ρ ranks six noisy means: one outlying episode at one point can cost a swap. The slope uses
+    every point and pairs each episode with itself, so ``value / se`` says how sure the trend is."""
+    w = torch.as_tensor(values, dtype=torch.float64)
+    y = torch.as_tensor(returns, dtype=torch.float64)
+    if y.ndim != 2 or y.shape[0] != len(w) or len(w) < 2:
+        raise ValueError(f"returns must be [points={len(w)} >= 2, episodes], got shape {tuple(y.shape)}")
+    dw = w - w.mean()
+    per_episode = (dw[:, None] * (y - y.mean(0))).sum(0) / dw.square().sum()
+    n = per_episode.numel()
+    se = float(per_episode.std(unbiased=True) / n**0.5) if n > 1 else 0.0
+    return {"value": float(per_episode.mean()), "se": se}
 
 
 def sweep_effect_size(ends: dict[str, tuple[Sequence[float], Sequence[float]]]) -> dict[str, float]:

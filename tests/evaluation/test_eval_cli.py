@@ -123,6 +123,8 @@ def test_processes_give_the_episodes_of_one_process(tmp_path):
         assert main(["eval", *GRID_UNTRAINED, *table, f"processes={n}", f"out_dir={tmp_path / f't{n}'}"]) == 0
     for name in ("episodes.jsonl", "sweep.json", "table.md"):
         assert (tmp_path / "t1" / name).read_bytes() == (tmp_path / "t2" / name).read_bytes(), name
+    sweep = json.loads((tmp_path / "t1" / "sweep.json").read_text())
+    assert set(sweep["slope"]) == set(sweep["objectives"])  # each swept objective's paired trend, with its s.e.
     replay = [f"replay={tmp_path / 't1' / 'episodes.jsonl'}", "episodes=3", "env.num_envs=1"]
     for n in (1, 2):
         assert main(["eval", *GRID_UNTRAINED, *replay, f"processes={n}", f"out_dir={tmp_path / f'r{n}'}"]) == 0

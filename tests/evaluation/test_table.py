@@ -181,6 +181,23 @@ def test_sweep_effect_size_is_cohens_d_between_the_sweep_ends():
     assert sweep_effect_size({"time": (low, [x + 0.05 for x in low])})["time"] == pytest.approx(0.01)
 
 
+def test_sweep_slope_is_each_episodes_fit_averaged_by_hand():
+    """Three points w = 0, 0.5, 1 and three episodes: returns rising 0 -> 1 (slope 1), flat (0) and
+    1 -> 3 (2): mean 1, sample std 1, se 1/sqrt(3). One outlier at one point moves the fit by its share
+    (its deviation times (w_p - mean w) / sum of squares), where it can swap two of Spearman's means."""
+    from pbrl.evaluation.plots import sweep_slope
+
+    returns = [[0.0, 5.0, 1.0], [0.5, 5.0, 2.0], [1.0, 5.0, 3.0]]  # [point][episode]
+    s = sweep_slope([0.0, 0.5, 1.0], returns)
+    assert s["value"] == pytest.approx(1.0) and s["se"] == pytest.approx(1 / 3**0.5)
+    returns[1][1] = 20.0  # the middle point is the mean w: no change of any slope
+    assert sweep_slope([0.0, 0.5, 1.0], returns)["value"] == pytest.approx(1.0)
+    returns[2][1] = 8.0  # +3 at w = 1: that episode's slope 3 * 0.5 / 0.5 = 3, the mean +1
+    assert sweep_slope([0.0, 0.5, 1.0], returns)["value"] == pytest.approx(2.0)
+    with pytest.raises(ValueError, match="returns must be"):
+        sweep_slope([0.0, 1.0], returns)
+
+
 def test_changed_episodes_counts_the_episodes_a_prompt_changed():
     """Against the reference row's same episode: a different length or any summed sub-reward off by
     more than the tolerance counts; equal episodes do not; rows of different lengths are an error."""
