@@ -121,22 +121,33 @@ def _active_rows(td: TensorDictBase) -> torch.Tensor | None:
     return None if bool(mask.all()) else mask.nonzero().flatten()
 
 
-def on_active_rows(fn: Callable[[TensorDictBase, torch.Tensor | None], TensorDictBase], td: TensorDictBase):
+def on_active_rows(
+    fn: Callable[[TensorDictBase, torch.Tensor | None], TensorDictBase],
+    td: TensorDictBase,
+    in_keys: Sequence | None = None,
+):
     """``fn(td, rows)`` on only the rows of ``td`` that the rollout still steps, written back in place.
 
     An evaluation batch runs until its longest episode ends (a time-out: T steps), by when most of its
     envs are long done; their actions are ignored and the rollout keeps their last step, so the policy
-    need not run on them. The finished rows keep what they held (new keys: zeros). ``rows`` is None when
-    every row is active (``fn`` then gets ``td`` itself)."""
+    need not run on them. ``in_keys``: the entries ``fn`` reads (None: all), the only ones gathered for
+    the active rows; what ``fn`` writes goes back to those rows in new tensors (the rollout's stored
+    steps may share the old ones), the finished rows keep what they held (new keys: zeros). ``rows``
+    is None when every row is active (``fn`` then gets ``td`` itself)."""
     rows = _active_rows(td)
     if rows is None:
         return fn(td, None)
-    out = fn(td[rows], rows)
+    sub = (td if in_keys is None else td.select(*in_keys, strict=False))[rows]
+    before = set(sub.keys(True, True))
+    out = fn(sub, rows)
     for key in out.keys(True, True):
-        if key not in td.keys(True, True):
-            v = out.get(key)
-            td.set(key, torch.zeros((*td.batch_size, *v.shape[1:]), dtype=v.dtype, device=v.device))
-    td[rows] = out
+        if key in before and in_keys is not None and key in in_keys:
+            continue  # read, not written: td holds it already
+        v = out.get(key)
+        held = td.get(key, None)  # a new tensor, not written in place: the rollout's earlier steps may share it
+        full = torch.zeros((*td.batch_size, *v.shape[1:]), dtype=v.dtype) if held is None else held.clone()
+        full[rows] = v
+        td.set(key, full)
     return td
 
 
@@ -148,7 +159,7 @@ class ActiveRows:
         self.policy = policy
 
     def __call__(self, td: TensorDictBase) -> TensorDictBase:
-        return on_active_rows(lambda sub, rows: self.policy(sub), td)
+        return on_active_rows(lambda sub, rows: self.policy(sub), td, getattr(self.policy, "in_keys", None))
 
 
 class EpisodeNoise:
@@ -186,7 +197,7 @@ class EpisodeNoise:
 
     def __call__(self, td: TensorDictBase) -> TensorDictBase:
         if self.active_only:
-            return on_active_rows(self._sample, td)
+            return on_active_rows(self._sample, td, getattr(self.policy, "in_keys", None))
         return self._sample(td, None)
 
     def _sample(self, td: TensorDictBase, rows: torch.Tensor | None) -> TensorDictBase:
@@ -393,9 +404,12 @@ class EpisodeRunner:
         """One batch reset with ``seed``; ``noise_keys`` = (table seed, its episodes' numbers) keys the
         sampled actions' :class:`EpisodeNoise` (sampling only)."""
         exploration = ExplorationType.DETERMINISTIC if self.deterministic else ExplorationType.RANDOM
-        # a network (a TensorDict module) steps only the envs still in an episode; the scripted and random
-        # policies act on the whole batch (they read the env or draw from one RNG stream)
-        active_only = isinstance(self.policy, TensorDictModuleBase)
+        # a network (a TensorDict module) steps only the envs still in an episode, where torch runs on one
+        # thread (an evaluation process per core): 1.14x episodes/s there, but 0.92x on two threads, whose
+        # whole-batch matmuls run in parallel and the gather and scatter of the rows do not
+        # (benchmarks/eval_throughput.py). The scripted and random policies act on the whole batch (they
+        # read the env or draw from one RNG stream).
+        active_only = isinstance(self.policy, TensorDictModuleBase) and torch.get_num_threads() == 1
         if self.deterministic:
             policy = ActiveRows(self.policy) if active_only else self.policy
         else:

@@ -362,7 +362,8 @@ def test_the_network_steps_only_the_envs_still_in_an_episode():
     """An evaluation batch runs until its longest episode ends; the policy network then runs on only
     the envs that TorchRL's rollout still steps (``on_active_rows``), and every episode comes out as
     with the network on the whole batch (a plain callable, which the runner cannot subset), for sampled
-    and argmax actions."""
+    and argmax actions, trajectories included (the actions exactly, the network's outputs up to float
+    rounding: the rollout's stored steps must not see the rows written back)."""
     from tensordict.nn import TensorDictModuleBase
 
     from pbrl.training.env_factory import untrained_policy
@@ -380,11 +381,28 @@ def test_the_network_steps_only_the_envs_still_in_an_episode():
     cfg["max_steps"] = 40
     env, ac = untrained_policy(make_env(cfg), model, 5, seed=3)
     op = ac.get_policy_operator()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the runner subsets on one thread only (an evaluation process per core)
+    try:
+        _compare_subset_with_whole_batch(env, op, Recording)
+        torch.set_num_threads(2)  # on two, the network runs on the whole batch
+        rec = Recording(op)
+        EpisodeRunner(env, rec, env.base_env.objectives).run(SAFETY, 16, seed=5)
+        assert set(rec.sizes) == {16}
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _compare_subset_with_whole_batch(env, op, Recording):
     for deterministic in (False, True):
         rec = Recording(op)
-        subset = EpisodeRunner(env, rec, env.base_env.objectives, deterministic=deterministic).run(SAFETY, 16, seed=5)
-        whole = EpisodeRunner(env, lambda td: op(td), env.base_env.objectives, deterministic=deterministic)
-        full = whole.run(SAFETY, 16, seed=5)
+        kw = {"deterministic": deterministic, "keep_trajectory": True}
+        subset = EpisodeRunner(env, rec, env.base_env.objectives, **kw).run(SAFETY, 16, seed=5)
+        full = EpisodeRunner(env, lambda td: op(td), env.base_env.objectives, **kw).run(SAFETY, 16, seed=5)
         assert _summary(subset) == _summary(full)
+        for a, b in zip(subset, full):
+            assert torch.equal(a.trajectory["action"], b.trajectory["action"])
+            for key in ("logits", "action_log_prob", ("next", "recurrent_state")):
+                assert torch.allclose(a.trajectory[key], b.trajectory[key], atol=1e-5), key
         assert len({r.steps for r in full}) > 1  # episodes of different lengths: some steps were partial
         assert rec.sizes[0] == 16 and min(rec.sizes) < 16, rec.sizes
