@@ -126,7 +126,7 @@ def on_active_rows(
     td: TensorDictBase,
     in_keys: Sequence | None = None,
 ):
-    """``fn(td, rows)`` on only the rows of ``td`` that the rollout still steps, written back in place.
+    """``fn(td, rows)`` on only the rows of ``td`` that the rollout still steps, its output set in ``td``.
 
     An evaluation batch runs until its longest episode ends (a time-out: T steps), by when most of its
     envs are long done; their actions are ignored and the rollout keeps their last step, so the policy
@@ -145,7 +145,11 @@ def on_active_rows(
             continue  # read, not written: td holds it already
         v = out.get(key)
         held = td.get(key, None)  # a new tensor, not written in place: the rollout's earlier steps may share it
-        full = torch.zeros((*td.batch_size, *v.shape[1:]), dtype=v.dtype) if held is None else held.clone()
+        full = (
+            torch.zeros((*td.batch_size, *v.shape[1:]), dtype=v.dtype, device=v.device)
+            if held is None
+            else held.clone()
+        )
         full[rows] = v
         td.set(key, full)
     return td
