@@ -237,7 +237,8 @@ def sweep_slope(values: Sequence[float], returns: Sequence[Sequence[float]]) -> 
     ``value`` (return per unit of w_k) and its standard error ``se`` over episodes.
 
     Spearman's ρ ranks six noisy means: one outlying episode at one point can cost a swap. The slope uses
-    every point and pairs each episode with itself, so ``value / se`` says how sure the trend is."""
+    every point and pairs each episode with itself, so ``value / se`` says how sure the trend is, as far
+    as the per-episode slopes are not heavy-tailed themselves (safety's are: check on more episodes)."""
     w = torch.as_tensor(values, dtype=torch.float64)
     y = torch.as_tensor(returns, dtype=torch.float64)
     if y.ndim != 2 or y.shape[0] != len(w) or len(w) < 2:
