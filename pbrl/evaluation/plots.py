@@ -184,7 +184,6 @@ def run_sweep(method, objectives, c: dict, out_dir: Path, starts: list[dict] | N
 
     values, chosen, n = _sweep_values(c), sweep_objectives(c, objectives), _episodes(c, "sweep")
     sweeps: dict[str, torch.Tensor] = {}
-    ends: dict[str, tuple[list[float], list[float]]] = {}
     returns: dict[str, list[list[float]]] = {}  # objective k's return per sweep point and episode
     weights = {o: sweep_weights(objectives, o, values) for o in chosen}
     unique: dict[tuple, list[float]] = {}  # the same w on the same seeds gives the same episodes: run it once
@@ -196,10 +195,9 @@ def run_sweep(method, objectives, c: dict, out_dir: Path, starts: list[dict] | N
     for o in chosen:
         runs = [done[tuple(round(float(x), 9) for x in w)] for w in weights[o]]
         sweeps[o] = torch.tensor([_means(r) for r in runs], dtype=torch.float64)
-        ends[o] = tuple([float(e.sub_rewards[o]) for e in r] for r in (runs[0], runs[-1]))
         returns[o] = [[float(e.sub_rewards[o]) for e in r] for r in runs]
     rho = sweep_spearman(values, objectives, sweeps)
-    effect = sweep_effect_size(ends)
+    effect = sweep_effect_size({o: (y[0], y[-1]) for o, y in returns.items()})  # the sweep's ends
     slope = {o: sweep_slope(values, y) for o, y in returns.items()}
     data = {
         "method": method.name,

@@ -138,10 +138,10 @@ def on_active_rows(
     if rows is None:
         return fn(td, None)
     sub = (td if in_keys is None else td.select(*in_keys, strict=False))[rows]
-    before = set(sub.keys(True, True))
+    read = set(sub.keys(True, True)) if in_keys is not None else set()
     out = fn(sub, rows)
     for key in out.keys(True, True):
-        if key in before and in_keys is not None and key in in_keys:
+        if key in read:
             continue  # read, not written: td holds it already
         v = out.get(key)
         held = td.get(key, None)  # a new tensor, not written in place: the rollout's earlier steps may share it

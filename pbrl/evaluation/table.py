@@ -171,6 +171,11 @@ def promptability(rows: Sequence[TableRow], objectives: Sequence[str]) -> dict[s
     return out
 
 
+def _column(episodes: Sequence, objective: str) -> torch.Tensor:
+    """float64 [n]: each episode's summed sub-reward of ``objective``."""
+    return torch.tensor([x.sub_rewards[objective] for x in episodes], dtype=torch.float64)
+
+
 def promptability_margins(rows: Sequence[tuple[str | None, Sequence]]) -> dict[str, dict]:
     """How far each prioritised row leads (or trails) in its own objective, beyond the noise.
 
@@ -188,7 +193,7 @@ def promptability_margins(rows: Sequence[tuple[str | None, Sequence]]) -> dict[s
         n = len(episodes)
         if any(len(e) != n for _, e in rows):
             raise ValueError(f"rows of one table must have the same episodes ({n} in the {prio} row)")
-        column = {p: torch.tensor([x.sub_rewards[prio] for x in e], dtype=torch.float64) for p, e in rows}
+        column = {p: _column(e, prio) for p, e in rows}
         rival = max((p for p, _ in rows if p != prio), key=lambda p: float(column[p].mean()))
         diff = column[prio] - column[rival]
         se = float(diff.std(unbiased=True) / n**0.5) if n > 1 else 0.0
@@ -216,13 +221,9 @@ def margin_gaps(
             continue
         if prio not in theirs or len(theirs[prio]) != len(episodes):
             raise ValueError(f"the {prio} row must have the same {len(episodes)} episodes in both tables")
-        rival = ref_margins[prio]["rival"]
-
-        def lead(rows: dict, k=prio, r=rival) -> torch.Tensor:
-            own = torch.tensor([x.sub_rewards[k] for x in rows[k]], dtype=torch.float64)
-            return own - torch.tensor([x.sub_rewards[k] for x in rows[r]], dtype=torch.float64)
-
-        mine, ref = lead(theirs), lead(dict(reference))
+        rival, ref_rows = ref_margins[prio]["rival"], dict(reference)
+        mine = _column(theirs[prio], prio) - _column(theirs[rival], prio)
+        ref = _column(ref_rows[prio], prio) - _column(ref_rows[rival], prio)
         gap = mine - ref
         n = len(gap)
         se = float(gap.std(unbiased=True) / n**0.5) if n > 1 else 0.0
