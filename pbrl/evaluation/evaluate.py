@@ -26,7 +26,7 @@ from typing import Any
 from tqdm import tqdm
 
 from pbrl.configs import to_plain
-from pbrl.evaluation.rollout import EpisodeRunner, RandomPolicy, ScriptedPolicy, reset_options
+from pbrl.evaluation.rollout import EpisodeResult, EpisodeRunner, RandomPolicy, ScriptedPolicy, reset_options
 from pbrl.evaluation.table import (
     EvalTable,
     TableRow,
@@ -459,20 +459,42 @@ def evaluate_methods(
     methods: list[Method], episodes: int, seed: int, out_dir: Path, starts: list[dict] | None = None
 ) -> list[TableRow]:
     """Run every row of every method. Episodes are appended to ``episodes.jsonl.partial`` as they
-    finish (kept if the run dies) and the file becomes ``episodes.jsonl`` once all rows are done.
-    ``starts``: every row replays these episodes (:func:`load_replay`)."""
+    finish (kept if the run dies); ``episodes.jsonl``, row by row, is written once all rows are done.
+    ``starts``: every row replays these episodes (:func:`load_replay`), episode-major where one runner
+    serves all rows (:meth:`EpisodeRunner.run_rows`: the SAPIEN env builds each house once for them)."""
     total = sum(len(m.rows) for m in methods) * episodes
     partial = out_dir / "episodes.jsonl.partial"
     rows: list[TableRow] = []
+    lines: list[str] = []  # episodes.jsonl: row by row, each row's episodes in order
     with open(partial, "w") as log, tqdm(total=total, desc="eval", unit="episode") as bar:
-        for m in methods:
+
+        def line(m: Method, prio: str | None, r: EpisodeResult) -> str:
+            return json.dumps({"method": m.name, "prioritized": prio, **r.to_json()}) + "\n"
+
+        def record(mi: int, i: int, results: list[EpisodeResult]) -> None:  # as they finish, in any order
+            log.write("".join(line(methods[mi], methods[mi].rows[i][0], r) for r in results))
+            log.flush()
+
+        for mi, m in enumerate(methods):
+            if starts is not None and m.row_runners is None:
+                bar.set_postfix_str(f"{m.name} · every row of each episode")
+                per_w = m.runner.run_rows(
+                    [w for _, w in m.rows],
+                    episodes,
+                    seed=seed,
+                    progress=bar,
+                    starts=starts,
+                    on_results=functools.partial(record, mi),
+                )
+            else:
+                per_w = []
+                for i, (prio, w) in enumerate(m.rows):
+                    bar.set_postfix_str(f"{m.name} · {prio or 'uniform'}")
+                    per_w.append(m.runner_for(i).run(w, episodes, seed=seed, progress=bar, starts=starts))
+                    record(mi, i, per_w[-1])
             uniform, per_row = None, []
-            for i, (prio, w) in enumerate(m.rows):
-                bar.set_postfix_str(f"{m.name} · {prio or 'uniform'}")
-                results = m.runner_for(i).run(w, episodes, seed=seed, progress=bar, starts=starts)
-                for r in results:
-                    log.write(json.dumps({"method": m.name, "prioritized": prio, **r.to_json()}) + "\n")
-                log.flush()
+            for (prio, w), results in zip(m.rows, per_w):
+                lines.extend(line(m, prio, r) for r in results)
                 rows.append(row_from_episodes(m.name, prio, results, reward_weights=w))
                 per_row.append((prio, results))
                 if prio is None:
@@ -482,7 +504,8 @@ def evaluate_methods(
             margins = promptability_margins(per_row)
             for r in rows[len(rows) - len(per_row) :]:
                 r.margin = margins.get(r.prioritized)
-    partial.replace(out_dir / "episodes.jsonl")
+    (out_dir / "episodes.jsonl").write_text("".join(lines))
+    partial.unlink()
     return rows
 
 

@@ -4,7 +4,8 @@ One evaluation process steps one env batch at a time, and on a CPU neither the S
 per batch) nor the grid backend's small per-step tensors keep more than one core busy. With
 ``processes=N`` the parent starts N − 1 helper processes (spawned, each building the same methods from
 the same config: checkpoints, envs, runners) and every :meth:`EpisodeRunner.run` / ``run_many`` is cut
-into units of whole env batches, handed to whichever process is free; the parent works on units too.
+into units of whole env batches (``run_rows``: one env batch under every row's ``w``), handed to
+whichever process is free; the parent works on units too.
 
 The results are those of one process, episode for episode: batch ``b`` of a run is reset with seed
 ``seed + b`` in whichever process runs it, a replayed episode gets its own reset options, and sampled
@@ -25,7 +26,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 
 import torch
 
-from pbrl.evaluation.rollout import EpisodeResult, EpisodeRunner
+from pbrl.evaluation.rollout import EpisodeResult, EpisodeRunner, batch_units
 
 __all__ = ["EpisodeProcesses", "SharedEpisodeRunner", "batch_units"]
 
@@ -33,11 +34,6 @@ __all__ = ["EpisodeProcesses", "SharedEpisodeRunner", "batch_units"]
 def usable_cores() -> int:
     """The CPU cores this process may run on."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-
-
-def batch_units(episodes: int, batch_size: int) -> list[tuple[int, int]]:
-    """``(first, count)`` per env batch of a run of ``episodes``: the units processes share out."""
-    return [(f, min(batch_size, episodes - f)) for f in range(0, episodes, batch_size)]
 
 
 # ----------------------------------------------------------------------------- helper processes
@@ -68,9 +64,14 @@ def _start_helper(cfg: dict, progress_queue, threads: int) -> None:
     _PROGRESS = _QueueProgress(progress_queue)
 
 
-def _run_unit(key: int, w, first: int, count: int, seed: int, max_steps, starts) -> list[EpisodeResult]:
+def _run_unit(key: int, ws, first: int, count: int, seed: int, max_steps, starts) -> list[list[EpisodeResult]]:
+    """One unit in this process: episodes ``first … first + count − 1`` under each ``w`` of ``ws`` in turn."""
+    return [_unit_run(_RUNNERS[key], w, first, count, seed, max_steps, starts, _PROGRESS) for w in ws]
+
+
+def _unit_run(runner, w, first, count, seed, max_steps, starts, progress) -> list[EpisodeResult]:
     results = EpisodeRunner.run(
-        _RUNNERS[key], w, count, seed=seed, progress=_PROGRESS, max_steps=max_steps, starts=starts, first=first
+        runner, w, count, seed=seed, progress=progress, max_steps=max_steps, starts=starts, first=first
     )
     for r in results:
         r.trajectory = None
@@ -111,51 +112,62 @@ class EpisodeProcesses:
             if m.row_runners is not None:
                 m.row_runners = [shared[id(r)] for r in m.row_runners]
 
-    def run_units(self, runner: SharedEpisodeRunner, jobs: list[tuple], seed: int, max_steps, starts, progress):
-        """``jobs``: (w, episodes) each; returns each job's results in episode order."""
-        units = deque(
-            (j, first, count) for j, (_, n) in enumerate(jobs) for first, count in batch_units(n, runner.batch_size)
-        )
+    def run_units(
+        self,
+        runner: SharedEpisodeRunner,
+        jobs: list[tuple],
+        seed: int,
+        max_steps,
+        starts,
+        progress,
+        episode_major: bool = False,
+        on_results=None,
+    ):
+        """``jobs``: (w, episodes) each; returns each job's results in episode order. A unit is one env
+        batch of one job, or with ``episode_major`` one env batch of every job (all of the same size),
+        run one job after another in one process (:meth:`EpisodeRunner.run_rows`). ``on_results(j,
+        results)``: called in this process as each unit's results of job ``j`` arrive."""
+        b = runner.batch_size
+        if episode_major:
+            units = deque((tuple(range(len(jobs))), first, count) for first, count in batch_units(jobs[0][1], b))
+        else:
+            units = deque(((j,), first, count) for j, (_, n) in enumerate(jobs) for first, count in batch_units(n, b))
         done: dict[tuple[int, int], list[EpisodeResult]] = {}
-        futures: dict[Future, tuple[int, int]] = {}
+        futures: dict[Future, tuple[tuple[int, ...], int]] = {}
         bar = _LockedProgress(progress, self.lock)
+
+        def finish(js, first, results):
+            for j, res in zip(js, results):
+                done[(j, first)] = res
+                if on_results is not None:
+                    on_results(j, res)
+
         stop = threading.Event()
         drain = threading.Thread(target=self._drain, args=(bar, stop), daemon=True)
         drain.start()
         try:
             while units or futures:
                 while units and len(futures) < self.n - 1:  # one unit in flight per helper
-                    j, first, count = units.popleft()
-                    f = self.pool.submit(
-                        _run_unit, runner.key, list(map(float, jobs[j][0])), first, count, seed, max_steps, starts
-                    )
-                    futures[f] = (j, first)
+                    js, first, count = units.popleft()
+                    ws = [list(map(float, jobs[j][0])) for j in js]
+                    f = self.pool.submit(_run_unit, runner.key, ws, first, count, seed, max_steps, starts)
+                    futures[f] = (js, first)
                 if units:  # the parent takes the next unit itself
-                    j, first, count = units.popleft()
-                    done[(j, first)] = EpisodeRunner.run(
-                        runner,
-                        jobs[j][0],
-                        count,
-                        seed=seed,
-                        progress=bar,
-                        max_steps=max_steps,
-                        starts=starts,
-                        first=first,
+                    js, first, count = units.popleft()
+                    finish(
+                        js,
+                        first,
+                        [_unit_run(runner, jobs[j][0], first, count, seed, max_steps, starts, bar) for j in js],
                     )
-                    for r in done[(j, first)]:
-                        r.trajectory = None
                 else:
                     wait(list(futures), return_when=FIRST_COMPLETED)
                 for f in [f for f in futures if f.done()]:
-                    done[futures.pop(f)] = f.result()  # a helper's error is raised here
+                    finish(*futures.pop(f), f.result())  # a helper's error is raised here
         finally:
             stop.set()
             drain.join()
             self._drain(bar, None)
-        return [
-            [r for first, _ in batch_units(n, runner.batch_size) for r in done[(j, first)]]
-            for j, (_, n) in enumerate(jobs)
-        ]
+        return [[r for first, _ in batch_units(n, b) for r in done[(j, first)]] for j, (_, n) in enumerate(jobs)]
 
     def _drain(self, bar, stop: threading.Event | None) -> None:
         """Advance ``bar`` by the helpers' episodes until ``stop`` (None: once, what is queued now)."""
@@ -200,3 +212,11 @@ class SharedEpisodeRunner(EpisodeRunner):
         for w in weights:
             self.check_run(w, episodes)
         return self.processes.run_units(self, [(w, episodes) for w in weights], seed, None, None, progress)
+
+    def run_rows(self, weights, episodes: int, seed: int = 0, progress=None, starts=None, on_results=None):
+        if self.keep_trajectory or self.on_episode is not None:
+            return super().run_rows(weights, episodes, seed, progress, starts, on_results)
+        for w in weights:
+            self.check_run(w, episodes, None, starts)
+        jobs = [(w, episodes) for w in weights]
+        return self.processes.run_units(self, jobs, seed, None, starts, progress, True, on_results)

@@ -354,6 +354,31 @@ class EpisodeRunner:
         """:meth:`run` for each ``w`` of ``weights`` in turn (a process-shared runner runs them side by side)."""
         return [self.run(w, episodes, seed=seed, progress=progress) for w in weights]
 
+    def run_rows(
+        self,
+        weights: Sequence[Sequence[float]],
+        episodes: int,
+        seed: int = 0,
+        progress=None,
+        starts: Sequence[dict] | None = None,
+        on_results: Callable[[int, list[EpisodeResult]], None] | None = None,
+    ) -> list[list[EpisodeResult]]:
+        """:meth:`run_many`'s results, run episode-major: each env batch runs under every ``w`` before
+        the next batch starts. The rows of one replayed episode thus follow one another in one env, and
+        the SAPIEN env builds that episode's house once for all of them instead of once per row
+        (``HouseNavigationEnv._holds_house``). ``on_results(j, results)``: each batch's episodes of
+        row ``j`` as they finish (e.g. a log)."""
+        for w in weights:
+            self.check_run(w, episodes, None, starts)
+        out: list[list[EpisodeResult]] = [[] for _ in weights]
+        for first, count in batch_units(episodes, self.batch_size):
+            for j, w in enumerate(weights):
+                results = EpisodeRunner.run(self, w, count, seed=seed, progress=progress, starts=starts, first=first)
+                out[j].extend(results)
+                if on_results is not None:
+                    on_results(j, results)
+        return out
+
     def run_each(
         self,
         weights: Sequence[Sequence[float]] | torch.Tensor,
@@ -477,6 +502,11 @@ class EpisodeRunner:
         if self.rules is None or "goal" not in steps.keys():
             return None
         return self.rules.target_categories[int(steps[0]["goal"])]
+
+
+def batch_units(episodes: int, batch_size: int) -> list[tuple[int, int]]:
+    """``(first, count)`` per env batch of a run of ``episodes`` (what processes share out)."""
+    return [(f, min(batch_size, episodes - f)) for f in range(0, episodes, batch_size)]
 
 
 def reset_options(house_seed, position, heading, goal: str | None = None) -> dict:

@@ -47,6 +47,42 @@ def test_same_seed_same_rollout(task, k):
     assert torch.equal(r1, r2)
 
 
+def test_a_replayed_episode_in_the_house_already_built_keeps_the_scene():
+    """Reset options naming the house that the scene holds skip the rebuild (the K+1 rows of a replayed
+    episode share one build), and the episode, camera image included, is the one a fresh env gives;
+    another house is built."""
+    from pbrl.evaluation.rollout import reset_options
+
+    def episode(env, options):
+        obs, info = env.reset(seed=7, options=dict(options))
+        seq, subs, rng = [obs], [], np.random.default_rng(0)
+        for _ in range(15):
+            obs, _, term, trunc, step_info = env.step(int(rng.choice([0, 0, 1, 2, 4, 5])))
+            seq.append(obs)
+            subs.append(step_info["sub_rewards"])
+            if term.any() or trunc.any():
+                break
+        return bool(info["reconfigure"]), seq, torch.cat(subs)
+
+    held = gym.make("PBRL-ObjectNav-v0", house_preset="small", obs_mode="rgb+state").unwrapped
+    held.reset(seed=3)
+    house = held.houses[0]
+    goal = held.target_categories[int(held.goal[0])]
+    options = reset_options(house.seed, held.pos[0].tolist(), int(held.heading_idx[0]), goal)
+    kept, seq, subs = episode(held, options)
+    fresh = gym.make("PBRL-ObjectNav-v0", house_preset="small", obs_mode="rgb+state").unwrapped
+    built, seq2, subs2 = episode(fresh, options)
+    assert not kept and built and held.houses[0] is house
+    assert len(seq) == len(seq2) and torch.equal(subs, subs2)
+    for a, b in zip(seq, seq2):
+        for key in a:
+            assert torch.equal(a[key], b[key]), key
+    rebuilt, _, _ = episode(held, {"house_seed": int(house.seed) + 1})
+    assert rebuilt and held.houses[0].seed == house.seed + 1
+    held.close()
+    fresh.close()
+
+
 def test_objective_names():
     e = gym.make("PBRL-ObjectNav-v0", house_preset="small").unwrapped
     assert (

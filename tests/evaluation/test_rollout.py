@@ -299,6 +299,13 @@ def test_replay_starts_another_tables_episodes_and_rejects_bad_files(tmp_path):
     # the same backend replays the table's sampled episodes step for step
     again = single.run(UNIFORM, 3, seed=6, starts=starts)
     assert [(r.steps, r.sub_rewards) for r in again] == [(e["steps"], e["sub_rewards"]) for e in lines[:3]]
+    # episode-major (every row of an episode before the next episode: what a replayed table runs) gives
+    # each row's episodes of a row-by-row run, in order; on_results sees every batch of every row
+    seen = []
+    rows = single.run_rows([UNIFORM, SAFETY], 3, seed=6, starts=starts, on_results=lambda j, res: seen.append(j))
+    by_row = [single.run(w, 3, seed=6, starts=starts) for w in (UNIFORM, SAFETY)]
+    assert [[r.to_json() for r in x] for x in rows] == [[r.to_json() for r in x] for x in by_row]
+    assert seen == [0, 1, 0, 1, 0, 1]
 
     with pytest.raises(ValueError, match="runs one episode per batch; ours's env holds 3"):
         check_replay([Method("ours", batched, [])], preset)

@@ -310,8 +310,8 @@ class HouseNavigationEnv(BaseEnv):
             if self.rules is not None:
                 self.rules.category_counts.clear()
             self._house_cursor = 0
-        if "house_seed" in options:
-            options["reconfigure"] = True
+        if "house_seed" in options:  # a replayed episode: its house, rebuilt unless this scene already holds it
+            options["reconfigure"] = not self._holds_house(int(options["house_seed"]))
         self._step_result = None  # evaluate() reports a reset (no sub-rewards yet)
         obs, info = super().reset(seed=seed, options=options)
         if seed is not None:
@@ -323,6 +323,22 @@ class HouseNavigationEnv(BaseEnv):
         if "state" in obs:  # the state's seen-object patch includes what the first view pre-marked
             obs["state"] = self.rules.state_obs()
         return obs, info
+
+    def _holds_house(self, seed: int) -> bool:
+        """Whether the scene already holds house ``seed`` as built for any episode: one env, a generated
+        house, no per-episode materials. The K+1 rows of a replayed episode then share one build (the
+        rebuild was a third of a SAPIEN transfer's time), and the episode is the same: ManiSkill seeds the
+        episode RNG from the reset seed whether or not it reconfigures, and nothing an episode does
+        changes the static scene (the agent mount is placed at each episode's start)."""
+        return (
+            self.num_envs == 1
+            and self.rules is not None
+            and self._ai2thor is None
+            and not self._explicit_houses
+            and self.randomize_materials <= 0
+            and len(self.houses) == 1
+            and int(self.houses[0].seed) == seed
+        )
 
     # ================================================================== kinematics -> camera
     def _update_mount(self):
