@@ -93,8 +93,8 @@ def check_train_config(c: dict) -> None:
         raise ValueError(f"algo.teacher_blend_power must be a finite number > 0, got {a['teacher_blend_power']}")
     if not 0.0 <= float(a["teacher_sharpen"]) < float("inf"):
         raise ValueError(f"algo.teacher_sharpen must be a finite number >= 0, got {a['teacher_sharpen']}")
-    if not 0.0 <= float(a["teacher_fade"]) <= 1.0:
-        raise ValueError(f"algo.teacher_fade must lie in [0, 1], got {a['teacher_fade']}")
+    if not -float("inf") < float(a["teacher_fade"]) <= 1.0:  # above 1 a strong prompt's KL would count < 0
+        raise ValueError(f"algo.teacher_fade must be a finite number <= 1, got {a['teacher_fade']}")
     guided = any(guide_values(a["teacher_guide"]).values())  # its names: PromptTeachers, before any work
     if guided and not a["teachers"]:
         raise ValueError("algo.teacher_guide moves the targets of algo.teachers, and there are none")

@@ -28,8 +28,9 @@ specialist trained at w_k = m otherwise teaches every stronger prompt the same b
 the specialist apart from ``algo.teacher_base`` (the run it was fine-tuned from, replayed at the
 specialist's own w: what fine-tuning changed; ``algo.teacher_base_prompt=sample``, session 29's,
 replays it at the sample's w, which also subtracts the base's own response to w_k);
-``teacher_sharpen`` g to softmax((1 + g·e) log π_k); ``teacher_fade`` f weighs the KL by 1 − f·e
-(docs/training.md, sessions 29 and 30).
+``teacher_sharpen`` g to softmax((1 + g·e) log π_k); ``teacher_fade`` f weighs the KL by 1 − f·e, so
+f < 0 copies the specialist more closely the stronger the prompt (docs/training.md, sessions 29, 30
+and 32).
 
 The teachers are recurrent: :meth:`PromptTeachers.annotate` runs each teacher over an update's
 ``[envs, time]`` batch once (no grad), carrying its own GRU state across batches per env and
@@ -223,7 +224,7 @@ class PromptTeachers:
                     base = per_teacher[self.base_of[k]]
                     lp = torch.log_softmax(lp + (self.guide[k] * beyond)[..., None] * (lp - base), dim=-1)
                 log_probs = torch.where(m[..., None], lp, log_probs)
-                share = torch.where(m, 1.0 - self.fade * beyond, share)  # fade: PPO alone takes over
+                share = torch.where(m, 1.0 - self.fade * beyond, share)  # f > 0: PPO alone takes over; f < 0: the copy
                 any_mask |= m
         data.set(TEACHER_LOG_PROBS, log_probs)
         data.set(TEACHER_MASK, any_mask)

@@ -143,8 +143,8 @@ def test_blended_annotation_teaches_every_prompt_by_its_share(teacher):
 
 def test_sharpen_and_fade_grade_the_taught_prompts_beyond_the_threshold(teacher):
     """``teacher_sharpen`` g: a prompt at w_k beyond the threshold m is taught softmax(tau log pi),
-    tau = 1 + g (w_k - m)/(1 - m); ``teacher_fade`` f: its KL counts 1 - f (w_k - m)/(1 - m). At m
-    itself both leave the teacher as it is, and an untaught prompt stays untaught."""
+    tau = 1 + g (w_k - m)/(1 - m); ``teacher_fade`` f: its KL counts 1 - f (w_k - m)/(1 - m) (f < 0:
+    more). At m itself both leave the teacher as it is, and an untaught prompt stays untaught."""
     bundle = load_policy(teacher)
     env = bundle.make_env(backend="grid", num_envs=4, max_steps=12)
     torch.manual_seed(0)
@@ -168,6 +168,13 @@ def test_sharpen_and_fade_grade_the_taught_prompts_beyond_the_threshold(teacher)
     torch.testing.assert_close(batch[TEACHER_LOG_PROBS][:3], expected[:3], atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(batch[TEACHER_WEIGHT][:, 0], torch.tensor([0.6, 1.0, 0.8, 0.0]))
     assert not torch.allclose(batch[TEACHER_LOG_PROBS][0], torch.log_softmax(batch["logits"][0], -1), atol=1e-3)
+    # f < 0 grows the KL instead: 1 + 2 e at f = -2 (the demo student's, session 32), the targets unchanged
+    grow = PromptTeachers(
+        {**algo, "teacher_sharpen": 0.0, "teacher_fade": -2.0}, bundle.objectives, "objectnav", env, 4, "cpu"
+    )
+    grow.annotate(batch)
+    torch.testing.assert_close(batch[TEACHER_WEIGHT][:, 0], torch.tensor([2.6, 1.0, 1.8, 0.0]))
+    torch.testing.assert_close(batch[TEACHER_LOG_PROBS][:3], torch.log_softmax(batch["logits"][:3], -1))
     env.close()
 
 
@@ -237,7 +244,8 @@ def test_training_with_a_teacher_adds_its_kl_and_bad_teachers_are_named(teacher,
         ("algo.teacher_blend_power=0", "algo.teacher_blend_power must be a finite number > 0, got 0"),
         ("algo.teacher_blend_power=nan", "algo.teacher_blend_power must be a finite number > 0, got nan"),
         ("algo.teacher_sharpen=-1", "algo.teacher_sharpen must be a finite number >= 0, got -1"),
-        ("algo.teacher_fade=1.5", "algo.teacher_fade must lie in [0, 1], got 1.5"),
+        ("algo.teacher_fade=1.5", "algo.teacher_fade must be a finite number <= 1, got 1.5"),
+        ("algo.teacher_fade=-inf", "algo.teacher_fade must be a finite number <= 1, got -inf"),
         ("algo.teacher_guide=1", "algo.teacher_guide moves the targets of algo.teachers, and there are none"),
         (f"+algo.teachers.safety={teacher} algo.teacher_guide=1", "algo.teacher_guide needs algo.teacher_base"),
         (

@@ -25,7 +25,9 @@ train:
                 # its episodes on the sweep's lines, and beyond a specialist's prompt more of what sets it apart
                 # from the first run at the specialist's own w (not for safety, whose response then falls):
                 # sessions 29-30 (algo.teacher_base_prompt: teacher, its default)
-                "algo.teacher_guide={time_efficiency:1.0,house_exploration:1.0,object_exploration:1.0}"]
+                "algo.teacher_guide={time_efficiency:1.0,house_exploration:1.0,object_exploration:1.0}",
+                algo.teacher_fade=-2.0]  # beyond a specialist's prompt its KL counts 1 + 2 e (2.6 at w_k = 0.9): the
+                # stronger the prompt, the closer the copy; time then responds up to w = 0.9 (session 32)
 eval:                    # in the training backend (grid for cpu_quick): fast, many episodes
   episodes: 500          # per weight configuration (K+1 rows), same episodes for every row; at 50 the rows' leads in
                          # time, object and safety were within one standard error (docs/evaluation.md)
@@ -34,7 +36,9 @@ eval:                    # in the training backend (grid for cpu_quick): fast, m
                          # (at 256 one time-out more moved a time point by more than the step between points: session 30);
                          # processes=auto: batches shared out to a process per core (the same episodes)
 transfer:                # the same policy in the SAPIEN env (only for a grid-trained policy)
-  episodes: 50           # the grid table's first 50, replayed; the summary also scores the grid table on only these
+  episodes: 75           # the grid table's first 75, replayed; the summary also scores the grid table on only these
+                         # (50 until session 32, when each replayed house came to be built once for its K+1 rows:
+                         # on 50 the demo student's SAPIEN and grid scores differed by noise, 2/5 and 3/5; docs/evaluation.md)
   plots: [paths]         # Fig. 4b: one episode under uniform and each prioritised w, map + videos
   overrides: [processes=auto]   # the replayed episodes shared out to a SAPIEN env per core
 record:
