@@ -36,9 +36,8 @@ eval:                    # in the training backend (grid for cpu_quick): fast, m
                          # (at 256 one time-out more moved a time point by more than the step between points: session 30);
                          # processes=auto: batches shared out to a process per core (the same episodes)
 transfer:                # the same policy in the SAPIEN env (only for a grid-trained policy)
-  episodes: 75           # the grid table's first 75, replayed; the summary also scores the grid table on only these
-                         # (50 until session 32, when each replayed house came to be built once for its K+1 rows:
-                         # on 50 the demo student's SAPIEN and grid scores differed by noise, 2/5 and 3/5; docs/evaluation.md)
+  episodes: 50           # the grid table's first 50, replayed; the summary also scores the grid table on only these
+                         # (75 took the session-32 demo to 20.3 min; 150: `./run.sh demo transfer.episodes=150`, docs/evaluation.md)
   plots: [paths]         # Fig. 4b: one episode under uniform and each prioritised w, map + videos
   overrides: [processes=auto]   # the replayed episodes shared out to a SAPIEN env per core
 record:
