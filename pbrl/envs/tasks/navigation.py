@@ -326,8 +326,8 @@ class HouseNavigationEnv(BaseEnv):
 
     def _holds_house(self, seed: int) -> bool:
         """Whether the scene already holds house ``seed`` as built for any episode: one env, a generated
-        house, no per-episode materials. The K+1 rows of a replayed episode then share one build (the
-        rebuild was a third of a SAPIEN transfer's time), and the episode is the same: ManiSkill seeds the
+        house, no per-episode materials. The K+1 rows of a replayed episode then share one build (a
+        rebuild per row was 29 % of a SAPIEN transfer's rollout), and the episode is the same: ManiSkill seeds the
         episode RNG from the reset seed whether or not it reconfigures, and nothing an episode does
         changes the static scene (the agent mount is placed at each episode's start)."""
         return (
