@@ -19,31 +19,39 @@ def test_gymnasium_check_env(task):
     env.close()
 
 
+def _random_walk(env, first_obs, steps: int):
+    """Observations and sub-rewards [t, K] of ``steps`` seeded random actions (to the episode's end)."""
+    seq, subs, rng = [first_obs], [], np.random.default_rng(0)
+    for _ in range(steps):
+        obs, _, term, trunc, info = env.step(int(rng.choice([0, 0, 1, 2, 4, 5])))
+        seq.append(obs)
+        subs.append(info["sub_rewards"])
+        if term.any() or trunc.any():
+            break
+    return seq, torch.cat(subs)
+
+
+def _assert_same_observations(s1, s2):
+    assert len(s1) == len(s2)
+    for a, b in zip(s1, s2):
+        assert a.keys() == b.keys()
+        for key in a:
+            assert torch.equal(a[key], b[key]), key
+
+
 @pytest.mark.parametrize("task,k", [("PBRL-ObjectNav-v0", 5), ("PBRL-FleeNav-v0", 3)])
 def test_same_seed_same_rollout(task, k):
     runs = []
     for _ in range(2):
         env = gym.make(task, house_preset="small", obs_mode="rgb+state").unwrapped
         obs, _ = env.reset(seed=11)
-        rng = np.random.default_rng(0)
-        seq = [obs]
-        subs = []
-        for _ in range(25):
-            obs, _, term, trunc, info = env.step(int(rng.choice([0, 0, 1, 2, 4, 5])))
-            seq.append(obs)
-            subs.append(info["sub_rewards"])
-            if term.any() or trunc.any():
-                break
-        runs.append((env.houses[0].to_dict(), seq, torch.cat(subs)))
-        assert subs[0].shape == (1, k)
+        seq, subs = _random_walk(env, obs, 25)
+        runs.append((env.houses[0].to_dict(), seq, subs))
+        assert subs.shape[1:] == (k,)
         env.close()
     (h1, s1, r1), (h2, s2, r2) = runs
     assert h1 == h2
-    assert len(s1) == len(s2)
-    for a, b in zip(s1, s2):
-        assert a.keys() == b.keys()
-        for key in a:
-            assert torch.equal(a[key], b[key]), key
+    _assert_same_observations(s1, s2)
     assert torch.equal(r1, r2)
 
 
@@ -55,14 +63,7 @@ def test_a_replayed_episode_in_the_house_already_built_keeps_the_scene():
 
     def episode(env, options):
         obs, info = env.reset(seed=7, options=dict(options))
-        seq, subs, rng = [obs], [], np.random.default_rng(0)
-        for _ in range(15):
-            obs, _, term, trunc, step_info = env.step(int(rng.choice([0, 0, 1, 2, 4, 5])))
-            seq.append(obs)
-            subs.append(step_info["sub_rewards"])
-            if term.any() or trunc.any():
-                break
-        return bool(info["reconfigure"]), seq, torch.cat(subs)
+        return bool(info["reconfigure"]), *_random_walk(env, obs, 15)
 
     held = gym.make("PBRL-ObjectNav-v0", house_preset="small", obs_mode="rgb+state").unwrapped
     held.reset(seed=3)
@@ -73,10 +74,8 @@ def test_a_replayed_episode_in_the_house_already_built_keeps_the_scene():
     fresh = gym.make("PBRL-ObjectNav-v0", house_preset="small", obs_mode="rgb+state").unwrapped
     built, seq2, subs2 = episode(fresh, options)
     assert not kept and built and held.houses[0] is house
-    assert len(seq) == len(seq2) and torch.equal(subs, subs2)
-    for a, b in zip(seq, seq2):
-        for key in a:
-            assert torch.equal(a[key], b[key]), key
+    _assert_same_observations(seq, seq2)
+    assert torch.equal(subs, subs2)
     rebuilt, _, _ = episode(held, {"house_seed": int(house.seed) + 1})
     assert rebuilt and held.houses[0].seed == house.seed + 1
     held.close()
