@@ -13,6 +13,7 @@ warm-up; every run must write the same ``episodes.jsonl``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import filecmp
 import os
 import platform
@@ -45,12 +46,10 @@ def run(a, out: Path, keep_scene: bool) -> float:
         ],
     )
     cfg = to_plain(cfg)
+    rebuild = mock.patch.object(HouseNavigationEnv, "_holds_house", lambda self, seed: False)
     t0 = time.perf_counter()
-    if keep_scene:
+    with contextlib.nullcontext() if keep_scene else rebuild:
         run_eval(cfg)
-    else:
-        with mock.patch.object(HouseNavigationEnv, "_holds_house", lambda self, seed: False):
-            run_eval(cfg)
     return time.perf_counter() - t0
 
 

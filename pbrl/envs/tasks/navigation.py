@@ -331,12 +331,10 @@ class HouseNavigationEnv(BaseEnv):
         episode RNG from the reset seed whether or not it reconfigures, and nothing an episode does
         changes the static scene (the agent mount is placed at each episode's start)."""
         return (
-            self.num_envs == 1
-            and self.rules is not None
+            len(self.houses) == 1  # one env, and a scene built already
             and self._ai2thor is None
             and not self._explicit_houses
             and self.randomize_materials <= 0
-            and len(self.houses) == 1
             and int(self.houses[0].seed) == seed
         )
 
