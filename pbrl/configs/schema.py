@@ -47,7 +47,7 @@ class PPOConfig:
     teacher_blend: bool = MISSING
     teacher_blend_power: float = MISSING
     teacher_sharpen: float = MISSING
-    teacher_fade: float = MISSING
+    teacher_fade: Any = MISSING  # a number | {objective: number}
     teacher_guide: Any = MISSING  # a number | {objective: number}
     teacher_base: Any = MISSING  # null | checkpoint
     teacher_base_prompt: str = MISSING  # teacher | sample

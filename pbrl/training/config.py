@@ -23,14 +23,23 @@ ALGO_KEYS = field_names(PPOConfig)  # Hydra checks composed configs; this checks
 BASELINES = ("promptable", "embclip", "prioritized")
 
 
+def _per_objective_values(value, name: str, ok, rule: str) -> dict:
+    """``{objective: number}`` as given, or ``{None: number}`` for one number for all; each must pass ``ok``."""
+    values = dict(value) if isinstance(value, dict) else {None: value}
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and ok(v) for v in values.values()):
+        raise ValueError(f"{name} must be a {rule} or {{objective: {rule}}}, got {value!r}")
+    return values
+
+
 def guide_values(guide) -> dict:
     """``algo.teacher_guide`` checked: ``{objective: λ}`` as given, or ``{None: λ}`` for one λ for all."""
-    values = dict(guide) if isinstance(guide, dict) else {None: guide}
-    if not all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v < math.inf for v in values.values()
-    ):
-        raise ValueError(f"algo.teacher_guide must be a number >= 0 or {{objective: number >= 0}}, got {guide!r}")
-    return values
+    return _per_objective_values(guide, "algo.teacher_guide", lambda v: 0.0 <= v < math.inf, "number >= 0")
+
+
+def fade_values(fade) -> dict:
+    """``algo.teacher_fade`` checked, as :func:`guide_values`: any finite f <= 1 (above 1 a strong prompt's KL
+    would count < 0; NaN fails the comparison)."""
+    return _per_objective_values(fade, "algo.teacher_fade", lambda v: -math.inf < v <= 1.0, "finite number <= 1")
 
 
 def check_train_config(c: dict) -> None:
@@ -93,8 +102,7 @@ def check_train_config(c: dict) -> None:
         raise ValueError(f"algo.teacher_blend_power must be a finite number > 0, got {a['teacher_blend_power']}")
     if not 0.0 <= float(a["teacher_sharpen"]) < float("inf"):
         raise ValueError(f"algo.teacher_sharpen must be a finite number >= 0, got {a['teacher_sharpen']}")
-    if not -float("inf") < float(a["teacher_fade"]) <= 1.0:  # above 1 a strong prompt's KL would count < 0
-        raise ValueError(f"algo.teacher_fade must be a finite number <= 1, got {a['teacher_fade']}")
+    faded = any(fade_values(a["teacher_fade"]).values())  # its names: PromptTeachers, before any work
     guided = any(guide_values(a["teacher_guide"]).values())  # its names: PromptTeachers, before any work
     if guided and not a["teachers"]:
         raise ValueError("algo.teacher_guide moves the targets of algo.teachers, and there are none")
@@ -102,7 +110,7 @@ def check_train_config(c: dict) -> None:
         raise ValueError("algo.teacher_guide needs algo.teacher_base: the checkpoint the guided targets move away from")
     if a["teacher_base_prompt"] not in ("teacher", "sample"):
         raise ValueError(f"algo.teacher_base_prompt must be teacher or sample, got {a['teacher_base_prompt']!r}")
-    if bool(a["teacher_blend"]) and (float(a["teacher_sharpen"]) or float(a["teacher_fade"]) or guided):
+    if bool(a["teacher_blend"]) and (float(a["teacher_sharpen"]) or faded or guided):
         raise ValueError(
             "algo.teacher_sharpen, algo.teacher_fade and algo.teacher_guide grade the prioritised teachers: "
             "set algo.teacher_blend=false"

@@ -28,9 +28,9 @@ specialist trained at w_k = m otherwise teaches every stronger prompt the same b
 the specialist apart from ``algo.teacher_base`` (the run it was fine-tuned from, replayed at the
 specialist's own w: what fine-tuning changed; ``algo.teacher_base_prompt=sample``, session 29's,
 replays it at the sample's w, which also subtracts the base's own response to w_k);
-``teacher_sharpen`` g to softmax((1 + g·e) log π_k); ``teacher_fade`` f weighs the KL by 1 − f·e, so
-f < 0 copies the specialist more closely the stronger the prompt (docs/training.md, sessions 29, 30
-and 32).
+``teacher_sharpen`` g to softmax((1 + g·e) log π_k); ``teacher_fade`` f (one for all or one per
+objective, as λ) weighs the KL by 1 − f·e, so f < 0 copies the specialist more closely the stronger
+the prompt (docs/training.md, sessions 29, 30, 32 and 33).
 
 The teachers are recurrent: :meth:`PromptTeachers.annotate` runs each teacher over an update's
 ``[envs, time]`` batch once (no grad), carrying its own GRU state across batches per env and
@@ -46,7 +46,7 @@ from tensordict import TensorDictBase
 from torchrl.modules import set_recurrent_mode
 
 from pbrl.training.checkpoint import CheckpointError, load_policy
-from pbrl.training.config import guide_values
+from pbrl.training.config import fade_values, guide_values
 
 TEACHER_LOG_PROBS = "teacher_log_probs"
 TEACHER_MASK = "teacher_mask"
@@ -65,14 +65,14 @@ def _own_prompt(bundle, model, device) -> torch.Tensor | None:
     return torch.as_tensor(rw["weights"], dtype=torch.float32, device=device)
 
 
-def guide_per_objective(guide, objectives: list[str]) -> list[float]:
-    """``algo.teacher_guide`` per objective: one number for all, or ``{objective: number}`` (others 0)."""
-    values = guide_values(guide)
+def per_objective(values: dict, objectives: list[str], name: str) -> list[float]:
+    """A checked ``algo.teacher_guide`` or ``teacher_fade`` per objective: ``{None: x}`` x for all, else
+    ``{objective: x}`` (others 0)."""
     if None in values:
         return [float(values[None])] * len(objectives)
     unknown = sorted(set(values) - set(objectives))
     if unknown:
-        raise ValueError(f"algo.teacher_guide: {unknown} are not objectives ({objectives})")
+        raise ValueError(f"{name}: {unknown} are not objectives ({objectives})")
     return [float(values.get(o, 0.0)) for o in objectives]
 
 
@@ -108,8 +108,8 @@ class PromptTeachers:
         self.blend = bool(algo.get("teacher_blend", False))
         self.blend_power = float(algo.get("teacher_blend_power", 1.0))
         self.sharpen = float(algo.get("teacher_sharpen", 0.0))
-        self.fade = float(algo.get("teacher_fade", 0.0))
-        self.guide = guide_per_objective(algo.get("teacher_guide", 0.0), objectives)  # [K] lambdas
+        self.fade = per_objective(fade_values(algo.get("teacher_fade", 0.0)), objectives, "algo.teacher_fade")  # [K]
+        self.guide = per_objective(guide_values(algo.get("teacher_guide", 0.0)), objectives, "algo.teacher_guide")
         self.base_prompt = str(algo.get("teacher_base_prompt", "teacher"))
         self.teachers = []  # (objective index, actor-critic, recurrent-state key, GRU state [envs, L, H])
         self.own_prompts = []  # per teacher: the w it is shown (its own fixed w, or a guided teacher's), else None
@@ -224,7 +224,9 @@ class PromptTeachers:
                     base = per_teacher[self.base_of[k]]
                     lp = torch.log_softmax(lp + (self.guide[k] * beyond)[..., None] * (lp - base), dim=-1)
                 log_probs = torch.where(m[..., None], lp, log_probs)
-                share = torch.where(m, 1.0 - self.fade * beyond, share)  # f > 0: PPO alone takes over; f < 0: the copy
+                share = torch.where(
+                    m, 1.0 - self.fade[k] * beyond, share
+                )  # f > 0: PPO alone takes over; f < 0: the copy
                 any_mask |= m
         data.set(TEACHER_LOG_PROBS, log_probs)
         data.set(TEACHER_MASK, any_mask)

@@ -175,6 +175,15 @@ def test_sharpen_and_fade_grade_the_taught_prompts_beyond_the_threshold(teacher)
     grow.annotate(batch)
     torch.testing.assert_close(batch[TEACHER_WEIGHT][:, 0], torch.tensor([2.6, 1.0, 1.8, 0.0]))
     torch.testing.assert_close(batch[TEACHER_LOG_PROBS][:3], torch.log_softmax(batch["logits"][:3], -1))
+    # one f per objective: this teacher's objective at f = -4 (1 + 4 e), another's f leaves it alone
+    for fade, weights in [
+        ({"object_exploration": -4.0, "safety": 0.5}, [4.2, 1.0, 2.6, 0.0]),
+        ({"safety": -4.0}, [1.0, 1.0, 1.0, 0.0]),  # an objective not named: f = 0
+    ]:
+        PromptTeachers(
+            {**algo, "teacher_sharpen": 0.0, "teacher_fade": fade}, bundle.objectives, "objectnav", env, 4, "cpu"
+        ).annotate(batch)
+        torch.testing.assert_close(batch[TEACHER_WEIGHT][:, 0], torch.tensor(weights))
     env.close()
 
 
@@ -244,8 +253,19 @@ def test_training_with_a_teacher_adds_its_kl_and_bad_teachers_are_named(teacher,
         ("algo.teacher_blend_power=0", "algo.teacher_blend_power must be a finite number > 0, got 0"),
         ("algo.teacher_blend_power=nan", "algo.teacher_blend_power must be a finite number > 0, got nan"),
         ("algo.teacher_sharpen=-1", "algo.teacher_sharpen must be a finite number >= 0, got -1"),
-        ("algo.teacher_fade=1.5", "algo.teacher_fade must be a finite number <= 1, got 1.5"),
-        ("algo.teacher_fade=-inf", "algo.teacher_fade must be a finite number <= 1, got -inf"),
+        (
+            "algo.teacher_fade=1.5",
+            "algo.teacher_fade must be a finite number <= 1 or {objective: finite number <= 1}, got 1.5",
+        ),
+        (
+            "algo.teacher_fade=-inf",
+            "algo.teacher_fade must be a finite number <= 1 or {objective: finite number <= 1}, got -inf",
+        ),
+        ("algo.teacher_fade={safety:nan}", "algo.teacher_fade must be a finite number <= 1 or {objective: finite"),
+        (
+            f"+algo.teachers.safety={teacher} algo.teacher_fade={{safty:-1}}",
+            "algo.teacher_fade: ['safty'] are not objectives",
+        ),
         ("algo.teacher_guide=1", "algo.teacher_guide moves the targets of algo.teachers, and there are none"),
         (f"+algo.teachers.safety={teacher} algo.teacher_guide=1", "algo.teacher_guide needs algo.teacher_base"),
         (

@@ -37,7 +37,8 @@ teacher_blend: false     # true: every sample is taught by the mixture of its pr
 teacher_blend_power: 1.0 # ∝ w_k^power (teacher_min_weight unused); graded in w_k rather than a step at 0.5
 teacher_sharpen: 0.0     # g >= 0: above teacher_min_weight m, teacher k's target is softmax(tau log pi_k), tau = 1 + g (w_k - m)/(1 - m)
 teacher_fade: 0.0        # f <= 1: above m, a taught sample's KL counts 1 - f (w_k - m)/(1 - m) (PPO alone at w_k = 1 when f = 1;
-                         #   f < 0: the stronger the prompt, the closer the copy of its specialist, session 32)
+                         #   f < 0: the stronger the prompt, the closer the copy of its specialist, session 32);
+                         #   one f for all, or {objective: f} (others 0), as teacher_guide
 teacher_guide: 0.0       # l >= 0: above m, teacher k's target is softmax(log pi_k + l (w_k - m)/(1 - m) (log pi_k - log pi_base)):
 teacher_base: null       #   more of what sets k's teacher apart from teacher_base (the promptable run it was fine-tuned from)
 teacher_base_prompt: teacher  # where pi_base is read: teacher = at teacher k's own (fixed) w, so the direction is what
