@@ -98,7 +98,7 @@ def test_pipeline_distillation_stages_fine_tune_a_specialist_then_the_student(tm
     from pbrl.training.checkpoint import load_checkpoint
 
     out = tmp_path / "demo"
-    assert pbrl(["demo", "pipeline=smoke", f"out_dir={out}", DISTILL]) == 0
+    assert pbrl(["demo", "pipeline=smoke", f"out_dir={out}", DISTILL, "train.parallel=2"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     base, spec, safe, student = (
         out / d / "checkpoints" / "last.pt"
@@ -124,8 +124,53 @@ def test_pipeline_distillation_stages_fine_tune_a_specialist_then_the_student(tm
     assert t["algo"]["lr"] == 0.003 and t["algo"]["rollout_length"] == 8
     assert t["algo"]["teacher_base"] == str(base)  # what algo.teacher_guide moves the targets away from
     printed = capsys.readouterr().out
-    assert "[1/6] train (specialist object_exploration): 64 frames" in printed
-    assert "[1/6] train (specialist safety): 128 frames" in printed and "[1/6] train (student)" in printed
+    assert "[1/6] train (specialists): 2 runs, 2 at a time" in printed  # side by side (train.parallel)
+    assert "  specialist object_exploration: 64 frames" in printed and "  specialist safety: 128 frames" in printed
+    assert "[1/6] train (student)" in printed
+    assert "train (specialists)" in summary["seconds"]
+
+
+def _tiny_run(run_dir, *overrides):
+    from pbrl.commands import train as train_command
+
+    return train_command.compose(
+        ["experiment=smoke_grid", "task=objectnav", "collector.total_frames=128", "logging.progress=false", *overrides],
+        run_dir,
+    )
+
+
+def test_runs_side_by_side_give_the_checkpoints_of_runs_one_after_another(tmp_path):
+    """``train.parallel``: runs trained in spawned processes, side by side, end with the bytes that the same
+    runs trained in this process one after another end with; a run that fails is named with its log's last
+    line, after the others have finished and kept their checkpoints."""
+    import torch
+
+    from pbrl.commands import train as train_command
+
+    for seed in (0, 1):
+        train_command.run(_tiny_run(tmp_path / f"alone{seed}", f"seed={seed}"))
+    train_command.run_side_by_side(
+        [(f"run {seed}", _tiny_run(tmp_path / f"side{seed}", f"seed={seed}")) for seed in (0, 1)], parallel=2
+    )
+    for seed in (0, 1):
+        a, b = (
+            torch.load(tmp_path / f"{d}{seed}" / "checkpoints" / "last.pt", weights_only=True)["model"]
+            for d in ("alone", "side")
+        )
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+        assert "pbrl train: 128 frames" in (tmp_path / f"side{seed}" / "train.log").read_text()
+    (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(RuntimeError, match=r"train \(broken\) failed \(exit 1\): .*bad\.pt"):
+        train_command.run_side_by_side(
+            [
+                ("broken", _tiny_run(tmp_path / "broken", f"init_from={tmp_path / 'bad.pt'}")),
+                ("fine", _tiny_run(tmp_path / "fine", "seed=2")),
+            ],
+            parallel=2,
+        )
+    assert (tmp_path / "fine" / "checkpoints" / "last.pt").is_file()
+    with pytest.raises(ValueError, match="train.parallel must be an integer >= 1 or auto, got 0"):
+        train_command.parallel_runs(0)
 
 
 @pytest.mark.parametrize(

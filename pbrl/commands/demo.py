@@ -70,11 +70,13 @@ def _scenario(c: dict):
 
 def check(c: dict) -> None:
     """The scenario, the output folder and every training run's config, before training starts."""
+    from pbrl.commands.train import parallel_runs
     from pbrl.configs.checks import check_writable
     from pbrl.training.config import check_train_config
 
     _scenario(c)
     check_writable(c["out_dir"], "out_dir", directory=True)
+    parallel_runs(c["train"].get("parallel", 1))
     for _name, _run_dir, cfg in train_runs(c, str(c["env"]["task"]), int(c["seed"]), Path(c["out_dir"])):
         check_train_config(cfg)
 
@@ -139,6 +141,14 @@ def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path
     return runs
 
 
+def _train_groups(runs: list) -> list[list]:
+    """``train_runs`` in the order they must run: the first run, the specialists (fine-tuned from it, each
+    independent of the others, so ``train.parallel`` may train them side by side), the student."""
+    specialists = [r for r in runs if r[0].startswith("specialist ")]
+    rest = [r for r in runs if not r[0].startswith("specialist ")]
+    return [g for g in ([rest[0]], specialists, rest[1:]) if g]
+
+
 def _run_what(cfg: dict) -> str:
     """What a training run is, in a few words, for the stage line."""
     what = f"{cfg['collector']['total_frames']} frames"
@@ -171,16 +181,27 @@ def run_pipeline(c: dict) -> dict:
 
     # 1. train (or reuse / resume), then the distillation runs where the pipeline has them for this task
     runs = train_runs(c, task, seed, out)
-    for name, run_dir, cfg in runs:
-        ckpt = run_dir / "checkpoints" / LAST
-        _stage(
-            1,
-            "train" if name == "train" else f"train ({name})",
-            f"{_run_what(cfg)} → {run_dir}" + (" (resuming / reusing the checkpoint there)" if ckpt.exists() else ""),
-        )
-        if ckpt.exists():
-            cfg["resume"] = True
-        train_command.run(cfg)
+    parallel = train_command.parallel_runs(c["train"].get("parallel", 1))
+    for group in _train_groups(runs):
+        side_by_side = parallel > 1 and len(group) > 1
+        if side_by_side:
+            _stage(
+                1, "train (specialists)", f"{len(group)} runs, {min(parallel, len(group))} at a time (train.parallel)"
+            )
+        for name, run_dir, cfg in group:
+            ckpt = run_dir / "checkpoints" / LAST
+            what = f"{_run_what(cfg)} → {run_dir}" + (
+                " (resuming / reusing the checkpoint there)" if ckpt.exists() else ""
+            )
+            if ckpt.exists():
+                cfg["resume"] = True
+            if side_by_side:
+                print(f"  {name}: {what}", flush=True)
+                continue
+            _stage(1, "train" if name == "train" else f"train ({name})", what)
+            train_command.run(cfg)
+        if side_by_side:
+            train_command.run_side_by_side([(name, cfg) for name, _, cfg in group], parallel)
     run_dir = runs[-1][1]  # the policy every later stage uses: the student where there is one
     ckpt = run_dir / "checkpoints" / LAST
     trained = load_checkpoint(ckpt, mmap=True)  # its config

@@ -7,7 +7,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
@@ -63,6 +65,94 @@ def compose(overrides: list[str], run_dir) -> dict:
     cfg = common.load_config("train", train_overrides(list(overrides)))
     OmegaConf.update(cfg, "run_dir", str(run_dir))
     return common.to_plain(cfg)
+
+
+def parallel_runs(value) -> int:
+    """``train.parallel`` of the demo: an int >= 1, or ``auto`` (the cores this process may use)."""
+    from pbrl.evaluation.processes import usable_cores
+
+    if value == "auto":
+        return usable_cores()
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"train.parallel must be an integer >= 1 or auto, got {value!r}")
+    return value
+
+
+def _frames_done(run_dir: Path) -> int:
+    """The frames a run's ``metrics.jsonl`` has logged so far (0 before its first update)."""
+    try:
+        lines = (Path(run_dir) / "metrics.jsonl").read_bytes().rstrip().splitlines()
+        return int(json.loads(lines[-1])["frames"]) if lines else 0
+    except (OSError, ValueError, KeyError):  # not there yet, or a line being written
+        return 0
+
+
+def _run_logged(c: dict, log: str) -> None:
+    """A side-by-side run's process: ``run(c)`` with its stdout and stderr in ``log``."""
+    with open(log, "a") as f:
+        os.dup2(f.fileno(), 1)
+        os.dup2(f.fileno(), 2)
+    run(c)
+
+
+def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
+    """Train the independent runs ``named`` ((name, plain config), each with its ``run_dir``) ``parallel``
+    at a time, each in its own spawned process, the longest (most frames) first; one progress bar over all.
+
+    Why: a run trains on one thread and updates on ``update_threads`` (2), so alone it leaves a core idle
+    while it collects; two runs side by side on 2 cores took 59 s where one after the other took 93 s
+    (session 33). Each process has ``OMP_WAIT_POLICY=PASSIVE`` (unless set): OpenMP threads that spin while
+    they wait took the same pair to 169 s. A run's bytes do not depend on the process it runs in (its
+    threads are its config's). Each run's output goes to ``<run_dir>/train.log``; a run that fails is
+    named with the last line of its log once the others have finished (their checkpoints are kept, and a
+    rerun resumes them)."""
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
+    spawn = mp.get_context("spawn")
+    pending = sorted(named, key=lambda nc: -int(nc[1]["collector"]["total_frames"]))
+    total = {name: int(c["collector"]["total_frames"]) for name, c in named}
+    done, running, failed = {}, {}, []
+    before = os.environ.get("OMP_WAIT_POLICY")
+    os.environ["OMP_WAIT_POLICY"] = before or "PASSIVE"  # read by each child's OpenMP when it starts
+    bar = tqdm(total=sum(total.values()), unit="frame", unit_scale=True, dynamic_ncols=True)
+    bar.set_description(f"{len(named)} runs, {min(parallel, len(named))} at a time")
+    try:
+        while pending or running:
+            while pending and len(running) < parallel:
+                name, c = pending.pop(0)
+                log = Path(c["run_dir"]) / "train.log"
+                log.parent.mkdir(parents=True, exist_ok=True)
+                proc = spawn.Process(target=_run_logged, args=(c, str(log)), name=name)
+                proc.start()
+                running[name] = (proc, c, log)
+            for name, (proc, _c, log) in list(running.items()):
+                proc.join(timeout=0.5 / len(running))
+                if proc.is_alive():
+                    continue
+                del running[name]
+                lines = log.read_text(errors="replace").strip().splitlines() if log.exists() else []
+                last = lines[-1] if lines else "(no output)"
+                if proc.exitcode == 0:
+                    done[name] = total[name]
+                    said = [x for x in lines if x.startswith("pbrl train:")]  # its summary line
+                    bar.write(f"  {name}: {said[-1] if said else last}")
+                else:
+                    failed.append(f"train ({name}) failed (exit {proc.exitcode}): {last}  [log: {log}]")
+            shown = sum(done.values()) + sum(
+                min(_frames_done(c["run_dir"]), total[n]) for n, (_, c, _) in running.items()
+            )
+            bar.update(shown - bar.n)
+    finally:
+        bar.close()
+        for proc, *_ in running.values():  # interrupted: the runs stop where their checkpoints are
+            proc.terminate()
+            proc.join()
+        if before is None:
+            os.environ.pop("OMP_WAIT_POLICY", None)
+    if failed:
+        raise RuntimeError("; ".join(failed))
 
 
 @hydra.main(version_base="1.3", config_path="pkg://pbrl.configs", config_name="train")

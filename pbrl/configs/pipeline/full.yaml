@@ -4,6 +4,8 @@
 train:
   experiment: cpu_quick
   overrides: []          # extra `pbrl train` overrides, e.g. ["collector.total_frames=100000"]
+  parallel: auto         # the specialists trained side by side, each in its own process: auto = one per usable core,
+                         # 1 = one after another in this process (the same checkpoints either way; session 33)
   distill:               # per task: per-prompt distillation after the run above (docs/training.md, sessions 21, 23, 25);
     objectnav:           # a task not listed here trains the one run. Off: train.distill={}
       frames: 400000     # each fine-tune below unless its own overrides say otherwise (~2 min per 400k on a fast hour here)

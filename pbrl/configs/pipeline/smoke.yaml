@@ -3,6 +3,7 @@
 train:
   experiment: smoke_grid
   overrides: []
+  parallel: auto         # a distillation plan's specialists side by side (tests add one)
   distill: {}            # none here (tests add one: +train.distill.objectnav={...})
 eval:
   episodes: 2            # more than the transfer replays, as in the full pipeline
