@@ -134,7 +134,15 @@ def _tiny_run(run_dir, *overrides):
     from pbrl.commands import train as train_command
 
     return train_command.compose(
-        ["experiment=smoke_grid", "task=objectnav", "collector.total_frames=128", "logging.progress=false", *overrides],
+        [
+            "experiment=smoke_grid",
+            "task=objectnav",
+            "collector.total_frames=128",
+            "logging.progress=false",
+            "torch_threads=1",  # as the demo's runs name theirs: a spawned process's default is every core
+            "update_threads=2",
+            *overrides,
+        ],
         run_dir,
     )
 

@@ -87,11 +87,16 @@ def _frames_done(run_dir: Path) -> int:
         return 0
 
 
-def _run_logged(c: dict, log: str) -> None:
-    """A side-by-side run's process: ``run(c)`` with its stdout and stderr in ``log``."""
+def _run_logged(c: dict, log: str, caches: dict | None) -> None:
+    """A side-by-side run's process: ``run(c)`` with its stdout and stderr in ``log``, starting from the
+    parent's generated houses (``caches``)."""
     with open(log, "a") as f:
         os.dup2(f.fileno(), 1)
         os.dup2(f.fileno(), 2)
+    if caches:
+        from pbrl.envs.grid_env import load_cache_state
+
+        load_cache_state(caches)
     run(c)
 
 
@@ -99,58 +104,61 @@ def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
     """Train the independent runs ``named`` ((name, plain config), each with its ``run_dir``) ``parallel``
     at a time, each in its own spawned process, the longest (most frames) first; one progress bar over all.
 
-    Why: a run trains on one thread and updates on ``update_threads`` (2), so alone it leaves a core idle
-    while it collects; two runs side by side on 2 cores took 59 s where one after the other took 93 s
-    (session 33). Each process has ``OMP_WAIT_POLICY=PASSIVE`` (unless set): OpenMP threads that spin while
-    they wait took the same pair to 169 s. A run's bytes do not depend on the process it runs in (its
-    threads are its config's). Each run's output goes to ``<run_dir>/train.log``; a run that fails is
-    named with the last line of its log once the others have finished (their checkpoints are kept, and a
+    Why: a run collects on one thread and updates on ``update_threads`` (2), so alone it leaves a core
+    idle while it collects. On 2 cores the demo's four specialists took 258 s side by side, two at a
+    time, against 306 s one after another (``benchmarks/side_by_side.py``, session 33; four at a time:
+    306 s). The processes' OpenMP threads are passive (``passive_openmp``). A run's bytes do not
+    depend on the process it runs in (its threads are its config's). Each process starts with this
+    process's generated houses and distance fields (``pbrl.envs.grid_env.cache_state``), as a run in
+    this process would. Each run's output goes to ``<run_dir>/train.log``; a run that fails is named
+    with the last line of its log once the others have finished (their checkpoints are kept, and a
     rerun resumes them)."""
     import multiprocessing as mp
 
     from tqdm import tqdm
 
+    from pbrl.envs.grid_env import cache_state
+    from pbrl.training.distributed import passive_openmp
+
     spawn = mp.get_context("spawn")
+    caches = cache_state()  # the houses this process generated (the first run's): not generated again
     pending = sorted(named, key=lambda nc: -int(nc[1]["collector"]["total_frames"]))
     total = {name: int(c["collector"]["total_frames"]) for name, c in named}
     done, running, failed = {}, {}, []
-    before = os.environ.get("OMP_WAIT_POLICY")
-    os.environ["OMP_WAIT_POLICY"] = before or "PASSIVE"  # read by each child's OpenMP when it starts
     bar = tqdm(total=sum(total.values()), unit="frame", unit_scale=True, dynamic_ncols=True)
     bar.set_description(f"{len(named)} runs, {min(parallel, len(named))} at a time")
-    try:
-        while pending or running:
-            while pending and len(running) < parallel:
-                name, c = pending.pop(0)
-                log = Path(c["run_dir"]) / "train.log"
-                log.parent.mkdir(parents=True, exist_ok=True)
-                proc = spawn.Process(target=_run_logged, args=(c, str(log)), name=name)
-                proc.start()
-                running[name] = (proc, c, log)
-            for name, (proc, _c, log) in list(running.items()):
-                proc.join(timeout=0.5 / len(running))
-                if proc.is_alive():
-                    continue
-                del running[name]
-                lines = log.read_text(errors="replace").strip().splitlines() if log.exists() else []
-                last = lines[-1] if lines else "(no output)"
-                if proc.exitcode == 0:
-                    done[name] = total[name]
-                    said = [x for x in lines if x.startswith("pbrl train:")]  # its summary line
-                    bar.write(f"  {name}: {said[-1] if said else last}")
-                else:
-                    failed.append(f"train ({name}) failed (exit {proc.exitcode}): {last}  [log: {log}]")
-            shown = sum(done.values()) + sum(
-                min(_frames_done(c["run_dir"]), total[n]) for n, (_, c, _) in running.items()
-            )
-            bar.update(shown - bar.n)
-    finally:
-        bar.close()
-        for proc, *_ in running.values():  # interrupted: the runs stop where their checkpoints are
-            proc.terminate()
-            proc.join()
-        if before is None:
-            os.environ.pop("OMP_WAIT_POLICY", None)
+    with passive_openmp():  # read by each child's OpenMP when it starts
+        try:
+            while pending or running:
+                while pending and len(running) < parallel:
+                    name, c = pending.pop(0)
+                    log = Path(c["run_dir"]) / "train.log"
+                    log.parent.mkdir(parents=True, exist_ok=True)
+                    proc = spawn.Process(target=_run_logged, args=(c, str(log), caches), name=name)
+                    proc.start()
+                    running[name] = (proc, c, log)
+                for name, (proc, _c, log) in list(running.items()):
+                    proc.join(timeout=0.5 / len(running))
+                    if proc.is_alive():
+                        continue
+                    del running[name]
+                    lines = log.read_text(errors="replace").strip().splitlines() if log.exists() else []
+                    last = lines[-1] if lines else "(no output)"
+                    if proc.exitcode == 0:
+                        done[name] = total[name]
+                        said = [x for x in lines if x.startswith("pbrl train:")]  # its summary line
+                        bar.write(f"  {name}: {said[-1] if said else last}")
+                    else:
+                        failed.append(f"train ({name}) failed (exit {proc.exitcode}): {last}  [log: {log}]")
+                shown = sum(done.values()) + sum(
+                    min(_frames_done(c["run_dir"]), total[n]) for n, (_, c, _) in running.items()
+                )
+                bar.update(shown - bar.n)
+        finally:
+            bar.close()
+            for proc, *_ in running.values():  # interrupted: the runs stop where their checkpoints are
+                proc.terminate()
+                proc.join()
     if failed:
         raise RuntimeError("; ".join(failed))
 

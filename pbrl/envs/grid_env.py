@@ -57,6 +57,23 @@ class HouseCache:
         return house
 
 
+def cache_state() -> dict:
+    """This process's generated houses and their distance fields, for a process it spawns
+    (:func:`load_cache_state`): the demo's specialists, trained side by side in their own processes,
+    then do not generate the first run's houses again."""
+    from pbrl.envs.tasks.house_tensors import DistanceFieldCache
+
+    return {"houses": list(HouseCache.shared.items()), "fields": DistanceFieldCache.export()}
+
+
+def load_cache_state(state: dict) -> None:
+    """Add the houses and fields of :func:`cache_state` (pickled together, so each field keeps its house)."""
+    from pbrl.envs.tasks.house_tensors import DistanceFieldCache
+
+    HouseCache.shared.update(state["houses"])
+    DistanceFieldCache.load(state["fields"])
+
+
 class GridNavigationEnv(EnvBase):
     """ObjectNav / FleeNav over ``num_envs`` envs without a simulator (see the module docstring).
 

@@ -11,6 +11,7 @@ NCCL alone cannot reduce CPU tensors. On CPU: gloo.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import subprocess
@@ -90,16 +91,33 @@ class DistributedContext:
             dist.destroy_process_group()
 
 
+@contextlib.contextmanager
+def passive_openmp():
+    """``OMP_WAIT_POLICY=PASSIVE`` (unless set) for the processes spawned inside: their OpenMP threads
+    sleep while they wait instead of spinning. Two training processes on 2 cores took 169 s for what
+    one after the other took in 93 s while their threads spun, 59 s with them passive; ``ranks=2`` on
+    81,920 frames 138 s against 62 s (session 33). OpenMP reads it when a process starts, so it is
+    set here, before the spawn; a process's results do not depend on it."""
+    before = os.environ.get("OMP_WAIT_POLICY")
+    os.environ["OMP_WAIT_POLICY"] = before or "PASSIVE"
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("OMP_WAIT_POLICY", None)
+
+
 def launch_local(fn, arg, ranks: int) -> None:
     """Run ``fn(arg)`` in ``ranks`` spawned processes of this machine, each with the environment that
     ``torchrun --nproc_per_node=ranks`` would give it (``RANK``, ``WORLD_SIZE``, ``LOCAL_RANK`` and a free
-    loopback port), and wait for all of them. A rank's exception is raised here."""
+    loopback port) and passive OpenMP threads, and wait for all of them. A rank's exception is raised here."""
     import torch.multiprocessing as mp
 
     with socket.socket() as s:  # a free port on loopback: the ranks meet there and nowhere else
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    mp.start_processes(_local_rank, args=(fn, arg, ranks, port), nprocs=ranks, join=True, start_method="spawn")
+    with passive_openmp():
+        mp.start_processes(_local_rank, args=(fn, arg, ranks, port), nprocs=ranks, join=True, start_method="spawn")
 
 
 def _local_rank(rank: int, fn, arg, ranks: int, port: int) -> None:

@@ -36,3 +36,30 @@ def test_distance_fields_are_shared_and_never_served_for_another_house():
     DistanceFieldCache.shared[key] = (house, (np.zeros(1), np.zeros((0, 2), np.int64)))
     recomputed, _ = b.to_category_with_starts(twin, category, 1.0)
     assert recomputed.shape == field.shape and np.array_equal(recomputed, field)
+
+
+def test_cache_state_hands_houses_and_fields_to_another_process(monkeypatch):
+    """``cache_state`` → pickle → ``load_cache_state`` (the demo's side-by-side runs): the other process
+    finds each house and its fields, keyed by its own copies, and generates nothing."""
+    import pickle
+
+    import pbrl.envs.grid_env as grid_env
+
+    small = get_preset("small")
+    house = HouseCache(small).get(5)
+    category = next(iter({o.category for o in house.objects if o.category in small.target_categories}))
+    field, _ = DistanceFieldCache().to_category_with_starts(house, category, 1.0)
+    payload = pickle.dumps(grid_env.cache_state())  # what spawn sends
+    monkeypatch.setattr(HouseCache, "shared", type(HouseCache.shared)())  # a fresh process's empty caches
+    monkeypatch.setattr(DistanceFieldCache, "shared", {})
+    grid_env.load_cache_state(pickle.loads(payload))
+
+    def no_generation(*args, **kwargs):
+        raise AssertionError("generated again")
+
+    monkeypatch.setattr(grid_env, "generate_house", no_generation)
+    copy = HouseCache(small).get(5)
+    assert copy is not house and [o.id for o in copy.objects] == [o.id for o in house.objects]
+    monkeypatch.setattr(copy.grid, "distance_field", no_generation)
+    got, _ = DistanceFieldCache().to_category_with_starts(copy, category, 1.0)
+    assert np.array_equal(got, field)

@@ -229,6 +229,17 @@ class DistanceFieldCache:
         self._cache = self.shared
         self.max_items = max_items
 
+    @classmethod
+    def export(cls) -> list:
+        """The shared fields as (key, house, value), for another process (:meth:`load`)."""
+        return [(key, house, value) for key, (house, value) in cls.shared.items()]
+
+    @classmethod
+    def load(cls, entries: list) -> None:
+        """Add fields exported by another process, keyed by this process's houses (their ``id`` here)."""
+        for key, house, value in entries:
+            cls.shared[(*key[:2], id(house), *key[3:])] = (house, value)
+
     def _get(self, key, house):
         entry = self._cache.get(key)
         return None if entry is None or entry[0] is not house else entry[1]
