@@ -50,21 +50,21 @@ def main() -> None:
     a = ap.parse_args()
     import torch
 
-    from pbrl.commands import train as train_command
+    from pbrl.commands.train import run, run_side_by_side
 
     with tempfile.TemporaryDirectory() as tmp:
         prime = specialists(a.first_run, Path(tmp) / "prime")[0][1]
         prime["collector"]["total_frames"] = 8192  # fills this process's house and field caches
-        train_command.run(prime)
+        run(prime)
         seconds = {}
         for arm in ("one after another", "side by side"):
             runs = specialists(a.first_run, Path(tmp) / arm.replace(" ", "_"))
             t0 = time.perf_counter()
             if arm == "side by side":
-                train_command.run_side_by_side(runs, a.parallel)
+                run_side_by_side(runs, a.parallel)
             else:
                 for _, cfg in runs:
-                    train_command.run(cfg)
+                    run(cfg)
             seconds[arm] = time.perf_counter() - t0
         for name, cfg in runs:
             other = Path(tmp) / "one_after_another" / Path(cfg["run_dir"]).name
