@@ -69,13 +69,9 @@ def compose(overrides: list[str], run_dir) -> dict:
 
 def parallel_runs(value) -> int:
     """``train.parallel`` of the demo: an int >= 1, or ``auto`` (the cores this process may use)."""
-    from pbrl.evaluation.processes import usable_cores
+    from pbrl.evaluation.processes import process_count
 
-    if value == "auto":
-        return usable_cores()
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"train.parallel must be an integer >= 1 or auto, got {value!r}")
-    return value
+    return process_count(value, "train.parallel")
 
 
 def _frames_done(run_dir: Path) -> int:
@@ -87,16 +83,15 @@ def _frames_done(run_dir: Path) -> int:
         return 0
 
 
-def _run_logged(c: dict, log: str, caches: dict | None) -> None:
+def _run_logged(c: dict, log: str, caches: dict) -> None:
     """A side-by-side run's process: ``run(c)`` with its stdout and stderr in ``log``, starting from the
-    parent's generated houses (``caches``)."""
+    parent's generated houses (``caches``, of ``pbrl.envs.grid_env.cache_state``)."""
+    from pbrl.envs.grid_env import load_cache_state
+
     with open(log, "a") as f:
         os.dup2(f.fileno(), 1)
         os.dup2(f.fileno(), 2)
-    if caches:
-        from pbrl.envs.grid_env import load_cache_state
-
-        load_cache_state(caches)
+    load_cache_state(caches)
     run(c)
 
 

@@ -180,14 +180,9 @@ def _own_weights(bundle, k: int) -> list[float]:
 
 def eval_processes(c: dict) -> int:
     """``processes``: an int >= 1, or ``auto`` (the cores this process may use, at most 4)."""
-    from pbrl.evaluation.processes import usable_cores
+    from pbrl.evaluation.processes import process_count
 
-    value = c.get("processes", 1)
-    if value == "auto":
-        return max(1, min(4, usable_cores()))
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"processes must be an integer >= 1 or auto, got {value!r}")
-    return value
+    return process_count(c.get("processes", 1), "processes", most=4)
 
 
 def check_eval_config(c: dict) -> None:

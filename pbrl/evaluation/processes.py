@@ -28,12 +28,21 @@ import torch
 
 from pbrl.evaluation.rollout import EpisodeResult, EpisodeRunner, batch_units
 
-__all__ = ["EpisodeProcesses", "SharedEpisodeRunner", "batch_units"]
+__all__ = ["EpisodeProcesses", "SharedEpisodeRunner", "batch_units", "process_count", "usable_cores"]
 
 
 def usable_cores() -> int:
     """The CPU cores this process may run on."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def process_count(value, name: str, most: int | None = None) -> int:
+    """A setting of how many processes: an int >= 1, or ``auto`` (the usable cores, at most ``most``)."""
+    if value == "auto":
+        return max(1, min(most or usable_cores(), usable_cores()))
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1 or auto, got {value!r}")
+    return value
 
 
 # ----------------------------------------------------------------------------- helper processes
