@@ -4,6 +4,7 @@ the config schema (``pbrl.configs.schema.ObjectivesConfig``) reads its names and
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -28,6 +29,9 @@ class ObjectiveConfig:
     # docs/training.md): Φ = object_potential · (object_found_reward / n_total) · Σ_unseen max(0, 1 − d/R)
     object_potential: float = 0.0
     object_potential_radius: float = 2.0  # R (m): unseen instances farther than this add nothing to Φ
+    # Potential-based shaping of safety (ObjectNav; 0 = off, the paper's reward; docs/training.md):
+    # Φ = −safety_potential · the least safety penalty a walk from here to the goal still pays
+    safety_potential: float = 0.0
     # the distance d in Φ and in the state observation's "nearest unseen instance" (direction, distance):
     # "euclidean" (to the footprint, through walls) or "geodesic" (along the floor to where it is seen)
     object_distance: str = "euclidean"
@@ -63,6 +67,8 @@ class ObjectiveConfig:
                 "objectives.object_potential must be >= 0 and object_potential_radius > 0, got "
                 f"{self.object_potential} and {self.object_potential_radius}"
             )
+        if not math.isfinite(self.safety_potential) or self.safety_potential < 0:
+            raise ValueError(f"objectives.safety_potential must be a finite number >= 0, got {self.safety_potential}")
         if self.object_distance not in ("euclidean", "geodesic"):
             raise ValueError(
                 f"objectives.object_distance must be 'euclidean' or 'geodesic', got {self.object_distance!r}"

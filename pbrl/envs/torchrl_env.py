@@ -122,7 +122,7 @@ def navigation_specs(cfg: dict) -> tuple[Composite, Categorical, tuple[str, ...]
         num_goals=len(preset.target_categories) if task == "objectnav" else None,
         num_objectives=len(objectives),
         metric_keys=rules.METRICS,
-        potential=task == "objectnav" and objective_cfg.object_potential > 0,
+        potential=task == "objectnav" and (objective_cfg.object_potential > 0 or objective_cfg.safety_potential > 0),
     )
     obs["reward_weights"] = Unbounded(shape=(1, len(objectives)), dtype=torch.float32)
     return obs, Categorical(6, shape=(1,), dtype=torch.int64), tuple(objectives)

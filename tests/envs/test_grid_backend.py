@@ -164,6 +164,7 @@ def test_grid_backend_bad_config():
         {"task": "objectnav", "backend": "grid", "obs_mode": "state", "house": {"preset": "small"}},
         {"task": "fleenav", "backend": "grid", "obs_mode": "state", "house": {"preset": "small"}},
         {"task": "objectnav", "backend": "grid", "house": {"preset": "small"}, "objectives": {"object_potential": 0.5}},
+        {"task": "objectnav", "backend": "grid", "house": {"preset": "small"}, "objectives": {"safety_potential": 1.0}},
         {"task": "objectnav", "obs_mode": "rgb+state", "resolution": 32, "house": {"preset": "small"}},
     ],
 )

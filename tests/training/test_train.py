@@ -131,6 +131,7 @@ BAD_CONFIGS = [
     ("env.objectives.safety_treshold=3", "Key 'safety_treshold' not in 'ObjectivesConfig'"),
     ("env.objectives.safety_threshold=many", "could not be converted to Integer\n    full_key: env.objectives.safety"),
     ("env.objectives.object_potential=-1", "objectives.object_potential must be >= 0"),
+    ("env.objectives.safety_potential=-1", "objectives.safety_potential must be a finite number >= 0"),
     ("env.objectives.object_distance=manhattan", "objectives.object_distance must be 'euclidean' or 'geodesic'"),
     ("algo.minibatches=3", "algo.minibatches=3 must divide the number of envs (1)"),
     ("model.weight_encoder.name=bogus", "unknown weight encoder 'bogus'"),

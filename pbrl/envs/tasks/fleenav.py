@@ -49,6 +49,10 @@ class FleeNavRules(NavigationRules):
                 "objectives.object_potential and object_distance shape object exploration, "
                 "which FleeNav does not have (its objectives: " + ", ".join(self.OBJECTIVES) + ")"
             )
+        if self.obj_cfg.safety_potential > 0:
+            raise ValueError(
+                "objectives.safety_potential shapes safety on the way to a goal, which FleeNav does not have"
+            )
 
     def _alloc_task_state(self):
         n, d = self.num_envs, self.device

@@ -215,6 +215,95 @@ class HouseTensors:
         return torch.linalg.norm(d, dim=-1)
 
 
+def unreachable_window_counts(reachable: np.ndarray, resolution: float, cfg) -> np.ndarray:
+    """int [H, W]: per grid cell, the unreachable points of the safety window centred on the cell's
+    centre (``NavigationRules.unreachable_in_window`` there; beyond the house counts as unreachable).
+    The window's points are ``safety_cell`` apart, a whole number of grid cells, so the count is a
+    strided box sum, and separable."""
+    f = int(round(cfg.safety_cell / resolution))
+    if abs(f * resolution - cfg.safety_cell) > 1e-6:
+        raise ValueError(f"the {cfg.safety_cell} m safety cell is not a multiple of the grid's {resolution} m")
+    half = cfg.safety_window // 2
+    pad = half * f
+    u = np.pad((~reachable).astype(np.int32), pad, constant_values=1)
+    h, w = reachable.shape
+    rows = sum(u[pad + k * f : pad + k * f + h, :] for k in range(-half, half + 1))
+    return sum(rows[:, pad + k * f : pad + k * f + w] for k in range(-half, half + 1))
+
+
+def safety_key(cfg) -> tuple:
+    """The objectives config's entries that the safety penalty depends on (a cache key)."""
+    return (cfg.safety_scale, cfg.safety_threshold, cfg.safety_window, cfg.safety_cell, cfg.safety_target_radius)
+
+
+def safety_cost_field(
+    house: House, category: str, goal_cells: np.ndarray, cfg, step_size: float, rotate_deg: float
+) -> np.ndarray:
+    """float32 [headings, H, W]: per pose (heading index, grid cell), the least sum of safety penalties
+    (``objectives.safety``, as a cost ≥ 0) over the steps of a walk from it to ``goal_cells`` (inf where
+    none leads there), with ObjectNav's actions: a turn of ``rotate_deg`` pays the penalty where it
+    stands, a MoveAhead of ``step_size`` (blocked as in ``NavigationRules.apply_action``, from the
+    cell's centre) the penalty of the cell it ends in; none within ``safety_target_radius`` of a
+    ``category`` instance. Most of a fast walk's penalty is paid turning in cramped places, so the
+    heading matters. A tiny cost per step (1e-6) keeps penalty-free edges in the sparse graph and
+    prefers the shorter of equally safe walks."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    grid = house.grid
+    src, dst, idx, headings = _pose_graph(grid, step_size, rotate_deg)
+    n_un = unreachable_window_counts(grid.reachable, grid.resolution, cfg)
+    pen = np.where(n_un > cfg.safety_threshold, cfg.safety_scale * n_un, 0.0)
+    for ob in house.targets(category):
+        pen[grid.cells_near_box(np.asarray(ob.bbox_min), np.asarray(ob.bbox_max), cfg.safety_target_radius)] = 0.0
+    cells = np.argwhere(grid.reachable)
+    pose_pen = np.repeat(pen[cells[:, 0], cells[:, 1]], headings) + 1e-6
+    n = len(cells) * headings
+    # reversed steps (dst -> src, paying dst's penalty): the distance from the goal poses to a pose on
+    # this graph is the cost of the best walk from that pose to the goal
+    rev = csr_matrix((pose_pen[dst], (dst, src)), shape=(n, n))
+    goal = np.repeat(goal_cells[cells[:, 0], cells[:, 1]], headings)
+    out = np.full((headings, *grid.shape), np.inf, np.float32)
+    if goal.any():
+        d = dijkstra(rev, directed=True, indices=np.flatnonzero(goal), min_only=True)
+        out[:, cells[:, 0], cells[:, 1]] = d.reshape(len(cells), headings).T
+    return out
+
+
+def _pose_graph(grid, step_size: float, rotate_deg: float):
+    """The steps between poses (reachable cell, heading index) as (from, to) pose indices (cell index ·
+    headings + heading): both turns, and the MoveAheads that are not blocked, from each cell's centre
+    to the cell the step ends in."""
+    res, (h, w) = grid.resolution, grid.shape
+    headings = int(round(360 / rotate_deg))
+    cells = np.argwhere(grid.reachable)
+    nc = len(cells)
+    idx = -np.ones((h, w), np.int64)
+    idx[cells[:, 0], cells[:, 1]] = np.arange(nc)
+    centre = np.stack([(cells[:, 1] + 0.5) * res, (cells[:, 0] + 0.5) * res], -1)
+    n_samples = max(int(np.ceil(step_size / (res * 0.5))), 2)
+    src, dst = [], []
+    for k in range(headings):
+        pose = np.arange(nc) * headings + k
+        for turn in (1, -1):
+            src.append(pose)
+            dst.append(np.arange(nc) * headings + (k + turn) % headings)
+        a = np.radians(k * rotate_deg)
+        step = np.array([np.cos(a), np.sin(a)]) * step_size
+        free = np.ones(nc, bool)
+        for t in np.linspace(0, 1, n_samples + 1)[1:]:
+            rc = np.floor((centre + t * step)[:, ::-1] / res).astype(np.int64)
+            inside = (rc >= 0).all(-1) & (rc[:, 0] < h) & (rc[:, 1] < w)
+            rc = np.minimum(np.maximum(rc, 0), [h - 1, w - 1])
+            free &= inside & grid.reachable[rc[:, 0], rc[:, 1]]
+        rc = np.minimum(np.maximum(np.floor((centre + step)[:, ::-1] / res).astype(np.int64), 0), [h - 1, w - 1])
+        to = idx[rc[:, 0], rc[:, 1]]
+        free &= to >= 0
+        src.append(pose[free])
+        dst.append(to[free] * headings + k)
+    return np.concatenate(src), np.concatenate(dst), idx, headings
+
+
 class DistanceFieldCache:
     """Geodesic distance fields per (house, goal), computed once with the house's grid.
 
@@ -266,6 +355,20 @@ class DistanceFieldCache:
             if len(starts) == 0:
                 starts = np.argwhere(np.isfinite(field))
             hit = self._put(key, house, (field, starts))
+        return hit
+
+    def to_category_safety_cost(
+        self, house: House, category: str, success_distance: float, cfg, step_size: float, rotate_deg: float
+    ) -> np.ndarray:
+        """float32 [headings, H, W]: per pose, the least safety penalty (raw units, ≥ 0) a walk from it to
+        the cells that see a ``category`` instance still pays (``safety_cost_field``); Φ of the safety
+        shaping (``objectives.safety_potential``)."""
+        key = (house.preset, house.seed, id(house), "safety", category, success_distance, safety_key(cfg), step_size)
+        key = (*key, rotate_deg)
+        hit = self._get(key, house)
+        if hit is None:
+            field, _ = self.to_category_with_starts(house, category, success_distance)
+            hit = self._put(key, house, safety_cost_field(house, category, field == 0, cfg, step_size, rotate_deg))
         return hit
 
     def to_instances(self, house: House, counted: np.ndarray, success_distance: float, cell: float) -> np.ndarray:

@@ -60,6 +60,14 @@ def object_potential(
     return cfg.object_potential * cfg.object_found_reward * g.sum(-1) / n_total.clamp(min=1).float()
 
 
+def safety_potential(cfg: ObjectiveConfig, cost: torch.Tensor) -> torch.Tensor:
+    """Φ [N] of safety's potential-based shaping: minus ``safety_potential`` times the least safety
+    penalty still to be paid on the way to the goal (``house_tensors.safety_cost_field``), so that a
+    step towards a safer way pays at once, before the cramped cells it avoids. 0 where no way is known
+    (a start off the graph), which only drops the shaping there."""
+    return -cfg.safety_potential * torch.where(torch.isfinite(cost), cost, torch.zeros_like(cost))
+
+
 def safety_offsets(cfg: ObjectiveConfig, device) -> torch.Tensor:
     """[W*W, 2] xy offsets of the safety window's cell centres (world-aligned, agent at the centre)."""
     half = cfg.safety_window // 2

@@ -61,6 +61,8 @@ class ObjectNavRules(NavigationRules):
         self.goal = torch.zeros(n, dtype=torch.long, device=d)
         self._goal_mask, self._goal_mask_key = None, None  # goal_mask()'s cache
         self.goal_field = torch.full((n, 1, 1), float("inf"), device=d)
+        # objectives.safety_potential: the least safety penalty left on the way to the goal, per cell
+        self.safety_cost = torch.full((n, 1, 1, 1), float("inf"), device=d)  # [N, headings, H, W]
         self.d_best = torch.zeros(n, device=d)
         self.d_prev = torch.zeros(n, device=d)
         self.shortest_path = torch.zeros(n, device=d)
@@ -83,6 +85,8 @@ class ObjectNavRules(NavigationRules):
 
     def _pad_task_rasters(self, h, w):
         self.goal_field = pad_to(self.goal_field, (self.num_envs, h, w), float("inf"))
+        if self.obj_cfg.safety_potential > 0:
+            self.safety_cost = pad_to(self.safety_cost, (self.num_envs, self._headings, h, w), float("inf"))
 
     def _sample_episode(self, i, house, rng, options):
         present = [c for c in house.present_target_categories() if self.goal_filter is None or c in self.goal_filter]
@@ -118,6 +122,12 @@ class ObjectNavRules(NavigationRules):
         self.goal_field[i] = float("inf")
         self.goal_field[i, :h, :w] = torch.as_tensor(field, device=self.device)
         self.goal[i] = self.target_categories.index(category)
+        if self.obj_cfg.safety_potential > 0:
+            cost = self.field_cache.to_category_safety_cost(
+                house, category, self.success_distance, self.obj_cfg, self.step_size, self.rotate_deg
+            )
+            self.safety_cost[i] = float("inf")
+            self.safety_cost[i, :, :h, :w] = torch.as_tensor(cost, device=self.device)
         heading = int(options["start_heading"]) if "start_heading" in options else self.random_heading(rng)
         return start, heading
 
@@ -216,12 +226,19 @@ class ObjectNavRules(NavigationRules):
 
     # ------------------------------------------------------------------ reward shaping
     def has_potential(self):
-        return self.obj_cfg.object_potential > 0
+        return self.obj_cfg.object_potential > 0 or self.obj_cfg.safety_potential > 0
 
     def potentials(self):
-        """Object exploration's Φ (``objectives.object_potential``) in its column, zeros elsewhere."""
+        """Object exploration's Φ (``objectives.object_potential``) and safety's
+        (``objectives.safety_potential``) in their columns, zeros elsewhere."""
         out = super().potentials()
-        if self.has_potential():
+        if self.obj_cfg.safety_potential > 0:
+            n, k, h, w = self.safety_cost.shape
+            flat, inside = self.ht.flat_index(self.pos[:, None], h, w)
+            pose = self.heading_idx * (h * w) + flat[:, 0]
+            cost = torch.where(inside[:, 0], self.safety_cost.view(n, -1).gather(1, pose[:, None])[:, 0], float("inf"))
+            out[:, self.OBJECTIVES.index("safety")] = O.safety_potential(self.obj_cfg, cost)
+        if self.obj_cfg.object_potential > 0:
             unseen = self.explored_objects() & ~self.seen
             k = self.OBJECTIVES.index("object_exploration")
             d = (
