@@ -77,7 +77,10 @@ install_python() {
       "$PYTHON" -m venv "$VENV"
     fi
   fi
-  local pip=("$VENV/bin/python" -m pip install -q --disable-pip-version-check)
+  # --no-compile, then compileall on every core below: pip writes the .pyc files one at a time, which
+  # was half of the set-up's 1.9 min on 2 cores (they are needed: where PYTHONDONTWRITEBYTECODE is set,
+  # as on these machines, every process would otherwise compile what it imports, ~7 s each)
+  local pip=("$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-compile)
   if ! "$VENV/bin/python" -c 'import torch, sys; sys.exit(0 if torch.__version__.startswith("2.13.0") else 1)' 2>/dev/null; then
     log "installing torch 2.13.0"
     if [ -n "${PBRL_TORCH_INDEX:-}" ]; then
@@ -93,6 +96,8 @@ install_python() {
     log "WARNING: the pinned versions do not install on $("$VENV/bin/python" -V); installing pyproject's ranges instead (same-seed runs may not match the documented checkpoints)"
     "${pip[@]}" -e "$ROOT[test]"
   fi
+  log "compiling the installed packages"
+  "$VENV/bin/python" -m compileall -q -j 0 "$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" >/dev/null || true
 }
 
 if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$(fingerprint)" ] && { have_nvidia || mesa_ok; } \
