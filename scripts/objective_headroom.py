@@ -39,26 +39,18 @@ from scipy.sparse.csgraph import dijkstra
 from pbrl.envs.houses import generate_house
 from pbrl.envs.houses.generator import visible_goal_cells
 from pbrl.envs.houses.presets import get_preset
-from pbrl.envs.tasks.house_tensors import DistanceFieldCache
+from pbrl.envs.tasks.house_tensors import (
+    DistanceFieldCache,
+    pose_graph,
+    safety_penalty_raster,
+    unreachable_window_counts,
+)
 from pbrl.envs.tasks.objectives import OBJECTNAV_OBJECTIVES, ObjectiveConfig
 from pbrl.envs.tasks.objectnav import TASK_SUCCESS_REWARD, ObjectNavRules
 from pbrl.evaluation.table import default_nu, prioritized_weights
 
 STEPS_PER_METRE = 4.0  # MoveAhead is 0.25 m
 SUCCESS_DISTANCE = 1.0
-
-
-def window_counts(reachable: np.ndarray, res: float, cfg: ObjectiveConfig) -> np.ndarray:
-    """int [H, W]: unreachable window cells (beyond the house counts) around each cell's centre."""
-    k = int(round(cfg.safety_cell / res))
-    if abs(k * res - cfg.safety_cell) > 1e-9:
-        raise ValueError(f"safety_cell {cfg.safety_cell} is not a multiple of the grid resolution {res}")
-    half = cfg.safety_window // 2
-    p = half * k
-    h, w = reachable.shape
-    u = np.pad(~reachable, p, constant_values=True).astype(np.int32)
-    rows = sum(u[p + k * i : p + k * i + h, :] for i in range(-half, half + 1))
-    return sum(rows[:, p + k * j : p + k * j + w] for j in range(-half, half + 1))
 
 
 def check_against_env(house, counts: np.ndarray, cfg: ObjectiveConfig, rng, n: int = 200) -> None:
@@ -73,17 +65,6 @@ def check_against_env(house, counts: np.ndarray, cfg: ObjectiveConfig, rng, n: i
         env_count = int(rules.unreachable_in_window()[0])
         if env_count != counts[r, c]:
             raise AssertionError(f"house {house.seed} cell {(r, c)}: window count {counts[r, c]} vs env {env_count}")
-
-
-def penalty_per_step(house, counts: np.ndarray, category: str, cfg: ObjectiveConfig) -> np.ndarray:
-    """float [H, W]: the safety penalty of a step ending in each cell (positive = penalised)."""
-    pen = np.where(counts > cfg.safety_threshold, cfg.safety_scale * counts, 0.0)
-    near_goal = np.zeros(house.grid.shape, bool)
-    for ob in house.targets(category):
-        near_goal |= house.grid.cells_near_box(
-            np.asarray(ob.bbox_min), np.asarray(ob.bbox_max), cfg.safety_target_radius
-        )
-    return np.where(near_goal, 0.0, pen)
 
 
 def object_detours(house, field: np.ndarray, start, instance_fields: list) -> np.ndarray:
@@ -130,6 +111,25 @@ def plan(graph: csr_matrix, lengths: np.ndarray, edge_pen: np.ndarray, lam: floa
     return np.asarray(out)
 
 
+def plan_with_turns(poses, pose_pen: np.ndarray, lam: float, goal: np.ndarray, start: int) -> tuple[float, float]:
+    """``--turns``: steps and summed penalty of the walk from pose ``start`` to the goal poses that
+    minimises steps + lam * penalty with the env's actions (``house_tensors.pose_graph``: a turn pays
+    the penalty where it stands, a MoveAhead that of the cell it ends in)."""
+    src, dst = poses
+    n = len(pose_pen)
+    cost = 1.0 + lam * pose_pen[dst]
+    to_go = dijkstra(csr_matrix((cost, (dst, src)), shape=(n, n)), indices=goal, min_only=True)
+    fwd = csr_matrix((cost, (src, dst)), shape=(n, n))
+    at_goal = np.zeros(n, bool)
+    at_goal[goal] = True
+    pose, steps, penalty = start, 0, 0.0
+    while not at_goal[pose] and steps < 500:
+        nb = fwd.indices[fwd.indptr[pose] : fwd.indptr[pose + 1]]
+        pose = nb[np.argmin(fwd.data[fwd.indptr[pose] : fwd.indptr[pose + 1]] + to_go[nb])]
+        steps, penalty = steps + 1, penalty + pose_pen[pose]
+    return float(steps), float(penalty)
+
+
 def row_lambdas(scales: dict, gamma: float, cfg: ObjectiveConfig, nu: float) -> list[tuple[str, float]]:
     """(row, lam) of the K+1 table's rows: the safety-per-step exchange rate each row is trained at."""
     out = []
@@ -174,6 +174,12 @@ def main() -> None:
         help="training scales of time efficiency and safety (algo.objective_scales; default: cpu_quick's)",
     )
     ap.add_argument("--gamma", type=float, default=None, help="default: cpu_quick's algo.gamma")
+    ap.add_argument(
+        "--turns",
+        action="store_true",
+        help="plan with the env's actions (30-degree turns, 0.25 m MoveAheads) from a drawn start heading: "
+        "turns count as steps and pay the penalty where the agent stands",
+    )
     args = ap.parse_args()
     time_scale, safety_scale, gamma = cpu_quick_scales()
     args.scales = args.scales or [time_scale, safety_scale]
@@ -188,13 +194,14 @@ def main() -> None:
     for seed in list(preset.seeds("val"))[: args.houses]:
         house = generate_house(seed, preset)
         grid = house.grid
-        counts = window_counts(grid.reachable, grid.resolution, cfg)
+        counts = unreachable_window_counts(grid.reachable, grid.resolution, cfg)
         check_against_env(house, counts, cfg, rng, n=50)
         graph, idx = grid._reachable_graph()
         graph = graph.tocsr()
         graph.sort_indices()
         lengths = graph.data.copy()
         cells = np.argwhere(grid.reachable)  # graph index -> (row, col)
+        poses = pose_graph(grid, 0.25, 30.0) if args.turns else None  # pose = graph index * headings + heading
         present = house.present_target_categories()
         # per target instance: the distance field of the cells that see it within 1 m, masked to them
         # being the detour's turning point (+inf elsewhere) once the goal field is added
@@ -208,19 +215,27 @@ def main() -> None:
                 if len(ok) == 0:
                     continue
             start = ok[rng.randint(len(ok))]
-            pen = penalty_per_step(house, counts, category, cfg)
+            pen = safety_penalty_raster(house, category, cfg)
             node_pen = pen[cells[:, 0], cells[:, 1]]
             rows = np.repeat(np.arange(graph.shape[0]), np.diff(graph.indptr))
             edge_pen = (node_pen[rows] + node_pen[graph.indices]) / 2  # the mean of the edge's two cells
             goal = idx[(field == 0) & grid.reachable]
-            for lam in args.lams:
-                results[lam].append(plan(graph, lengths, edge_pen, lam, goal, [idx[start[0], start[1]]])[0])
+            if args.turns:
+                src, dst, _, headings = poses
+                pose_pen = np.repeat(node_pen, headings)
+                goal_poses = (goal[:, None] * headings + np.arange(headings)).ravel()
+                start_pose = idx[start[0], start[1]] * headings + rng.randint(headings)
+                for lam in args.lams:
+                    results[lam].append(plan_with_turns((src, dst), pose_pen, lam, goal_poses, start_pose))
+            else:
+                for lam in args.lams:
+                    results[lam].append(plan(graph, lengths, edge_pen, lam, goal, [idx[start[0], start[1]]])[0])
             fields = [np.where(m, field, np.inf) for m in seen_from]
             detours.append((object_detours(house, field, start, fields), n_total))
     n = len(results[args.lams[0]])
     print(
         f"preset {args.preset}: {args.houses} validation houses x {args.episodes} episodes"
-        f"{' (cross-room only)' if args.cross_room else ''} = {n}; "
+        f"{' (cross-room only)' if args.cross_room else ''} = {n}{', turns counted' if args.turns else ''}; "
         f"window counts checked against the env on 50 cells per house; {time.perf_counter() - t0:.0f} s"
     )
     base = np.asarray(results[args.lams[0]])

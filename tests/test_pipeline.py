@@ -148,19 +148,21 @@ def _tiny_run(run_dir, *overrides):
 
 
 def test_runs_side_by_side_give_the_checkpoints_of_runs_one_after_another(tmp_path):
-    """``train.parallel``: runs trained in spawned processes, side by side, end with the bytes that the same
-    runs trained in this process one after another end with; a run that fails is named with its log's last
-    line, after the others have finished and kept their checkpoints."""
+    """``train.parallel``: runs trained in spawned lane processes, side by side (three runs on two lanes:
+    one lane trains two, one after the other), end with the bytes that the same runs trained in this
+    process one after another end with; a run that fails is named with its log's last line, after the
+    others have finished and kept their checkpoints, and its lane goes on with the next run."""
     import torch
 
     from pbrl.commands import train as train_command
 
-    for seed in (0, 1):
+    seeds = (0, 1, 2)
+    for seed in seeds:
         train_command.run(_tiny_run(tmp_path / f"alone{seed}", f"seed={seed}"))
     train_command.run_side_by_side(
-        [(f"run {seed}", _tiny_run(tmp_path / f"side{seed}", f"seed={seed}")) for seed in (0, 1)], parallel=2
+        [(f"run {seed}", _tiny_run(tmp_path / f"side{seed}", f"seed={seed}")) for seed in seeds], parallel=2
     )
-    for seed in (0, 1):
+    for seed in seeds:
         a, b = (
             torch.load(tmp_path / f"{d}{seed}" / "checkpoints" / "last.pt", weights_only=True)["model"]
             for d in ("alone", "side")
@@ -168,14 +170,15 @@ def test_runs_side_by_side_give_the_checkpoints_of_runs_one_after_another(tmp_pa
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
         assert "pbrl train: 128 frames" in (tmp_path / f"side{seed}" / "train.log").read_text()
     (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
-    with pytest.raises(RuntimeError, match=r"train \(broken\) failed \(exit 1\): .*bad\.pt"):
+    with pytest.raises(RuntimeError, match=r"train \(broken\) failed: .*bad\.pt") as err:
         train_command.run_side_by_side(
             [
                 ("broken", _tiny_run(tmp_path / "broken", f"init_from={tmp_path / 'bad.pt'}")),
                 ("fine", _tiny_run(tmp_path / "fine", "seed=2")),
             ],
-            parallel=2,
+            parallel=1,  # one lane: the fine run comes after the broken one, in the same process
         )
+    assert "fine" not in str(err.value)
     assert (tmp_path / "fine" / "checkpoints" / "last.pt").is_file()
     with pytest.raises(ValueError, match="train.parallel must be an integer >= 1 or auto, got 0"):
         train_command.parallel_runs(0)

@@ -83,32 +83,53 @@ def _frames_done(run_dir: Path) -> int:
         return 0
 
 
-def _run_logged(c: dict, log: str, caches: dict) -> None:
-    """A side-by-side run's process: ``run(c)`` with its stdout and stderr in ``log``, starting from the
-    parent's generated houses (``caches``, of ``pbrl.envs.grid_env.cache_state``)."""
+def _lane(tasks, results, caches: dict) -> None:
+    """A side-by-side lane's process: the runs it takes from ``tasks`` ((name, config); None: no more),
+    one after another, each with its stdout and stderr in its ``<run_dir>/train.log``, starting from the
+    parent's generated houses (``caches``, of ``pbrl.envs.grid_env.cache_state``). It tells ``results``
+    when a run starts and how it ended; a run that raises is logged and the lane goes on with the next.
+    One process per lane, not per run: a process spends ~20 s (imports, the caches) before its first frame."""
+    import sys
+    import traceback
+
     from pbrl.envs.grid_env import load_cache_state
 
-    with open(log, "a") as f:
-        os.dup2(f.fileno(), 1)
-        os.dup2(f.fileno(), 2)
     load_cache_state(caches)
-    run(c)
+    while (task := tasks.get()) is not None:
+        name, c = task
+        log = Path(c["run_dir"]) / "train.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        results.put(("start", name))
+        ok = True
+        with open(log, "a") as f:
+            sys.stdout.flush(), sys.stderr.flush()
+            os.dup2(f.fileno(), 1)
+            os.dup2(f.fileno(), 2)
+            try:
+                run(c)
+            except Exception:
+                traceback.print_exc()
+                ok = False
+            sys.stdout.flush(), sys.stderr.flush()
+        results.put(("end", name, ok))
 
 
 def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
     """Train the independent runs ``named`` ((name, plain config), each with its ``run_dir``) ``parallel``
-    at a time, each in its own spawned process, the longest (most frames) first; one progress bar over all.
+    at a time, in as many spawned lane processes (``_lane``), each taking the next run when it finishes
+    one, the longest (most frames) first; one progress bar over all.
 
     Why: a run collects on one thread and updates on ``update_threads`` (2), so alone it leaves a core
     idle while it collects. On 2 cores the demo's four specialists took 258 s side by side, two at a
-    time, against 306 s one after another (``benchmarks/side_by_side.py``, session 33; four at a time:
-    306 s). The processes' OpenMP threads are passive (``passive_openmp``). A run's bytes do not
-    depend on the process it runs in (its threads are its config's). Each process starts with this
-    process's generated houses and distance fields (``pbrl.envs.grid_env.cache_state``), as a run in
-    this process would. Each run's output goes to ``<run_dir>/train.log``; a run that fails is named
-    with the last line of its log once the others have finished (their checkpoints are kept, and a
-    rerun resumes them)."""
+    time, against 306 s one after another (``benchmarks/side_by_side.py``, session 33, a process per
+    run; four at a time: 306 s). The processes' OpenMP threads are passive (``passive_openmp``). A run's
+    bytes do not depend on the process it runs in, nor on the runs before it there (its threads and
+    seeds are its config's). Each lane starts with this process's generated houses and distance fields
+    (``pbrl.envs.grid_env.cache_state``), as a run in this process would. Each run's output goes to
+    ``<run_dir>/train.log``; a run that fails is named with the last line of its log once the others
+    have finished (their checkpoints are kept, and a rerun resumes them)."""
     import multiprocessing as mp
+    import queue
 
     from tqdm import tqdm
 
@@ -117,43 +138,60 @@ def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
 
     spawn = mp.get_context("spawn")
     caches = cache_state()  # the houses this process generated (the first run's): not generated again
-    pending = sorted(named, key=lambda nc: -int(nc[1]["collector"]["total_frames"]))
+    configs = dict(named)
     total = {name: int(c["collector"]["total_frames"]) for name, c in named}
-    done, running, failed = {}, {}, []
+    tasks, results = spawn.Queue(), spawn.Queue()
+    for name, c in sorted(named, key=lambda nc: -total[nc[0]]):
+        tasks.put((name, c))
+    lanes = min(parallel, len(named))
+    for _ in range(lanes):
+        tasks.put(None)
+    done, running, failed = {}, set(), []
+
+    def last_line(name):
+        log = Path(configs[name]["run_dir"]) / "train.log"
+        lines = log.read_text(errors="replace").strip().splitlines() if log.exists() else []
+        return lines, (lines[-1] if lines else "(no output)"), log
+
     bar = tqdm(total=sum(total.values()), unit="frame", unit_scale=True, dynamic_ncols=True)
-    bar.set_description(f"{len(named)} runs, {min(parallel, len(named))} at a time")
+    bar.set_description(f"{len(named)} runs, {lanes} at a time")
     with passive_openmp():  # read by each child's OpenMP when it starts
+        procs = [spawn.Process(target=_lane, args=(tasks, results, caches), name=f"lane {i}") for i in range(lanes)]
         try:
-            while pending or running:
-                while pending and len(running) < parallel:
-                    name, c = pending.pop(0)
-                    log = Path(c["run_dir"]) / "train.log"
-                    log.parent.mkdir(parents=True, exist_ok=True)
-                    proc = spawn.Process(target=_run_logged, args=(c, str(log), caches), name=name)
-                    proc.start()
-                    running[name] = (proc, c, log)
-                for name, (proc, _c, log) in list(running.items()):
-                    proc.join(timeout=0.5 / len(running))
-                    if proc.is_alive():
-                        continue
-                    del running[name]
-                    lines = log.read_text(errors="replace").strip().splitlines() if log.exists() else []
-                    last = lines[-1] if lines else "(no output)"
-                    if proc.exitcode == 0:
+            for proc in procs:
+                proc.start()
+            while len(done) + len(failed) < len(named):
+                try:
+                    msg = results.get(timeout=0.5)
+                except queue.Empty:
+                    msg = None
+                    if not any(p.is_alive() for p in procs) and results.empty():
+                        break  # every lane ended (one that crashed leaves its run unfinished)
+                if msg and msg[0] == "start":
+                    running.add(msg[1])
+                elif msg:
+                    _, name, ok = msg
+                    running.discard(name)
+                    lines, last, log = last_line(name)
+                    if ok:
                         done[name] = total[name]
                         said = [x for x in lines if x.startswith("pbrl train:")]  # its summary line
                         bar.write(f"  {name}: {said[-1] if said else last}")
                     else:
-                        failed.append(f"train ({name}) failed (exit {proc.exitcode}): {last}  [log: {log}]")
-                shown = sum(done.values()) + sum(
-                    min(_frames_done(c["run_dir"]), total[n]) for n, (_, c, _) in running.items()
-                )
+                        failed.append(f"train ({name}) failed: {last}  [log: {log}]")
+                shown = sum(done.values()) + sum(min(_frames_done(configs[n]["run_dir"]), total[n]) for n in running)
                 bar.update(shown - bar.n)
         finally:
             bar.close()
-            for proc, *_ in running.values():  # interrupted: the runs stop where their checkpoints are
-                proc.terminate()
+            for proc in procs:  # interrupted: the runs stop where their checkpoints are
+                if proc.is_alive() and len(done) + len(failed) < len(named):
+                    proc.terminate()
                 proc.join()
+    exits = ", ".join(str(p.exitcode) for p in procs)
+    for name in configs:
+        if name not in done and not any(f"train ({name})" in x for x in failed):
+            _, last, log = last_line(name)
+            failed.append(f"train ({name}) failed: its process ended (exit codes {exits}): {last}  [log: {log}]")
     if failed:
         raise RuntimeError("; ".join(failed))
 

@@ -231,6 +231,17 @@ def unreachable_window_counts(reachable: np.ndarray, resolution: float, cfg) -> 
     return sum(rows[:, pad + k * f : pad + k * f + w] for k in range(-half, half + 1))
 
 
+def safety_penalty_raster(house: House, category: str, cfg) -> np.ndarray:
+    """float [H, W]: ObjectNav's safety penalty (``objectives.safety``, positive) of a pose in each grid
+    cell while the goal is ``category``: none within ``safety_target_radius`` of its instances."""
+    grid = house.grid
+    n_un = unreachable_window_counts(grid.reachable, grid.resolution, cfg)
+    pen = np.where(n_un > cfg.safety_threshold, cfg.safety_scale * n_un, 0.0)
+    for ob in house.targets(category):
+        pen[grid.cells_near_box(np.asarray(ob.bbox_min), np.asarray(ob.bbox_max), cfg.safety_target_radius)] = 0.0
+    return pen
+
+
 def safety_key(cfg) -> tuple:
     """The objectives config's entries that the safety penalty depends on (a cache key)."""
     return (cfg.safety_scale, cfg.safety_threshold, cfg.safety_window, cfg.safety_cell, cfg.safety_target_radius)
@@ -251,11 +262,8 @@ def safety_cost_field(
     from scipy.sparse.csgraph import dijkstra
 
     grid = house.grid
-    src, dst, idx, headings = _pose_graph(grid, step_size, rotate_deg)
-    n_un = unreachable_window_counts(grid.reachable, grid.resolution, cfg)
-    pen = np.where(n_un > cfg.safety_threshold, cfg.safety_scale * n_un, 0.0)
-    for ob in house.targets(category):
-        pen[grid.cells_near_box(np.asarray(ob.bbox_min), np.asarray(ob.bbox_max), cfg.safety_target_radius)] = 0.0
+    src, dst, idx, headings = pose_graph(grid, step_size, rotate_deg)
+    pen = safety_penalty_raster(house, category, cfg)
     cells = np.argwhere(grid.reachable)
     pose_pen = np.repeat(pen[cells[:, 0], cells[:, 1]], headings) + 1e-6
     n = len(cells) * headings
@@ -270,7 +278,7 @@ def safety_cost_field(
     return out
 
 
-def _pose_graph(grid, step_size: float, rotate_deg: float):
+def pose_graph(grid, step_size: float, rotate_deg: float):
     """The steps between poses (reachable cell, heading index) as (from, to) pose indices (cell index ·
     headings + heading): both turns, and the MoveAheads that are not blocked, from each cell's centre
     to the cell the step ends in."""
