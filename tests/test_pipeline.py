@@ -184,6 +184,36 @@ def test_runs_side_by_side_give_the_checkpoints_of_runs_one_after_another(tmp_pa
         train_command.parallel_runs(0)
 
 
+def test_a_lane_that_dies_is_reported_with_the_runs_it_left(tmp_path):
+    """A lane process killed in the middle of its first run (as the OOM killer would): both of its runs
+    are named as failed, with the lane's exit code, and nothing hangs."""
+    import multiprocessing as mp
+    import os
+    import signal
+    import threading
+
+    from pbrl.commands import train as train_command
+
+    def kill_the_lane():
+        while not (tmp_path / "long" / "metrics.jsonl").exists():  # it is training
+            threading.Event().wait(0.1)
+        for child in mp.active_children():
+            os.kill(child.pid, signal.SIGKILL)
+
+    killer = threading.Thread(target=kill_the_lane, daemon=True)
+    killer.start()
+    runs = [
+        ("long", _tiny_run(tmp_path / "long", "collector.total_frames=100000000")),
+        ("next", _tiny_run(tmp_path / "next", "seed=1")),
+    ]
+    with pytest.raises(RuntimeError) as err:
+        train_command.run_side_by_side(runs, parallel=1)
+    message = str(err.value)
+    assert "train (long) failed: its process ended (exit codes -9)" in message
+    assert "train (next) failed: its process ended (exit codes -9)" in message
+    killer.join(timeout=5)
+
+
 @pytest.mark.parametrize(
     "override, message",
     [
