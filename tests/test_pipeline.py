@@ -73,11 +73,15 @@ def test_pipeline_smoke_end_to_end(tmp_path, capsys):
 
 
 def test_pipeline_smoke_fleenav(tmp_path):
-    """``pbrl demo task=fleenav`` as the README writes it: the task group, K = 3, no instruction to infer from."""
+    """``pbrl demo task=fleenav`` as the README writes it: the task group, K = 3, no instruction to infer from;
+    with ``cpu_quick_fleenav``'s per-objective critic and normalised advantage columns, so a policy without
+    fixed units, whose group stage then compares the env's sums (``demo.infer_units``; policy units are
+    refused there)."""
     import json
 
     out = tmp_path / "demo"
-    assert pbrl(["demo", "task=fleenav", "pipeline=smoke", f"out_dir={out}"]) == 0
+    as_cpu_quick = "train.overrides=['model.critic=per_objective','algo.objective_advantage_norm=true']"
+    assert pbrl(["demo", "task=fleenav", "pipeline=smoke", as_cpu_quick, f"out_dir={out}"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert len(summary["expert_weights"]) == 3 and len(summary["inferred"]["group"]["w"]) == 3
     assert "language" not in summary["inferred"]  # FleeNav scenarios have weights, not instructions

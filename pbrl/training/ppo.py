@@ -408,10 +408,15 @@ def objective_units(algo: dict, objectives, frames: int) -> torch.Tensor:
     return factor * objective_scales(algo.get("objective_scales"), objectives, "cpu")
 
 
-def require_fixed_units(algo: dict) -> None:
-    """A ``ValueError`` for a run whose objectives have no fixed units: one that normalised each
+def fixed_units(algo: dict) -> bool:
+    """Whether a run's objectives have fixed units in its training reward: not where it normalised each
     objective's advantage column over the batch (``algo.objective_advantage_norm``)."""
-    if bool(algo.get("objective_advantage_norm", False)):
+    return not bool(algo.get("objective_advantage_norm", False))
+
+
+def require_fixed_units(algo: dict) -> None:
+    """A ``ValueError`` for a run whose objectives have no fixed units (:func:`fixed_units`)."""
+    if not fixed_units(algo):
         raise ValueError(
             "this policy was trained with algo.objective_advantage_norm (each objective's advantages "
             "normalised over the batch): its sub-rewards have no fixed units; use comparisons.units=raw"
