@@ -61,7 +61,7 @@ class ObjectNavRules(NavigationRules):
         self.goal = torch.zeros(n, dtype=torch.long, device=d)
         self._goal_mask, self._goal_mask_key = None, None  # goal_mask()'s cache
         self.goal_field = torch.full((n, 1, 1), float("inf"), device=d)
-        # objectives.safety_potential: the least safety penalty left on the way to the goal, per cell
+        # objectives.safety_potential: the least safety penalty left on the way to the goal, per pose
         self.safety_cost = torch.full((n, 1, 1, 1), float("inf"), device=d)  # [N, headings, H, W]
         self.d_best = torch.zeros(n, device=d)
         self.d_prev = torch.zeros(n, device=d)
