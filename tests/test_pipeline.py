@@ -229,6 +229,8 @@ def test_a_lane_that_dies_is_reported_with_the_runs_it_left(tmp_path):
             "+train.distill.objectnav={frames:64,specialists:{safety:['collector.stop_when={metric:houses,at_least:1}']}}",
             "collector.stop_when.metric: 'houses' is not a logged episode metric",
         ),
+        ("infer.overrides=['comparisons.typo=1']", "Key 'typo' is not in struct"),  # a later stage's, at once
+        ("eval.overrides=['sweep.pointz=6']", "Key 'pointz' is not in struct"),
     ],
 )
 def test_pipeline_distillation_plan_is_checked_before_anything_runs(tmp_path, capsys, monkeypatch, override, message):

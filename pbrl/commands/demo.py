@@ -69,7 +69,8 @@ def _scenario(c: dict):
 
 
 def check(c: dict) -> None:
-    """The scenario, the output folder and every training run's config, before training starts."""
+    """The scenario, the output folder, every training run's config and the later stages' overrides,
+    before training starts."""
     from pbrl.commands.train import parallel_runs
     from pbrl.configs.checks import check_writable
     from pbrl.training.config import check_train_config
@@ -79,6 +80,9 @@ def check(c: dict) -> None:
     parallel_runs(c["train"].get("parallel", 1))
     for _name, _run_dir, cfg in train_runs(c, str(c["env"]["task"]), int(c["seed"]), Path(c["out_dir"])):
         check_train_config(cfg)
+    # the later stages' own overrides, composed now: a typo there stops the demo before any training
+    for stage, name in (("eval", "eval"), ("transfer", "eval"), ("record", "record"), ("infer", "infer")):
+        _compose(name, list(c[stage].get("overrides") or []))
 
 
 def infer_units(final_run: dict) -> list[str]:
