@@ -371,8 +371,8 @@ class DistanceFieldCache:
         """float32 [headings, H, W]: per pose, the least safety penalty (raw units, ≥ 0) a walk from it to
         the cells that see a ``category`` instance still pays (``safety_cost_field``); Φ of the safety
         shaping (``objectives.safety_potential``)."""
-        key = (house.preset, house.seed, id(house), "safety", category, success_distance, safety_key(cfg), step_size)
-        key = (*key, rotate_deg)
+        key = (house.preset, house.seed, id(house), "safety", category, success_distance, safety_key(cfg))
+        key = (*key, step_size, rotate_deg)  # (the first three: as ``load`` re-keys them)
         hit = self._get(key, house)
         if hit is None:
             field, _ = self.to_category_with_starts(house, category, success_distance)
