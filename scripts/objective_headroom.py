@@ -41,6 +41,7 @@ from pbrl.envs.houses.generator import visible_goal_cells
 from pbrl.envs.houses.presets import get_preset
 from pbrl.envs.tasks.house_tensors import (
     DistanceFieldCache,
+    pose_cost_to_go,
     pose_graph,
     safety_penalty_raster,
     unreachable_window_counts,
@@ -118,7 +119,7 @@ def plan_with_turns(poses, pose_pen: np.ndarray, lam: float, goal: np.ndarray, s
     src, dst = poses
     n = len(pose_pen)
     cost = 1.0 + lam * pose_pen[dst]
-    to_go = dijkstra(csr_matrix((cost, (dst, src)), shape=(n, n)), indices=goal, min_only=True)
+    to_go = pose_cost_to_go(src, dst, cost, goal, n)
     fwd = csr_matrix((cost, (src, dst)), shape=(n, n))
     at_goal = np.zeros(n, bool)
     at_goal[goal] = True

@@ -97,6 +97,8 @@ install_python() {
     "${pip[@]}" -e "$ROOT[test]"
   fi
   log "compiling the installed packages"
+  # `|| true`: compileall exits 1 when a shipped file is not valid for this Python (torch ships a
+  # 3.12-only test helper); what it could compile is compiled
   "$VENV/bin/python" -m compileall -q -j 0 "$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" >/dev/null || true
 }
 

@@ -120,9 +120,9 @@ def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
     one, the longest (most frames) first; one progress bar over all.
 
     Why: a run collects on one thread and updates on ``update_threads`` (2), so alone it leaves a core
-    idle while it collects. On 2 cores the demo's four specialists took 258 s side by side, two at a
-    time, against 306 s one after another (``benchmarks/side_by_side.py``, session 33, a process per
-    run; four at a time: 306 s). The processes' OpenMP threads are passive (``passive_openmp``). A run's
+    idle while it collects. On 2 cores the demo's four specialists took 219 s in two lanes against 307 s
+    one after another (``benchmarks/side_by_side.py``, session 34; a process per run: 258 s, and four at
+    a time no faster, session 33). The processes' OpenMP threads are passive (``passive_openmp``). A run's
     bytes do not depend on the process it runs in, nor on the runs before it there (its threads and
     seeds are its config's). Each lane starts with this process's generated houses and distance fields
     (``pbrl.envs.grid_env.cache_state``), as a run in this process would. Each run's output goes to
@@ -146,7 +146,7 @@ def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
     lanes = min(parallel, len(named))
     for _ in range(lanes):
         tasks.put(None)
-    done, running, failed = {}, set(), []
+    done, running, failed = set(), set(), {}  # failed: name -> why
 
     def last_line(name):
         log = Path(configs[name]["run_dir"]) / "train.log"
@@ -160,7 +160,7 @@ def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
         try:
             for proc in procs:
                 proc.start()
-            while len(done) + len(failed) < len(named):
+            while len(done) + len(failed) < len(named):  # until every run has ended
                 try:
                     msg = results.get(timeout=0.5)
                 except queue.Empty:
@@ -174,12 +174,14 @@ def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
                     running.discard(name)
                     lines, last, log = last_line(name)
                     if ok:
-                        done[name] = total[name]
+                        done.add(name)
                         said = [x for x in lines if x.startswith("pbrl train:")]  # its summary line
                         bar.write(f"  {name}: {said[-1] if said else last}")
                     else:
-                        failed.append(f"train ({name}) failed: {last}  [log: {log}]")
-                shown = sum(done.values()) + sum(min(_frames_done(configs[n]["run_dir"]), total[n]) for n in running)
+                        failed[name] = f"{last}  [log: {log}]"
+                shown = sum(total[n] for n in done) + sum(
+                    min(_frames_done(configs[n]["run_dir"]), total[n]) for n in running
+                )
                 bar.update(shown - bar.n)
         finally:
             bar.close()
@@ -188,12 +190,11 @@ def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
                     proc.terminate()
                 proc.join()
     exits = ", ".join(str(p.exitcode) for p in procs)
-    for name in configs:
-        if name not in done and not any(f"train ({name})" in x for x in failed):
-            _, last, log = last_line(name)
-            failed.append(f"train ({name}) failed: its process ended (exit codes {exits}): {last}  [log: {log}]")
+    for name in configs.keys() - done - failed.keys():  # left by a lane that died
+        _, last, log = last_line(name)
+        failed[name] = f"its process ended (exit codes {exits}): {last}  [log: {log}]"
     if failed:
-        raise RuntimeError("; ".join(failed))
+        raise RuntimeError("; ".join(f"train ({name}) failed: {why}" for name, why in failed.items()))
 
 
 @hydra.main(version_base="1.3", config_path="pkg://pbrl.configs", config_name="train")

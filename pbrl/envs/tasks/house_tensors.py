@@ -258,24 +258,27 @@ def safety_cost_field(
     ``category`` instance. Most of a fast walk's penalty is paid turning in cramped places, so the
     heading matters. A tiny cost per step (1e-6) keeps penalty-free edges in the sparse graph and
     prefers the shorter of equally safe walks."""
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import dijkstra
-
     grid = house.grid
-    src, dst, idx, headings = pose_graph(grid, step_size, rotate_deg)
+    src, dst, _, headings = pose_graph(grid, step_size, rotate_deg)
     pen = safety_penalty_raster(house, category, cfg)
     cells = np.argwhere(grid.reachable)
     pose_pen = np.repeat(pen[cells[:, 0], cells[:, 1]], headings) + 1e-6
-    n = len(cells) * headings
-    # reversed steps (dst -> src, paying dst's penalty): the distance from the goal poses to a pose on
-    # this graph is the cost of the best walk from that pose to the goal
-    rev = csr_matrix((pose_pen[dst], (dst, src)), shape=(n, n))
     goal = np.repeat(goal_cells[cells[:, 0], cells[:, 1]], headings)
     out = np.full((headings, *grid.shape), np.inf, np.float32)
     if goal.any():
-        d = dijkstra(rev, directed=True, indices=np.flatnonzero(goal), min_only=True)
+        d = pose_cost_to_go(src, dst, pose_pen[dst], np.flatnonzero(goal), len(pose_pen))
         out[:, cells[:, 0], cells[:, 1]] = d.reshape(len(cells), headings).T
     return out
+
+
+def pose_cost_to_go(src: np.ndarray, dst: np.ndarray, cost: np.ndarray, goal: np.ndarray, n: int) -> np.ndarray:
+    """float [n]: the least summed ``cost`` of the steps (``src`` -> ``dst``, ``pose_graph``) of a walk
+    from each of the ``n`` poses to any pose of ``goal`` (indices); inf where none leads there. A
+    Dijkstra from the goal poses over the reversed steps."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    return dijkstra(csr_matrix((cost, (dst, src)), shape=(n, n)), directed=True, indices=goal, min_only=True)
 
 
 def pose_graph(grid, step_size: float, rotate_deg: float):
