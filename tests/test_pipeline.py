@@ -75,8 +75,8 @@ def test_pipeline_smoke_end_to_end(tmp_path, capsys):
 def test_pipeline_smoke_fleenav(tmp_path):
     """``pbrl demo task=fleenav`` as the README writes it: the task group, K = 3, no instruction to infer from;
     with ``cpu_quick_fleenav``'s per-objective critic and normalised advantage columns, so a policy without
-    fixed units, whose group stage then compares the env's sums (``demo.infer_units``; policy units are
-    refused there)."""
+    fixed units, whose group stage then compares the env's sums (``comparisons.units=auto``, the default;
+    policy units are refused there)."""
     import json
 
     out = tmp_path / "demo"
@@ -86,6 +86,8 @@ def test_pipeline_smoke_fleenav(tmp_path):
     assert len(summary["expert_weights"]) == 3 and len(summary["inferred"]["group"]["w"]) == 3
     assert "language" not in summary["inferred"]  # FleeNav scenarios have weights, not instructions
     assert summary["transfer"]["promptability"]  # the grid-trained policy was also evaluated in SAPIEN
+    units = json.loads((out / "infer" / "group.json").read_text())["metadata"]["units"]
+    assert units["mode"].startswith("raw (auto") and set(units["multipliers"].values()) == {1.0}
 
 
 DISTILL = (  # Hydra's override grammar: values holding "=" are quoted

@@ -85,17 +85,6 @@ def check(c: dict) -> None:
         _compose(name, list(c[stage].get("overrides") or []))
 
 
-def infer_units(final_run: dict) -> list[str]:
-    """The group stage's ``comparisons.units`` override for the policy that ``final_run`` (a train
-    config) trains: none (the policy's units, the default) where its objectives have fixed units, and
-    ``comparisons.units=raw`` (the env's sums) where they have none, as FleeNav's ``cpu_quick``, which
-    normalises each objective's advantage column (``pbrl infer`` refuses policy units there). A
-    ``comparisons.units`` in ``infer.overrides`` comes after it and wins."""
-    from pbrl.training.ppo import fixed_units
-
-    return [] if fixed_units(final_run.get("algo") or {}) else ["comparisons.units=raw"]
-
-
 def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path, dict]]:
     """The demo's training runs in order, as (name, run dir, composed train config).
 
@@ -305,7 +294,6 @@ def run_pipeline(c: dict) -> dict:
                 f"comparisons.active={bool(c['infer'].get('active', False))}",
                 f"out={out / 'infer' / 'group.json'}",
                 "overwrite=true",
-                *infer_units(runs[-1][2]),
                 *c["infer"]["overrides"],
             ],
         )

@@ -55,9 +55,11 @@ comparisons:
   carry_over: false       # group, recombine: episodes not shown stay candidates in later rounds (each shown once)
   top_pairs: 0            # group, recombine: half the assembled queries from each split's this many most informative pairs
   rollouts: env           # env: episodes of the policy | synthetic: pbrl/preferences/synthetic.py vectors
-  units: policy           # policy: the user and the learner weigh each summed sub-reward as the checkpoint's
+  units: auto             # policy: the user and the learner weigh each summed sub-reward as the checkpoint's
                           # training reward does against its task reward (objective_scales: w* and w mean what a
-                          # prompt means; the paper presets' units are 1) | raw: the env's sums (docs/weight_inference.md)
+                          # prompt means; the paper presets' units are 1) | raw: the env's sums | auto: policy where
+                          # the checkpoint's objectives have fixed units, raw where it normalised each objective's
+                          # advantages (algo.objective_advantage_norm), as pbrl serve reads it (docs/weight_inference.md)
   episode_steps: 100      # env: episode length cap
   pool_size: null         # env: roll out a pool of this many episodes and answer each query with the nearest prompt
   shared_start: false     # env: every trajectory of a query starts the same episode (house, goal, start pose), so the

@@ -221,25 +221,38 @@ def _user(cfg, scenario):
     )
 
 
-UNITS = ("policy", "raw")
+UNITS = ("auto", "policy", "raw")
+
+
+def _units_mode(mode: str, algo: dict | None) -> tuple[str, str]:
+    """``comparisons.units`` resolved for the run whose ``algo`` config is given (None: no trained
+    policy): (``policy`` or ``raw``, how it reads in ``meta["units"]["mode"]``). ``auto`` is ``policy``
+    where the run's objectives have fixed units and ``raw`` where they have none (its advantage columns
+    normalised: :func:`pbrl.training.ppo.fixed_units`), as ``pbrl serve`` reads every checkpoint."""
+    from pbrl.training.ppo import fixed_units
+
+    if algo is None:
+        return "raw", "raw" if mode == "raw" else "raw (no checkpoint: no training reward)"
+    if mode != "auto":
+        return mode, mode
+    if fixed_units(algo):
+        return "policy", "policy (auto)"
+    return "raw", "raw (auto: algo.objective_advantage_norm, no fixed units)"
 
 
 def _objective_units(cfg, objectives, meta, algo: dict | None = None, frames: int = 0) -> np.ndarray:
     """(K,) multipliers of the summed sub-rewards that the simulated user and the learner compare
-    (``comparisons.units``): with ``policy``, the training-reward units of the run whose ``algo``
-    config and ``frames`` are given (:func:`pbrl.training.ppo.objective_units`: w* and the inferred
-    w weigh the objectives as a prompt does); ones for ``raw`` or without a trained policy
-    (``algo`` None). Recorded in ``meta["units"]``."""
+    (``comparisons.units``, resolved by :func:`_units_mode`): with ``policy``, the training-reward
+    units of the run whose ``algo`` config and ``frames`` are given
+    (:func:`pbrl.training.ppo.objective_units`: w* and the inferred w weigh the objectives as a prompt
+    does); ones for ``raw`` or without a trained policy (``algo`` None). Recorded in ``meta["units"]``."""
     from pbrl.training.ppo import objective_units
 
     units = np.ones(len(objectives))
-    mode = cfg["comparisons"]["units"]
-    if mode == "policy" and algo is not None:
+    mode, shown = _units_mode(cfg["comparisons"]["units"], algo)
+    if mode == "policy":
         units = objective_units(algo, objectives, frames).numpy().astype(np.float64)
-    meta["units"] = {
-        "mode": mode if mode == "raw" or algo is not None else "raw (no checkpoint: no training reward)",
-        "multipliers": dict(zip(objectives, units.tolist())),
-    }
+    meta["units"] = {"mode": shown, "multipliers": dict(zip(objectives, units.tolist()))}
     return units
 
 
@@ -311,6 +324,7 @@ def _check_comparison_options(cfg) -> None:
     if c["units"] not in UNITS:
         raise InferInputError(f"comparisons.units={c['units']} is not one of {'|'.join(UNITS)}")
     if c["units"] == "policy" and cfg["checkpoint"]:  # a run without fixed units: refused before any episode
+        # (auto reads it in raw units instead)
         from pbrl.training.checkpoint import load_checkpoint
         from pbrl.training.ppo import require_fixed_units
 
@@ -380,12 +394,12 @@ class _LabelledData:
             )
 
     def _units(self, cfg) -> np.ndarray:
-        """The learner reads the episodes in ``checkpoint``'s training-reward units (``units=policy``),
-        so that w is a prompt of that policy; raw sums without a checkpoint. Only the checkpoint's
-        config and counters are read (no policy is built)."""
+        """The learner reads the episodes in ``checkpoint``'s training-reward units (``units=policy``, or
+        ``auto`` where it has fixed units), so that w is a prompt of that policy; raw sums without a
+        checkpoint. Only the checkpoint's config and counters are read (no policy is built)."""
         self.units_meta: dict = {}
         algo, frames = None, 0
-        if cfg["checkpoint"] and cfg["comparisons"]["units"] == "policy":
+        if cfg["checkpoint"] and cfg["comparisons"]["units"] != "raw":
             from pbrl.training.checkpoint import load_checkpoint
 
             state = load_checkpoint(cfg["checkpoint"], mmap=True)

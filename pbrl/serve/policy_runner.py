@@ -83,6 +83,8 @@ def display_overrides(env_cfg: dict) -> dict:
 
 
 def _units_or_none(bundle) -> np.ndarray | None:
+    """The policy's training-reward units, or None (the env's sums) for a run without fixed units:
+    what ``pbrl infer``'s default ``comparisons.units=auto`` reads."""
     try:
         return bundle.objective_units()
     except ValueError:  # normalised advantage columns: no fixed units, raw sums

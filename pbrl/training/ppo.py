@@ -419,7 +419,8 @@ def require_fixed_units(algo: dict) -> None:
     if not fixed_units(algo):
         raise ValueError(
             "this policy was trained with algo.objective_advantage_norm (each objective's advantages "
-            "normalised over the batch): its sub-rewards have no fixed units; use comparisons.units=raw"
+            "normalised over the batch): its sub-rewards have no fixed units; use comparisons.units=raw "
+            "(or auto, the default, which reads them raw)"
         )
 
 

@@ -211,8 +211,9 @@ def test_a_malicious_pt_demonstration_is_refused_and_does_not_run(tmp_path, caps
 
 
 def test_comparisons_read_trajectories_in_the_policys_training_reward_units(tmp_path, capsys):
-    """comparisons.units=policy: user and learner see s_k · r_k, the checkpoint's units (not reward_scale);
-    units=raw: the env's sums. The same episodes either way, so the two differ by exactly the units."""
+    """comparisons.units=policy (and auto, the default, for a run with fixed units): user and learner see
+    s_k · r_k, the checkpoint's units (not reward_scale); units=raw: the env's sums. The same episodes
+    either way, so the two differ by exactly the units."""
     from pbrl.preferences.infer import Policy
     from pbrl.preferences.policy_rollouts import PolicyRollouts
     from tests.training.smoke import GRID, train_smoke
@@ -225,7 +226,7 @@ def test_comparisons_read_trajectories_in_the_policys_training_reward_units(tmp_
     args += ["comparisons.episode_steps=6", "comparisons.group_size=1"]
     saved = run(tmp_path, capsys, *args)
     units = saved["metadata"]["units"]
-    assert units["mode"] == "policy"
+    assert units["mode"] == "policy (auto)"
     assert list(units["multipliers"].values()) == pytest.approx(scales)
     (tmp_path / "w.json").unlink()
     raw = run(tmp_path, capsys, *args, "comparisons.units=raw")["metadata"]["units"]
@@ -245,11 +246,13 @@ def test_comparisons_read_trajectories_in_the_policys_training_reward_units(tmp_
     with pytest.raises(SystemExit) as stop:
         main(["infer", *args, "comparisons.units=scaled", f"out={tmp_path / 'x.json'}"])
     assert stop.value.code == 2 and not (tmp_path / "x.json").exists()
-    assert "comparisons.units=scaled is not one of policy|raw" in capsys.readouterr().err
+    assert "comparisons.units=scaled is not one of auto|policy|raw" in capsys.readouterr().err
 
 
 def test_a_policy_without_fixed_units_is_refused_before_any_episode(tmp_path, capsys):
-    """objective_advantage_norm runs have no fixed units: units=policy is one line, exit 2, nothing written."""
+    """objective_advantage_norm runs have no fixed units: units=policy is one line, exit 2, nothing written;
+    auto (the default) reads such a run's episodes in raw units instead, and one with fixed units in its own."""
+    from pbrl.preferences.infer import _units_mode
     from pbrl.modules import make_actor_critic
     from pbrl.training.checkpoint import save_checkpoint
 
@@ -257,7 +260,11 @@ def test_a_policy_without_fixed_units_is_refused_before_any_episode(tmp_path, ca
     cfg = {"env": {"task": "objectnav", "obs_mode": "state"}, "algo": {"objective_advantage_norm": True}}
     path = save_checkpoint(tmp_path / "c.pt", model=model, optimizer=None, counters={"frames": 0}, config=cfg)
     args = ["infer", "method=group", f"checkpoint={path}", "scenario=urgent", f"out={tmp_path / 'a.json'}"]
+    args.append("comparisons.units=policy")
     with pytest.raises(SystemExit) as stop:
         main(args)
     assert stop.value.code == 2 and not (tmp_path / "a.json").exists()
     assert "no fixed units; use comparisons.units=raw" in capsys.readouterr().err
+    assert _units_mode("auto", {"objective_advantage_norm": True})[0] == "raw"
+    assert _units_mode("auto", {}) == ("policy", "policy (auto)")
+    assert _units_mode("policy", None)[0] == "raw"  # no trained policy: no training reward to take units from

@@ -443,7 +443,9 @@ def test_labels_are_read_in_the_checkpoints_units(synthetic, tmp_path, capsys):
     units = np.array(scales)
     r = {i: ds.sub_rewards[f"{synthetic.name}:{i}"] for i in ids}
     for extra, u, mode in (
-        ([f"checkpoint={ckpt}"], units, "policy"),
+        ([f"checkpoint={ckpt}"], units, "policy (auto)"),
+        ([f"checkpoint={ckpt}", "comparisons.units=policy"], units, "policy"),
+        ([f"checkpoint={ckpt}", "comparisons.units=raw"], np.ones(5), "raw"),
         ([], np.ones(5), "raw (no checkpoint: no training reward)"),
     ):
         saved = _infer(tmp_path, capsys, *args, *extra, "overwrite=true")
