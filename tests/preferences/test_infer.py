@@ -252,8 +252,8 @@ def test_comparisons_read_trajectories_in_the_policys_training_reward_units(tmp_
 def test_a_policy_without_fixed_units_is_refused_before_any_episode(tmp_path, capsys):
     """objective_advantage_norm runs have no fixed units: units=policy is one line, exit 2, nothing written;
     auto (the default) reads such a run's episodes in raw units instead, and one with fixed units in its own."""
-    from pbrl.preferences.infer import _units_mode
     from pbrl.modules import make_actor_critic
+    from pbrl.preferences.infer import _units_mode
     from pbrl.training.checkpoint import save_checkpoint
 
     model = make_actor_critic({"visual_encoder": {"name": "state_mlp"}}, num_objectives=5, num_actions=6, state_dim=3)
