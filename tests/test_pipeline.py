@@ -93,22 +93,23 @@ def test_pipeline_smoke_fleenav(tmp_path):
 DISTILL = (  # Hydra's override grammar: values holding "=" are quoted
     "+train.distill.objectnav={frames:64,fine_tune:['algo.rollout_length=8'],"
     "specialists:{object_exploration:['algo.lr=0.002'],safety:['collector.total_frames=128']},"
-    "base_teaches:[house_exploration],student:['algo.lr=0.003']}"
+    "then:{safety:['algo.lr=0.004']},base_teaches:[house_exploration],student:['algo.lr=0.003']}"
 )
 
 
 def test_pipeline_distillation_stages_fine_tune_a_specialist_then_the_student(tmp_path, capsys):
     """``train.distill.<task>``: the trained policy, copies fine-tuned at the object and safety rows' prompts
-    (the safety one for its own number of frames), then the student fine-tuned from the first with all three
-    as teachers; every later stage uses the student."""
+    (the safety one for its own number of frames, then fine-tuned once more from itself: ``then``, in the
+    same lane), then the student fine-tuned from the first with the object copy, the safety copy's second
+    fine-tune and the first run as teachers; every later stage uses the student."""
     from pbrl.training.checkpoint import load_checkpoint
 
     out = tmp_path / "demo"
     assert pbrl(["demo", "pipeline=smoke", f"out_dir={out}", DISTILL, "train.parallel=2"]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    base, spec, safe, student = (
+    base, spec, safe, again, student = (
         out / d / "checkpoints" / "last.pt"
-        for d in ("train", "train_object_exploration", "train_safety", "train_student")
+        for d in ("train", "train_object_exploration", "train_safety", "train_safety_then", "train_student")
     )
     assert summary["outputs"]["checkpoint"] == str(student)
     s = load_checkpoint(spec)
@@ -120,18 +121,23 @@ def test_pipeline_distillation_stages_fine_tune_a_specialist_then_the_student(tm
     }
     assert s["config"]["algo"]["lr"] == 0.002
     assert load_checkpoint(safe)["counters"]["frames"] == 128  # its own overrides come after the plan's frames
+    a = load_checkpoint(again)  # from the safety copy, with its overrides (its w, its frames) and then its own
+    assert a["config"]["init_from"] == str(safe) and a["counters"]["frames"] == 128
+    assert a["config"]["env"]["reward_weights"]["weights"] == [0.125, 0.125, 0.125, 0.125, 0.5]
+    assert a["config"]["algo"]["lr"] == 0.004
     t = load_checkpoint(student)["config"]
     assert t["init_from"] == str(base) and t["env"]["reward_weights"]["mode"] == "dirichlet"
     assert t["algo"]["teachers"] == {
         "object_exploration": str(spec),
-        "safety": str(safe),
+        "safety": str(again),
         "house_exploration": str(base),
     }
     assert t["algo"]["lr"] == 0.003 and t["algo"]["rollout_length"] == 8
     assert t["algo"]["teacher_base"] == str(base)  # what algo.teacher_guide moves the targets away from
     printed = capsys.readouterr().out
-    assert "[1/6] train (specialists): 2 runs, 2 at a time" in printed  # side by side (train.parallel)
+    assert "[1/6] train (specialists): 3 runs, 2 at a time" in printed  # side by side (train.parallel)
     assert "  specialist object_exploration: 64 frames" in printed and "  specialist safety: 128 frames" in printed
+    assert f"  specialist safety (then): 128 frames, from {safe}" in printed
     assert "[1/6] train (student)" in printed
     assert "train (specialists)" in summary["seconds"]
 
@@ -179,12 +185,17 @@ def test_runs_side_by_side_give_the_checkpoints_of_runs_one_after_another(tmp_pa
     with pytest.raises(RuntimeError, match=r"train \(broken\) failed: .*bad\.pt") as err:
         train_command.run_side_by_side(
             [
-                ("broken", _tiny_run(tmp_path / "broken", f"init_from={tmp_path / 'bad.pt'}")),
+                [  # a chain: the run after the broken one starts from it, so it is not run
+                    ("broken", _tiny_run(tmp_path / "broken", f"init_from={tmp_path / 'bad.pt'}")),
+                    ("after", _tiny_run(tmp_path / "after", f"init_from={tmp_path / 'broken' / 'last.pt'}")),
+                ],
                 ("fine", _tiny_run(tmp_path / "fine", "seed=2")),
             ],
-            parallel=1,  # one lane: the fine run comes after the broken one, in the same process
+            parallel=1,  # one lane: the fine run comes after the broken chain, in the same process
         )
     assert "fine" not in str(err.value)
+    assert "train (after) failed: not run: it starts from broken, which failed" in str(err.value)
+    assert not (tmp_path / "after").exists()
     assert (tmp_path / "fine" / "checkpoints" / "last.pt").is_file()
     with pytest.raises(ValueError, match="train.parallel must be an integer >= 1 or auto, got 0"):
         train_command.parallel_runs(0)
@@ -225,6 +236,10 @@ def test_a_lane_that_dies_is_reported_with_the_runs_it_left(tmp_path):
     [
         ("+train.distill.objectnav={frames:64,specialists:{objects:[]}}", "'objects' is not an objective of objectnav"),
         ("+train.distill.objectnav={frames:64,teachers:[]}", "train.distill.objectnav: unknown entries ['teachers']"),
+        (
+            "+train.distill.objectnav={frames:64,then:{safety:[]}}",
+            "train.distill.objectnav.then: 'safety' is not one of the specialists ([])",
+        ),
         ("+train.distill.objectnav={frames:64,student:['algo.lr_typo=1']}", "lr_typo"),
         ("+train.distill.objectnav={frames:64,student:['algo.lr=-1']}", "algo.lr must be > 0, got -1"),
         (
@@ -260,6 +275,7 @@ def test_the_default_pipeline_composes_its_runs_and_stops_the_house_specialist_o
         "specialist house_exploration",
         "specialist time_efficiency",
         "specialist safety",
+        "specialist safety (then)",
         "student",
     ]
     house = runs["specialist house_exploration"]
@@ -273,3 +289,10 @@ def test_the_default_pipeline_composes_its_runs_and_stops_the_house_specialist_o
         "time_efficiency",
         "safety",
     }
+    then = runs["specialist safety (then)"]  # the safety copy fine-tuned again at the sweep's top (session 35)
+    assert then["init_from"] == str(tmp_path / "train_safety" / "checkpoints" / "last.pt")
+    assert then["env"]["reward_weights"]["weights"] == [0.025, 0.025, 0.025, 0.025, 0.9]
+    assert then["collector"]["total_frames"] == 200000 and then["algo"]["objective_scales"]["safety"] == 9.0
+    assert runs["student"]["algo"]["teachers"]["safety"] == str(
+        tmp_path / "train_safety_then" / "checkpoints" / "last.pt"
+    )

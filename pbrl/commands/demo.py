@@ -107,7 +107,7 @@ def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path
     plan = (c["train"].get("distill") or {}).get(task)
     if not plan:
         return runs
-    unknown = set(plan) - {"frames", "fine_tune", "specialists", "base_teaches", "student"}
+    unknown = set(plan) - {"frames", "fine_tune", "specialists", "then", "base_teaches", "student"}
     if unknown:
         raise ValueError(f"train.distill.{task}: unknown entries {sorted(unknown)}")
     objectives = list(task_objectives(task, base["env"]))
@@ -126,13 +126,21 @@ def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path
             raise ValueError(f"train.distill.{task}.{entry}: {name!r} is not an objective of {task} ({objectives})")
         return name
 
-    teachers = {}
+    teachers, own = {}, {}  # own: each specialist's overrides (its fixed w, then its plan's)
     for name, extra in (plan.get("specialists") or {}).items():
         objective("specialists", name)
         w = spiked_weights(len(objectives), objectives.index(name), nu)
         run_dir = out / f"train_{name}"
         fixed = ["env.reward_weights.mode=fixed", "env.reward_weights.weights=[" + ",".join(map(str, w)) + "]"]
-        runs.append((f"specialist {name}", run_dir, train_command.compose([*tune, *fixed, *extra], run_dir)))
+        own[name] = [*fixed, *extra]
+        runs.append((f"specialist {name}", run_dir, train_command.compose([*tune, *own[name]], run_dir)))
+        teachers[name] = run_dir / "checkpoints" / LAST
+    for name, extra in (plan.get("then") or {}).items():  # a specialist fine-tuned once more, from itself:
+        if name not in own:  # its overrides, then these (e.g. a stronger prompt); it teaches instead
+            raise ValueError(f"train.distill.{task}.then: {name!r} is not one of the specialists ({sorted(own)})")
+        run_dir = out / f"train_{name}_then"
+        again = [*tune, *own[name], f"init_from={teachers[name]}", *extra]
+        runs.append((f"specialist {name} (then)", run_dir, train_command.compose(again, run_dir)))
         teachers[name] = run_dir / "checkpoints" / LAST
     for name in plan.get("base_teaches") or []:
         teachers[objective("base_teaches", name)] = base_ckpt
@@ -147,10 +155,20 @@ def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path
 
 def _train_groups(runs: list) -> list[list]:
     """``train_runs`` in the order they must run: the first run, the specialists (fine-tuned from it, each
-    independent of the others, so ``train.parallel`` may train them side by side), the student."""
+    independent of the others, so ``train.parallel`` may train them side by side; a ``then`` run comes
+    after its specialist, see :func:`_chains`), the student."""
     specialists = [r for r in runs if r[0].startswith("specialist ")]
     rest = [r for r in runs if not r[0].startswith("specialist ")]
     return [g for g in ([rest[0]], specialists, rest[1:]) if g]
+
+
+def _chains(group: list) -> list[list[tuple[str, dict]]]:
+    """A group's runs as chains for ``run_side_by_side``: each specialist with its ``then`` run after it
+    (one lane trains both, in order), every other run alone."""
+    chains: dict[str, list] = {}
+    for name, _, cfg in group:
+        chains.setdefault(name.removesuffix(" (then)"), []).append((name, cfg))
+    return list(chains.values())
 
 
 def _run_what(cfg: dict) -> str:
@@ -205,7 +223,7 @@ def run_pipeline(c: dict) -> dict:
             _stage(1, "train" if name == "train" else f"train ({name})", what)
             train_command.run(cfg)
         if side_by_side:
-            train_command.run_side_by_side([(name, cfg) for name, _, cfg in group], parallel)
+            train_command.run_side_by_side(_chains(group), parallel)
     run_dir = runs[-1][1]  # the policy every later stage uses: the student where there is one
     ckpt = run_dir / "checkpoints" / LAST
     trained = load_checkpoint(ckpt, mmap=True)  # its config

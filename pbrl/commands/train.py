@@ -84,40 +84,52 @@ def _frames_done(run_dir: Path) -> int:
 
 
 def _lane(tasks, results, caches: dict) -> None:
-    """A side-by-side lane's process: the runs it takes from ``tasks`` ((name, config); None: no more),
-    one after another, each with its stdout and stderr in its ``<run_dir>/train.log``, starting from the
-    parent's generated houses (``caches``, of ``pbrl.envs.grid_env.cache_state``). It tells ``results``
-    when a run starts and how it ended; a run that raises is logged and the lane goes on with the next.
-    One process per lane, not per run: a process spends ~20 s (imports, the caches) before its first frame."""
-    import sys
-    import traceback
-
+    """A side-by-side lane's process: the chains of runs it takes from ``tasks`` (lists of (name, config);
+    None: no more), each run after the one before, each with its stdout and stderr in its
+    ``<run_dir>/train.log``, starting from the parent's generated houses (``caches``, of
+    ``pbrl.envs.grid_env.cache_state``). It tells ``results`` when a run starts and how it ended; a run
+    that raises is logged, the rest of its chain (which starts from it) is skipped, and the lane goes on
+    with the next chain. One process per lane, not per run: a process spends ~20 s (imports, the caches)
+    before its first frame."""
     from pbrl.envs.grid_env import load_cache_state
 
     load_cache_state(caches)
-    while (task := tasks.get()) is not None:
-        name, c = task
-        log = Path(c["run_dir"]) / "train.log"
-        log.parent.mkdir(parents=True, exist_ok=True)
-        results.put(("start", name))
-        ok = True
-        with open(log, "a") as f:
-            sys.stdout.flush(), sys.stderr.flush()
-            os.dup2(f.fileno(), 1)
-            os.dup2(f.fileno(), 2)
-            try:
-                run(c)
-            except Exception:
-                traceback.print_exc()
-                ok = False
-            sys.stdout.flush(), sys.stderr.flush()
-        results.put(("end", name, ok))
+    while (chain := tasks.get()) is not None:
+        for i, (name, c) in enumerate(chain):
+            if not _lane_run(name, c, results):
+                for later, _ in chain[i + 1 :]:
+                    results.put(("skip", later, name))
+                break
 
 
-def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
-    """Train the independent runs ``named`` ((name, plain config), each with its ``run_dir``) ``parallel``
-    at a time, in as many spawned lane processes (``_lane``), each taking the next run when it finishes
-    one, the longest (most frames) first; one progress bar over all.
+def _lane_run(name: str, c: dict, results) -> bool:
+    """One run of a lane (``_lane``), its output in its ``train.log``; whether it ended well."""
+    import sys
+    import traceback
+
+    log = Path(c["run_dir"]) / "train.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    results.put(("start", name))
+    ok = True
+    with open(log, "a") as f:
+        sys.stdout.flush(), sys.stderr.flush()
+        os.dup2(f.fileno(), 1)
+        os.dup2(f.fileno(), 2)
+        try:
+            run(c)
+        except Exception:
+            traceback.print_exc()
+            ok = False
+        sys.stdout.flush(), sys.stderr.flush()
+    results.put(("end", name, ok))
+    return ok
+
+
+def run_side_by_side(named: list, parallel: int) -> None:
+    """Train the independent runs ``named`` ((name, plain config), each with its ``run_dir``; or a chain,
+    a list of them, whose runs one lane trains in order, as a run that starts from the one before it)
+    ``parallel`` at a time, in as many spawned lane processes (``_lane``), each taking the next run or
+    chain when it finishes one, the longest (most frames) first; one progress bar over all.
 
     Why: a run collects on one thread and updates on ``update_threads`` (2), so alone it leaves a core
     idle while it collects. On 2 cores the demo's four specialists took 219 s in two lanes against 307 s
@@ -138,12 +150,13 @@ def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
 
     spawn = mp.get_context("spawn")
     caches = cache_state()  # the houses this process generated (the first run's): not generated again
-    configs = dict(named)
-    total = {name: int(c["collector"]["total_frames"]) for name, c in named}
+    chains = [list(item) if isinstance(item, list) else [item] for item in named]
+    configs = {name: c for chain in chains for name, c in chain}
+    total = {name: int(c["collector"]["total_frames"]) for name, c in configs.items()}
     tasks, results = spawn.Queue(), spawn.Queue()
-    for name, c in sorted(named, key=lambda nc: -total[nc[0]]):
-        tasks.put((name, c))
-    lanes = min(parallel, len(named))
+    for chain in sorted(chains, key=lambda ch: -sum(total[name] for name, _ in ch)):
+        tasks.put(chain)
+    lanes = min(parallel, len(chains))
     for _ in range(lanes):
         tasks.put(None)
     done, running, failed = set(), set(), {}  # failed: name -> why
@@ -154,13 +167,13 @@ def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
         return lines, (lines[-1] if lines else "(no output)"), log
 
     bar = tqdm(total=sum(total.values()), unit="frame", unit_scale=True, dynamic_ncols=True)
-    bar.set_description(f"{len(named)} runs, {lanes} at a time")
+    bar.set_description(f"{len(configs)} runs, {lanes} at a time")
     with passive_openmp():  # read by each child's OpenMP when it starts
         procs = [spawn.Process(target=_lane, args=(tasks, results, caches), name=f"lane {i}") for i in range(lanes)]
         try:
             for proc in procs:
                 proc.start()
-            while len(done) + len(failed) < len(named):  # until every run has ended
+            while len(done) + len(failed) < len(configs):  # until every run has ended
                 try:
                     msg = results.get(timeout=0.5)
                 except queue.Empty:
@@ -169,6 +182,8 @@ def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
                         break  # every lane ended (one that crashed leaves its run unfinished)
                 if msg and msg[0] == "start":
                     running.add(msg[1])
+                elif msg and msg[0] == "skip":  # the run its chain starts it from failed
+                    failed[msg[1]] = f"not run: it starts from {msg[2]}, which failed"
                 elif msg:
                     _, name, ok = msg
                     running.discard(name)
@@ -186,7 +201,7 @@ def run_side_by_side(named: list[tuple[str, dict]], parallel: int) -> None:
         finally:
             bar.close()
             for proc in procs:  # interrupted: the runs stop where their checkpoints are
-                if proc.is_alive() and len(done) + len(failed) < len(named):
+                if proc.is_alive() and len(done) + len(failed) < len(configs):
                     proc.terminate()
                 proc.join()
     exits = ", ".join(str(p.exitcode) for p in procs)

@@ -20,6 +20,10 @@ train:
                             # The cap also sets the entropy schedule (linear over collector.total_frames)
         time_efficiency: [algo.objective_scales.safety=0.0, collector.total_frames=200000]  # the short, exposed route
         safety: [algo.objective_scales.safety=9.0, collector.total_frames=200000]           # 4x: the longer, safer route
+      then:              # objective: a specialist fine-tuned once more, from itself, with its overrides and then these;
+                         # that copy teaches the student (trained after it in the same lane)
+        safety: ["env.reward_weights.weights=[0.025,0.025,0.025,0.025,0.9]"]   # at the sweep's top, w_safety = 0.9:
+                         # its column then rises to 0.9 (rho +1.00 on 2,048 episodes per point; session 35)
       base_teaches: []   # prompts the first run teaches itself (house exploration until session 25)
       student: [algo.objective_scales.object_exploration=17.55, "algo.teacher_coef_schedule=[[0,4.0]]",
                 algo.entropy_coef=0.002, algo.entropy_coef_final=0.002,
