@@ -1,7 +1,8 @@
 # @package _global_
 # The default pipeline: 16.3 minutes on a 2-core CPU machine with no GPU in a fast hour, 24.9 in a slower one (README);
 # 19.8 with set-up in session 29, 18.7 in session 30, 18.8 in session 31, 20.3 and 21.7 in session 32 (slower hours),
-# 19.8 in session 33 with the specialists side by side (a slower hour still), 16.8 in session 34 (lanes; a faster hour).
+# 19.8 in session 33 with the specialists side by side (a slower hour still), 16.8 in session 34 (lanes; a faster hour),
+# 20.3 in session 35 with the safety specialist's second fine-tune (a slower hour: the first run 405 s against 367 s).
 train:
   experiment: cpu_quick
   overrides: []          # extra `pbrl train` overrides, e.g. ["collector.total_frames=100000"]
