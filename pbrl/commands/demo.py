@@ -91,7 +91,9 @@ def train_runs(c: dict, task: str, seed: int, out: Path) -> list[tuple[str, Path
     Without ``train.distill.<task>``: the one run of ``train.experiment``. With it (per-prompt
     distillation, docs/training.md): that run, then for each objective of ``specialists`` a copy of it
     fine-tuned at the K+1 table's prompt for that objective (``init_from``, fixed ``w``; its own overrides
-    come last, so they may set its ``collector.total_frames`` instead of ``frames``), then the
+    come last, so they may set its ``collector.total_frames`` instead of ``frames``), for each objective
+    of ``then`` that specialist fine-tuned once more from its own checkpoint (its overrides, then
+    these: e.g. a stronger prompt; this copy teaches instead, session 35), then the
     student — the first run fine-tuned with those specialists (and itself, for ``base_teaches``) as
     ``algo.teachers``, and the first run as ``algo.teacher_base`` (read only where the student's overrides
     set ``algo.teacher_guide``). Every config is composed here, so a bad key is refused before any run starts."""
