@@ -275,7 +275,6 @@ def test_the_default_pipeline_composes_its_runs_and_stops_the_house_specialist_o
         "specialist house_exploration",
         "specialist time_efficiency",
         "specialist safety",
-        "specialist safety (then)",
         "student",
     ]
     house = runs["specialist house_exploration"]
@@ -289,7 +288,10 @@ def test_the_default_pipeline_composes_its_runs_and_stops_the_house_specialist_o
         "time_efficiency",
         "safety",
     }
-    then = runs["specialist safety (then)"]  # the safety copy fine-tuned again at the sweep's top (session 35)
+    top = "+train.distill.objectnav.then={safety:['env.reward_weights.weights=[0.025,0.025,0.025,0.025,0.9]']}"
+    c = _compose("demo", [f"out_dir={tmp_path}", top])  # session 35's probe: the safety copy again at the top
+    runs = {name: cfg for name, _, cfg in train_runs(c, "objectnav", 0, tmp_path)}
+    then = runs["specialist safety (then)"]
     assert then["init_from"] == str(tmp_path / "train_safety" / "checkpoints" / "last.pt")
     assert then["env"]["reward_weights"]["weights"] == [0.025, 0.025, 0.025, 0.025, 0.9]
     assert then["collector"]["total_frames"] == 200000 and then["algo"]["objective_scales"]["safety"] == 9.0

@@ -1,8 +1,7 @@
 # @package _global_
 # The default pipeline: 16.3 minutes on a 2-core CPU machine with no GPU in a fast hour, 24.9 in a slower one (README);
 # 19.8 with set-up in session 29, 18.7 in session 30, 18.8 in session 31, 20.3 and 21.7 in session 32 (slower hours),
-# 19.8 in session 33 with the specialists side by side (a slower hour still), 16.8 in session 34 (lanes; a faster hour),
-# 20.3 in session 35 with the safety specialist's second fine-tune (a slower hour: the first run 405 s against 367 s).
+# 19.8 in session 33 with the specialists side by side (a slower hour still), 16.8 in session 34 (lanes; a faster hour).
 train:
   experiment: cpu_quick
   overrides: []          # extra `pbrl train` overrides, e.g. ["collector.total_frames=100000"]
@@ -21,10 +20,11 @@ train:
                             # The cap also sets the entropy schedule (linear over collector.total_frames)
         time_efficiency: [algo.objective_scales.safety=0.0, collector.total_frames=200000]  # the short, exposed route
         safety: [algo.objective_scales.safety=9.0, collector.total_frames=200000]           # 4x: the longer, safer route
-      then:              # objective: a specialist fine-tuned once more, from itself, with its overrides and then these;
-                         # that copy teaches the student (trained after it in the same lane)
-        safety: ["env.reward_weights.weights=[0.025,0.025,0.025,0.025,0.9]"]   # at the sweep's top, w_safety = 0.9:
-                         # its column then rises to 0.9 (rho +1.00 on 2,048 episodes per point; session 35)
+      # then:            # objective: a specialist fine-tuned once more, from itself, with its overrides and then these;
+                         # that copy teaches the student (trained after it in the same lane). Probed (session 35, not
+                         # adopted): +train.distill.objectnav.then={safety:['env.reward_weights.weights=[0.025,...,0.9]']},
+                         # the safety specialist again at the sweep's top: seed 0's sweep >= 0.9 everywhere on 2,048
+                         # episodes per point but time +0.77 on the demo's 512, and seed 1 worse (safety +0.43, was +0.83)
       base_teaches: []   # prompts the first run teaches itself (house exploration until session 25)
       student: [algo.objective_scales.object_exploration=17.55, "algo.teacher_coef_schedule=[[0,4.0]]",
                 algo.entropy_coef=0.002, algo.entropy_coef_final=0.002,
