@@ -165,12 +165,19 @@ def _train_groups(runs: list) -> list[list]:
 
 
 def _chains(group: list) -> list[list[tuple[str, dict]]]:
-    """A group's runs as chains for ``run_side_by_side``: each specialist with its ``then`` run after it
-    (one lane trains both, in order), every other run alone."""
-    chains: dict[str, list] = {}
-    for name, _, cfg in group:
-        chains.setdefault(name.removesuffix(" (then)"), []).append((name, cfg))
-    return list(chains.values())
+    """A group's runs as chains for ``run_side_by_side``: a run that starts from another run of the group
+    (its ``init_from`` is that run's checkpoint, as a ``then`` run's) goes after it in the same chain (one
+    lane trains them in order); every other run starts a chain of its own."""
+    chain_of: dict[str, list] = {}  # a run's checkpoint -> the chain it is in
+    chains = []
+    for name, run_dir, cfg in group:
+        chain = chain_of.get(str(cfg.get("init_from")))
+        if chain is None:
+            chain = []
+            chains.append(chain)
+        chain.append((name, cfg))
+        chain_of[str(run_dir / "checkpoints" / LAST)] = chain
+    return chains
 
 
 def _run_what(cfg: dict) -> str:
